@@ -1,4 +1,4 @@
-"""wedge-env: exact hybrid simulation and Gymnasium environments of a self-reinforcing wedge clutch."""
+"""wedge-env: exact hybrid simulation and Gymnasium envs of a self-reinforcing wedge clutch."""
 
 from .integrator import Discretisation, advance, initial_state
 from .modes import MODE_KEYS, MODE_NAMES, STATE_NAMES, build_modes

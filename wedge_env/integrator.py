@@ -28,7 +28,6 @@ from .modes import (
     HOME,
     IN_CONTACT,
     N_GUARDS,
-    OM_M,
     OM_WB,
     OPEN,
     S_CP,

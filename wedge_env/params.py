@@ -111,7 +111,7 @@ class WedgeClutchParams:
 
     @property
     def J_w(self) -> float:
-        """Wedge-side inertia referred to the wedge rotation ``J_wg + J_wb + M_wb R^2 t^2`` [kg m^2]."""
+        """Wedge-side inertia ``J_wg + J_wb + M_wb R^2 t^2`` [kg m^2]."""
         t = self.tan_alpha
         return self.J_wg + self.J_wb + self.M_wb * self.R_cp**2 * t**2
 
