@@ -1,0 +1,105 @@
+"""Episode metrics of the tracking task, exactly as TASK.md defines them."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+#: band around the holding force for ``settle_s`` (fraction of ``F_final``)
+SETTLE_BAND = 0.05
+#: success: zero terminations and ``rmse_pct`` at most this
+SUCCESS_RMSE_PCT = 5.0
+
+
+@dataclass(frozen=True)
+class EpisodeMetrics:
+    """Scores of one episode (TASK.md "Metrics").
+
+    ``rmse_n`` [N] and ``rmse_pct`` [% of F_final] over the tracking window (from ``t_fill``);
+    ``overshoot_pct`` [%]; ``settle_s`` [s] after the last ramp end (inf if never settled);
+    ``effort`` = integral of I^2 dt [A^2 s]; ``termination`` "" / "self_lock" / "overload";
+    ``compute_us_median`` and ``compute_us_p99`` [us] per ``act`` call (nan if not timed).
+    """
+
+    rmse_n: float
+    rmse_pct: float
+    overshoot_pct: float
+    settle_s: float
+    effort: float
+    termination: str
+    compute_us_median: float
+    compute_us_p99: float
+
+    @property
+    def success(self) -> bool:
+        return self.termination == "" and self.rmse_pct <= SUCCESS_RMSE_PCT
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        d["success"] = self.success
+        return d
+
+
+def episode_metrics(
+    t: np.ndarray,
+    force: np.ndarray,
+    current: np.ndarray,
+    reference,
+    t_end: float,
+    termination: str = "",
+    compute_s: np.ndarray | None = None,
+) -> EpisodeMetrics:
+    """Metrics of one episode.
+
+    Args:
+        t: sample times [s] (after each control step), increasing.
+        force: clamp force ``F_n`` [N] at ``t``.
+        current: motor current [A] applied over the step ending at ``t``.
+        reference: the episode's reference (callable with ``t_fill``, ``F_final``,
+            ``t_ramp_end``; see :mod:`wedge_env.reference`).
+        t_end: nominal episode length [s]; a terminated episode is extended to it with the force
+            held at its last value (so a crash never looks good).
+        termination: "" if the episode ran to its end, else the termination reason.
+        compute_s: wall time [s] of each ``act`` call, optional.
+    """
+    t = np.asarray(t, dtype=float)
+    force = np.asarray(force, dtype=float)
+    current = np.asarray(current, dtype=float)
+    if t.shape != force.shape or t.shape != current.shape or t.ndim != 1 or t.size < 2:
+        raise ValueError("t, force and current must be 1-d arrays of the same length >= 2")
+    dt = float(np.median(np.diff(t)))
+    effort = float(np.sum(current**2) * dt)
+    if termination:
+        n_more = max(int(round((t_end - t[-1]) / dt)), 0)
+        t = np.concatenate([t, t[-1] + dt * np.arange(1, n_more + 1)])
+        force = np.concatenate([force, np.full(n_more, force[-1])])
+    F_final = float(reference.F_final)
+    window = t >= reference.t_fill - 1e-12
+    err = force[window] - np.asarray(reference(t[window]), dtype=float)
+    rmse = float(np.sqrt(np.mean(err**2))) if err.size else float("nan")
+    overshoot = float(max(np.max(err, initial=0.0), 0.0))
+    settle = float("inf")
+    if not termination:
+        after = t >= reference.t_ramp_end - 1e-12
+        outside = np.abs(force - F_final) > SETTLE_BAND * F_final
+        idx = np.flatnonzero(after & outside)
+        if idx.size == 0:
+            settle = 0.0
+        elif idx[-1] + 1 < t.size:
+            settle = float(max(t[idx[-1] + 1] - reference.t_ramp_end, 0.0))
+    if compute_s is not None and len(compute_s):
+        us = np.asarray(compute_s, dtype=float) * 1e6
+        med, p99 = float(np.median(us)), float(np.percentile(us, 99))
+    else:
+        med = p99 = float("nan")
+    return EpisodeMetrics(
+        rmse_n=rmse,
+        rmse_pct=100.0 * rmse / F_final,
+        overshoot_pct=100.0 * overshoot / F_final,
+        settle_s=settle,
+        effort=effort,
+        termination=termination,
+        compute_us_median=med,
+        compute_us_p99=p99,
+    )
