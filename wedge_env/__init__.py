@@ -3,11 +3,15 @@
 from .integrator import Discretisation, advance, initial_state
 from .modes import MODE_KEYS, MODE_NAMES, STATE_NAMES, build_modes
 from .params import WedgeClutchParams
+from .registration import SCENARIOS, register_envs
 from .simulate import Trajectory, simulate
+
+register_envs()
 
 __all__ = [
     "MODE_KEYS",
     "MODE_NAMES",
+    "SCENARIOS",
     "STATE_NAMES",
     "Discretisation",
     "Trajectory",
@@ -15,6 +19,7 @@ __all__ = [
     "advance",
     "build_modes",
     "initial_state",
+    "register_envs",
     "simulate",
 ]
 __version__ = "0.1.0"

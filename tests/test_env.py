@@ -1,0 +1,272 @@
+"""The single Gymnasium env: API checks, contract of info, determinism, physics, bad input."""
+
+from __future__ import annotations
+
+import pickle
+import subprocess
+import sys
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import wedge_env
+from wedge_env import WedgeClutchParams, simulate
+from wedge_env.modes import MODE_KEYS
+from wedge_env.task import INFO_PREVIEW_STEPS
+
+IDS = list(wedge_env.SCENARIOS)
+INFO_KEYS = {
+    "t",
+    "state",
+    "mode",
+    "F_n",
+    "reference",
+    "reference_preview",
+    "current",
+    "params",
+    "termination",
+}
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_gymnasium_check_env(env_id):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # any checker warning fails the test
+        check_env(gym.make(env_id).unwrapped)
+        check_env(gym.make(env_id, observation="state").unwrapped, skip_render_check=True)
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_sb3_check_env(env_id):
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sb3_check_env(gym.make(env_id))
+
+
+def test_make_without_import():
+    code = (
+        "import gymnasium as gym; e = gym.make('wedge_env:WedgeClutchUnstable-v0'); "
+        "e.reset(seed=0); assert abs(e.unwrapped.params.alpha_deg - 6.5) < 1e-12; "
+        "assert e.spec.max_episode_steps == 1500"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_registered_scenarios():
+    alphas = {"WedgeClutch-v0": 10.0, "WedgeClutchNearCritical-v0": 7.0}
+    alphas["WedgeClutchUnstable-v0"] = 6.5
+    for env_id, alpha in alphas.items():
+        env = gym.make(env_id)
+        assert isinstance(env.unwrapped, wedge_env.env.WedgeClutchEnv)
+        env.reset(seed=0)
+        assert env.unwrapped.params.alpha_deg == alpha
+        assert env.spec.max_episode_steps == 1500
+        assert env.spec.vector_entry_point == "wedge_env.vector_env:WedgeClutchVectorEnv"
+    env = gym.make("WedgeClutchRandom-v0")
+    draws = []
+    for seed in range(40):
+        env.reset(seed=seed)
+        p = env.unwrapped.params
+        draws.append((p.alpha_deg, p.mu_c))
+    a, m = np.array(draws).T
+    assert a.min() >= 6.0 and a.max() <= 10.0 and a.std() > 0.5
+    assert m.min() >= 0.10 and m.max() <= 0.14 and m.std() > 0.005
+    stable = [WedgeClutchParams(alpha_deg=x, mu_c=y).slip_stable for x, y in draws]
+    assert 0 < sum(stable) < len(stable)  # the scenario crosses the stability boundary
+
+
+def test_info_contract_and_attributes():
+    env = gym.make("WedgeClutch-v0")
+    obs, info = env.reset(seed=3)
+    base = env.unwrapped
+    for name in ("params", "reference", "control_dt", "max_current", "force_limit"):
+        assert hasattr(base, name)
+    assert base.control_dt == 1e-3 and base.max_current == 5.0 and base.force_limit == 25e3
+    assert base.episode_seconds == 1.5
+    assert set(info) >= INFO_KEYS
+    assert info["t"] == 0.0 and info["current"] == 0.0 and info["termination"] == ""
+    assert info["mode"] == "home" and info["F_n"] == 0.0
+    ref = base.reference
+    for _ in range(1, 400):
+        obs, _, _, _, info = env.step(np.array([0.5], np.float32))
+        assert set(info) >= INFO_KEYS
+    t = info["t"]
+    assert t == pytest.approx(399e-3, abs=1e-12)
+    assert info["mode"] in MODE_KEYS and info["state"].shape == (6,)
+    assert info["current"] == pytest.approx(2.5, rel=1e-6)
+    assert info["reference"] == pytest.approx(float(ref(t)), abs=1e-9)
+    prev = info["reference_preview"]
+    assert prev.shape == (INFO_PREVIEW_STEPS,)
+    np.testing.assert_allclose(prev, ref(t + 1e-3 * np.arange(1, 51)), atol=1e-9)
+    assert info["params"] is base.params
+    assert obs.dtype == np.float32 and obs.shape == (9,)
+    assert obs[0] == pytest.approx(info["F_n"] / 5000, rel=1e-6)
+    assert obs[4] == pytest.approx(info["reference"] / 5000, rel=1e-6)
+    assert obs[8] == pytest.approx(float(ref(t + 0.05)) / 5000, rel=1e-6, abs=1e-7)
+
+
+def test_constant_current_matches_simulate():
+    """The env steps the same exact integrator as simulate()."""
+    env = gym.make("WedgeClutch-v0")
+    env.reset(seed=0)
+    forces = []
+    for _ in range(450):
+        _, _, term, _, info = env.step(np.array([0.6], np.float32))
+        forces.append(info["F_n"])
+        assert not term
+    amps = float(np.float32(0.6)) * 5.0
+    traj = simulate(WedgeClutchParams(), [(0.0, amps)], 0.45)
+    np.testing.assert_allclose(forces, traj.normal_force[1:], rtol=1e-9, atol=1e-6)
+    assert forces[299] == pytest.approx(12740, rel=5e-3)  # MODEL.md acceptance value
+
+
+def _rollout(env, seed, actions):
+    obs, info = env.reset(seed=seed)
+    out = [obs]
+    for a in actions:
+        obs, r, term, trunc, info = env.step(a)
+        out.append(np.concatenate([obs, [r, info["F_n"]], info["state"]]))
+        if term or trunc:
+            break
+    return np.concatenate(out)
+
+
+@pytest.mark.parametrize("env_id", ["WedgeClutchRandom-v0", "WedgeClutchUnstable-v0"])
+def test_determinism(env_id):
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (600, 1)).astype(np.float32)
+    a = _rollout(gym.make(env_id, sensor_noise=20.0), 7, actions)
+    b = _rollout(gym.make(env_id, sensor_noise=20.0), 7, actions)
+    c = _rollout(gym.make(env_id, sensor_noise=20.0), 8, actions)
+    np.testing.assert_array_equal(a, b)
+    assert a.shape != c.shape or not np.array_equal(a, c)
+
+
+def test_sensor_noise_only_on_the_observed_force():
+    env = gym.make("WedgeClutch-v0", sensor_noise=50.0)
+    env.reset(seed=0)
+    diffs = []
+    for _ in range(300):
+        obs, _, _, _, info = env.step(np.array([0.3], np.float32))
+        diffs.append(obs[0] * 5000 - info["F_n"])
+    assert 30 < np.std(diffs) < 70  # the noise std [N], float32 rounding aside
+
+
+def test_action_clipping_and_bad_actions():
+    env = gym.make("WedgeClutch-v0").unwrapped
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.array([3.0], np.float32))
+    assert info["current"] == 5.0
+    _, _, _, _, info = env.step(-7.0)
+    assert info["current"] == -5.0
+    for bad in (np.array([np.nan], np.float32), [np.inf], np.array([-np.inf])):
+        with pytest.raises(ValueError, match="action"):
+            env.step(bad)
+    with pytest.raises(ValueError, match="action"):
+        env.step(np.zeros(2))
+
+
+def test_bad_kwargs_raise_value_error_naming_them():
+    cases = {
+        "alpha_deg": {"alpha_deg": 95.0},
+        "k_wp": {"k_wp": -1.0},
+        "observation": {"observation": "pixels"},
+        "reference": {"reference": "sine"},
+        "control_dt": {"control_dt": 0.0},
+        "max_current": {"max_current": float("nan")},
+        "randomize": {"randomize": {"alpha": (6, 10)}},
+        "mu_c": {"randomize": {"mu_c": (0.1, 0.2)}},  # above mu_s at the high end
+        "bogus": {"bogus": 1},
+        "w_track": {"w_track": -1.0},
+        "start": {"start": "middle"},
+    }
+    for name, kwargs in cases.items():
+        with pytest.raises(ValueError, match=name):
+            gym.make("WedgeClutch-v0", **kwargs)
+    env = gym.make("WedgeClutch-v0")
+    with pytest.raises(ValueError, match="initial_force"):
+        env.reset(options={"initial_force": -5.0})
+    with pytest.raises(ValueError, match="option"):
+        env.reset(options={"speed": 1})
+
+
+def test_param_override_and_callable_reference():
+    env = gym.make("WedgeClutch-v0", mu_c=0.11, k_wp=1.2e7, reference=lambda t: 3000.0 * (t > 0.3))
+    _, info = env.reset(seed=0)
+    assert info["params"].mu_c == 0.11 and info["params"].k_wp == 1.2e7
+    ref = env.unwrapped.reference
+    assert ref.F_final == 3000.0 and ref.t_fill == pytest.approx(0.301)
+    # a reference object is used as is
+    from wedge_env.reference import StepReference
+
+    step_ref = StepReference(0.3, 2000.0, 1e4)
+    env = gym.make("WedgeClutch-v0", reference=step_ref)
+    env.reset(seed=0)
+    assert env.unwrapped.reference is step_ref
+
+
+def test_reward_bounded_and_termination_penalty():
+    env = gym.make("WedgeClutch-v0", reward_clip=4.0)
+    env.reset(seed=0)
+    rewards = []
+    term = False
+    while not term:
+        _, r, term, trunc, info = env.step(np.array([1.0], np.float32))
+        if not term:
+            rewards.append(r)
+        assert not trunc
+    assert -4.0 <= min(rewards) and max(rewards) <= 0.0
+    assert info["termination"] == "overload" and info["F_n"] > 25e3
+    steps_left = 1500 - round(info["t"] * 1e3)
+    assert r == pytest.approx(-4.0 - 4.0 * steps_left)
+
+
+def test_self_lock_at_zero_current():
+    """At 6.5 deg, above the I = 0 equilibrium force, the force runs away with zero current."""
+    p = WedgeClutchParams(alpha_deg=6.5)
+    f_eq = p.static_force(0.0)  # unstable equilibrium at I = 0 [N]
+    assert 3000 < f_eq < 4500
+    env = gym.make("WedgeClutchUnstable-v0")
+    _, info = env.reset(seed=0, options={"initial_force": f_eq + 2500.0})
+    assert info["mode"] == "slip+" and info["F_n"] == pytest.approx(f_eq + 2500.0, rel=1e-6)
+    while True:
+        _, _, term, trunc, info = env.step(np.zeros(1, np.float32))
+        if term or trunc:
+            break
+    assert term and info["termination"] == "self_lock"
+    # below the equilibrium force the same zero current releases the clutch instead
+    env.reset(seed=0, options={"initial_force": f_eq - 1000.0})
+    for _ in range(1500):
+        _, _, term, trunc, info = env.step(np.zeros(1, np.float32))
+        if term or trunc:
+            break
+    assert not term and info["F_n"] < f_eq - 1000.0
+
+
+def test_pickle_roundtrip_continues_identically():
+    env = gym.make("WedgeClutchRandom-v0")
+    env.reset(seed=5)
+    for _ in range(250):
+        env.step(np.array([0.4], np.float32))
+    clone = pickle.loads(pickle.dumps(env))
+    for _ in range(100):
+        a = np.array([0.2], np.float32)
+        o1, r1, *_ = env.step(a)
+        o2, r2, *_ = clone.step(a)
+        np.testing.assert_array_equal(o1, o2)
+        assert r1 == r2
+
+
+def test_render_rgb_array():
+    env = gym.make("WedgeClutch-v0", render_mode="rgb_array")
+    env.reset(seed=0)
+    for _ in range(300):
+        env.step(np.array([0.5], np.float32))
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
+    assert frame.std() > 10  # not a blank image

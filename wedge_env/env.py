@@ -1,0 +1,287 @@
+"""``WedgeClutchEnv``: the Gymnasium env of clamp-force tracking with self-lock termination."""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from .batch import mode_kernels, step_one
+from .integrator import Discretisation, output_force
+from .modes import MODE_KEYS
+from .params import WedgeClutchParams
+from .task import (
+    INFO_PREVIEW_STEPS,
+    Episode,
+    TaskConfig,
+    make_config,
+    new_episode,
+    observation_space,
+    observe_sensors,
+    observe_state,
+    step_reward,
+    termination_penalty,
+)
+
+#: parameter sets whose discretisation an env keeps (nominal + a few randomised ones)
+DISC_CACHE_SIZE = 8
+
+
+def action_to_unit(action: Any) -> float:
+    """The action as a float in ``[-1, 1]`` (clipped); non-finite or misshaped -> ValueError."""
+    if type(action) is np.ndarray and action.size == 1:
+        a = float(action.reshape(-1)[0])
+    else:
+        try:
+            arr = np.asarray(action, dtype=float).reshape(-1)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(
+                f"action must be a number or shape (1,) array, got {action!r}"
+            ) from exc
+        if arr.size != 1:
+            raise ValueError(f"action must have shape (1,), got {np.shape(action)}")
+        a = float(arr[0])
+    if not (-np.inf < a < np.inf):
+        raise ValueError(f"action must be finite, got {action!r}")
+    return -1.0 if a < -1.0 else (1.0 if a > 1.0 else a)
+
+
+class WedgeClutchEnv(gym.Env):
+    """Clamp-force tracking with a self-reinforcing wedge clutch (exact hybrid simulation).
+
+    ## Description
+
+    A DC motor drives, through a worm gear, a wedge that clamps a slipping clutch pack
+    (MODEL.md). Starting at rest on the home stop, the current must close the 2 mm clearance,
+    make contact and then track a clamp-force reference while the plate slips. The friction on
+    the wedge reinforces the actuation: below the critical angle ``alpha* = arctan(mu_c)``
+    (6.84 deg for ``mu_c = 0.12``) the slipping clutch is open-loop unstable and the force runs
+    away (self-lock) unless the controller holds it. The plant is simulated exactly: every mode
+    is affine, each 1 ms step is a matrix exponential, and mode switches (release, contact,
+    separation, stick/slip) are located inside the step.
+
+    ## Action Space
+
+    ``Box(-1, 1, (1,), float32)``: the motor current over the next step is
+    ``action * max_current`` (default 5 A). Out-of-range actions are clipped; non-finite
+    actions raise ``ValueError``.
+
+    ## Observation Space
+
+    ``Box(-100, 100, (d,), float32)``, every entry scaled to order 1 (scales in
+    :mod:`wedge_env.task`) and clipped to the bounds.
+
+    ``observation="sensors"`` (default, d = 9; what the prototype measures):
+
+    | Num | Observation | Scale |
+    |-----|-------------|-------|
+    | 0 | clamp force ``F_n`` (+ optional sensor noise) | 5 kN |
+    | 1 | motor angle ``theta_m`` | 20 rad |
+    | 2 | motor speed ``omega_m`` | 200 rad/s |
+    | 3 | last current / ``max_current`` | 1 |
+    | 4 | reference ``F_ref(t)`` | 5 kN |
+    | 5-8 | reference at ``t + 5, 10, 20, 50 ms`` | 5 kN |
+
+    ``observation="state"`` (d = 12, for oracle controllers): ``theta_m`` (20 rad), ``omega_m``
+    (200 rad/s), ``theta_wb`` (0.2 rad), ``omega_wb`` (2 rad/s), ``S_cp`` (0.5 mm), ``v_cp``
+    (0.05 m/s), last current / ``max_current``, then the reference and its preview as above.
+
+    ``info`` (after reset and every step): ``"t"`` [s] (time after the step), ``"state"`` (6,)
+    true state [SI], ``"mode"`` (``"home"``, ``"open"``, ``"slip+"``, ``"slip-"``, ``"stick"``),
+    ``"F_n"`` [N], ``"reference"`` [N] (``F_ref(t)``), ``"reference_preview"`` (50,) [N]
+    (``F_ref(t + k control_dt)``, ``k = 1..50``), ``"current"`` [A] (over the last step, 0 at
+    reset), ``"params"`` (the episode's ``WedgeClutchParams``), ``"termination"`` (``""``,
+    ``"self_lock"`` or ``"overload"``).
+
+    ## Rewards
+
+    Per step ``r = -min(w_track e^2 + w_current u^2 + w_rate (u - u_prev)^2, reward_clip)`` with
+    ``e = (F_n - F_ref) / max(F_final, 500 N)`` (the episode's holding force, as in the RMSE
+    metric of TASK.md) and ``u`` the clipped action. Defaults: ``w_track = 1``,
+    ``w_current = 1e-3``, ``w_rate = 1e-2``, ``reward_clip = 4``, so ``r`` lies in ``[-4, 0]``.
+    On termination ``termination_penalty`` is subtracted; by default ``reward_clip`` times the
+    steps left, so crashing never beats any continuation.
+
+    ## Starting State
+
+    ``start="home"`` (default): all zero, the wedge on its home stop. ``start="contact"``: at
+    rest at the contact angle. Reset options: ``{"start": ...}``, ``{"initial_force": F}`` (at
+    rest in the slip equilibrium holding ``F`` [N]), or ``{"initial_state": x, "initial_mode":
+    key}``. The reference is drawn at reset: ``"engagement"`` (default, paper Fig. 7: zero
+    during the fill until ``t_fill`` in [0.25, 0.35] s, a ramp to ``F_1`` in [0.5, 2] kN, from
+    ``t_2`` in [0.6, 0.9] s a ramp to ``F_2`` in [3, 6] kN, ramps at 5-20 kN/s), ``"step"``,
+    ``"random"`` (piecewise constant) or a user callable ``t -> F_ref`` [N].
+
+    ## Episode End
+
+    Terminated when ``F_n > force_limit`` (default 25 kN); ``info["termination"]`` is
+    ``"self_lock"`` if the episode's slip model is unstable (``params.slip_stable`` False), else
+    ``"overload"``. Truncated after ``episode_seconds`` (1.5 s = 1500 steps; the registered ids
+    also have ``max_episode_steps=1500``).
+
+    ## Arguments
+
+    Any ``WedgeClutchParams`` field (e.g. ``alpha_deg=6.5``), or ``params=`` a
+    ``WedgeClutchParams``; ``reference`` ("engagement" | "step" | "random" | callable),
+    ``reference_ranges`` (engagement draw ranges), ``observation`` ("sensors" | "state"),
+    ``max_current`` [A] (5), ``control_dt`` [s] (1e-3), ``episode_seconds`` [s] (1.5),
+    ``force_limit`` [N] (25e3), ``start`` ("home"), ``randomize`` (dict field -> (lo, hi) drawn
+    uniformly per episode, or None), ``w_track``, ``w_current``, ``w_rate``, ``reward_clip``,
+    ``termination_penalty``, ``sensor_noise`` (std of the force sensor noise [N], 0 = off),
+    ``render_mode`` (None | "rgb_array": a plot of force vs reference, current and mode).
+    Invalid values raise ``ValueError`` naming the argument.
+
+    ## Version History
+
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+
+    def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        self.config: TaskConfig = make_config(**kwargs)
+        cfg = self.config
+        self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+        self.observation_space = observation_space(cfg)
+        self.control_dt = cfg.control_dt
+        self.max_current = cfg.max_current
+        self.force_limit = cfg.force_limit
+        self.episode_seconds = cfg.episode_seconds
+        self.n_steps = cfg.n_steps
+        self.params: WedgeClutchParams = cfg.params
+        self.reference = None
+        self.episode: Episode | None = None
+        self._discs: OrderedDict = OrderedDict()
+        self._sensors = cfg.observation == "sensors"
+        self._weights = cfg.weights
+        self._z = np.zeros(8)
+        self._z[7] = 1.0
+        self._history: dict[str, list] = {}
+
+    # ------------------------------------------------------------------ discretisation cache
+    def _discretisation(self, params: WedgeClutchParams):
+        entry = self._discs.get(params)
+        if entry is None:
+            disc = Discretisation(params)
+            entry = (disc, mode_kernels(disc, self.control_dt))
+            self._discs[params] = entry
+            if len(self._discs) > DISC_CACHE_SIZE:
+                self._discs.popitem(last=False)
+        else:
+            self._discs.move_to_end(params)
+        return entry
+
+    @property
+    def discretisation(self) -> Discretisation:
+        """The exact discretisation of the episode's parameters."""
+        return self._disc
+
+    @property
+    def state(self) -> np.ndarray:
+        """Current true state (6,) [SI] (a copy)."""
+        return self._z[:6].copy()
+
+    @property
+    def mode(self) -> str:
+        """Current mode key."""
+        return MODE_KEYS[self._mode]
+
+    # ------------------------------------------------------------------ API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        ep = new_episode(self.config, self.np_random, options)
+        self.episode = ep
+        self.params = ep.params
+        self.reference = ep.reference
+        self._disc, self._kern = self._discretisation(ep.params)
+        self._z[:6] = ep.x0
+        self._z[6] = 0.0
+        self._mode = ep.mode0
+        self._k = 0
+        self._u = 0.0
+        self._grid = ep.grid
+        self._grid_list = ep.grid.tolist()
+        self._ref_obs = ep.ref_obs
+        self._noise = None if ep.noise is None else ep.noise.tolist()
+        self._inv_scale = ep.inv_scale
+        self._term_kind = ep.termination
+        x = ep.x0.copy()
+        force = output_force(self._disc.modes, self._mode, x)
+        obs = self._observe(force, x, 0.0, 0)
+        info = self._info(0, x, force, 0.0, "")
+        if self.render_mode is not None:
+            self._history = {"t": [0.0], "F": [force], "ref": [info["reference"]], "I": [0.0]}
+            self._history["mode"] = [self._mode]
+        return obs, info
+
+    def step(self, action: Any):
+        if self.episode is None:
+            raise RuntimeError("call reset() before step()")
+        a = action_to_unit(action)
+        current = a * self.max_current
+        k = self._k
+        self._z[6] = current
+        x, self._mode, force = step_one(
+            self._disc, self._kern, self._z, self._mode, self.control_dt, k * self.control_dt
+        )
+        k += 1
+        self._k = k
+        n = self.n_steps
+        kr = k if k <= n else n
+        reward = step_reward(force, self._grid_list[kr], self._inv_scale, a, self._u, self._weights)
+        self._u = a
+        terminated = force > self.force_limit
+        termination = ""
+        if terminated:
+            termination = self._term_kind
+            reward -= termination_penalty(max(n - k, 0), self._weights)
+        obs = self._observe(force, x, a, kr)
+        info = self._info(kr, x, force, current, termination)
+        info["t"] = k * self.control_dt
+        if self.render_mode is not None:
+            h = self._history
+            h["t"].append(info["t"])
+            h["F"].append(force)
+            h["ref"].append(info["reference"])
+            h["I"].append(current)
+            h["mode"].append(self._mode)
+        return obs, float(reward), bool(terminated), k >= n, info
+
+    # ------------------------------------------------------------------ pieces
+    def _observe(self, force: float, x: np.ndarray, u: float, k: int) -> np.ndarray:
+        out = np.empty(self.observation_space.shape, np.float32)
+        if self._sensors:
+            if self._noise is not None:
+                force = force + self._noise[k]
+            return observe_sensors(out, force, x[0], x[1], u, self._ref_obs[k])
+        return observe_state(out, x, u, self._ref_obs[k])
+
+    def _info(self, k: int, x: np.ndarray, force: float, current: float, termination: str):
+        return {
+            "t": k * self.control_dt,
+            "state": x,
+            "mode": MODE_KEYS[self._mode],
+            "F_n": force,
+            "reference": self._grid_list[k],
+            "reference_preview": self._grid[k + 1 : k + 1 + INFO_PREVIEW_STEPS].copy(),
+            "current": current,
+            "params": self.params,
+            "termination": termination,
+        }
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            gym.logger.warn("render() called without render_mode='rgb_array'")
+            return None
+        from .render import render_episode
+
+        return render_episode(self._history, self.params, self.episode_seconds)
+
+    def close(self) -> None:
+        self._history = {}

@@ -1,0 +1,454 @@
+"""The clamp-force tracking task, as small functions shared by the single and the vector env.
+
+Split like gymnasium's functional envs: a configuration dataclass (:class:`TaskConfig`, built
+from the env kwargs by :func:`make_config`), the episode draw (:func:`new_episode`: parameters,
+reference, initial state), the observation (:func:`observe_sensors`, :func:`observe_state`), the
+reward (:func:`step_reward`, :func:`termination_penalty`) and the termination
+(:func:`overloaded`, :func:`termination_kind`). The transition is the exact hybrid integrator
+(:mod:`wedge_env.batch` on top of :mod:`wedge_env.integrator`). The observation and reward
+functions take Python floats (single env) or numpy arrays over envs (vector env) alike.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from .integrator import _enter_contact_mode, initial_state
+from .modes import MODE_KEYS, build_modes
+from .params import WedgeClutchParams
+from .reference import (
+    ENGAGEMENT_RANGES,
+    CallableReference,
+    draw_engagement,
+    draw_random,
+    draw_step,
+)
+
+# ----------------------------------------------------------------------------- observation
+#: force scale of the observation [N] (the sensors' range is 0.5-6 kN)
+FORCE_SCALE = 5000.0
+#: scales of the state ``[theta_m, omega_m, theta_wb, omega_wb, S_cp, v_cp]`` in the observation
+#: [rad, rad/s, rad, rad/s, m, m/s]: contact is at theta_m ~ 18-30 rad, theta_wb ~ 0.1-0.2 rad;
+#: S_cp = 5e-4 m is 6.5 kN of plate force at the default k_wp
+STATE_SCALE = (20.0, 200.0, 0.2, 2.0, 5e-4, 0.05)
+#: reference preview offsets of the observation [s] (besides the reference at t itself)
+PREVIEW_S = (0.005, 0.010, 0.020, 0.050)
+#: number of future reference values in ``info["reference_preview"]``
+INFO_PREVIEW_STEPS = 50
+#: every observation entry is clipped to [-OBS_BOUND, OBS_BOUND] (the Box bounds)
+OBS_BOUND = 100.0
+#: observation layouts, by name
+SENSOR_OBS = ("F_n", "theta_m", "omega_m", "current", "F_ref") + tuple(
+    f"F_ref+{int(round(s * 1e3))}ms" for s in PREVIEW_S
+)
+STATE_OBS = (
+    "theta_m",
+    "omega_m",
+    "theta_wb",
+    "omega_wb",
+    "S_cp",
+    "v_cp",
+    "current",
+    "F_ref",
+) + SENSOR_OBS[5:]
+OBSERVATIONS = {"sensors": SENSOR_OBS, "state": STATE_OBS}
+#: reference kinds drawn per episode
+REFERENCES = ("engagement", "step", "random")
+STARTS = ("home", "contact")
+#: smallest force used to normalise the tracking error [N]
+MIN_FORCE_SCALE = 500.0
+
+_INV_F = 1.0 / FORCE_SCALE
+_INV_TH = 1.0 / STATE_SCALE[0]
+_INV_OM = 1.0 / STATE_SCALE[1]
+_INV_STATE = 1.0 / np.array(STATE_SCALE)
+
+_TASK_KWARGS = (
+    "params",
+    "reference",
+    "reference_ranges",
+    "observation",
+    "max_current",
+    "control_dt",
+    "episode_seconds",
+    "force_limit",
+    "start",
+    "randomize",
+    "w_track",
+    "w_current",
+    "w_rate",
+    "reward_clip",
+    "termination_penalty",
+    "sensor_noise",
+)
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Per-step reward ``-min(w_track e^2 + w_current u^2 + w_rate (u - u_prev)^2, clip)`` with
+    ``e = (F_n - F_ref) / max(F_final, 500 N)`` and ``u`` the action (current / max_current).
+    On termination ``termination_penalty`` is subtracted; ``None`` means ``clip`` times the
+    number of steps left (a crash costs as much as the worst reward for the rest of the
+    episode, so it never pays)."""
+
+    track: float = 1.0
+    current: float = 1e-3
+    rate: float = 1e-2
+    clip: float = 4.0
+    termination_penalty: float | None = None
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """Everything an episode of the task depends on (all but the random draws)."""
+
+    params: WedgeClutchParams
+    reference: str | Callable
+    reference_ranges: Mapping[str, tuple[float, float]] | None
+    observation: str
+    max_current: float
+    control_dt: float
+    episode_seconds: float
+    force_limit: float
+    start: str
+    randomize: tuple[tuple[str, float, float], ...]
+    weights: RewardWeights
+    sensor_noise: float
+
+    @property
+    def n_steps(self) -> int:
+        """Control steps per episode."""
+        return int(round(self.episode_seconds / self.control_dt))
+
+    @property
+    def preview_steps(self) -> tuple[int, ...]:
+        """Reference preview offsets of the observation, in control steps."""
+        return tuple(max(1, int(round(s / self.control_dt))) for s in PREVIEW_S)
+
+    @property
+    def grid_length(self) -> int:
+        """Length of the per-episode reference grid ``F_ref(k control_dt)``."""
+        return self.n_steps + 1 + max(INFO_PREVIEW_STEPS, *self.preview_steps)
+
+    @property
+    def obs_dim(self) -> int:
+        return len(OBSERVATIONS[self.observation])
+
+
+def _positive(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+    if value <= 0:
+        raise ValueError(f"{name} must be > 0, got {value!r}")
+    return float(value)
+
+
+def _nonnegative(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+    if value < 0:
+        raise ValueError(f"{name} must be >= 0, got {value!r}")
+    return float(value)
+
+
+def _randomize(base: WedgeClutchParams, spec: Any) -> tuple[tuple[str, float, float], ...]:
+    if spec is None:
+        return ()
+    if not isinstance(spec, Mapping):
+        raise ValueError(f"randomize must be a dict field -> (lo, hi) or None, got {spec!r}")
+    fields = WedgeClutchParams.field_names()
+    out = []
+    for name, rng in spec.items():
+        if name not in fields:
+            raise ValueError(f"randomize: unknown WedgeClutchParams field {name!r}")
+        try:
+            lo, hi = (float(v) for v in rng)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"randomize[{name!r}] must be a pair (lo, hi), got {rng!r}") from exc
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+            raise ValueError(f"randomize[{name!r}] must be finite with lo <= hi, got {rng!r}")
+        out.append((name, lo, hi))
+    for corner in ("lo", "hi"):
+        draws = {n: (lo if corner == "lo" else hi) for n, lo, hi in out}
+        try:
+            base.replace(**draws)
+        except ValueError as exc:
+            raise ValueError(
+                f"randomize range gives invalid parameters at its {corner}: {exc}"
+            ) from exc
+    return tuple(out)
+
+
+def make_config(**kwargs: Any) -> TaskConfig:
+    """Validate the env kwargs (see :class:`wedge_env.env.WedgeClutchEnv`) into a config.
+
+    Unknown names and invalid values raise ``ValueError`` naming them.
+    """
+    fields = set(WedgeClutchParams.field_names())
+    unknown = set(kwargs) - fields - set(_TASK_KWARGS)
+    if unknown:
+        raise ValueError(f"unknown WedgeClutchEnv argument(s): {sorted(unknown)}")
+    base = kwargs.get("params")
+    if base is None:
+        base = WedgeClutchParams()
+    elif not isinstance(base, WedgeClutchParams):
+        raise ValueError(f"params must be a WedgeClutchParams, got {type(base).__name__}")
+    overrides = {k: v for k, v in kwargs.items() if k in fields}
+    params = base.replace(**overrides) if overrides else base
+
+    reference = kwargs.get("reference", "engagement")
+    if isinstance(reference, str):
+        if reference not in REFERENCES:
+            raise ValueError(f"reference must be one of {REFERENCES} or a callable t -> F [N]")
+    elif not callable(reference):
+        raise ValueError(f"reference must be one of {REFERENCES} or a callable, got {reference!r}")
+    ranges = kwargs.get("reference_ranges")
+    if ranges is not None:
+        if not isinstance(ranges, Mapping):
+            raise ValueError("reference_ranges must be a dict name -> (lo, hi)")
+        draw_engagement(np.random.default_rng(0), ranges)  # validates names and values
+        ranges = {k: (float(a), float(b)) for k, (a, b) in ranges.items()}
+    observation = kwargs.get("observation", "sensors")
+    if observation not in OBSERVATIONS:
+        raise ValueError(f"observation must be one of {tuple(OBSERVATIONS)}, got {observation!r}")
+    start = kwargs.get("start", "home")
+    if start not in STARTS:
+        raise ValueError(f"start must be one of {STARTS}, got {start!r}")
+    control_dt = _positive("control_dt", kwargs.get("control_dt", 1e-3))
+    episode_seconds = _positive("episode_seconds", kwargs.get("episode_seconds", 1.5))
+    if episode_seconds < control_dt:
+        raise ValueError(f"episode_seconds ({episode_seconds}) < control_dt ({control_dt})")
+    if control_dt > 0.1:
+        raise ValueError(f"control_dt must be <= 0.1 s, got {control_dt}")
+    penalty = kwargs.get("termination_penalty")
+    weights = RewardWeights(
+        track=_nonnegative("w_track", kwargs.get("w_track", RewardWeights.track)),
+        current=_nonnegative("w_current", kwargs.get("w_current", RewardWeights.current)),
+        rate=_nonnegative("w_rate", kwargs.get("w_rate", RewardWeights.rate)),
+        clip=_positive("reward_clip", kwargs.get("reward_clip", RewardWeights.clip)),
+        termination_penalty=None
+        if penalty is None
+        else _nonnegative("termination_penalty", penalty),
+    )
+    return TaskConfig(
+        params=params,
+        reference=reference,
+        reference_ranges=ranges,
+        observation=observation,
+        max_current=_positive("max_current", kwargs.get("max_current", 5.0)),
+        control_dt=control_dt,
+        episode_seconds=episode_seconds,
+        force_limit=_positive("force_limit", kwargs.get("force_limit", 25e3)),
+        start=start,
+        randomize=_randomize(params, kwargs.get("randomize")),
+        weights=weights,
+        sensor_noise=_nonnegative("sensor_noise", kwargs.get("sensor_noise", 0.0)),
+    )
+
+
+def observation_space(config: TaskConfig) -> spaces.Box:
+    """``Box(-OBS_BOUND, OBS_BOUND, (dim,), float32)`` of the configured observation."""
+    return spaces.Box(-OBS_BOUND, OBS_BOUND, (config.obs_dim,), np.float32)
+
+
+# ----------------------------------------------------------------------------- episode draw
+@dataclass
+class Episode:
+    """One episode's draws and precomputed reference arrays.
+
+    ``grid[k]`` is ``F_ref(k control_dt)`` [N] for ``k = 0 .. grid_length-1`` (read-only);
+    ``ref_obs[k]`` the reference part of the observation after ``k`` steps (float32).
+    """
+
+    params: WedgeClutchParams
+    reference: Any
+    grid: np.ndarray
+    ref_obs: np.ndarray
+    inv_scale: float
+    x0: np.ndarray
+    mode0: int
+    termination: str
+    noise: np.ndarray | None
+
+
+def sample_params(config: TaskConfig, rng: np.random.Generator) -> WedgeClutchParams:
+    """The episode's parameters: the nominal ones with the ``randomize`` fields drawn."""
+    if not config.randomize:
+        return config.params
+    draws = {name: float(rng.uniform(lo, hi)) for name, lo, hi in config.randomize}
+    return config.params.replace(**draws)
+
+
+def sample_reference(config: TaskConfig, rng: np.random.Generator):
+    """The episode's reference profile (drawn from ``rng`` unless a callable was given)."""
+    ref = config.reference
+    if ref == "engagement":
+        return draw_engagement(rng, config.reference_ranges)
+    if ref == "step":
+        return draw_step(rng)
+    if ref == "random":
+        return draw_random(rng, config.episode_seconds)
+    if all(hasattr(ref, a) for a in ("t_fill", "F_final", "t_ramp_end")):
+        return ref
+    return CallableReference.from_callable(ref, config.episode_seconds, config.control_dt)
+
+
+def reference_grid(config: TaskConfig, reference) -> np.ndarray:
+    """``F_ref(k control_dt)`` [N] on the episode's step grid plus the preview tail, read-only."""
+    t = np.arange(config.grid_length) * config.control_dt
+    grid = np.asarray(reference(t), dtype=float).reshape(-1)
+    if grid.shape != t.shape or not np.all(np.isfinite(grid)):
+        raise ValueError("the reference must return a finite force for every time")
+    grid.flags.writeable = False
+    return grid
+
+
+def reference_observation(config: TaskConfig, grid: np.ndarray) -> np.ndarray:
+    """Reference part of the observation after ``k`` steps, ``(n_steps+1, 1+len(PREVIEW_S))``."""
+    k = np.arange(config.n_steps + 1)[:, None] + np.array((0, *config.preview_steps))
+    block = np.clip(grid[k] * _INV_F, -OBS_BOUND, OBS_BOUND).astype(np.float32)
+    block.flags.writeable = False
+    return block
+
+
+def initial_condition(
+    params: WedgeClutchParams, start: str, options: Mapping[str, Any] | None = None
+) -> tuple[np.ndarray, int]:
+    """Initial state and mode from ``start`` or the reset ``options``.
+
+    Options: ``"start"`` ("home" | "contact"), ``"initial_force"`` [N] (at rest in the slip
+    equilibrium holding that force, see ``WedgeClutchParams.equilibrium_state``), or
+    ``"initial_state"`` (6,) with ``"initial_mode"`` (a :data:`MODE_KEYS` name).
+    """
+    opts = dict(options or {})
+    unknown = set(opts) - {"start", "initial_force", "initial_state", "initial_mode"}
+    if unknown:
+        raise ValueError(f"unknown reset option(s): {sorted(unknown)}")
+    if "initial_state" in opts:
+        x = np.array(opts["initial_state"], dtype=float).reshape(-1)
+        if x.shape != (6,) or not np.all(np.isfinite(x)):
+            raise ValueError("reset option initial_state must be 6 finite numbers")
+        key = opts.get("initial_mode")
+        if key not in MODE_KEYS:
+            raise ValueError(f"reset option initial_mode must be one of {MODE_KEYS}, got {key!r}")
+        return x, MODE_KEYS.index(key)
+    if opts.get("initial_force") is not None:
+        force = _positive("reset option initial_force", opts["initial_force"])
+        x, _ = params.equilibrium_state(force, params.slip_sign)
+        mode, y, _ = _enter_contact_mode(params, build_modes(params), np.array(x), False)
+        return y, mode
+    start = opts.get("start", start)
+    if start not in STARTS:
+        raise ValueError(f"reset option start must be one of {STARTS}, got {start!r}")
+    return initial_state(params, start)
+
+
+def new_episode(
+    config: TaskConfig, rng: np.random.Generator, options: Mapping[str, Any] | None = None
+) -> Episode:
+    """Draw an episode from ``rng``: parameters, then the reference, then the sensor noise."""
+    params = sample_params(config, rng)
+    reference = sample_reference(config, rng)
+    grid = reference_grid(config, reference)
+    x0, mode0 = initial_condition(params, config.start, options)
+    noise = None
+    if config.sensor_noise > 0:
+        noise = rng.standard_normal(config.n_steps + 1) * config.sensor_noise
+    scale = max(float(reference.F_final), MIN_FORCE_SCALE)
+    return Episode(
+        params=params,
+        reference=reference,
+        grid=grid,
+        ref_obs=reference_observation(config, grid),
+        inv_scale=1.0 / scale,
+        x0=x0,
+        mode0=mode0,
+        termination=termination_kind(params),
+        noise=noise,
+    )
+
+
+# ----------------------------------------------------------------------------- observation
+def observe_sensors(out: np.ndarray, force, theta_m, omega_m, u, ref_obs) -> np.ndarray:
+    """Fill ``out`` (``(..., 9)`` float32) with the sensor observation :data:`SENSOR_OBS`:
+    ``F_n / 5 kN``, ``theta_m / 20 rad``, ``omega_m / 200 rad/s``, ``I / max_current``, and the
+    reference at ``t, t+5, +10, +20, +50 ms`` over 5 kN (``ref_obs``). Clipped to the bounds."""
+    out[..., 0] = force * _INV_F
+    out[..., 1] = theta_m * _INV_TH
+    out[..., 2] = omega_m * _INV_OM
+    out[..., 3] = u
+    out[..., 4:] = ref_obs
+    return np.clip(out, -OBS_BOUND, OBS_BOUND, out=out)
+
+
+def observe_state(out: np.ndarray, x, u, ref_obs) -> np.ndarray:
+    """Fill ``out`` (``(..., 12)`` float32) with :data:`STATE_OBS`: the state over
+    :data:`STATE_SCALE`, ``I / max_current`` and the reference part as in the sensors."""
+    out[..., :6] = x * _INV_STATE
+    out[..., 6] = u
+    out[..., 7:] = ref_obs
+    return np.clip(out, -OBS_BOUND, OBS_BOUND, out=out)
+
+
+# ----------------------------------------------------------------------------- reward, end
+def step_reward(force, f_ref, inv_scale, u, u_prev, w: RewardWeights):
+    """Per-step reward in ``[-w.clip, 0]`` (see :class:`RewardWeights`); floats or arrays."""
+    e = (force - f_ref) * inv_scale
+    du = u - u_prev
+    cost = w.track * e * e + w.current * u * u + w.rate * du * du
+    if isinstance(cost, float):
+        return -(cost if cost < w.clip else w.clip)
+    return -np.minimum(cost, w.clip)
+
+
+def termination_penalty(steps_left, w: RewardWeights):
+    """Penalty [reward units] subtracted on the terminating step (see :class:`RewardWeights`)."""
+    if w.termination_penalty is not None:
+        return w.termination_penalty + 0.0 * steps_left
+    return w.clip * steps_left
+
+
+def overloaded(force, force_limit: float):
+    """Whether the clamp force [N] exceeds the limit (the episode terminates)."""
+    return force > force_limit
+
+
+def termination_kind(params: WedgeClutchParams) -> str:
+    """``"self_lock"`` if the episode's slip model is unstable, else ``"overload"``."""
+    return "overload" if params.slip_stable else "self_lock"
+
+
+def config_dict(config: TaskConfig) -> dict[str, Any]:
+    """The config as a plain dict (for logs and results)."""
+    return {f.name: getattr(config, f.name) for f in dataclasses.fields(config)}
+
+
+__all__ = [
+    "ENGAGEMENT_RANGES",
+    "FORCE_SCALE",
+    "INFO_PREVIEW_STEPS",
+    "OBSERVATIONS",
+    "PREVIEW_S",
+    "SENSOR_OBS",
+    "STATE_OBS",
+    "STATE_SCALE",
+    "Episode",
+    "RewardWeights",
+    "TaskConfig",
+    "make_config",
+    "new_episode",
+    "observation_space",
+    "observe_sensors",
+    "observe_state",
+    "overloaded",
+    "step_reward",
+    "termination_kind",
+    "termination_penalty",
+]
