@@ -270,3 +270,20 @@ def test_render_rgb_array():
     frame = env.render()
     assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
     assert frame.std() > 10  # not a blank image
+
+
+def test_grazing_contact_is_located_not_zeno():
+    """Regression: an impact whose contact force is slightly negative separates, and the
+    re-contact a few microseconds later is located (it used to loop at zero time: ZenoError)."""
+    from wedge_env.integrator import Discretisation, advance
+    from wedge_env.modes import OPEN
+
+    x = np.array(
+        [17.713227868771106, 6.842029682179228, 0.10799904438264761]
+        + [0.04164487677502335, 5.187499898940017e-09, -4.090774076051406e-05]
+    )
+    events = []
+    advance(Discretisation(WedgeClutchParams()), x, OPEN, 1.5567705035209656, 1e-3, 0.0, events)
+    kinds = [k for _, k in events]
+    assert kinds[:2] == ["separate", "contact"]
+    assert 1e-6 < events[1][0] - events[0][0] < 1e-4

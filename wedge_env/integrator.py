@@ -253,6 +253,8 @@ def _refine_root(
         new = tau - g / dg if dg != 0.0 else math.nan
         if not (ta < new < tb):
             new = ta - ga * (tb - ta) / (gb - ga)
+        if not (ta < new < tb):  # e.g. ga == 0 exactly (a grazing contact): bisect
+            new = 0.5 * (ta + tb)
         if abs(new - tau) <= EVENT_TOL * 0.5:
             tau = new
             break
