@@ -1,0 +1,331 @@
+"""``MPCController``: mode-aware linear MPC of the wedge clutch (the benchmark's Controller).
+
+Formulation (why: the plant is piecewise affine, and every mode has an exact 1 ms ZOH model
+that the simulator itself uses, so a linear MPC per mode is exact inside a mode, convex, and
+solvable in well under a millisecond; mode switches happen at most twice per engagement):
+
+* **Fill** (modes ``home``/``open``, no contact): a condensed QP on the exact open-mode model
+  discretised at a coarse step (``fill_dt``, default 10 ms, horizon 30 = 0.3 s, long enough to
+  see the whole braking manoeuvre). It drives the wedge angle to the contact angle plus a small
+  overtravel, with the wedge angle softly bounded by that target: the plan accelerates at the
+  current limit and brakes in time, so the plate is touched at a low speed (a soft arrival).
+  The fill cannot be timed to ``t_fill`` (the preview is only 50 ms), so the clutch closes as
+  fast as possible and then holds a small preload.
+* **Engaged** (slip, ``s = +1``): a condensed tracking QP on the exact 1 ms slip model over
+  ``horizon`` steps, tracking ``max(F_ref, preload)`` from ``info["reference_preview"]``, with
+  ``|I| <= max_current`` (hard), ``0 <= F_n <= force_margin * force_limit`` (soft, slack
+  variables with quadratic + linear penalty, imposed at ``con_steps``) and a terminal cost from
+  the discrete Riccati equation of the same slip model, so that a 30 ms horizon still
+  stabilises the unstable mode below the critical angle (the unconstrained solution is the
+  infinite-horizon LQR; the sign flip of the static gain below alpha* is in the model).
+* **Offset-free**: an additive disturbance estimate enters the prediction and the equilibrium
+  target (see :mod:`mpc.estimator`).
+* **Fallback**: when the solver fails, the rest of the last successful plan of the same phase is
+  used, else the phase's LQR law (clipped); ``last_stats["fallback"]`` is set.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from wedge_env.modes import HOME, MODE_KEYS, OPEN, SLIP_POS, TH_WB
+from wedge_env.params import WedgeClutchParams
+
+from .estimator import DisturbanceObserver, ModeAwareKalmanFilter
+from .model import NX, REDUCED, PredictionModels, lqr, reduce_state, steady_state_map
+from .qp import NLP_SOLVERS, QP_SOLVERS, CondensedQP, QPWeights
+
+INFORMATION = ("oracle", "sensors")
+_I_THWB = REDUCED.index(TH_WB)
+
+
+def _default_con_steps(N: int) -> tuple[int, ...]:
+    steps, k = [], 1
+    while k < N:
+        steps.append(k)
+        k *= 2
+    return (*steps, N)
+
+
+@dataclass(frozen=True)
+class MPCConfig:
+    """Options of :class:`MPCController` (SI units; forces [N], currents [A], times [s])."""
+
+    information: str = "oracle"  #: "oracle" (info["state"]) or "sensors" (observation + KF)
+    solver: str = "qrqp"  #: "qrqp", "osqp", "daqp" (QP path) or "ipopt" (same QP via IPOPT)
+    params: WedgeClutchParams | None = None  #: model parameters; None: the episode's (info)
+    horizon: int = 30  #: engaged horizon [steps of control_dt], at most the 50-step preview
+    control_dt: float = 1e-3
+    max_current: float = 5.0
+    force_limit: float = 25e3
+    force_margin: float = 0.9  #: soft upper force bound = force_margin * force_limit
+    preload: float = 50.0  #: force held while the reference is below it [N]
+    force_scale: float = 1e3  #: force unit of the QP [N]
+    q_force: float = 100.0  #: weight of the force error [per force_scale^2]
+    q_state: tuple[float, float, float, float] = (0.0, 1e-6, 0.0, 0.0)  #: state regularisation
+    r_current: float = 0.01  #: weight of I - I_ss [1/A^2]
+    r_rate: float = 0.0  #: weight of current moves [1/A^2]
+    slack_weight: float = 1e4  #: quadratic penalty of the soft force bounds
+    con_steps: tuple[int, ...] | None = None  #: steps with force bounds (default 1,2,4,..,N)
+    fill_dt: float = 0.01  #: step of the fill model [s]
+    fill_horizon: int = 20  #: fill horizon [steps of fill_dt] (0.2 s: the whole braking)
+    fill_overtravel: float = 0.1  #: fill target beyond contact, in motor angle [rad]
+    q_fill: float = 100.0  #: weight of the wedge-angle error [per theta_contact^2]
+    q_fill_state: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    r_fill: float = 1e-3  #: weight of the fill current [1/A^2]
+    disturbance_gain: float = 0.05  #: per-step gain of the oracle disturbance filter (0: off)
+    kf_q_std: tuple[float, ...] = (1e-6, 1e-3, 1e-7, 1e-4, 2e-3, 2.0)
+    kf_r_std: tuple[float, float, float] = (2.0, 1e-4, 1e-2)
+    max_iter: int | None = None  #: solver iteration limit (tiny values force failures)
+
+    def __post_init__(self) -> None:
+        if self.information not in INFORMATION:
+            raise ValueError(f"information must be one of {INFORMATION}, got {self.information!r}")
+        if self.solver not in QP_SOLVERS + NLP_SOLVERS:
+            raise ValueError(
+                f"solver must be one of {QP_SOLVERS + NLP_SOLVERS}, got {self.solver!r}"
+            )
+        if not 1 <= self.horizon <= 50:
+            raise ValueError(f"horizon must lie in 1..50 (the preview), got {self.horizon}")
+        for name in ("control_dt", "max_current", "force_limit", "fill_dt", "force_scale"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"MPCConfig.{name} must be > 0, got {getattr(self, name)!r}")
+
+
+@dataclass
+class _Machinery:
+    """Everything built from one parameter set: models, QPs, fallback gains."""
+
+    models: PredictionModels
+    track: CondensedQP
+    fill: CondensedQP
+    track_map: tuple[np.ndarray, np.ndarray]
+    fill_map: tuple[np.ndarray, np.ndarray]
+    K_track: np.ndarray
+    K_fill: np.ndarray
+    fill_target: float  # wedge angle [units of theta_contact]
+    theta_c: float
+
+
+def _build(cfg: MPCConfig, p: WedgeClutchParams) -> _Machinery:
+    models = PredictionModels.build(p, cfg.control_dt, cfg.fill_dt)
+    Fs = cfg.force_scale
+    # engaged: slip model, force output in units of force_scale
+    m = models.slip
+    row, off = m.C / Fs, m.f0 / Fs
+    qx = np.asarray(cfg.q_state, dtype=float)
+    Q = cfg.q_force * np.outer(row, row) + np.diag(qx)
+    P, K = lqr(m, Q, cfg.r_current)
+    tmap = steady_state_map(m, row, off)
+    N = cfg.horizon
+    steps = cfg.con_steps if cfg.con_steps is not None else _default_con_steps(N)
+    track = CondensedQP(
+        m,
+        N,
+        row,
+        off,
+        tmap,
+        QPWeights(cfg.q_force, qx, cfg.r_current, cfg.r_rate, P, cfg.slack_weight),
+        row,
+        off,
+        0.0,
+        cfg.force_margin * cfg.force_limit / Fs,
+        cfg.max_current,
+        cfg.solver,
+        cfg.max_iter,
+        steps,
+    )
+    # fill: open model at the coarse step, wedge angle in units of theta_contact
+    mf = models.open_fill
+    theta_c = p.theta_contact
+    frow = np.zeros(NX)
+    frow[_I_THWB] = 1.0 / theta_c
+    qfx = np.asarray(cfg.q_fill_state, dtype=float)
+    Qf = cfg.q_fill * np.outer(frow, frow) + np.diag(qfx)
+    Pf, Kf = lqr(mf, Qf, cfg.r_fill)
+    fmap = steady_state_map(mf, frow, 0.0)
+    target = 1.0 + cfg.fill_overtravel / (p.n * theta_c)
+    fill = CondensedQP(
+        mf,
+        cfg.fill_horizon,
+        frow,
+        0.0,
+        fmap,
+        QPWeights(cfg.q_fill, qfx, cfg.r_fill, 0.0, Pf, cfg.slack_weight),
+        frow,
+        0.0,
+        -np.inf,
+        target,
+        cfg.max_current,
+        cfg.solver,
+        cfg.max_iter,
+        None,  # the braking bound is needed at every step
+        shift_warm=False,
+    )
+    return _Machinery(models, track, fill, tmap, fmap, K, Kf, target, theta_c)
+
+
+@dataclass
+class MPCController:
+    """Mode-aware linear MPC (see the module docstring); implements the benchmark's Controller.
+
+    ``act(observation, info)`` returns the action ``I / max_current`` in ``[-1, 1]``, shape
+    (1,). ``last_stats`` after each call: ``status``, ``iterations``, ``wall_s`` (solver wall
+    time [s]), ``act_s`` (whole call [s]), ``fallback`` (bool), ``phase`` ("fill"/"track"),
+    ``mode`` (model used), ``current`` [A], ``solver``.
+
+    In the sensors setting ``measure(observation, info) -> [F_n, theta_m, omega_m]`` extracts
+    the measurements (default: :func:`mpc.measure.from_observation`).
+    """
+
+    config: MPCConfig = field(default_factory=MPCConfig)
+    measure: Callable[[np.ndarray, dict], np.ndarray] | None = None
+    last_stats: dict[str, Any] = field(default_factory=dict, init=False)
+
+    def __post_init__(self) -> None:
+        self._cache: dict[WedgeClutchParams, _Machinery] = {}
+        self._mach: _Machinery | None = None
+        self._forced_failures = 0
+        self.reset()
+
+    @classmethod
+    def make(cls, **options: Any) -> MPCController:
+        """``MPCController.make(solver="osqp", information="sensors", ...)``."""
+        measure = options.pop("measure", None)
+        return cls(MPCConfig(**options), measure)
+
+    def with_options(self, **options: Any) -> MPCController:
+        return MPCController(replace(self.config, **options), self.measure)
+
+    # ------------------------------------------------------------------ protocol
+    def reset(self, seed: int | None = None) -> None:
+        """Clear estimator, warm starts and the plan (the controller is deterministic)."""
+        self._u_prev = 0.0
+        self._plan: tuple[str, np.ndarray, int] | None = None
+        self._phase = "fill"
+        self._observer: DisturbanceObserver | None = None
+        self._kf: ModeAwareKalmanFilter | None = None
+        if self._mach is not None:
+            self._mach.track.reset()
+            self._mach.fill.reset()
+        self._mach_for_episode: _Machinery | None = None
+        self.last_stats = {}
+
+    def force_failures(self, n: int = 1) -> None:
+        """Test hook: the next ``n`` solves are treated as solver failures."""
+        self._forced_failures = int(n)
+
+    def act(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        t_start = time.perf_counter()
+        cfg = self.config
+        mach = self._machinery(info)
+        x, mode, w, d_F = self._estimate(mach, observation, info)
+        phase = "track" if mode == SLIP_POS else "fill"
+        if phase != self._phase:
+            (mach.track if phase == "track" else mach.fill).reset()
+            self._plan = None
+            self._phase = phase
+        if phase == "track":
+            qp = mach.track
+            preview = np.asarray(info["reference_preview"], dtype=float)[: qp.N]
+            ref = (np.maximum(preview, cfg.preload) - d_F) / cfg.force_scale
+            p = qp.parameters(x, w, self._u_prev, ref)
+        else:
+            qp = mach.fill
+            p = qp.parameters(x, np.zeros(NX), self._u_prev, np.full(qp.N, mach.fill_target))
+        res = qp.solve(p)
+        if self._forced_failures > 0:
+            self._forced_failures -= 1
+            res.success, res.status = False, "forced failure"
+            qp.reset()
+        fallback = not res.success
+        if not fallback:
+            u = float(res.plan[0])
+            self._plan = (phase, res.plan.copy(), 0)
+        else:
+            u = self._fallback(mach, phase, x, w, p)
+        u = float(np.clip(u, -cfg.max_current, cfg.max_current))
+        self._u_prev = u
+        if self._observer is not None:
+            self._observer.applied(u)
+        if self._kf is not None:
+            self._kf.predict(u)
+        self.last_stats = {
+            "status": res.status,
+            "iterations": res.iterations,
+            "wall_s": res.wall_s,
+            "act_s": time.perf_counter() - t_start,
+            "fallback": fallback,
+            "phase": phase,
+            "mode": MODE_KEYS[mode],
+            "current": u,
+            "solver": cfg.solver,
+        }
+        return np.array([u / cfg.max_current], dtype=np.float32)
+
+    # ------------------------------------------------------------------ internals
+    def _machinery(self, info: dict[str, Any]) -> _Machinery:
+        if self._mach_for_episode is not None:
+            return self._mach_for_episode
+        p = self.config.params if self.config.params is not None else info["params"]
+        mach = self._cache.get(p)
+        if mach is None:
+            mach = _build(self.config, p)
+            self._cache[p] = mach
+        mach.track.reset()
+        mach.fill.reset()
+        self._mach = self._mach_for_episode = mach
+        if self.config.information == "oracle":
+            self._observer = DisturbanceObserver(mach.models, self.config.disturbance_gain)
+        else:
+            self._kf = ModeAwareKalmanFilter(
+                mach.models, np.asarray(self.config.kf_q_std), np.asarray(self.config.kf_r_std)
+            )
+        return mach
+
+    def _estimate(self, mach: _Machinery, observation, info) -> tuple:
+        """``(xr, mode, w, d_F)``: reduced state, model mode, additive disturbance, force
+        offset [N]."""
+        if self.config.information == "oracle":
+            x = reduce_state(info["state"])
+            mode = MODE_KEYS.index(info["mode"])
+            mode = OPEN if mode == OPEN else (HOME if mode == HOME else SLIP_POS)
+            w, d_F = self._observer.update(x, mode, float(info["F_n"]))
+            return x, mode, w, d_F
+        from .measure import from_observation
+
+        measure = self.measure or from_observation
+        y = np.asarray(measure(observation, info), dtype=float)
+        mode = self._kf.update(y)
+        w = mach.models.slip.B * self._kf.d_u
+        return self._kf.x, mode, w, self._kf.d_F
+
+    def _fallback(self, mach: _Machinery, phase: str, x, w, p) -> float:
+        """Rest of the last plan of this phase, else the phase's LQR law."""
+        if self._plan is not None and self._plan[0] == phase:
+            _, plan, age = self._plan
+            age += 1
+            per = (
+                1
+                if phase == "track"
+                else max(int(round(self.config.fill_dt / self.config.control_dt)), 1)
+            )
+            idx = age // per
+            if idx < plan.size:
+                self._plan = (phase, plan, age)
+                return float(plan[idx])
+        if phase == "track":
+            S, s0 = mach.track_map
+            r = p[2 * NX + 1]
+            K = mach.K_track
+        else:
+            S, s0 = mach.fill_map
+            r = mach.fill_target
+            K = mach.K_fill
+        ss = S @ np.concatenate([[r], w]) + s0
+        return float(ss[NX] - K @ (x - ss[:NX]))

@@ -1,0 +1,183 @@
+"""State and disturbance estimation for the MPC, on the same discrete models as the prediction.
+
+* :class:`DisturbanceObserver` (oracle setting): the reduced state and the force are measured
+  exactly, so the only unknown is the model error, estimated as an additive state disturbance
+  ``w`` (4,) and a force output offset ``d_F``.
+* :class:`ModeAwareKalmanFilter` (sensors setting): measurements ``y = [F_n, theta_m,
+  omega_m]`` (force only in contact). The filter runs on the model of the estimated mode
+  (slip when the measured force is positive, else home or open) and, in slip, estimates two
+  disturbances: an input current offset ``d_u`` [A] and a force-sensor/output offset ``d_F`` [N]
+  (two disturbances for the two outputs that are constant at a steady state, F_n and theta_m).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from wedge_env.modes import HOME, OM_M, OPEN, SLIP_POS, TH_M, TH_WB
+
+from .model import NX, REDUCED, PredictionModels
+
+_I_THM = REDUCED.index(TH_M)
+_I_OMM = REDUCED.index(OM_M)
+_I_THWB = REDUCED.index(TH_WB)
+
+
+class DisturbanceObserver:
+    """Model-error estimates from exact state and force measurements (oracle setting).
+
+    An additive state disturbance ``w`` (4,) of the prediction ``xr+ = A xr + B I + c + w`` and
+    a force output offset ``d_F`` [N] (measured ``F_n`` minus the model's ``C xr + f0``): both
+    are low-pass filters of the residuals, ``w <- w + gain (x_now - (A x_prev + B I_prev + c +
+    w))``, updated only over steps that start and end in slip. With one disturbance per measured
+    quantity, the equilibrium target makes the force tracking offset-free at any stable
+    closed-loop steady state (Pannocchia & Rawlings 2003); ``d_F`` is needed because the
+    model's force row contains the plate's inertial term, which a wrong ``mu_c`` biases.
+    """
+
+    def __init__(self, models: PredictionModels, gain: float) -> None:
+        if not 0.0 <= gain <= 1.0:
+            raise ValueError(f"disturbance gain must lie in [0, 1], got {gain!r}")
+        self.models, self.gain = models, float(gain)
+        self.reset()
+
+    def reset(self) -> None:
+        self.w = np.zeros(NX)
+        self.d_F = 0.0
+        self._prev: tuple[np.ndarray, int, float] | None = None
+
+    def update(self, x: np.ndarray, mode: int, force: float) -> tuple[np.ndarray, float]:
+        """Take the measured reduced state ``x`` and force ``force`` [N] in ``mode``; returns
+        the estimates ``(w, d_F)``."""
+        m = self.models.slip
+        if self._prev is not None and self.gain > 0.0:
+            x_prev, mode_prev, u_prev = self._prev
+            if mode == SLIP_POS and mode_prev == SLIP_POS:
+                resid = x - (m.A @ x_prev + m.B * u_prev + m.c + self.w)
+                self.w = self.w + self.gain * resid
+                self.d_F += self.gain * (force - (m.C @ x + m.f0) - self.d_F)
+        self._prev = (np.array(x, dtype=float), mode, 0.0)
+        return self.w, self.d_F
+
+    def applied(self, current: float) -> None:
+        """Record the current [A] applied from the last measured state on."""
+        if self._prev is not None:
+            self._prev = (self._prev[0], self._prev[1], float(current))
+
+
+class ModeAwareKalmanFilter:
+    """Kalman filter on the augmented state ``[xr (4), d_u, d_F]`` with the mode's model.
+
+    Args:
+        models: prediction models (the control-step models are used).
+        q_std: process noise std per step of ``[theta_m, omega_m, theta_wb, omega_wb, d_u, d_F]``.
+        r_std: measurement noise std of ``[F_n [N], theta_m [rad], omega_m [rad/s]]``.
+        force_on: measured force [N] above which the plate counts as in contact.
+    """
+
+    def __init__(
+        self,
+        models: PredictionModels,
+        q_std: np.ndarray,
+        r_std: np.ndarray,
+        force_on: float = 1.0,
+        estimate_disturbance: bool = True,
+    ) -> None:
+        self.models = models
+        self.Qn = np.diag(np.asarray(q_std, dtype=float) ** 2)
+        self.Rn = np.diag(np.asarray(r_std, dtype=float) ** 2)
+        if self.Qn.shape != (NX + 2, NX + 2) or self.Rn.shape != (3, 3):
+            raise ValueError("q_std needs 6 entries and r_std 3 entries")
+        self.force_on = float(force_on)
+        self.estimate_disturbance = bool(estimate_disturbance)
+        p = models.params
+        self._rt = p.R_cp * p.tan_alpha
+        self._release = (p.n * p.k_sc, p.R_cp * p.tan_alpha * p.F_rs)
+        self.reset()
+
+    def reset(self, x0: np.ndarray | None = None) -> None:
+        """Start at rest at home (or at ``x0``), with a small initial uncertainty."""
+        self.xi = np.zeros(NX + 2)
+        if x0 is not None:
+            self.xi[:NX] = x0
+        self.P = np.diag([1e-4, 1e-2, 1e-8, 1e-4, 1e-6, 1e2])
+        self.mode = HOME
+        self._started = False
+
+    # ------------------------------------------------------------------ internals
+    def _augmented(self, mode: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        m = self.models.for_mode(mode)
+        F = np.eye(NX + 2)
+        F[:NX, :NX] = m.A
+        if mode == SLIP_POS:
+            F[:NX, NX] = m.B  # input disturbance acts in slip only
+        Bu = np.concatenate([m.B, [0.0, 0.0]])
+        cc = np.concatenate([m.c, [0.0, 0.0]])
+        return F, Bu, cc
+
+    def _guess_mode(self, force_meas: float) -> int:
+        if force_meas > self.force_on:
+            return SLIP_POS
+        x = self.xi
+        k, t0 = self._release
+        net = k * (x[_I_THM] - self.models.params.n * x[_I_THWB]) - t0
+        if x[_I_THWB] <= 0.0 and net <= 0.0:
+            return HOME
+        return OPEN
+
+    # ------------------------------------------------------------------ public
+    def update(self, y: np.ndarray) -> int:
+        """Measurement update with ``y = [F_n, theta_m, omega_m]``; returns the estimated
+        mode (``HOME``, ``OPEN`` or ``SLIP_POS``)."""
+        y = np.asarray(y, dtype=float)
+        if not self._started:  # first sample: take the motor measurements directly
+            self.xi[_I_THM], self.xi[_I_OMM] = y[1], y[2]
+            self.xi[_I_THWB] = max(y[1] / self.models.params.n, 0.0)
+            self._started = True
+        mode = self._guess_mode(float(y[0]))
+        m = self.models.slip
+        if mode == SLIP_POS:
+            H = np.zeros((3, NX + 2))
+            H[0, :NX], H[0, NX + 1] = m.C, 1.0
+            H[1, _I_THM] = 1.0
+            H[2, _I_OMM] = 1.0
+            yhat = H @ self.xi + np.array([m.f0, 0.0, 0.0])
+            R, yy = self.Rn, y
+        else:
+            H = np.zeros((2, NX + 2))
+            H[0, _I_THM], H[1, _I_OMM] = 1.0, 1.0
+            yhat = H @ self.xi
+            R, yy = self.Rn[1:, 1:], y[1:]
+        S = H @ self.P @ H.T + R
+        K = np.linalg.solve(S, H @ self.P).T
+        self.xi = self.xi + K @ (yy - yhat)
+        Ikh = np.eye(NX + 2) - K @ H
+        self.P = Ikh @ self.P @ Ikh.T + K @ R @ K.T
+        if mode != SLIP_POS and self.xi[_I_THWB] < 0.0:
+            self.xi[_I_THWB] = 0.0  # the wedge cannot pass its end stop
+        self.mode = mode
+        return mode
+
+    def predict(self, current: float) -> None:
+        """Time update over one control step with ``current`` [A] in the estimated mode."""
+        F, Bu, cc = self._augmented(self.mode)
+        self.xi = F @ self.xi + Bu * current + cc
+        Q = self.Qn.copy()
+        if self.mode != SLIP_POS or not self.estimate_disturbance:
+            Q[NX:, NX:] = 0.0  # disturbances frozen outside slip
+        self.P = F @ self.P @ F.T + Q
+
+    @property
+    def x(self) -> np.ndarray:
+        """Reduced state estimate (4,)."""
+        return self.xi[:NX].copy()
+
+    @property
+    def d_u(self) -> float:
+        """Input (current) disturbance estimate [A]."""
+        return float(self.xi[NX])
+
+    @property
+    def d_F(self) -> float:
+        """Force output offset estimate [N] (measured = model force + d_F)."""
+        return float(self.xi[NX + 1])

@@ -1,0 +1,405 @@
+"""Condensed, parametric tracking QP of a linear MPC, solved with CasADi.
+
+The prediction of one :class:`~mpc.model.DiscreteModel` over ``N`` steps is condensed: the
+decision vector is ``z = [I_0 .. I_{N-1}, s_hi, s_lo]`` (currents [A] and two slacks of the soft
+output constraint). Every cost term is a linear residual ``e = L z + Lp p + l0`` in the
+parameter vector ``p = [xr_0 (4), w (4), I_prev, r_1 .. r_N]`` (initial reduced state,
+additive state disturbance per step ``xr+ = A xr + B I + c + w``, last current [A], output
+reference over the horizon). Hence the Hessian ``H = 2 L^T L`` and the constraint matrix are
+constant: they are converted to ``casadi.DM`` once, and each call only computes
+``g = Gp p + g0`` and the constraint bounds (affine in ``p``) with two small matrix products.
+
+Cost (``y = out_row xr + out_off`` is the tracked output, ``(xr_ss, I_ss)`` the equilibrium that
+holds ``y = r`` under ``w``)::
+
+    sum_k q_y (y_k - r_k)^2 + (xr_k - xr_ss,k)^T diag(q_x) (xr_k - xr_ss,k)
+        + r_u (I_k - I_ss,k)^2 + r_du (I_k - I_{k-1})^2
+    + (xr_N - xr_ss,N)^T P (xr_N - xr_ss,N) + w_s (s_hi^2 + s_lo^2) + w_s1 (s_hi + s_lo)
+
+subject to ``|I_k| <= I_max`` and the soft output bounds
+``con_lo - s_lo <= con_row xr_k + con_off <= con_hi + s_hi`` for ``k`` in ``con_steps``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .model import NX, DiscreteModel
+
+#: solvers of the fast QP path (``casadi.conic`` plugins) and the NLP path
+QP_SOLVERS = ("qrqp", "osqp", "daqp")
+NLP_SOLVERS = ("ipopt",)
+
+
+@dataclass(frozen=True)
+class QPWeights:
+    """Weights of :class:`CondensedQP` (see the module docstring); ``P`` is the terminal cost."""
+
+    q_y: float
+    q_x: np.ndarray  # (4,)
+    r_u: float
+    r_du: float
+    P: np.ndarray  # (4, 4)
+    w_s: float = 1e4
+    w_s1: float = 1e2
+
+
+@dataclass
+class SolveResult:
+    """Outcome of one QP solve: the current plan [A], solver status, iterations, wall time [s]
+    and whether the solver reported success."""
+
+    plan: np.ndarray
+    slack: np.ndarray
+    status: str
+    iterations: int
+    wall_s: float
+    success: bool
+
+
+def _prediction(model: DiscreteModel, N: int):
+    """Condensed prediction ``X = Phi x0 + Gam U + Psi_c + Psi_w w`` with ``X = [x_1..x_N]``."""
+    A, B, c = model.A, model.B, model.c
+    Phi = np.zeros((N * NX, NX))
+    Gam = np.zeros((N * NX, N))
+    Psi_c = np.zeros(N * NX)
+    Psi_w = np.zeros((N * NX, NX))
+    Ak = np.eye(NX)
+    powers = [np.eye(NX)]
+    for _ in range(N):
+        Ak = A @ Ak
+        powers.append(Ak)
+    for k in range(1, N + 1):
+        rows = slice((k - 1) * NX, k * NX)
+        Phi[rows] = powers[k]
+        for j in range(k):
+            Gam[rows, j] = powers[k - 1 - j] @ B
+        prev = slice((k - 2) * NX, (k - 1) * NX)
+        Psi_c[rows] = (A @ Psi_c[prev] if k > 1 else 0.0) + c
+        Psi_w[rows] = (A @ Psi_w[prev] if k > 1 else 0.0) + np.eye(NX)
+    return Phi, Gam, Psi_c, Psi_w
+
+
+class CondensedQP:
+    """The parametric QP of one linear MPC (see the module docstring).
+
+    Args:
+        model: prediction model (step ``model.h``).
+        N: horizon [steps].
+        out_row, out_off: tracked output ``y = out_row xr + out_off`` (scaled to order 1).
+        target_map: ``(S (5, 5), s0 (5,))`` with ``[xr_ss; I_ss] = S [r, w] + s0`` (``r`` in the
+            units of ``y``).
+        weights: :class:`QPWeights`.
+        con_row, con_off, con_lo, con_hi: soft output bounds (``None`` = no output constraint).
+        i_max: current limit [A].
+        solver: one of :data:`QP_SOLVERS` or :data:`NLP_SOLVERS`.
+        max_iter: iteration limit handed to the solver (small values force failures in tests).
+        con_steps: horizon steps (1..N) at which the output bounds are imposed (default all;
+            fewer rows make the active-set solvers much faster).
+        shift_warm: warm-start from the previous plan shifted by one step (for a model step
+            equal to the call period) or unshifted (for a coarse model step).
+    """
+
+    def __init__(
+        self,
+        model: DiscreteModel,
+        N: int,
+        out_row: np.ndarray,
+        out_off: float,
+        target_map: tuple[np.ndarray, np.ndarray],
+        weights: QPWeights,
+        con_row: np.ndarray | None,
+        con_off: float,
+        con_lo: float,
+        con_hi: float,
+        i_max: float,
+        solver: str = "qrqp",
+        max_iter: int | None = None,
+        con_steps: tuple[int, ...] | None = None,
+        shift_warm: bool = True,
+    ) -> None:
+        if N < 1:
+            raise ValueError(f"horizon N must be >= 1, got {N}")
+        if solver not in QP_SOLVERS + NLP_SOLVERS:
+            raise ValueError(f"solver must be one of {QP_SOLVERS + NLP_SOLVERS}, got {solver!r}")
+        if not i_max > 0:
+            raise ValueError(f"i_max must be > 0, got {i_max!r}")
+        self.model, self.N, self.solver_name, self.i_max = model, N, solver, float(i_max)
+        self.shift_warm = bool(shift_warm)
+        self.nz = N + 2
+        self.np_ = 2 * NX + 1 + N
+        self._build_cost(out_row, out_off, target_map, weights)
+        steps = tuple(range(1, N + 1)) if con_steps is None else tuple(sorted(set(con_steps)))
+        if not steps or steps[0] < 1 or steps[-1] > N:
+            raise ValueError(f"con_steps must lie in 1..{N}, got {con_steps!r}")
+        self.con_steps = steps
+        self._build_constraints(con_row, con_off, con_lo, con_hi)
+        self._build_solver(max_iter)
+        self.reset()
+
+    # ------------------------------------------------------------------ construction
+    def _build_cost(self, out_row, out_off, target_map, w: QPWeights) -> None:
+        N, nz, npar = self.N, self.nz, self.np_
+        Phi, Gam, Psi_c, Psi_w = _prediction(self.model, N)
+        S, s0 = target_map
+        # parameter index helpers
+        ix0, i_w, i_up, ir = slice(0, NX), slice(NX, 2 * NX), 2 * NX, 2 * NX + 1
+        blocks_z, blocks_p, blocks_0 = [], [], []
+
+        def add(rz, rp, r0):
+            blocks_z.append(np.atleast_2d(rz))
+            blocks_p.append(np.atleast_2d(rp))
+            blocks_0.append(np.atleast_1d(r0))
+
+        def state_k(k):  # x_k (k = 1..N) as (Lz, Lp, l0)
+            rows = slice((k - 1) * NX, k * NX)
+            Lz = np.zeros((NX, nz))
+            Lz[:, :N] = Gam[rows]
+            Lp = np.zeros((NX, npar))
+            Lp[:, ix0] = Phi[rows]
+            Lp[:, i_w] = Psi_w[rows]
+            return Lz, Lp, Psi_c[rows].copy()
+
+        def target_k(k):  # [xr_ss; I_ss] for reference r_k (k = 1..N) as (Lp, l0)
+            Lp = np.zeros((NX + 1, npar))
+            Lp[:, ir + k - 1] = S[:, 0]
+            Lp[:, i_w] = S[:, 1:]
+            return Lp, s0.copy()
+
+        sq = np.sqrt
+        for k in range(1, N + 1):
+            Lz, Lp, l0 = state_k(k)
+            # output tracking
+            rp = out_row @ Lp
+            rp[ir + k - 1] -= 1.0
+            add(sq(w.q_y) * (out_row @ Lz), sq(w.q_y) * rp, sq(w.q_y) * (out_row @ l0 + out_off))
+            # state regularisation around the equilibrium
+            Tp, t0 = target_k(k)
+            for i in np.flatnonzero(w.q_x > 0):
+                a = sq(w.q_x[i])
+                add(a * Lz[i], a * (Lp[i] - Tp[i]), a * (l0[i] - t0[i]))
+            # input around the equilibrium input, and input moves
+            rz = np.zeros(nz)
+            rz[k - 1] = 1.0
+            add(sq(w.r_u) * rz, -sq(w.r_u) * Tp[NX], -sq(w.r_u) * t0[NX])
+            if w.r_du > 0:
+                rz = np.zeros(nz)
+                rz[k - 1] = 1.0
+                rp = np.zeros(npar)
+                if k == 1:
+                    rp[i_up] = -1.0
+                else:
+                    rz[k - 2] = -1.0
+                add(sq(w.r_du) * rz, sq(w.r_du) * rp, 0.0)
+        # terminal cost
+        L = np.linalg.cholesky(w.P + 1e-12 * np.eye(NX)).T  # P = L^T L
+        Lz, Lp, l0 = state_k(N)
+        Tp, t0 = target_k(N)
+        add(L @ Lz, L @ (Lp - Tp[:NX]), L @ (l0 - t0[:NX]))
+        # slacks
+        for j in (N, N + 1):
+            rz = np.zeros(nz)
+            rz[j] = sq(w.w_s)
+            add(rz, np.zeros(npar), 0.0)
+        Lz = np.vstack(blocks_z)
+        Lp = np.vstack(blocks_p)
+        l0 = np.concatenate(blocks_0)
+        self.H = 2.0 * Lz.T @ Lz
+        self.H = 0.5 * (self.H + self.H.T)
+        self.Gp = 2.0 * Lz.T @ Lp
+        self.g0 = 2.0 * Lz.T @ l0
+        self.g0[N:] += w.w_s1
+        self._pred = (Phi, Gam, Psi_c, Psi_w)
+
+    def _build_constraints(self, con_row, con_off, con_lo, con_hi) -> None:
+        N, nz, npar = self.N, self.nz, self.np_
+        Phi, Gam, Psi_c, Psi_w = self._pred
+        if con_row is None:  # a dummy row keeps one code path: 0 <= s_hi <= inf
+            self.A = np.zeros((1, nz))
+            self.A[0, N] = 1.0
+            self.Ap_lo = self.Ap_hi = np.zeros((1, npar))
+            self.a_lo, self.a_hi = np.array([0.0]), np.array([np.inf])
+        else:
+            rows_z, rows_p, off = [], [], []
+            for k in self.con_steps:
+                r = slice((k - 1) * NX, k * NX)
+                rz = np.zeros(nz)
+                rz[:N] = con_row @ Gam[r]
+                rp = np.zeros(npar)
+                rp[:NX] = con_row @ Phi[r]
+                rp[NX : 2 * NX] = con_row @ Psi_w[r]
+                rows_z.append(rz)
+                rows_p.append(rp)
+                off.append(con_row @ Psi_c[r] + con_off)
+            Az, Ap, off = np.array(rows_z), np.array(rows_p), np.array(off)
+            hi = Az.copy()
+            hi[:, N] = -1.0  # y_k - s_hi <= con_hi
+            lo = Az.copy()
+            lo[:, N + 1] = 1.0  # y_k + s_lo >= con_lo
+            self.A = np.vstack([hi, lo])
+            # bounds: lo_vec - Ap p <= A z <= hi_vec - Ap p
+            self.Ap_lo = self.Ap_hi = np.vstack([Ap, Ap])
+            inf = np.full(len(self.con_steps), np.inf)
+            self.a_lo = np.concatenate([-inf, con_lo - off])
+            self.a_hi = np.concatenate([con_hi - off, inf])
+        self.lbx = np.concatenate([np.full(N, -self.i_max), [0.0, 0.0]])
+        self.ubx = np.concatenate([np.full(N, self.i_max), [np.inf, np.inf]])
+
+    def _build_solver(self, max_iter: int | None) -> None:
+        self._H_dm = ca.DM(self.H)
+        self._A_dm = ca.DM(self.A)
+        self._lbx_dm = ca.DM(self.lbx)
+        self._ubx_dm = ca.DM(self.ubx)
+        name = self.solver_name
+        if name in QP_SOLVERS:
+            opts: dict = {"error_on_fail": False}
+            if name == "qrqp":
+                opts.update(print_iter=False, print_header=False, print_info=False)
+                if max_iter is not None:
+                    opts["max_iter"] = int(max_iter)
+            elif name == "osqp":
+                o = {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6, "polishing": True}
+                if max_iter is not None:
+                    o["max_iter"] = int(max_iter)
+                opts.update(osqp=o, warm_start_primal=True, warm_start_dual=True)
+            elif name == "daqp" and max_iter is not None:
+                opts["daqp"] = {"iter_limit": int(max_iter)}
+            self._solver = ca.conic(
+                "mpc_qp", name, {"h": self._H_dm.sparsity(), "a": self._A_dm.sparsity()}, opts
+            )
+        else:  # the same QP, as an NLP for IPOPT
+            z = ca.SX.sym("z", self.nz)
+            g = ca.SX.sym("g", self.nz)
+            f = 0.5 * ca.mtimes([z.T, self._H_dm, z]) + ca.dot(g, z)
+            opts = {
+                "print_time": False,
+                "error_on_fail": False,
+                "ipopt": {
+                    "print_level": 0,
+                    "sb": "yes",
+                    "hessian_constant": "yes",
+                    "jac_c_constant": "yes",
+                    "jac_d_constant": "yes",
+                    "tol": 1e-8,
+                    "warm_start_init_point": "yes",
+                    "mu_strategy": "adaptive",
+                },
+            }
+            if max_iter is not None:
+                opts["ipopt"]["max_iter"] = int(max_iter)
+            nlp = {"x": z, "p": g, "f": f, "g": ca.mtimes(self._A_dm, z)}
+            self._solver = ca.nlpsol("mpc_nlp", "ipopt", nlp, opts)
+
+    # ------------------------------------------------------------------ solving
+    def reset(self) -> None:
+        """Forget the warm start."""
+        self._z = np.zeros(self.nz)
+        self._lam_x = np.zeros(self.nz)
+        self._lam_a = np.zeros(self.A.shape[0])
+        self._have_warm = False
+
+    def parameters(
+        self, x0: np.ndarray, w: np.ndarray, u_prev: float, ref: np.ndarray
+    ) -> np.ndarray:
+        """Assemble ``p`` (``ref`` holds ``N`` values; shorter previews repeat the last)."""
+        ref = np.asarray(ref, dtype=float).ravel()
+        if ref.size < self.N:
+            ref = np.concatenate([ref, np.full(self.N - ref.size, ref[-1] if ref.size else 0.0)])
+        return np.concatenate(
+            [np.asarray(x0, float), np.asarray(w, float), [u_prev], ref[: self.N]]
+        )
+
+    def solve(self, p: np.ndarray) -> SolveResult:
+        """Solve for parameters ``p`` (see :meth:`parameters`), warm-started from the previous
+        solution; a failed warm-started solve is retried once from a cold start."""
+        N = self.N
+        g = self.Gp @ p + self.g0
+        Ap = self.Ap_lo @ p
+        lba, uba = self.a_lo - Ap, self.a_hi - Ap
+        warm = self._have_warm
+        if warm and not self.shift_warm:
+            start = (self._z, self._lam_x, self._lam_a)
+        elif warm:
+            start = (
+                np.concatenate([self._z[1:N], self._z[N - 1 : N], self._z[N:]]),
+                np.concatenate([self._lam_x[1:N], self._lam_x[N - 1 : N], self._lam_x[N:]]),
+                self._lam_a,
+            )
+        else:
+            start = self._cold()
+        z, lam_x, lam_a, st, wall = self._call(g, lba, uba, *start)
+        success = self._ok(st, z)
+        iters = int(st.get("iter_count", -1))
+        if not success and warm:
+            z, lam_x, lam_a, st, wall2 = self._call(g, lba, uba, *self._cold())
+            success = self._ok(st, z)
+            wall += wall2
+            iters = max(iters, 0) + int(st.get("iter_count", -1))
+        if success:
+            self._z, self._lam_x, self._lam_a = z, lam_x, lam_a
+            self._have_warm = True
+        else:
+            self.reset()
+        return SolveResult(
+            plan=np.clip(np.nan_to_num(z[:N]), -self.i_max, self.i_max),
+            slack=z[N:],
+            status=str(st.get("return_status", "")),
+            iterations=iters,
+            wall_s=wall,
+            success=success,
+        )
+
+    def _cold(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return np.zeros(self.nz), np.zeros(self.nz), np.zeros(self.A.shape[0])
+
+    @staticmethod
+    def _ok(st: dict, z: np.ndarray) -> bool:
+        return bool(st.get("success", False)) and bool(np.all(np.isfinite(z)))
+
+    def _call(self, g, lba, uba, z0, lx, la):
+        t0 = time.perf_counter()
+        if self.solver_name in QP_SOLVERS:
+            out = self._solver(
+                h=self._H_dm,
+                a=self._A_dm,
+                g=g,
+                lbx=self._lbx_dm,
+                ubx=self._ubx_dm,
+                lba=lba,
+                uba=uba,
+                x0=z0,
+                lam_x0=lx,
+                lam_a0=la,
+            )
+            lam_a = out["lam_a"]
+        else:
+            out = self._solver(
+                x0=z0,
+                p=g,
+                lbx=self._lbx_dm,
+                ubx=self._ubx_dm,
+                lbg=lba,
+                ubg=uba,
+                lam_x0=lx,
+                lam_g0=la,
+            )
+            lam_a = out["lam_g"]
+        wall = time.perf_counter() - t0
+        st = self._solver.stats()
+        return (
+            np.asarray(out["x"]).ravel(),
+            np.asarray(out["lam_x"]).ravel(),
+            np.asarray(lam_a).ravel(),
+            st,
+            wall,
+        )
+
+    def predict_output(self, p: np.ndarray, plan: np.ndarray, row: np.ndarray, off: float):
+        """Predicted ``row xr_k + off`` for ``k = 1..N`` under ``plan`` (for checks/plots)."""
+        Phi, Gam, Psi_c, Psi_w = self._pred
+        X = Phi @ p[:NX] + Gam @ plan + Psi_c + Psi_w @ p[NX : 2 * NX]
+        return X.reshape(self.N, NX) @ row + off
