@@ -1,0 +1,115 @@
+"""Vectorised training and evaluation envs for SB3: native vector env, normalisation, history.
+
+Wrapper order (training, evaluation and the exported numpy controller all follow it):
+``vector env -> VecMonitor -> VecNormalize -> VecFrameStack``, i.e. each observation is
+normalised first and the last ``frame_stack`` normalised observations are concatenated
+(oldest first; zeros before the episode's first observation, as ``VecFrameStack`` does).
+
+Seeds: the training envs of a run with ``--seed S`` are seeded ``S .. S+n_envs-1`` once (later
+episodes continue their generators); evaluation uses disjoint seed blocks (:data:`SEED_BLOCKS`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+from stable_baselines3.common.vec_env import (
+    DummyVecEnv,
+    VecEnv,
+    VecFrameStack,
+    VecMonitor,
+    VecNormalize,
+)
+
+import wedge_env  # noqa: F401  (registers the ids)
+
+#: training seeds must lie below this; the blocks above are reserved for evaluation
+MAX_TRAIN_SEED = 900_000
+#: first seed of each evaluation use (never used in training)
+SEED_BLOCKS = {
+    "eval_callback": 1_000_000,  # SB3 EvalCallback env (reward, best model)
+    "tracking": 2_000_000,  # rmse_pct log during training, best-by-rmse model
+    "test": 3_000_000,  # the shipped policies' evaluation numbers and the tests
+}
+BACKENDS = ("auto", "native", "dummy", "sync")
+
+
+def native_available() -> bool:
+    """Whether the env package ships its native vector env and SB3 adapter."""
+    try:
+        import wedge_env.sb3_vec  # noqa: F401
+        import wedge_env.vector_env  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def make_base_vec(
+    env_id: str,
+    n_envs: int,
+    seed: int,
+    env_kwargs: dict[str, Any] | None = None,
+    backend: str = "auto",
+) -> VecEnv:
+    """``n_envs`` copies of ``env_id`` as an SB3 ``VecEnv`` (VecMonitor on top), seeded ``seed+i``.
+
+    ``backend``: ``"native"`` (the batched ``gymnasium.make_vec`` env through
+    ``wedge_env.sb3_vec``), ``"sync"`` (gymnasium ``SyncVectorEnv`` of the single env through
+    the same adapter), ``"dummy"`` (SB3 ``DummyVecEnv`` of single envs) or ``"auto"`` (native if
+    available, else dummy).
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if n_envs < 1:
+        raise ValueError(f"n_envs must be >= 1, got {n_envs}")
+    kwargs = dict(env_kwargs or {})
+    if backend == "auto":
+        backend = "native" if native_available() else "dummy"
+    if backend == "dummy":
+        venv: VecEnv = DummyVecEnv(
+            [lambda: gym.make(env_id, **kwargs) for _ in range(n_envs)]  # noqa: B023
+        )
+    else:
+        if not native_available():
+            raise ValueError(f"backend {backend!r} needs wedge_env.vector_env and sb3_vec")
+        from wedge_env.sb3_vec import SB3VecEnv
+
+        if backend == "native":
+            gvec = gym.make_vec(
+                env_id, num_envs=n_envs, vectorization_mode="vector_entry_point", **kwargs
+            )
+        else:
+            gvec = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="sync", **kwargs)
+        venv = SB3VecEnv(gvec)
+    venv.seed(seed)
+    return VecMonitor(venv)
+
+
+def wrap(
+    venv: VecEnv,
+    normalize: dict[str, Any] | None,
+    frame_stack: int,
+    gamma: float,
+    training: bool,
+) -> VecEnv:
+    """``VecNormalize`` (obs always, reward if asked), then ``VecFrameStack`` if stacking."""
+    norm = dict(normalize or {})
+    norm.setdefault("norm_obs", True)
+    norm.setdefault("norm_reward", False)
+    if not training:
+        norm["norm_reward"] = False
+    out: VecEnv = VecNormalize(venv, training=training, gamma=gamma, **norm)
+    if frame_stack > 1:
+        out = VecFrameStack(out, n_stack=int(frame_stack))
+    return out
+
+
+def find_vec_normalize(venv: VecEnv) -> VecNormalize:
+    """The ``VecNormalize`` inside a wrapper stack."""
+    env = venv
+    while not isinstance(env, VecNormalize):
+        if not hasattr(env, "venv"):
+            raise ValueError("no VecNormalize in the env stack")
+        env = env.venv
+    return env

@@ -1,0 +1,188 @@
+"""Export a trained SB3 PPO model + its VecNormalize statistics to a numpy policy directory.
+
+``python -m agents.export RUN_DIR --out agents/policies/WedgeClutch-v0 [--which best_rmse]``
+
+Reads the checkpoint of a training run (:mod:`agents.train` output). SB3 ``.zip`` and
+``vecnormalize.pkl`` files unpickle Python objects: only load runs you produced yourself. The
+exported ``policy.json`` + ``policy.npz`` are safe to load anywhere (:mod:`agents.policy`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .policy import FORMAT_VERSION, JSON_NAME, NPZ_NAME, load_policy
+
+#: checkpoints of a run directory: which -> (model file, VecNormalize file)
+CHECKPOINTS = {
+    "best_rmse": ("best_rmse/model.zip", "best_rmse/vecnormalize.pkl"),
+    "best": ("best/best_model.zip", "best/vecnormalize.pkl"),
+    "final": ("final_model.zip", "final_vecnormalize.pkl"),
+}
+#: evaluation episodes stored with a shipped policy
+N_TEST_EPISODES = 20
+_ACT_NAMES = {"Tanh": "tanh", "ReLU": "relu", "ELU": "elu", "LeakyReLU": "leaky_relu"}
+
+
+def load_run(run_dir: str | Path, which: str = "best_rmse"):
+    """(model, VecNormalize, run record) of a training run of your own (unpickles!)."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from .envs import make_base_vec
+
+    run_dir = Path(run_dir)
+    if which not in CHECKPOINTS:
+        raise ValueError(f"which must be one of {tuple(CHECKPOINTS)}, got {which!r}")
+    rec_path = run_dir / "run.json"
+    if not rec_path.is_file():
+        raise FileNotFoundError(f"not a training run (no run.json): {run_dir}")
+    record = json.loads(rec_path.read_text())
+    mfile, vfile = (run_dir / f for f in CHECKPOINTS[which])
+    for f in (mfile, vfile):
+        if not f.is_file():
+            raise FileNotFoundError(f"checkpoint file not found: {f}")
+    model = PPO.load(str(mfile), device="cpu")
+    venv = make_base_vec(record["env_id"], 1, 0, record.get("env_kwargs"), "dummy")
+    vn = VecNormalize.load(str(vfile), venv)
+    vn.training = False
+    vn.norm_reward = False
+    return model, vn, record
+
+
+def actor_arrays(model) -> tuple[list[np.ndarray], list[np.ndarray], str]:
+    """Weights, biases (action head last) and activation of an SB3 MlpPolicy actor."""
+    from stable_baselines3.common.torch_layers import FlattenExtractor
+    from torch import nn
+
+    policy = model.policy
+    if not isinstance(policy.pi_features_extractor, FlattenExtractor):
+        raise ValueError("only MlpPolicy with the flatten features extractor can be exported")
+    if getattr(policy, "squash_output", False):
+        raise ValueError("squashed (tanh) outputs are not supported by the numpy policy")
+    ws, bs, acts = [], [], set()
+    for m in policy.mlp_extractor.policy_net:
+        if isinstance(m, nn.Linear):
+            ws.append(m.weight.detach().cpu().numpy().astype(np.float32))
+            bs.append(m.bias.detach().cpu().numpy().astype(np.float32))
+        elif type(m).__name__ in _ACT_NAMES:
+            acts.add(_ACT_NAMES[type(m).__name__])
+        else:
+            raise ValueError(f"unsupported layer {m!r} in the actor")
+    head = policy.action_net
+    ws.append(head.weight.detach().cpu().numpy().astype(np.float32))
+    bs.append(head.bias.detach().cpu().numpy().astype(np.float32))
+    if len(acts) > 1:
+        raise ValueError(f"mixed activations {acts} are not supported")
+    return ws, bs, acts.pop() if acts else "tanh"
+
+
+def export_policy(
+    model, vecnorm, out_dir: str | Path, frame_stack: int, meta: dict[str, Any]
+) -> Path:
+    """Write ``policy.npz`` (weights, obs mean/var) and ``policy.json`` (``meta`` + layout)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    ws, bs, act = actor_arrays(model)
+    rms = vecnorm.obs_rms
+    arrays = {f"W{i}": w for i, w in enumerate(ws)}
+    arrays.update({f"b{i}": b for i, b in enumerate(bs)})
+    arrays["obs_mean"] = np.asarray(rms.mean, dtype=np.float64)
+    arrays["obs_var"] = np.asarray(rms.var, dtype=np.float64)
+    np.savez_compressed(out / NPZ_NAME, **arrays)
+    full = {
+        "format_version": FORMAT_VERSION,
+        **meta,
+        "architecture": [int(w.shape[0]) for w in ws[:-1]],
+        "input_dim": int(ws[0].shape[1]),
+        "n_layers": len(ws),
+        "activation": act,
+        "action_mode": "direct",
+        "action": "deterministic mean of the Gaussian policy, clipped to [-1, 1]; "
+        "current = max_current * action",
+        "frame_stack": int(frame_stack),
+        "obs_normalization": {
+            "clip_obs": float(vecnorm.clip_obs),
+            "epsilon": float(vecnorm.epsilon),
+            "count": float(rms.count),
+            "order": "normalise each observation, then stack (oldest first, zeros before the "
+            "first observation of an episode)",
+        },
+    }
+    (out / JSON_NAME).write_text(json.dumps(full, indent=2, default=str) + "\n")
+    return out
+
+
+def evaluate_export(out_dir: str | Path, n_episodes: int = N_TEST_EPISODES) -> dict[str, Any]:
+    """Score the exported policy on the test seed block; store the numbers in policy.json."""
+    from .envs import SEED_BLOCKS
+    from .evaluate import evaluate_controller
+
+    ctrl = load_policy(out_dir)
+    seeds = [SEED_BLOCKS["test"] + i for i in range(n_episodes)]
+    summary, metrics = evaluate_controller(ctrl, ctrl.env_id, seeds, ctrl.spec.env_kwargs)
+    summary["seeds"] = [seeds[0], seeds[-1]]
+    summary["reference"] = "engagement"
+    summary["rmse_pct_per_episode"] = [round(m.rmse_pct, 3) for m in metrics]
+    path = Path(out_dir) / JSON_NAME
+    meta = json.loads(path.read_text())
+    meta["evaluation"] = summary
+    path.write_text(json.dumps(meta, indent=2, default=str) + "\n")
+    return summary
+
+
+def export_run(
+    run_dir: str | Path, out_dir: str | Path, which: str = "best_rmse", evaluate: bool = True
+) -> dict[str, Any]:
+    """Export a run's checkpoint and (optionally) evaluate it; returns the metadata written."""
+    import stable_baselines3
+    import torch
+
+    model, vn, rec = load_run(run_dir, which)
+    meta = {
+        "env_id": rec["env_id"],
+        "env_kwargs": rec.get("env_kwargs") or {},
+        "algorithm": "PPO (stable-baselines3)",
+        "checkpoint": which,
+        "training_command": rec["command"],
+        "seed": rec["seed"],
+        "train_seeds": rec["train_seeds"],
+        "timesteps": rec["timesteps"],
+        "wall_s": round(rec["wall_s"], 1),
+        "hyperparams": rec["hyperparams"],
+        "tracking_history": rec.get("tracking_history", []),
+        "versions": {
+            "stable_baselines3": stable_baselines3.__version__,
+            "torch": torch.__version__,
+            "python": platform.python_version(),
+        },
+    }
+    export_policy(model, vn, out_dir, rec["frame_stack"], meta)
+    if evaluate:
+        meta["evaluation"] = evaluate_export(out_dir)
+    return meta
+
+
+def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
+    ap = argparse.ArgumentParser(prog="agents.export", description=__doc__.split("\n")[0])
+    ap.add_argument("run_dir")
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--which", default="best_rmse", choices=tuple(CHECKPOINTS))
+    ap.add_argument("--no-eval", action="store_true")
+    args = ap.parse_args(argv)
+    meta = export_run(args.run_dir, args.out, args.which, evaluate=not args.no_eval)
+    ev = meta.get("evaluation")
+    if ev:
+        print(json.dumps({k: v for k, v in ev.items() if k != "rmse_pct_per_episode"}, indent=1))
+    return meta
+
+
+if __name__ == "__main__":
+    main()

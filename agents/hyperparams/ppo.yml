@@ -1,0 +1,77 @@
+# PPO hyperparameters per env id (rl-zoo style). Override on the command line:
+#   python -m agents.train --env WedgeClutch-v0 --hyperparams n_envs=8 learning_rate=lin_1e-4
+# Horizon: one step is 1 ms and an episode 1500 steps; gamma 0.99 weighs ~100 ms ahead, about
+# the time a 2.5 kN force change takes at the current limit (TASK.md), and more than the 50 ms
+# reference preview in the observation.
+# frame_stack: observations stacked (SB3 VecFrameStack over the normalised observation).
+WedgeClutch-v0:
+  n_envs: 16
+  n_timesteps: 1.5e6
+  policy: MlpPolicy
+  n_steps: 256
+  batch_size: 1024
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: lin_3e-4
+  ent_coef: 0.0
+  vf_coef: 0.5
+  clip_range: 0.2
+  n_epochs: 10
+  max_grad_norm: 0.5
+  normalize: "dict(norm_obs=True, norm_reward=True, clip_obs=10.0)"
+  policy_kwargs: "dict(log_std_init=-1.5, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh, ortho_init=True)"
+  frame_stack: 1
+
+WedgeClutchNearCritical-v0:
+  n_envs: 16
+  n_timesteps: 1.5e6
+  policy: MlpPolicy
+  n_steps: 256
+  batch_size: 1024
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: lin_3e-4
+  ent_coef: 0.0
+  vf_coef: 0.5
+  clip_range: 0.2
+  n_epochs: 10
+  max_grad_norm: 0.5
+  normalize: "dict(norm_obs=True, norm_reward=True, clip_obs=10.0)"
+  policy_kwargs: "dict(log_std_init=-1.5, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh, ortho_init=True)"
+  frame_stack: 1
+
+WedgeClutchUnstable-v0:
+  n_envs: 16
+  n_timesteps: 1.5e6
+  policy: MlpPolicy
+  n_steps: 256
+  batch_size: 1024
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: lin_3e-4
+  ent_coef: 0.0
+  vf_coef: 0.5
+  clip_range: 0.2
+  n_epochs: 10
+  max_grad_norm: 0.5
+  normalize: "dict(norm_obs=True, norm_reward=True, clip_obs=10.0)"
+  policy_kwargs: "dict(log_std_init=-1.5, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh, ortho_init=True)"
+  frame_stack: 1
+
+WedgeClutchRandom-v0:
+  n_envs: 16
+  n_timesteps: 2.0e6
+  policy: MlpPolicy
+  n_steps: 256
+  batch_size: 1024
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: lin_3e-4
+  ent_coef: 0.0
+  vf_coef: 0.5
+  clip_range: 0.2
+  n_epochs: 10
+  max_grad_norm: 0.5
+  normalize: "dict(norm_obs=True, norm_reward=True, clip_obs=10.0)"
+  policy_kwargs: "dict(log_std_init=-1.5, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh, ortho_init=True)"
+  frame_stack: 4

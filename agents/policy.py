@@ -1,0 +1,248 @@
+"""Shipped PPO policies as plain numpy: safe loading and a :class:`PolicyController`.
+
+A policy directory holds two files:
+
+- ``policy.json``: metadata (env id and kwargs, architecture, activation, observation
+  normalisation, frame-stack size, action mode, training command, seed, timesteps, wall time,
+  evaluation numbers);
+- ``policy.npz``: the actor's weights as plain float arrays (``W0, b0, W1, b1, ...``; the last
+  pair is the action head) and the normalisation arrays ``obs_mean``, ``obs_var``.
+
+What the loader trusts: nothing but JSON text and ``.npz`` arrays read with
+``np.load(allow_pickle=False)``; no pickle, no code. Shapes, dtypes and values are checked, and a
+missing or malformed file raises ``FileNotFoundError`` / ``ValueError`` naming the file. SB3
+``.zip`` checkpoints (which unpickle) are only read by :mod:`agents.export` from a training run
+of the user's own.
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: where the shipped policies live (one sub-directory per env id)
+POLICY_ROOT = Path(__file__).with_name("policies")
+JSON_NAME = "policy.json"
+NPZ_NAME = "policy.npz"
+FORMAT_VERSION = 1
+ACTIVATION_FUNCS = {
+    "tanh": np.tanh,
+    "relu": lambda x: np.maximum(x, 0.0),
+    "elu": lambda x: np.where(x > 0.0, x, np.expm1(np.minimum(x, 0.0))),
+    "leaky_relu": lambda x: np.where(x > 0.0, x, 0.01 * x),
+}
+#: action modes: "direct" (current = max_current * action)
+ACTION_MODES = ("direct",)
+
+
+@dataclass
+class PolicySpec:
+    """A loaded policy: metadata and arrays (float64)."""
+
+    meta: dict[str, Any]
+    weights: list[np.ndarray]
+    biases: list[np.ndarray]
+    obs_mean: np.ndarray
+    obs_var: np.ndarray
+    clip_obs: float
+    epsilon: float
+    frame_stack: int
+    activation: str
+    source: str = ""
+
+    @property
+    def obs_dim(self) -> int:
+        """Dimension of one raw observation."""
+        return int(self.obs_mean.shape[0])
+
+    @property
+    def env_id(self) -> str:
+        return str(self.meta["env_id"])
+
+    @property
+    def env_kwargs(self) -> dict[str, Any]:
+        return dict(self.meta.get("env_kwargs") or {})
+
+
+@dataclass
+class PolicyController:
+    """The :class:`wedge_env.rollout.Controller` of a shipped policy (numpy forward pass).
+
+    ``act`` normalises the observation with the training statistics, stacks the last
+    ``frame_stack`` normalised observations (zeros before the first one of the episode) and
+    returns the deterministic mean action clipped to ``[-1, 1]`` (shape ``(1,)``, float32).
+    """
+
+    spec: PolicySpec
+    _stack: np.ndarray = field(init=False, repr=False)
+    _fresh: bool = field(init=False, default=True, repr=False)
+
+    def __post_init__(self) -> None:
+        self._std_inv = 1.0 / np.sqrt(self.spec.obs_var + self.spec.epsilon)
+        self._act = ACTIVATION_FUNCS[self.spec.activation]
+        self._stack = np.zeros(self.spec.frame_stack * self.spec.obs_dim)
+        self.last_stats: dict[str, Any] = {}
+
+    @property
+    def env_id(self) -> str:
+        return self.spec.env_id
+
+    def reset(self, seed: int | None = None) -> None:
+        self._stack[:] = 0.0
+        self._fresh = True
+
+    def normalize(self, observation: np.ndarray) -> np.ndarray:
+        """The observation normalised and clipped as ``VecNormalize`` does (float64)."""
+        z = (np.asarray(observation, dtype=np.float64) - self.spec.obs_mean) * self._std_inv
+        c = self.spec.clip_obs
+        return np.clip(z, -c, c)
+
+    def forward(self, x: np.ndarray) -> np.ndarray:
+        """Mean action (unclipped) of normalised, stacked observations ``(..., in_dim)``."""
+        h = x
+        n = len(self.spec.weights)
+        for i, (w, b) in enumerate(zip(self.spec.weights, self.spec.biases, strict=True)):
+            h = h @ w.T + b
+            if i < n - 1:
+                h = self._act(h)
+        return h
+
+    def act(self, observation: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
+        z = self.normalize(observation)
+        d = self.spec.obs_dim
+        if z.shape != (d,):
+            raise ValueError(f"observation must have shape ({d},), got {np.shape(observation)}")
+        if self.spec.frame_stack > 1:
+            self._stack[:-d] = self._stack[d:]
+            self._stack[-d:] = z
+            x = self._stack
+        else:
+            x = z
+        self._fresh = False
+        a = self.forward(x)
+        return np.clip(a, -1.0, 1.0).astype(np.float32)
+
+
+def resolve_policy_dir(path_or_env_id: str | Path) -> Path:
+    """A shipped env id (``"WedgeClutch-v0"``), a policy directory or a ``policy.json`` path."""
+    p = Path(path_or_env_id)
+    if p.name == JSON_NAME or p.name == NPZ_NAME:
+        return p.parent
+    if p.is_dir():
+        return p
+    shipped = POLICY_ROOT / str(path_or_env_id)
+    if "/" not in str(path_or_env_id) and shipped.is_dir():
+        return shipped
+    raise FileNotFoundError(
+        f"no policy at {str(path_or_env_id)!r} (not a directory, policy.json, or shipped env id; "
+        f"shipped: {shipped_policies()})"
+    )
+
+
+def shipped_policies() -> list[str]:
+    """Env ids with a shipped policy."""
+    if not POLICY_ROOT.is_dir():
+        return []
+    return sorted(d.name for d in POLICY_ROOT.iterdir() if (d / JSON_NAME).is_file())
+
+
+def _read_json(path: Path) -> dict[str, Any]:
+    if not path.is_file():
+        raise FileNotFoundError(f"policy metadata file not found: {path}")
+    try:
+        meta = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"corrupt policy metadata file {path}: {exc}") from exc
+    if not isinstance(meta, dict):
+        raise ValueError(f"corrupt policy metadata file {path}: not a JSON object")
+    return meta
+
+
+def _read_npz(path: Path) -> dict[str, np.ndarray]:
+    if not path.is_file():
+        raise FileNotFoundError(f"policy weights file not found: {path}")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: np.array(data[k]) for k in data.files}
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile, KeyError) as exc:
+        raise ValueError(f"corrupt policy weights file {path}: {exc}") from exc
+    for k, a in arrays.items():
+        if a.dtype.kind not in "fiu" or not np.all(np.isfinite(a)):
+            raise ValueError(f"corrupt policy weights file {path}: array {k!r} not finite numbers")
+    return arrays
+
+
+def _need(meta: dict[str, Any], key: str, path: Path) -> Any:
+    if key not in meta:
+        raise ValueError(f"corrupt policy metadata file {path}: missing key {key!r}")
+    return meta[key]
+
+
+def load_policy_spec(path_or_env_id: str | Path) -> PolicySpec:
+    """Read and check a policy directory (see the module docstring for what is trusted)."""
+    d = resolve_policy_dir(path_or_env_id)
+    jpath, npath = d / JSON_NAME, d / NPZ_NAME
+    meta = _read_json(jpath)
+    arrays = _read_npz(npath)
+    if _need(meta, "format_version", jpath) != FORMAT_VERSION:
+        raise ValueError(f"{jpath}: unsupported format_version {meta['format_version']!r}")
+    _need(meta, "env_id", jpath)
+    activation = _need(meta, "activation", jpath)
+    if activation not in ACTIVATION_FUNCS:
+        raise ValueError(f"{jpath}: unknown activation {activation!r}")
+    mode = meta.get("action_mode", "direct")
+    if mode not in ACTION_MODES:
+        raise ValueError(f"{jpath}: unknown action_mode {mode!r}")
+    norm = _need(meta, "obs_normalization", jpath)
+    frame_stack = int(_need(meta, "frame_stack", jpath))
+    n_layers = int(_need(meta, "n_layers", jpath))
+    if frame_stack < 1 or n_layers < 1:
+        raise ValueError(f"{jpath}: frame_stack and n_layers must be >= 1")
+    try:
+        weights = [arrays[f"W{i}"].astype(np.float64) for i in range(n_layers)]
+        biases = [arrays[f"b{i}"].astype(np.float64) for i in range(n_layers)]
+        mean = arrays["obs_mean"].astype(np.float64)
+        var = arrays["obs_var"].astype(np.float64)
+    except KeyError as exc:
+        raise ValueError(f"corrupt policy weights file {npath}: missing array {exc}") from exc
+    if mean.ndim != 1 or var.shape != mean.shape or np.any(var < 0):
+        raise ValueError(f"corrupt policy weights file {npath}: bad obs_mean/obs_var")
+    width = frame_stack * mean.shape[0]
+    for i, (w, b) in enumerate(zip(weights, biases, strict=True)):
+        if w.ndim != 2 or b.shape != (w.shape[0],) or w.shape[1] != width:
+            raise ValueError(f"corrupt policy weights file {npath}: layer {i} shape mismatch")
+        width = w.shape[0]
+    if width != 1:
+        raise ValueError(f"corrupt policy weights file {npath}: action head has {width} outputs")
+    return PolicySpec(
+        meta=meta,
+        weights=weights,
+        biases=biases,
+        obs_mean=mean,
+        obs_var=var,
+        clip_obs=float(norm.get("clip_obs", 10.0)),
+        epsilon=float(norm.get("epsilon", 1e-8)),
+        frame_stack=frame_stack,
+        activation=activation,
+        source=str(d),
+    )
+
+
+def load_policy(path_or_env_id: str | Path) -> PolicyController:
+    """A :class:`PolicyController` from a policy directory, ``policy.json`` or shipped env id."""
+    return PolicyController(load_policy_spec(path_or_env_id))
+
+
+def make_env(spec_or_controller: PolicySpec | PolicyController, **overrides: Any):
+    """``gymnasium.make`` of the env the policy was trained on (its kwargs, then overrides)."""
+    import gymnasium as gym
+
+    import wedge_env  # noqa: F401
+
+    spec = getattr(spec_or_controller, "spec", spec_or_controller)
+    return gym.make(spec.env_id, **{**spec.env_kwargs, **overrides})
