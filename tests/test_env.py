@@ -287,3 +287,37 @@ def test_grazing_contact_is_located_not_zeno():
     kinds = [k for _, k in events]
     assert kinds[:2] == ["separate", "contact"]
     assert 1e-6 < events[1][0] - events[0][0] < 1e-4
+
+
+def test_pi_controller_tracks_within_ten_percent_after_the_fill():
+    """The task is feasible: fixed-gain PI keeps WedgeClutch-v0 within 10 % of F_final."""
+    from wedge_env.baselines import PIController
+    from wedge_env.rollout import run_episode
+
+    env = gym.make("WedgeClutch-v0")
+    for seed in (0, 1, 2):
+        rec = run_episode(env, PIController(), seed=seed)
+        ref = env.unwrapped.reference
+        assert rec.termination == "" and len(rec.t) == 1500
+        window = rec.t >= ref.t_fill
+        err = np.abs(rec.force[window] - rec.reference[window]) / ref.F_final
+        assert err.max() < 0.10, (seed, err.max())
+        assert rec.metrics.rmse_pct < 3.0
+
+
+def test_feedforward_controller_runs_and_fill_variants():
+    from wedge_env.baselines import FeedforwardController
+    from wedge_env.rollout import run_episode
+
+    env = gym.make("WedgeClutch-v0")
+    braked = run_episode(env, FeedforwardController(), seed=0)
+    full = run_episode(env, FeedforwardController(fill="full"), seed=0)
+    assert braked.termination == "" and full.termination == ""
+    # full current until contact hits the plate fast: a large force overshoot during the fill
+    assert full.force.max() > 15e3 > braked.force.max()
+    # the open-loop current follows the static force balance on the reference
+    p = WedgeClutchParams()
+    k = len(braked.t) - 1
+    assert braked.current[k] == pytest.approx(p.equilibrium_current(braked.reference[k]), rel=1e-6)
+    with pytest.raises(ValueError, match="fill"):
+        FeedforwardController(fill="slow")
