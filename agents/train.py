@@ -18,6 +18,7 @@ import shlex
 import sys
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -46,8 +47,18 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def train(args: argparse.Namespace) -> dict[str, Any]:
-    """Run one training as configured by the parsed command line; returns the run record."""
+@dataclass
+class TrainingRun:
+    """What a training produced: the final model, its VecNormalize, the run record."""
+
+    model: Any
+    vecnormalize: Any
+    record: dict[str, Any]
+    out: Path
+
+
+def train(args: argparse.Namespace) -> TrainingRun:
+    """Run one training as configured by the parsed command line (:func:`build_parser`)."""
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import CallbackList, EvalCallback
@@ -142,7 +153,8 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         "timesteps": int(model.num_timesteps),
         "wall_s": wall,
         "steps_per_s": model.num_timesteps / wall,
-        "backend": type(venv.unwrapped if hasattr(venv, "unwrapped") else venv).__name__,
+        "backend": args.backend,
+        "vec_env": type(venv.unwrapped).__name__,
         "hyperparams": hp,
         "frame_stack": frame_stack,
         "env_kwargs": env_kwargs,
@@ -156,17 +168,23 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         from .export import export_run
 
         export_run(out, args.export, which="best_rmse")
-    return record
+    return TrainingRun(model, find_vec_normalize(venv), record, out)
+
+
+def run(argv: Sequence[str]) -> TrainingRun:
+    """Parse ``argv`` (the command line without the program name) and train."""
+    argv = list(argv)
+    args = build_parser().parse_args(argv)
+    args.argv = argv
+    return train(args)
 
 
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    args = build_parser().parse_args(argv)
-    args.argv = argv
-    rec = train(args)
+    result = run(sys.argv[1:] if argv is None else argv)
+    rec = result.record
     print(
         f"trained {rec['env_id']} seed {rec['seed']}: {rec['timesteps']} steps in "
-        f"{rec['wall_s']:.0f} s ({rec['steps_per_s']:.0f} steps/s) -> {args.out}"
+        f"{rec['wall_s']:.0f} s ({rec['steps_per_s']:.0f} steps/s) -> {result.out}"
     )
     return rec
 
