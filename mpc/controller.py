@@ -57,7 +57,7 @@ class MPCConfig:
     """Options of :class:`MPCController` (SI units; forces [N], currents [A], times [s])."""
 
     information: str = "oracle"  #: "oracle" (info["state"]) or "sensors" (observation + KF)
-    solver: str = "qrqp"  #: "qrqp", "osqp", "daqp" (QP path) or "ipopt" (same QP via IPOPT)
+    solver: str = "daqp"  #: "daqp", "qrqp", "osqp" (QP path) or "ipopt" (same QP via IPOPT)
     params: WedgeClutchParams | None = None  #: model parameters; None: the episode's (info)
     horizon: int = 30  #: engaged horizon [steps of control_dt], at most the 50-step preview
     control_dt: float = 1e-3
@@ -70,7 +70,7 @@ class MPCConfig:
     q_state: tuple[float, float, float, float] = (0.0, 1e-6, 0.0, 0.0)  #: state regularisation
     r_current: float = 0.01  #: weight of I - I_ss [1/A^2]
     r_rate: float = 0.0  #: weight of current moves [1/A^2]
-    slack_weight: float = 1e4  #: quadratic penalty of the soft force bounds
+    slack_weight: float = 1e4  #: quadratic penalty of the soft bounds (linear: 1/100 of it)
     con_steps: tuple[int, ...] | None = None  #: steps with force bounds (default 1,2,4,..,N)
     fill_dt: float = 0.01  #: step of the fill model [s]
     fill_horizon: int = 20  #: fill horizon [steps of fill_dt] (0.2 s: the whole braking)
@@ -130,7 +130,9 @@ def _build(cfg: MPCConfig, p: WedgeClutchParams) -> _Machinery:
         row,
         off,
         tmap,
-        QPWeights(cfg.q_force, qx, cfg.r_current, cfg.r_rate, P, cfg.slack_weight),
+        QPWeights(
+            cfg.q_force, qx, cfg.r_current, cfg.r_rate, P, cfg.slack_weight, cfg.slack_weight / 100
+        ),
         row,
         off,
         0.0,
@@ -156,7 +158,7 @@ def _build(cfg: MPCConfig, p: WedgeClutchParams) -> _Machinery:
         frow,
         0.0,
         fmap,
-        QPWeights(cfg.q_fill, qfx, cfg.r_fill, 0.0, Pf, cfg.slack_weight),
+        QPWeights(cfg.q_fill, qfx, cfg.r_fill, 0.0, Pf, cfg.slack_weight, cfg.slack_weight / 100),
         frow,
         0.0,
         -np.inf,
@@ -191,6 +193,8 @@ class MPCController:
         self._cache: dict[WedgeClutchParams, _Machinery] = {}
         self._mach: _Machinery | None = None
         self._forced_failures = 0
+        if self.config.params is not None:
+            self.prepare()
         self.reset()
 
     @classmethod
@@ -216,6 +220,15 @@ class MPCController:
         self._mach_for_episode: _Machinery | None = None
         self.last_stats = {}
 
+    def prepare(self, params: WedgeClutchParams | None = None) -> None:
+        """Build (and cache) the models and solvers for ``params`` (default: the configured
+        ones) ahead of the first ``act``, so that its wall time is not counted in the loop."""
+        p = params if params is not None else self.config.params
+        if p is None:
+            raise ValueError("prepare() needs params when MPCConfig.params is None")
+        if p not in self._cache:
+            self._cache[p] = _build(self.config, p)
+
     def force_failures(self, n: int = 1) -> None:
         """Test hook: the next ``n`` solves are treated as solver failures."""
         self._forced_failures = int(n)
@@ -233,7 +246,8 @@ class MPCController:
         if phase == "track":
             qp = mach.track
             preview = np.asarray(info["reference_preview"], dtype=float)[: qp.N]
-            ref = (np.maximum(preview, cfg.preload) - d_F) / cfg.force_scale
+            f_hi = cfg.force_margin * cfg.force_limit  # never ask for more than the soft bound
+            ref = (np.clip(preview, cfg.preload, f_hi) - d_F) / cfg.force_scale
             p = qp.parameters(x, w, self._u_prev, ref)
         else:
             qp = mach.fill

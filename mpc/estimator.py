@@ -72,7 +72,9 @@ class ModeAwareKalmanFilter:
         models: prediction models (the control-step models are used).
         q_std: process noise std per step of ``[theta_m, omega_m, theta_wb, omega_wb, d_u, d_F]``.
         r_std: measurement noise std of ``[F_n [N], theta_m [rad], omega_m [rad/s]]``.
-        force_on: measured force [N] above which the plate counts as in contact.
+        force_on: measured force [N] above which the plate counts as in contact (default
+            ``1 N + 4 r_std[0]``); below it, contact is taken from the estimated wedge angle
+            (closed clearance), so sensor noise does not flip the mode during the fill.
     """
 
     def __init__(
@@ -80,7 +82,7 @@ class ModeAwareKalmanFilter:
         models: PredictionModels,
         q_std: np.ndarray,
         r_std: np.ndarray,
-        force_on: float = 1.0,
+        force_on: float | None = None,
         estimate_disturbance: bool = True,
     ) -> None:
         self.models = models
@@ -88,10 +90,10 @@ class ModeAwareKalmanFilter:
         self.Rn = np.diag(np.asarray(r_std, dtype=float) ** 2)
         if self.Qn.shape != (NX + 2, NX + 2) or self.Rn.shape != (3, 3):
             raise ValueError("q_std needs 6 entries and r_std 3 entries")
-        self.force_on = float(force_on)
+        self.force_on = 1.0 + 4.0 * float(r_std[0]) if force_on is None else float(force_on)
         self.estimate_disturbance = bool(estimate_disturbance)
         p = models.params
-        self._rt = p.R_cp * p.tan_alpha
+        self._theta_c = p.theta_contact
         self._release = (p.n * p.k_sc, p.R_cp * p.tan_alpha * p.F_rs)
         self.reset()
 
@@ -116,9 +118,9 @@ class ModeAwareKalmanFilter:
         return F, Bu, cc
 
     def _guess_mode(self, force_meas: float) -> int:
-        if force_meas > self.force_on:
+        x = self.xi  # the prior estimate
+        if force_meas > self.force_on or x[_I_THWB] >= self._theta_c:
             return SLIP_POS
-        x = self.xi
         k, t0 = self._release
         net = k * (x[_I_THM] - self.models.params.n * x[_I_THWB]) - t0
         if x[_I_THWB] <= 0.0 and net <= 0.0:

@@ -31,8 +31,10 @@ import numpy as np
 from .model import NX, DiscreteModel
 
 #: solvers of the fast QP path (``casadi.conic`` plugins) and the NLP path
-QP_SOLVERS = ("qrqp", "osqp", "daqp")
+QP_SOLVERS = ("daqp", "qrqp", "osqp")
 NLP_SOLVERS = ("ipopt",)
+#: largest bound violation of an accepted solution (currents [A], scaled outputs)
+FEAS_TOL = 1e-5
 
 
 @dataclass(frozen=True)
@@ -117,7 +119,7 @@ class CondensedQP:
         con_lo: float,
         con_hi: float,
         i_max: float,
-        solver: str = "qrqp",
+        solver: str = "daqp",
         max_iter: int | None = None,
         con_steps: tuple[int, ...] | None = None,
         shift_warm: bool = True,
@@ -332,11 +334,11 @@ class CondensedQP:
         else:
             start = self._cold()
         z, lam_x, lam_a, st, wall = self._call(g, lba, uba, *start)
-        success = self._ok(st, z)
+        success = self._ok(st, z, lba, uba)
         iters = int(st.get("iter_count", -1))
         if not success and warm:
             z, lam_x, lam_a, st, wall2 = self._call(g, lba, uba, *self._cold())
-            success = self._ok(st, z)
+            success = self._ok(st, z, lba, uba)
             wall += wall2
             iters = max(iters, 0) + int(st.get("iter_count", -1))
         if success:
@@ -356,9 +358,14 @@ class CondensedQP:
     def _cold(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return np.zeros(self.nz), np.zeros(self.nz), np.zeros(self.A.shape[0])
 
-    @staticmethod
-    def _ok(st: dict, z: np.ndarray) -> bool:
-        return bool(st.get("success", False)) and bool(np.all(np.isfinite(z)))
+    def _ok(self, st: dict, z: np.ndarray, lba: np.ndarray, uba: np.ndarray) -> bool:
+        """Solver success AND a primal-feasible answer (some plugins report success on an
+        ill-conditioned problem with violated bounds)."""
+        if not (st.get("success", False) and np.all(np.isfinite(z))):
+            return False
+        az = self.A @ z
+        viol = max(np.max(self.lbx - z), np.max(z - self.ubx), np.max(lba - az), np.max(az - uba))
+        return bool(viol <= FEAS_TOL)
 
     def _call(self, g, lba, uba, z0, lx, la):
         t0 = time.perf_counter()

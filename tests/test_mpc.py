@@ -1,0 +1,200 @@
+"""Unit tests of the MPC building blocks: models from the simulator's matrices, equilibrium
+targets, QP = LQR without active constraints, estimator, configuration errors."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip("casadi")
+
+from mpc import MPCConfig, MPCController  # noqa: E402
+from mpc.estimator import DisturbanceObserver, ModeAwareKalmanFilter  # noqa: E402
+from mpc.model import (  # noqa: E402
+    PredictionModels,
+    discrete_model,
+    lqr,
+    reduce_state,
+    steady_state,
+    steady_state_map,
+)
+from mpc.qp import CondensedQP, QPWeights  # noqa: E402
+from wedge_env import Discretisation, WedgeClutchParams, advance  # noqa: E402
+from wedge_env.integrator import output_force  # noqa: E402
+from wedge_env.modes import OPEN, SLIP_POS  # noqa: E402
+
+
+def test_mpc_does_not_import_agents_and_wedge_env_stays_casadi_free():
+    code = (
+        "import sys, mpc; assert 'agents' not in sys.modules; "
+        "assert not any(m.startswith('agents') for m in sys.modules)"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+@pytest.mark.parametrize("alpha", [10.0, 6.5])
+def test_reduced_slip_model_is_the_simulators_exact_step(alpha):
+    p = WedgeClutchParams(alpha_deg=alpha)
+    disc = Discretisation(p)
+    m = discrete_model(disc, SLIP_POS, 1e-3)
+    x, _ = p.equilibrium_state(3000.0)
+    x = np.array(x)
+    x[1] += 2.0  # motor moving: a real transient, still slipping with F > 0
+    x_sim, mode = advance(disc, x, SLIP_POS, 1.3, 1e-3)
+    assert mode == SLIP_POS
+    np.testing.assert_allclose(m.step(reduce_state(x), 1.3), reduce_state(x_sim), rtol=1e-10)
+    F_sim = output_force(disc.modes, mode, x_sim)
+    assert m.C @ reduce_state(x_sim) + m.f0 == pytest.approx(F_sim, rel=1e-9)
+
+
+def test_reduced_open_model_is_the_simulators_exact_step():
+    p = WedgeClutchParams()
+    disc = Discretisation(p)
+    m = discrete_model(disc, OPEN, 1e-2)
+    x = np.array([5.0, 80.0, 0.03, 0.5, 0.0, 0.0])
+    x_sim, mode = advance(disc, x, OPEN, 5.0, 1e-2)
+    assert mode == OPEN
+    np.testing.assert_allclose(m.step(reduce_state(x), 5.0), reduce_state(x_sim), rtol=1e-10)
+
+
+@pytest.mark.parametrize("alpha", [10.0, 6.842773, 6.5, 6.0])
+def test_steady_state_matches_the_static_balance(alpha):
+    """The equilibrium solved from the discrete model is MODEL.md's static balance; below the
+    critical angle the holding current of a large force is negative (the gain flips sign)."""
+    p = WedgeClutchParams(alpha_deg=alpha)
+    m = PredictionModels.build(p, 1e-3, 1e-2).slip
+    F = 5000.0
+    x, current = steady_state(m, F)
+    x_ref, i_ref = p.equilibrium_state(F)
+    assert current == pytest.approx(i_ref, abs=1e-9)
+    np.testing.assert_allclose(x, reduce_state(x_ref), rtol=1e-8, atol=1e-9)
+    if alpha < p.critical_angle_deg - 0.1:
+        assert current < 0
+    S, s0 = steady_state_map(m)
+    np.testing.assert_allclose(
+        S @ np.r_[F, np.zeros(4)] + s0, np.r_[x, current], rtol=1e-7, atol=1e-6
+    )
+
+
+def _track_qp(p, solver, N=30, con=True):
+    m = PredictionModels.build(p, 1e-3, 1e-2).slip
+    row, off = m.C / 1e3, m.f0 / 1e3
+    qx = np.array([0.0, 1e-6, 0.0, 0.0])
+    Q = 100.0 * np.outer(row, row) + np.diag(qx)
+    P, K = lqr(m, Q, 0.01)
+    tmap = steady_state_map(m, row, off)
+    qp = CondensedQP(
+        m,
+        N,
+        row,
+        off,
+        tmap,
+        QPWeights(100.0, qx, 0.01, 0.0, P),
+        row if con else None,
+        off,
+        0.0,
+        22.5,
+        5.0,
+        solver,
+    )
+    return m, qp, K, tmap
+
+
+@pytest.mark.parametrize("solver", ["qrqp", "osqp", "daqp", "ipopt"])
+def test_unconstrained_mpc_with_riccati_terminal_cost_is_the_lqr(solver):
+    """With no active constraint and a constant reference, the first move of the MPC with the
+    DARE terminal cost equals the infinite-horizon LQR law (unstable plant, 6.5 deg)."""
+    p = WedgeClutchParams(alpha_deg=6.5)
+    m, qp, K, (S, s0) = _track_qp(p, solver)
+    x_eq, _ = steady_state(m, 3000.0)
+    x0 = x_eq + np.array([0.02, 0.5, 1e-5, 2e-3])
+    w = np.zeros(4)
+    res = qp.solve(qp.parameters(x0, w, 0.0, np.full(qp.N, 3.0)))
+    assert res.success
+    ss = S @ np.r_[3.0, w] + s0
+    u_lqr = ss[4] - K @ (x0 - ss[:4])
+    assert abs(u_lqr) < 4.0  # the constraint is not active
+    assert res.plan[0] == pytest.approx(u_lqr, rel=2e-3, abs=2e-3)
+
+
+@pytest.mark.parametrize("solver", ["qrqp", "daqp"])
+def test_soft_force_bound_limits_the_predicted_force(solver):
+    """The reference at the soft bound (22.5 kN) with the motor running into the clamp: the
+    unconstrained plan overshoots the bound, the constrained one less, and its slack is
+    exactly the remaining violation."""
+    p = WedgeClutchParams()
+    m, qp, _, _ = _track_qp(p, solver, con=True)
+    x0, _ = steady_state(m, 22000.0)
+    x0[1] += 40.0  # motor running into the clamp [rad/s]
+    prm = qp.parameters(x0, np.zeros(4), 0.0, np.full(qp.N, 22.5))
+    _, qp_free, _, _ = _track_qp(p, solver, con=False)
+    res_free = qp_free.solve(prm)
+    F_free = qp_free.predict_output(prm, res_free.plan, m.C, m.f0).max()
+    res = qp.solve(prm)
+    assert res.success and res_free.success
+    F_con = qp.predict_output(prm, res.plan, m.C, m.f0).max()
+    assert F_free > 22.5e3 + 30.0
+    assert F_con < F_free - 20.0
+    assert res.slack[0] * 1e3 == pytest.approx(F_con - 22.5e3, rel=1e-3, abs=0.1)
+
+
+def test_disturbance_observer_recovers_an_additive_disturbance():
+    p = WedgeClutchParams(alpha_deg=10.0)
+    models = PredictionModels.build(p, 1e-3, 1e-2)
+    m = models.slip
+    obs = DisturbanceObserver(models, 0.2)
+    w_true = np.array([0.0, 0.01, 0.0, -0.002])
+    x, _ = steady_state(m, 2000.0)
+    for _ in range(200):
+        obs.update(x, SLIP_POS, m.C @ x + m.f0 + 7.0)
+        obs.applied(1.0)
+        x = m.A @ x + m.B * 1.0 + m.c + w_true
+    np.testing.assert_allclose(obs.w, w_true, atol=1e-9)
+    assert obs.d_F == pytest.approx(7.0, abs=1e-6)
+
+
+def test_kalman_filter_tracks_the_slip_state_from_the_sensors():
+    p = WedgeClutchParams(alpha_deg=6.5)
+    models = PredictionModels.build(p, 1e-3, 1e-2)
+    m = models.slip
+    kf = ModeAwareKalmanFilter(models, np.array(MPCConfig.kf_q_std), np.array([2.0, 1e-4, 1e-2]))
+    x, current = steady_state(m, 3000.0)
+    x = x + np.array([0.0, 0.0, 2e-6, 0.0])  # slightly off the (unstable) equilibrium
+    kf.reset(x + np.array([0.01, 0.0, 0.0, 0.0]))
+    kf._started = True
+    for _ in range(300):
+        y = np.array([m.C @ x + m.f0, x[0], x[1]])
+        assert kf.update(y) == SLIP_POS
+        kf.predict(current)
+        x = m.step(x, current)
+    assert abs(m.C @ kf.x + m.f0 + kf.d_F - (m.C @ x + m.f0)) < 1.0  # force within 1 N
+    assert kf.x[0] == pytest.approx(x[0], abs=1e-4)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [{"solver": "cplex"}, {"horizon": 60}, {"information": "psychic"}, {"max_current": 0.0}],
+)
+def test_bad_config_raises(kwargs):
+    with pytest.raises(ValueError):
+        MPCConfig(**kwargs)
+
+
+def test_act_returns_a_bounded_float32_action_and_stats():
+    p = WedgeClutchParams()
+    ctrl = MPCController(MPCConfig(params=p))
+    x = np.zeros(6)
+    info = {
+        "state": x,
+        "mode": "home",
+        "F_n": 0.0,
+        "reference_preview": np.zeros(50),
+        "params": p,
+    }
+    a = ctrl.act(np.zeros(9, np.float32), info)
+    assert a.shape == (1,) and a.dtype == np.float32 and -1.0 <= a[0] <= 1.0
+    assert a[0] == pytest.approx(1.0)  # the fill starts at the current limit
+    st = ctrl.last_stats
+    assert st["phase"] == "fill" and not st["fallback"] and st["wall_s"] > 0
+    assert {"status", "iterations", "wall_s", "fallback"} <= set(st)

@@ -1,0 +1,187 @@
+"""Closed-loop episodes of the MPC on the registered envs (issue 4's acceptance tests).
+
+Each episode is 1500 steps at about 0.2-0.4 ms per step; the budget is 1-2 seeds per case.
+"""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+pytest.importorskip("casadi")
+
+import wedge_env  # noqa: E402, F401  (registers the ids)
+from mpc import MPCConfig, MPCController  # noqa: E402
+from wedge_env import WedgeClutchParams  # noqa: E402
+from wedge_env.rollout import run_episode  # noqa: E402
+
+#: issue 4's RMSE bound: 3 % of the final reference force, after the fill
+RMSE_PCT = 3.0
+
+
+def _episode(env_id, controller, seed, **env_kwargs):
+    env = gym.make(env_id, **env_kwargs)
+    try:
+        return run_episode(env, controller, seed)
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize(
+    ("env_id", "kwargs"),
+    [
+        ("WedgeClutch-v0", {}),
+        ("WedgeClutchUnstable-v0", {}),
+        ("WedgeClutch-v0", {"alpha_deg": 6.0}),
+        ("WedgeClutch-v0", {"alpha_deg": 6.842773}),  # the critical angle
+        ("WedgeClutch-v0", {"alpha_deg": 7.3}),
+    ],
+)
+@pytest.mark.parametrize("seed", [0, 1])
+def test_oracle_mpc_tracks_without_termination(env_id, kwargs, seed):
+    ctrl = MPCController(MPCConfig(information="oracle"))
+    rec = _episode(env_id, ctrl, seed, observation="state", **kwargs)
+    m = rec.metrics
+    assert rec.termination == ""
+    assert len(rec.t) == 1500
+    assert m.rmse_pct < RMSE_PCT, m
+    assert not any(s["fallback"] for s in rec.stats)
+    # the fill and the engaged phase were both used; the fill took < 0.32 s (0.29 s at 6 deg)
+    phases = [s["phase"] for s in rec.stats]
+    assert phases[0] == "fill" and phases[-1] == "track"
+    assert phases.index("track") < 320
+    # the current limit was respected by the plan itself
+    assert np.max(np.abs(rec.current)) <= 5.0 + 1e-9
+
+
+@pytest.mark.parametrize(("mu_plant", "seed"), [(0.14, 0), (0.10, 1)])
+def test_mu_c_mismatch_at_7_deg_is_offset_free(mu_plant, seed):
+    """Plant mu_c = 0.14 at 7 deg is unstable (alpha* = 7.97 deg) while the model (0.12) is
+    stable, and the reverse-signed error 0.10: no self-lock, and the disturbance estimate
+    removes the steady-state error."""
+    model = WedgeClutchParams(alpha_deg=7.0, mu_c=0.12)
+    plant = model.replace(mu_c=mu_plant)
+    assert plant.slip_stable == (mu_plant < 0.12)
+    ctrl = MPCController(MPCConfig(params=model))
+    rec = _episode("WedgeClutchNearCritical-v0", ctrl, seed, mu_c=mu_plant)
+    assert rec.termination == ""
+    F2 = rec.reference[-1]
+    last = rec.t > rec.t[-1] - 0.2  # the last 0.2 s hold F_2
+    err = rec.force[last] - rec.reference[last]
+    assert np.max(np.abs(err)) < 0.005 * F2
+    assert rec.metrics.rmse_pct < RMSE_PCT
+
+
+def test_mismatch_without_disturbance_estimate_leaves_an_offset():
+    """The same mismatch with the disturbance estimate off: a steady-state error remains (so
+    the test above measures the estimator, not luck)."""
+    model = WedgeClutchParams(alpha_deg=7.0, mu_c=0.12)
+    ctrl = MPCController(MPCConfig(params=model, disturbance_gain=0.0))
+    rec = _episode("WedgeClutchNearCritical-v0", ctrl, 0, mu_c=0.14)
+    assert rec.termination == ""
+    last = rec.t > rec.t[-1] - 0.2
+    err = np.mean(rec.force[last] - rec.reference[last])
+    assert abs(err) > 2.0
+
+
+@pytest.mark.parametrize(
+    ("env_id", "noise"),
+    [("WedgeClutch-v0", 0.0), ("WedgeClutchUnstable-v0", 0.0), ("WedgeClutchUnstable-v0", 20.0)],
+)
+def test_sensors_only_with_kalman_filter(env_id, noise):
+    cfg = MPCConfig(information="sensors", kf_r_std=(noise + 1.0, 1e-4, 1e-2))
+    ctrl = MPCController(cfg)
+    rec = _episode(env_id, ctrl, 0, observation="sensors", sensor_noise=noise)
+    assert rec.termination == ""
+    assert rec.metrics.rmse_pct < RMSE_PCT
+    assert {s["mode"] for s in rec.stats} == {"home", "open", "slip+"}  # estimated modes
+
+
+def test_sensors_setting_does_not_read_the_true_state():
+    """Hide ``info["state"]``: the sensors controller still runs."""
+
+    class Hide(gym.Wrapper):
+        def _strip(self, info):
+            return {k: v for k, v in info.items() if k not in ("state", "mode", "F_n")}
+
+        def reset(self, **kw):
+            obs, info = self.env.reset(**kw)
+            return obs, self._strip(info)
+
+        def step(self, action):
+            obs, r, term, trunc, info = self.env.step(action)
+            self.last_info = info
+            return obs, r, term, trunc, self._strip(info)
+
+    env = Hide(gym.make("WedgeClutchUnstable-v0", episode_seconds=0.5))
+    ctrl = MPCController(MPCConfig(information="sensors", params=WedgeClutchParams(alpha_deg=6.5)))
+    obs, info = env.reset(seed=3)
+    ctrl.reset(3)
+    for _ in range(500):
+        obs, _, term, trunc, info = env.step(ctrl.act(obs, info))
+        assert not term
+        if trunc:
+            break
+    assert env.last_info["mode"] == "slip+"
+    assert abs(env.last_info["F_n"] - env.last_info["reference"]) < 0.03 * 2000.0
+
+
+def test_soft_force_bound_prevents_overload():
+    """force_limit below the drawn holding force: the MPC holds the soft bound (0.9 of the
+    limit) instead of overloading."""
+    ctrl = MPCController(MPCConfig(force_limit=4000.0))
+    rec = _episode("WedgeClutch-v0", ctrl, 1, force_limit=4000.0)  # seed 1: F_2 = 5.8 kN
+    assert rec.reference[-1] > 4000.0
+    assert rec.termination == ""
+    assert rec.force.max() < 4000.0
+    assert rec.force[-1] == pytest.approx(3600.0, abs=20.0)
+
+
+@pytest.mark.parametrize("solver", ["qrqp", "osqp", "ipopt"])
+def test_other_solvers_close_the_loop(solver):
+    ctrl = MPCController(MPCConfig(solver=solver))
+    rec = _episode("WedgeClutchUnstable-v0", ctrl, 0, episode_seconds=0.7)
+    assert rec.termination == ""
+    assert rec.metrics.rmse_pct < RMSE_PCT
+    assert {s["solver"] for s in rec.stats} == {solver}
+
+
+def test_forced_solver_failures_fall_back_and_are_flagged():
+    """40 consecutive failures while holding the unstable clutch: the loop keeps running on
+    the rest of the last plan and then the LQR law, flags every such step, and does not
+    self-lock."""
+    env = gym.make("WedgeClutchUnstable-v0")
+    ctrl = MPCController(MPCConfig())
+    obs, info = env.reset(seed=0)
+    ctrl.reset(0)
+    flags = []
+    for k in range(1500):
+        if k == 500:
+            ctrl.force_failures(40)
+        obs, _, term, trunc, info = env.step(ctrl.act(obs, info))
+        flags.append(ctrl.last_stats["fallback"])
+        assert not term
+        if trunc:
+            break
+    flags = np.array(flags)
+    assert flags[500:540].all() and not flags[:500].any() and not flags[540:].any()
+    assert abs(info["F_n"] - info["reference"]) < 0.03 * info["reference"]
+
+
+def test_tiny_iteration_limit_fails_every_solve_without_crashing():
+    ctrl = MPCController(MPCConfig(solver="qrqp", max_iter=1))
+    rec = _episode("WedgeClutch-v0", ctrl, 0, episode_seconds=0.4)
+    assert len(rec.t) == 400
+    fb = [s["fallback"] for s in rec.stats]
+    assert sum(fb) > 300
+    assert all(np.isfinite(rec.current)) and np.max(np.abs(rec.current)) <= 5.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("alpha", [10.0, 7.3, 6.842773, 6.5, 6.0])
+@pytest.mark.parametrize("information", ["oracle", "sensors"])
+def test_sweep_many_seeds(alpha, information):
+    ctrl = MPCController(MPCConfig(information=information))
+    for seed in range(10):
+        rec = _episode("WedgeClutch-v0", ctrl, seed, alpha_deg=alpha)
+        assert rec.termination == ""
+        assert rec.metrics.rmse_pct < RMSE_PCT
