@@ -1,0 +1,188 @@
+"""The benchmark end to end on its tiny configuration, and its pieces."""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import json
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from experiments import benchmark as bm
+
+PNGS = (
+    "tracking_alpha_10.png",
+    "tracking_alpha_6.5.png",
+    "tracking_overview.png",
+    "metric_by_angle.png",
+    "success_map.png",
+)
+
+
+def _shipped(env_id: str) -> bool:
+    try:
+        import agents
+
+        return env_id in agents.shipped_policies()
+    except Exception:
+        return False
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench")
+    cfg = replace(bm.PRESETS["tiny"], progress=False)
+    res = bm.run_benchmark(cfg, out)
+    with (out / "benchmark.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    return cfg, res, rows
+
+
+def test_tiny_writes_every_output(tiny):
+    cfg, res, _ = tiny
+    out = res.out_dir
+    for name in ("benchmark.csv", "benchmark.md", "benchmark_meta.json", "success_map.csv"):
+        assert (out / name).stat().st_size > 0, name
+    for name in PNGS:
+        data = (out / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000, name
+    md = (out / "benchmark.md").read_text()
+    assert "| controller | alpha=10 | alpha=6.5 |" in md
+    assert "| pi |" in md and "Aggregates over seeds" in md
+    meta = json.loads((out / "benchmark_meta.json").read_text())
+    assert meta["seeds"] == cfg.seeds
+    assert meta["versions"]["numpy"] == np.__version__
+    assert "commit" in meta["git"]
+    assert meta["config"]["name"] == "tiny"
+
+
+def test_csv_has_one_finite_row_per_controller_scenario_seed(tiny):
+    cfg, res, rows = tiny
+    skipped = res.meta["skipped"]
+    ran = {r["controller"] for r in rows}
+    # every configured controller either ran or is listed as skipped, with a reason
+    for c in cfg.controllers:
+        assert c in ran or any(k == c or k.startswith(c + "@") for k in skipped), c
+    keys = [(r["controller"], r["scenario"], int(r["seed"])) for r in rows]
+    assert len(keys) == len(set(keys))
+    for c in ran:
+        expect = {(c, s, seed) for s in cfg.scenarios for seed in cfg.seeds}
+        expect -= {
+            (c, k.split("@", 1)[1], seed)
+            for k in skipped
+            if k.startswith(c + "@")
+            for seed in cfg.seeds
+        }
+        assert {k for k in keys if k[0] == c} == expect
+    for r in rows:
+        for k in (
+            "rmse_n",
+            "rmse_pct",
+            "overshoot_pct",
+            "effort",
+            "compute_us_median",
+            "compute_us_p99",
+            "F_final",
+        ):
+            assert math.isfinite(float(r[k])), (k, r)
+        settle = float(r["settle_s"])  # "inf" when never settled: still a valid float
+        assert settle >= 0.0
+        ok = r["termination"] == "none" and float(r["rmse_pct"]) <= 5.0
+        assert int(r["success"]) == int(ok)
+        assert int(r["self_lock"]) == (r["termination"] == "self_lock")
+
+
+def test_identical_episodes_for_every_controller(tiny):
+    _, _, rows = tiny
+    by_episode: dict[tuple[str, str], set[str]] = {}
+    for r in rows:
+        by_episode.setdefault((r["scenario"], r["seed"]), set()).add(r["F_final"])
+    assert all(len(v) == 1 for v in by_episode.values())
+
+
+def test_pi_succeeds_at_10_deg_and_failures_are_recorded(tiny):
+    _, res, rows = tiny
+    pi10 = [r for r in rows if r["controller"] == "pi" and r["scenario"] == "alpha=10"]
+    assert pi10 and all(r["success"] == "1" and float(r["rmse_pct"]) < 2.0 for r in pi10)
+    # open loop cannot hold the unstable slip at 6.5 deg: recorded as a failure
+    ff = [r for r in rows if r["controller"] == "feedforward" and r["scenario"] == "alpha=6.5"]
+    assert ff and all(r["success"] == "0" and float(r["rmse_pct"]) > 20.0 for r in ff)
+    # the fixed-gain PI degrades at small angles (measured about 11 % RMSE at 3 deg)
+    cell = [c for c in res.success_map if c["controller"] == "pi" and c["alpha_deg"] == 3.0]
+    assert cell and cell[0]["success_rate"] == 0.0 and cell[0]["rmse_pct_mean"] > 5.0
+    assert not cell[0]["slip_stable"]  # tan(3 deg) < 0.12: unstable slip model
+
+
+def test_mpc_and_ppo_included_when_present(tiny):
+    _, res, rows = tiny
+    ran = {r["controller"] for r in rows}
+    skipped = res.meta["skipped"]
+    if importlib.util.find_spec("casadi") is not None:
+        assert {"mpc-oracle", "mpc-sensors"} <= ran, skipped
+    if _shipped("WedgeClutchRandom-v0"):
+        assert "ppo-random" in ran, skipped
+    else:
+        assert any(k.startswith("ppo-random") for k in skipped)
+
+
+def test_unavailable_controller_is_noted(monkeypatch, capsys, tmp_path):
+    def missing(env, sc):
+        raise bm.Unavailable("package xyz not installed")
+
+    monkeypatch.setitem(bm.CONTROLLERS, "ghost", bm.ControllerSpec("ghost", missing, "test"))
+    code = bm.main(
+        [
+            "--tiny",
+            "--controllers",
+            "ghost,feedforward",
+            "--scenarios",
+            "alpha=10",
+            "--map-seeds",
+            "0",
+            "--no-plots",
+            "--no-progress",
+            "--out",
+            str(tmp_path),
+        ]
+    )
+    assert code == 0
+    out = capsys.readouterr().out
+    assert "NOTE: skipped ghost" in out and "package xyz not installed" in out
+    rows = list(csv.DictReader((tmp_path / "benchmark.csv").open()))
+    assert {r["controller"] for r in rows} == {"feedforward"}
+    assert "ghost" in (tmp_path / "benchmark.md").read_text()
+
+
+def test_aggregate_mean_and_spread():
+    def result(seed, rmse, settle, term=""):
+        row = {
+            "rmse_n": 10 * rmse,
+            "rmse_pct": rmse,
+            "overshoot_pct": 1.0,
+            "settle_s": settle,
+            "effort": 2.0,
+            "self_lock": int(term == "self_lock"),
+            "overload": 0,
+            "success": int(rmse <= 5 and not term),
+        }
+        return bm.Result("c", "s", seed, row, np.array([1e-6, 3e-6]))
+
+    agg = bm.aggregate([result(0, 1.0, 0.1), result(1, 3.0, math.inf, "self_lock")])
+    a = agg[0]
+    assert a["n"] == 2 and a["rmse_pct_mean"] == 2.0 and a["rmse_pct_std"] == 1.0
+    assert (a["rmse_pct_min"], a["rmse_pct_max"]) == (1.0, 3.0)
+    assert a["success_rate"] == 0.5 and a["self_lock_rate"] == 0.5
+    assert a["settle_s_mean"] == 0.1 and a["settled"] == 1
+    assert a["compute_us_median"] == pytest.approx(2.0)
+
+
+def test_bad_config_names_the_culprit():
+    with pytest.raises(ValueError, match="unknown controller 'nope'"):
+        bm.BenchmarkConfig(controllers=("nope",))
+    with pytest.raises(ValueError, match="unknown scenario"):
+        bm.BenchmarkConfig(scenarios=("alpha=11",))
+    with pytest.raises(ValueError, match="n_seeds"):
+        bm.BenchmarkConfig(n_seeds=0)
