@@ -1,0 +1,163 @@
+"""Speed of the MPC: per-step solve time of the QP path vs IPOPT on the same episodes.
+
+``python experiments/bench_mpc.py [--seeds 2] [--solvers daqp qrqp osqp ipopt]
+[--out results/bench_mpc.md]``
+
+Every solver runs the same episodes (WedgeClutch-v0 at 10 deg and WedgeClutchUnstable-v0 at
+6.5 deg, oracle state, the same seeds), interleaved episode by episode so that the load of other
+processes on the machine hits all solvers alike. All solvers solve the SAME condensed QP
+(``ipopt`` through ``casadi.nlpsol`` with constant Hessian/Jacobian flags), so the closed loops
+are identical up to solver tolerances and the times compare like with like. Reported per
+solver: the solver call's wall time (``last_stats["wall_s"]``) and the whole ``act`` call
+(estimator, QP assembly, solve) per control step, median / p99 / max, split by phase (fill on
+the open-mode model, tracking on the slip model), the RMSE (a sanity check that the loops agree)
+and the fallbacks. The targets of issue 4: QP median <= 1 ms, p99 <= 3 ms, >= 5x faster than
+IPOPT.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+CASES = (("WedgeClutch-v0", 10.0), ("WedgeClutchUnstable-v0", 6.5))
+
+
+def run_case(env_id: str, solver: str, seed: int) -> dict:
+    """One episode with ``solver``; returns the per-step times [s] and metrics."""
+    import gymnasium as gym
+
+    import wedge_env  # noqa: F401
+    from mpc import MPCConfig, MPCController
+    from wedge_env.rollout import run_episode
+
+    env = gym.make(env_id)
+    params = env.unwrapped.params
+    t0 = time.perf_counter()
+    ctrl = MPCController(MPCConfig(solver=solver, params=params))  # builds the solvers
+    build_s = time.perf_counter() - t0
+    rec = run_episode(env, ctrl, seed)
+    env.close()
+    stats = rec.stats
+    return {
+        "solve": np.array([s["wall_s"] for s in stats]),
+        "act": np.array([s["act_s"] for s in stats]),
+        "phase": np.array([s["phase"] for s in stats]),
+        "iters": np.array([s["iterations"] for s in stats]),
+        "fallbacks": int(sum(s["fallback"] for s in stats)),
+        "rmse_pct": rec.metrics.rmse_pct,
+        "termination": rec.termination,
+        "build_s": build_s,
+    }
+
+
+def _us(x: np.ndarray, q: float | str) -> float:
+    if x.size == 0:
+        return float("nan")
+    if q == "max":
+        return float(np.max(x) * 1e6)
+    return float(np.percentile(x, q) * 1e6)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=2, help="episodes per case")
+    ap.add_argument("--solvers", nargs="+", default=["daqp", "qrqp", "osqp", "ipopt"])
+    ap.add_argument("--out", default=str(ROOT / "results" / "bench_mpc.md"))
+    args = ap.parse_args(argv)
+
+    load0 = os.getloadavg()
+    t_start = time.perf_counter()
+    runs: dict[str, list[dict]] = {s: [] for s in args.solvers}
+    for env_id, _alpha in CASES:
+        for seed in range(args.seeds):
+            for solver in args.solvers:  # interleaved: the same background load for all
+                runs[solver].append(run_case(env_id, solver, seed))
+                print(f"  {env_id} seed {seed} {solver}: done", file=sys.stderr)
+    load1 = os.getloadavg()
+
+    rows = []
+    for solver, rs in runs.items():
+        solve = np.concatenate([r["solve"] for r in rs])
+        act = np.concatenate([r["act"] for r in rs])
+        phase = np.concatenate([r["phase"] for r in rs])
+        iters = np.concatenate([r["iters"] for r in rs])
+        rows.append(
+            {
+                "solver": solver,
+                "steps": solve.size,
+                "med": _us(solve, 50),
+                "p99": _us(solve, 99),
+                "max": _us(solve, "max"),
+                "act_med": _us(act, 50),
+                "act_p99": _us(act, 99),
+                "fill_med": _us(solve[phase == "fill"], 50),
+                "fill_p99": _us(solve[phase == "fill"], 99),
+                "track_med": _us(solve[phase == "track"], 50),
+                "track_p99": _us(solve[phase == "track"], 99),
+                "iters": float(np.mean(iters)) if np.all(iters >= 0) else float("nan"),
+                "rmse": [r["rmse_pct"] for r in rs],
+                "fallbacks": sum(r["fallbacks"] for r in rs),
+                "terminations": sum(bool(r["termination"]) for r in rs),
+                "build_ms": 1e3 * float(np.median([r["build_s"] for r in rs])),
+            }
+        )
+    ref = next((r for r in rows if r["solver"] == "ipopt"), None)
+    lines = [
+        "# MPC solve time per control step: QP path vs IPOPT",
+        "",
+        f"Episodes: {', '.join(f'{e} ({a:g} deg)' for e, a in CASES)}, seeds 0..{args.seeds - 1},"
+        " oracle state, 1500 steps each; every solver solves the same condensed QP "
+        "(IPOPT via nlpsol). Times in microseconds per control step.",
+        "",
+        "| solver | steps | solve med | solve p99 | solve max | act med | act p99 | "
+        "fill med / p99 | track med / p99 | mean iters | x faster than IPOPT (med / p99) | "
+        "RMSE % per episode | fallbacks | terminations | build ms |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        if ref is not None and r is not ref:
+            speed = f"{ref['med'] / r['med']:.1f} / {ref['p99'] / r['p99']:.1f}"
+        else:
+            speed = "-"
+        iters = "n/a" if np.isnan(r["iters"]) else f"{r['iters']:.1f}"
+        lines.append(
+            f"| {r['solver']} | {r['steps']} | {r['med']:.0f} | {r['p99']:.0f} | {r['max']:.0f} "
+            f"| {r['act_med']:.0f} | {r['act_p99']:.0f} | {r['fill_med']:.0f} / "
+            f"{r['fill_p99']:.0f} | {r['track_med']:.0f} / {r['track_p99']:.0f} | {iters} | "
+            f"{speed} | {' '.join(f'{x:.2f}' for x in r['rmse'])} | {r['fallbacks']} | "
+            f"{r['terminations']} | {r['build_ms']:.0f} |"
+        )
+    wall = time.perf_counter() - t_start
+    lines += [
+        "",
+        f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python "
+        f"{platform.python_version()}; load average {load0[0]:.2f} at the start and "
+        f"{load1[0]:.2f} at the end (other processes share the cores, so absolute times "
+        f"are upper bounds; the solvers ran interleaved, so the ratios are fair). "
+        f"Wall time of the benchmark: {wall:.0f} s.",
+        "",
+        "Targets (issue 4): QP median <= 1000 us, p99 <= 3000 us, >= 5x faster than IPOPT. "
+        "`solve` is the CasADi solver call (plus a cold retry if a warm start failed); `act` "
+        "is the whole controller call. daqp does not report iterations through CasADi.",
+    ]
+    text = "\n".join(lines) + "\n"
+    print(text)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text)
+    print(f"wrote {out}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
