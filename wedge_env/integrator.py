@@ -1,10 +1,15 @@
 """Exact, event-located integration of the hybrid wedge clutch.
 
 With the current held over a step, every mode's flow is ``z(tau) = expm(M tau) z0`` for
-``z = [x, I, 1]``. :class:`Discretisation` caches, per mode and step size, one stacked matrix
-that gives in a single product the state at the end of the step AND every guard sampled at
-``n_sub + 1`` points inside the step. A sign change of a sampled guard brackets a switch, which is
-then refined by safeguarded Newton on the exact flow; the step continues in the new mode.
+``z = [x, I, 1]``. :class:`Discretisation` caches, per mode and step size, kernels that give in
+a single product the state at the end of the step AND every guard and its time derivative sampled
+at ``n_sub + 1`` points inside the step (sub-intervals short against the fastest mode).
+
+A switch is found in a sub-interval either by a sign change of a sampled guard or, when a guard
+has a local maximum between two negative samples that may reach zero (a graze: stick-slip
+chatter makes these common), by locating that maximum on the exact flow. The root is then refined
+by safeguarded Newton on the exact flow, the transition law of MODEL.md is applied, and the step
+continues in the new mode on the same sub-interval grid.
 
 The same kernel serves :func:`wedge_env.simulate`, the single env and the vectorised env.
 """
@@ -15,11 +20,12 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.linalg import expm
+from scipy.linalg import matrix_balance
 
 from .modes import (
     G_CONTACT,
     G_HOME,
+    G_NONE,
     G_RELEASE,
     G_RELSPEED,
     G_SEPARATE,
@@ -27,6 +33,7 @@ from .modes import (
     G_SLIP_POS,
     HOME,
     IN_CONTACT,
+    MODE_KEYS,
     N_GUARDS,
     OM_WB,
     OPEN,
@@ -44,19 +51,90 @@ from .params import WedgeClutchParams
 
 #: guard sub-samples per 1 ms (MODEL.md asks for at least 4; chatter switches are ~0.5 ms apart)
 SAMPLES_PER_MS = 8
+#: largest phase [rad] of the fastest mode over one guard sub-interval
+MAX_SUB_PHASE = 1.0
 #: event-time tolerance of the root refinement [s]
 EVENT_TOL = 1e-12
 #: at most this many switches inside one step (guards against Zeno behaviour)
 MAX_EVENTS_PER_STEP = 200
+#: a guard maximum between samples counts as a crossing only above this many roundings
+GRAZE_ROUNDING = 64.0 * np.finfo(float).eps
+#: a guard touched by a switch is probed this long after it [s] to see which way it goes
+TOUCH_PROBE = 1e-9
+#: largest balanced norm times sub-interval length: the local Taylor series converges fast
+TAYLOR_RADIUS = 2.5
+#: highest Taylor order kept for the flow inside a sub-interval
+TAYLOR_MAX_ORDER = 40
+#: kernels cached per Discretisation (nominal step sizes; remainders reuse them)
+MAX_CACHED_KERNELS = 256
 
 
 class ZenoError(RuntimeError):
     """Raised when the hybrid model switches too often inside one step."""
 
 
-def n_samples(h: float) -> int:
-    """Number of guard sub-intervals used for a step of ``h`` seconds."""
-    return max(4, math.ceil(h * 1e3 * SAMPLES_PER_MS - 1e-9))
+def n_samples(h: float, rate: float = 0.0) -> int:
+    """Number of guard sub-intervals for a step of ``h`` seconds: at least 4, at least
+    ``SAMPLES_PER_MS`` per ms, and at least ``h rate / MAX_SUB_PHASE`` (``rate`` [1/s]: how
+    fast the fastest mode turns, see :attr:`Discretisation.rate`)."""
+    n = max(4, math.ceil(h * 1e3 * SAMPLES_PER_MS - 1e-9))
+    if rate > 0.0:
+        n = max(n, math.ceil(h * rate / MAX_SUB_PHASE - 1e-9))
+    return n
+
+
+# Pade(13) coefficients and the norm bound of Higham (2005) for the scaling and squaring expm
+_PADE13 = (
+    64764752532480000.0, 32382376266240000.0, 7771770303897600.0, 1187353796428800.0,
+    129060195264000.0, 10559470521600.0, 670442572800.0, 33522128640.0, 1323241920.0,
+    40840800.0, 960960.0, 16380.0, 182.0, 1.0,
+)  # fmt: skip
+_THETA13 = 5.371920351148152
+
+
+def _expm_pade(A: np.ndarray) -> np.ndarray:
+    """``expm(A)`` of a small (balanced) matrix: scaling and squaring with Pade(13), numpy only
+    (no threaded BLAS calls: ``scipy.linalg.expm`` can take milliseconds on a busy machine)."""
+    nrm = float(np.abs(A).sum(axis=0).max())
+    s = max(0, math.ceil(math.log2(nrm / _THETA13))) if nrm > _THETA13 else 0
+    A = A / 2.0**s
+    b = _PADE13
+    ident = np.eye(A.shape[0])
+    A2 = A @ A
+    A4 = A2 @ A2
+    A6 = A4 @ A2
+    U = A @ (A6 @ (b[13] * A6 + b[11] * A4 + b[9] * A2) + b[7] * A6 + b[5] * A4 + b[3] * A2
+             + b[1] * ident)  # fmt: skip
+    V = A6 @ (b[12] * A6 + b[10] * A4 + b[8] * A2) + b[6] * A6 + b[4] * A4 + b[2] * A2
+    V = V + b[0] * ident
+    E = np.linalg.solve(V - U, V + U)
+    for _ in range(s):
+        E = E @ E
+    return E
+
+
+@dataclass
+class _Kernel:
+    """Cached discretisation of one mode for one step size ``h``."""
+
+    n_sub: int
+    delta: float  # sub-interval length [s]
+    powers: list[np.ndarray]  # E^k, E = expm(M delta), k = 0..n_sub (E^n_sub = expm(M h))
+    rows: np.ndarray  # (2 N_GUARDS, 8): guards then guard rates, acting on z
+    taylor: np.ndarray  # (order+1, 8, 8): M^k / k!, the local flow on one sub-interval
+    k: np.ndarray  # 0..order as floats
+    tails: dict[int, np.ndarray] = field(default_factory=dict)
+
+    def tail(self, j: int) -> np.ndarray:
+        """``(6 + 2 N_GUARDS (j+1), 8)``: end state after ``j`` sub-intervals, then guards and
+        guard rates at the ``j + 1`` samples (sample-major)."""
+        T = self.tails.get(j)
+        if T is None:
+            blocks = [self.powers[j][:6]]
+            blocks += [self.rows @ self.powers[k] for k in range(j + 1)]
+            T = np.vstack(blocks)
+            self.tails[j] = T
+        return T
 
 
 @dataclass
@@ -65,49 +143,104 @@ class Discretisation:
 
     ``stacked(mode, h)`` is an array ``K`` of shape ``(6 + (n_sub+1) N_GUARDS, 8)`` with
     ``K @ [x, I, 1]`` = the state after ``h`` seconds, then the guards at ``tau_k = k h/n_sub``,
-    ``k = 0..n_sub`` (guard-major within each sample). Cached for the nominal step size.
+    ``k = 0..n_sub`` (guard-major within each sample). Cached per step size.
+
+    Internally every mode matrix is balanced by a diagonal similarity of powers of two, which
+    makes the flow over one guard sub-interval an entire series of small norm (at most
+    ``TAYLOR_RADIUS``): inside a sub-interval, states and guards are evaluated from that
+    series (exact to rounding), without a matrix exponential per evaluation.
     """
 
     params: WedgeClutchParams
     modes: tuple[AffineMode, ...] = field(init=False)
     _aug: tuple[np.ndarray, ...] = field(init=False, repr=False)
+    _bal: tuple[tuple[np.ndarray, np.ndarray], ...] = field(init=False, repr=False)
+    _taylor: tuple[np.ndarray, ...] = field(init=False, repr=False)
+    _guard_rows: tuple[np.ndarray, ...] = field(init=False, repr=False)
+    _rate: float = field(init=False, repr=False)
     _cache: dict = field(init=False, repr=False, default_factory=dict)
 
     def __post_init__(self) -> None:
         self.modes = build_modes(self.params)
         self._aug = tuple(m.augmented for m in self.modes)
+        rows, bal, taylor = [], [], []
+        for m, M in zip(self.modes, self._aug, strict=True):
+            g = np.zeros((N_GUARDS, 8))
+            g[:, :6] = m.G
+            g[:, 7] = m.g0
+            rows.append(np.vstack([g, g @ M]))  # guards and their time derivatives
+            Mb, (sc, _) = matrix_balance(M, permute=False, separate=True)
+            bal.append((Mb, sc))
+            P = [np.eye(8)]
+            for k in range(1, TAYLOR_MAX_ORDER + 1):
+                P.append(P[-1] @ Mb / k)
+            # back to the original coordinates: exact, the scaling is by powers of two
+            taylor.append(np.array(P) * sc[None, :, None] / sc[None, None, :])
+        self._guard_rows = tuple(rows)
+        self._bal = tuple(bal)
+        self._taylor = tuple(taylor)
+        # the largest balanced 1-norm bounds the Taylor terms of the flow [1/s]
+        self._norm = max(float(np.abs(Mb).sum(axis=0).max()) for Mb, _ in bal)
+        self._rate = max(float(np.max(np.abs(np.linalg.eigvals(M)))) for M in self._aug)
+
+    @property
+    def rate(self) -> float:
+        """Largest eigenvalue modulus of all modes [1/s] (the fastest mode)."""
+        return self._rate
+
+    def n_sub(self, h: float) -> int:
+        """Guard sub-intervals used by :func:`advance` for a step of ``h`` seconds: those of
+        :func:`n_samples`, and short enough for the local Taylor series."""
+        return max(n_samples(h, self._rate), math.ceil(h * self._norm / TAYLOR_RADIUS - 1e-9))
 
     def flow(self, mode: int, h: float) -> np.ndarray:
         """8x8 transition matrix ``expm(M h)`` of ``z = [x, I, 1]``."""
-        return expm(self._aug[mode] * h)
+        Mb, sc = self._bal[mode]
+        return _expm_pade(Mb * h) * sc[:, None] / sc[None, :]
+
+    def guard_rows(self, mode: int) -> np.ndarray:
+        """``(2 N_GUARDS, 8)``: rows giving the guards and their time derivatives from ``z``."""
+        return self._guard_rows[mode]
+
+    def kernel(self, mode: int, h: float) -> _Kernel:
+        """The cached kernel of ``mode`` for steps of ``h`` seconds (see :func:`advance`)."""
+        key = (mode, h)
+        kern = self._cache.get(key)
+        if kern is None:
+            n_sub = self.n_sub(h)
+            delta = h / n_sub
+            E = self.flow(mode, delta)
+            powers = [np.eye(8), E]
+            for _ in range(n_sub - 2):
+                powers.append(E @ powers[-1])
+            if n_sub > 1:
+                powers.append(self.flow(mode, h))  # the end state from one accurate expm
+            nu = self._norm * delta  # <= TAYLOR_RADIUS: terms nu^k / k!
+            order, term = 1, nu
+            while order < TAYLOR_MAX_ORDER and term > 1e-18:
+                order += 1
+                term *= nu / order
+            kern = _Kernel(
+                n_sub,
+                delta,
+                powers[: n_sub + 1],
+                self._guard_rows[mode],
+                self._taylor[mode][: order + 1],
+                np.arange(order + 1, dtype=float),
+            )
+            if len(self._cache) < MAX_CACHED_KERNELS:
+                self._cache[key] = kern
+        return kern
 
     def stacked(self, mode: int, h: float) -> np.ndarray:
-        key = (mode, h)
-        K = self._cache.get(key)
-        if K is None:
-            K = self._build_stacked(mode, h)
-            if len(self._cache) < 64:
-                self._cache[key] = K
-        return K
+        """End state and guard samples of ``mode`` for a step ``h`` (layout in the class doc)."""
+        kern = self.kernel(mode, h)
+        g = self._guard_rows[mode][:N_GUARDS]
+        return np.vstack([kern.powers[-1][:6]] + [g @ P for P in kern.powers])
 
     def stacked_all(self, h: float) -> np.ndarray:
         """``(5, rows, 8)`` stacked matrices of all modes for step ``h``."""
         return np.stack([self.stacked(m, h) for m in range(len(self.modes))])
-
-    def _build_stacked(self, mode: int, h: float) -> np.ndarray:
-        m = self.modes[mode]
-        n_sub = n_samples(h)
-        E1 = self.flow(mode, h / n_sub)
-        Ggz = np.zeros((N_GUARDS, 8))
-        Ggz[:, :6] = m.G
-        Ggz[:, 7] = m.g0
-        rows = [None, Ggz]
-        E = np.eye(8)
-        for _ in range(n_sub):
-            E = E1 @ E
-            rows.append(Ggz @ E)
-        rows[0] = self.flow(mode, h)[:6]  # the end state from one accurate expm
-        return np.vstack(rows)
 
 
 def output_force(modes: tuple[AffineMode, ...], mode: int, x: np.ndarray) -> float:
@@ -116,6 +249,12 @@ def output_force(modes: tuple[AffineMode, ...], mode: int, x: np.ndarray) -> flo
         return 0.0
     m = modes[mode]
     return max(float(m.F @ x + m.f0), 0.0)
+
+
+def output_force_raw(modes: tuple[AffineMode, ...], mode: int, x: np.ndarray) -> float:
+    """``F x + f0`` [N] of ``mode`` without clipping (negative: the contact cannot hold)."""
+    m = modes[mode]
+    return float(m.F @ x + m.f0)
 
 
 def output_torque(modes: tuple[AffineMode, ...], mode: int, x: np.ndarray) -> float:
@@ -142,39 +281,68 @@ def _impact(p: WedgeClutchParams, x: np.ndarray, s: int) -> np.ndarray:
     return y
 
 
+def impact(
+    p: WedgeClutchParams, modes: tuple[AffineMode, ...], x: np.ndarray
+) -> tuple[int, np.ndarray]:
+    """Contact mode and post-impact state when the plate meets the wedge at state ``x``.
+
+    Plastic impact with a Coulomb friction impulse: the plate takes the wedge's axial speed,
+    the friction impulse is ``s mu_c R`` times the normal impulse while sliding continues in
+    the pre-impact direction ``s`` (MODEL.md's law). If that impulse would reverse the
+    relative speed, the contact sticks when the needed impulse lies inside the static cone
+    ``mu_s R`` (then the stick/slip choice of :func:`stick_or_slip`), else it slides the other
+    way with that sign's law.
+    """
+    ss, w = p.slip_speed, x[OM_WB]
+    s0 = 1 if ss > w else (-1 if ss < w else 0)
+    if s0 != 0:
+        y = _impact(p, x, s0)
+        rel = ss - y[OM_WB]
+        if rel * s0 > 0:
+            return (SLIP_POS if s0 > 0 else SLIP_NEG), y
+        if rel == 0.0:
+            return stick_or_slip(p, modes, y)
+    rt, R = p.R_cp * p.tan_alpha, p.R_cp
+    p_n = p.M_cp * (rt * ss - x[V_CP])  # normal impulse [N s] if the wedge sticks
+    p_f = p.J_w * (ss - w) + rt * p_n  # friction impulse [N m s] needed to stick
+    if p_n >= 0.0 and abs(p_f) <= p.mu_s * R * p_n:
+        return stick_or_slip(p, modes, x)
+    s1 = -s0 if s0 != 0 else (1 if p_f > 0 else -1)
+    return (SLIP_POS if s1 > 0 else SLIP_NEG), _impact(p, x, s1)
+
+
 def _enter_contact_mode(
     p: WedgeClutchParams, modes: tuple[AffineMode, ...], x: np.ndarray, via_impact: bool
 ) -> tuple[int, np.ndarray, str]:
-    """Choose slip (either sign), stick or open when the plate meets (or stays on) the wedge.
+    """Choose slip (either sign), stick or open when the plate meets (or is placed on) the wedge.
 
-    Returns ``(mode, x, kind)`` where kind is the event name for the transition.
+    ``via_impact``: apply :func:`impact` (a contact event); else the plate is placed on the
+    wedge at the wedge's speed (initial states). Returns ``(mode, x, kind)``: kind
+    ``"contact"``, or ``"separate"`` when the contact force would be negative (the plate
+    touches and leaves at once; the mode is then ``open`` with the post-impact speeds).
     """
-    ss = p.slip_speed
-    rel = ss - x[OM_WB]
-    s_guess = 1 if rel > 0 else -1
-    y = _impact(p, x, s_guess) if via_impact else x.copy()
-    rel = ss - y[OM_WB]
-    if via_impact and (1 if rel > 0 else -1) != s_guess:
-        y = _impact(p, x, -s_guess)  # the impact itself reversed the relative speed
-        rel = ss - y[OM_WB]
-    if abs(rel) <= 1e-12 * max(1.0, abs(ss)) or (via_impact and rel * (ss - x[OM_WB]) <= 0):
-        mode, y = _stick_or_slip(p, modes, y)
+    if via_impact:
+        mode, y = impact(p, modes, x)
     else:
-        mode = SLIP_POS if rel > 0 else SLIP_NEG
+        rel = p.slip_speed - x[OM_WB]
+        if abs(rel) <= 1e-12 * max(1.0, abs(p.slip_speed)):
+            mode, y = stick_or_slip(p, modes, x)
+        else:
+            y = x.copy()
+            _project_contact(p, y)
+            mode = SLIP_POS if rel > 0 else SLIP_NEG
     if output_force_raw(modes, mode, y) < 0.0:
-        return OPEN, (y if via_impact else x), "separate"
+        return OPEN, (y if via_impact else x.copy()), "separate"
     return mode, y, "contact"
 
 
-def output_force_raw(modes: tuple[AffineMode, ...], mode: int, x: np.ndarray) -> float:
-    m = modes[mode]
-    return float(m.F @ x + m.f0)
-
-
-def _stick_or_slip(
+def stick_or_slip(
     p: WedgeClutchParams, modes: tuple[AffineMode, ...], x: np.ndarray
 ) -> tuple[int, np.ndarray]:
-    """At zero relative speed: stick if the needed torque is within static friction, else slip."""
+    """At zero relative speed: stick if the needed torque is within static friction, else slip.
+
+    Returns the mode and the state with ``omega_wb = slip_speed`` and the plate on the wedge.
+    """
     y = x.copy()
     y[OM_WB] = p.slip_speed
     _project_contact(p, y)
@@ -188,55 +356,61 @@ def _stick_or_slip(
     return STICK, y
 
 
+_stick_or_slip = stick_or_slip  # old private name
+
+
 def _transition(
     p: WedgeClutchParams, modes: tuple[AffineMode, ...], mode: int, kind: int, x: np.ndarray
-) -> tuple[int, np.ndarray, str]:
-    """New mode, state and event name when guard ``kind`` of ``mode`` fires at state ``x``."""
+) -> tuple[int, np.ndarray, list[str]]:
+    """New mode, state and event names when guard ``kind`` of ``mode`` fires at state ``x``."""
     if kind == G_RELEASE:
-        return OPEN, x.copy(), "release"
+        return OPEN, x.copy(), ["release"]
     if kind == G_HOME:
         y = x.copy()
         y[TH_WB], y[OM_WB] = 0.0, 0.0  # plastic stop
         net = float(modes[HOME].G[0] @ y + modes[HOME].g0[0])
-        return (OPEN if net > 0 else HOME), y, "home"
+        return (OPEN if net > 0 else HOME), y, ["home"]
     if kind == G_CONTACT:
-        return _enter_contact_mode(p, modes, x, via_impact=True)
+        new, y, name = _enter_contact_mode(p, modes, x, via_impact=True)
+        return new, y, [name]
     if kind == G_SEPARATE:
-        return OPEN, x.copy(), "separate"
+        return OPEN, x.copy(), ["separate"]
     if kind == G_RELSPEED:
-        new, y = _stick_or_slip(p, modes, x)
-        if new == mode:  # crossing but the torque keeps pushing the same way: it cannot re-slip
-            new = SLIP_NEG if mode == SLIP_POS else SLIP_POS
-        return new, y, ("stick" if new == STICK else "slip")
-    if kind == G_SLIP_POS:
-        return SLIP_POS, x.copy(), "slip"
-    if kind == G_SLIP_NEG:
-        return SLIP_NEG, x.copy(), "slip"
-    raise AssertionError(f"unknown guard kind {kind}")
+        new, y = stick_or_slip(p, modes, x)
+        if new == mode:
+            # Rising through zero relative speed in slip s means the needed torque is inside
+            # the dynamic cone on that side; only rounding on the cone boundary lands here.
+            new = STICK
+        names = ["stick" if new == STICK else "slip"]
+    elif kind in (G_SLIP_POS, G_SLIP_NEG):
+        new, y, names = (SLIP_POS if kind == G_SLIP_POS else SLIP_NEG), x.copy(), ["slip"]
+    else:
+        raise AssertionError(f"unknown guard kind {kind}")
+    if output_force_raw(modes, new, y) < 0.0:  # the new contact mode cannot push: it separates
+        return OPEN, y, [*names, "separate"]
+    return new, y, names
 
 
-# ------------------------------------------------------------------------ stepping
-def _refine_root(
-    disc: Discretisation,
-    mode: int,
-    z0: np.ndarray,
-    row: np.ndarray,
-    ta: float,
-    tb: float,
-    ga: float,
-    gb: float,
-) -> float:
-    """Root of ``g(tau) = row @ expm(M tau) z0`` in ``[ta, tb]`` with ``ga <= 0 < gb``.
+# ------------------------------------------------------------------------ root location
+def _peval(c: list[float], tau: float) -> tuple[float, float]:
+    """Value and derivative of ``sum_k c[k] tau^k`` (Horner)."""
+    p = dp = 0.0
+    for ck in reversed(c):
+        dp = dp * tau + p
+        p = p * tau + ck
+    return p, dp
 
-    Safeguarded Newton (derivative from the exact flow) with an Illinois fallback.
+
+def _poly_root(c: list[float], ta: float, tb: float, ga: float, gb: float) -> float:
+    """Root of the polynomial ``c`` in ``[ta, tb]`` with ``ga <= 0 < gb`` (its values there).
+
+    Safeguarded Newton with an Illinois fallback; the result lies on the crossed side or within
+    ``EVENT_TOL`` of it.
     """
-    M = disc._aug[mode]
-    drow = row @ M  # d/dtau (row @ z(tau)) = row @ M @ z(tau)
     tau = ta - ga * (tb - ta) / (gb - ga)
     side = 0
-    for _ in range(60):
-        z = disc.flow(mode, tau) @ z0
-        g = float(row @ z)
+    for _ in range(80):
+        g, dg = _peval(c, tau)
         if g > 0:
             tb, gb = tau, g
             if side == 1:
@@ -249,24 +423,121 @@ def _refine_root(
             side = -1
         if tb - ta <= EVENT_TOL:
             break
-        dg = float(drow @ z)
         new = tau - g / dg if dg != 0.0 else math.nan
         if not (ta < new < tb):
             new = ta - ga * (tb - ta) / (gb - ga)
-        if not (ta < new < tb):  # e.g. ga == 0 exactly (a grazing contact): bisect
-            new = 0.5 * (ta + tb)
         if abs(new - tau) <= EVENT_TOL * 0.5:
             tau = new
             break
         tau = new
-    # the returned time must lie where the guard has crossed (g >= 0 side) within tolerance
     return min(max(tau, ta), tb)
+
+
+class _Local:
+    """The exact flow of one mode from ``z_a`` over one sub-interval, as its Taylor series
+    ``z(tau) = sum_k tau^k W[k]`` (converged to rounding: see ``TAYLOR_RADIUS``)."""
+
+    __slots__ = ("W", "k")
+
+    def __init__(self, kern: _Kernel, za: np.ndarray) -> None:
+        self.W = kern.taylor @ za  # (order + 1, 8)
+        self.k = kern.k
+
+    def state(self, tau: float) -> np.ndarray:
+        return (tau**self.k) @ self.W
+
+    def poly(self, row: np.ndarray) -> list[float]:
+        return (self.W @ row).tolist()
+
+
+def _root_in(
+    loc: _Local,
+    row: np.ndarray,
+    length: float,
+    ga: float,
+    gb: float,
+    da: float,
+    db: float,
+) -> float | None:
+    """Earliest time in ``[0, length]`` where the guard ``row`` rises through zero on the local
+    flow ``loc``; ``None`` if it does not. ``ga, gb, da, db`` (sampled values and rates at both
+    ends) only screen: the answer comes from the series."""
+    if gb <= 0.0 and not (da > 0.0 > db and min(ga + 2 * length * da, gb - 2 * length * db) > 0):
+        return None  # no sign change, and the rates keep any maximum in between below zero
+    c = loc.poly(row)
+    absrow = np.abs(row)
+    tol0 = GRAZE_ROUNDING * float(absrow @ np.abs(loc.W[0]))
+    g0 = c[0]
+    if g0 > tol0:
+        return 0.0  # already across (a state that entered the mode over the guard)
+    lo, g_lo = 0.0, min(g0, 0.0)
+    d_lo = c[1]
+    if g0 >= -tol0:
+        # on zero (e.g. a guard touched by the last switch): which way does it leave?
+        lo = min(TOUCH_PROBE, 1e-3 * length)
+        q = _peval(c[1:], lo)[0] * lo  # g(lo) - g(0)
+        noise = sum(
+            GRAZE_ROUNDING * float(absrow @ np.abs(w)) * lo**k for k, w in enumerate(loc.W[1:], 1)
+        )
+        if q > noise:
+            return 0.0
+        g_lo, d_lo = _peval(c, lo)
+        g_lo = min(g_lo, 0.0)
+    dc = [k * ck for k, ck in enumerate(c)][1:]
+    gb, db = _peval(c, length)
+    if gb > 0.0:
+        if d_lo <= 0.0 < db:  # falling first: the crossing comes after the minimum
+            t_min = _poly_root(dc, lo, length, d_lo, db)
+            g_min = _peval(c, t_min)[0]
+            if g_min <= 0.0:
+                return _poly_root(c, t_min, length, g_min, gb)
+            return _poly_root(c, lo, t_min, g_lo, g_min)
+        return _poly_root(c, lo, length, g_lo, gb)
+    if not d_lo > 0.0 > db:
+        return None
+    # a local maximum between two non-positive ends: locate it, then its height
+    t_max = _poly_root([-v for v in dc], lo, length, -d_lo, -db)
+    g_max = _peval(c, t_max)[0]
+    if g_max <= GRAZE_ROUNDING * float(absrow @ np.abs(loc.state(t_max))):
+        return None
+    return _poly_root(c, lo, t_max, g_lo, g_max)
+
+
+def _earliest(
+    disc: Discretisation,
+    mode: int,
+    loc: _Local,
+    length: float,
+    g_a: np.ndarray,
+    g_b: np.ndarray,
+    d_a: np.ndarray,
+    d_b: np.ndarray,
+) -> tuple[float, int] | None:
+    """Earliest switch ``(tau, guard)`` over all guards of ``mode`` in ``[0, length]``."""
+    best: tuple[float, int] | None = None
+    kinds = disc.modes[mode].guard_kinds
+    rows = disc._guard_rows[mode]
+    for j in range(N_GUARDS):
+        if kinds[j] == G_NONE:
+            continue
+        tau = _root_in(loc, rows[j], length, g_a[j], g_b[j], d_a[j], d_b[j])
+        if tau is not None and (best is None or tau < best[0]):
+            best = (tau, j)
+    return best
+
+
+def _flagged(g: np.ndarray, d: np.ndarray, delta: float) -> np.ndarray:
+    """Sub-intervals (0-based) where a guard may rise through zero: a sign change, or a rate
+    bound that lets a maximum between two samples reach zero. ``g, d``: (n+1, N_GUARDS)."""
+    reach = g + 2.0 * delta * np.abs(d)
+    return np.flatnonzero(((reach[:-1] > 0.0) | (reach[1:] > 0.0)).any(axis=1))
 
 
 def first_crossing(samples: np.ndarray) -> tuple[int, int] | None:
     """Earliest sub-interval ``k`` (1-based) and guard ``j`` where a sampled guard rises through 0.
 
-    ``samples`` has shape ``(n_sub+1, N_GUARDS)``.
+    ``samples`` has shape ``(n_sub+1, N_GUARDS)``. (Sign changes only; :func:`advance` also
+    locates grazes between samples.)
     """
     up = (samples[:-1] <= 0.0) & (samples[1:] > 0.0)
     if not up.any():
@@ -275,6 +546,7 @@ def first_crossing(samples: np.ndarray) -> tuple[int, int] | None:
     return k + 1, int(np.flatnonzero(up[k])[0])
 
 
+# ------------------------------------------------------------------------ stepping
 def advance(
     disc: Discretisation,
     x: np.ndarray,
@@ -286,49 +558,72 @@ def advance(
 ) -> tuple[np.ndarray, int]:
     """Advance state ``x`` in ``mode`` by ``h`` seconds at constant ``current`` [A], exactly.
 
-    Switches inside the step are located and the step continued in the new mode. Events are
-    appended to ``events`` as ``(time, kind)`` with ``time = t0 + offset``.
-    Returns ``(x_new, mode_new)``.
+    Switches inside the step are located (sign changes and grazes of the guards) and the step
+    continued in the new mode. Events are appended to ``events`` as ``(time, kind)`` with
+    ``time = t0 + offset`` (a float). Returns ``(x_new, mode_new)``.
     """
+    if not math.isfinite(current):
+        raise ValueError(f"current must be finite, got {current!r}")
+    if not (h > 0.0 and math.isfinite(h)):
+        raise ValueError(f"step h must be a finite number > 0, got {h!r}")
     p, modes = disc.params, disc.modes
-    done = 0.0
     z = np.empty(8)
     z[:6], z[6], z[7] = x, current, 1.0
-    for _ in range(MAX_EVENTS_PER_STEP):
-        rem = h - done
-        K = disc.stacked(mode, rem)
-        y = K @ z
-        n_sub = n_samples(rem)
-        samples = y[6:].reshape(n_sub + 1, N_GUARDS)
-        hit = first_crossing(samples)
+    kern = disc.kernel(mode, h)
+    n_sub, delta = kern.n_sub, kern.delta
+    ng = N_GUARDS
+    pos = 0  # sub-intervals completed
+    n_events = 0
+    t0 = float(t0)
+    while True:
+        # ---- whole sub-intervals pos..n_sub in the current mode: one product
+        j = n_sub - pos
+        y = kern.tail(j) @ z
+        gd = y[6:].reshape(j + 1, 2 * ng)
+        g, d = gd[:, :ng], gd[:, ng:]
+        hit = None
+        for k in _flagged(g, d, delta).tolist():
+            loc = _Local(kern, kern.powers[k] @ z if k else z)
+            hit = _earliest(disc, mode, loc, delta, g[k], g[k + 1], d[k], d[k + 1])
+            if hit is not None:
+                break
         if hit is None:
             return y[:6], mode
-        k, _ = hit
-        ta, tb = (k - 1) * rem / n_sub, k * rem / n_sub
-        # refine every guard that crosses in this sub-interval; take the earliest root
-        best_tau, best_j = math.inf, -1
-        m = modes[mode]
-        za = disc.flow(mode, ta) @ z if k > 1 else z
-        for j in range(N_GUARDS):
-            ga, gb = samples[k - 1, j], samples[k, j]
-            if ga <= 0.0 < gb:
-                row = np.zeros(8)
-                row[:6], row[7] = m.G[j], m.g0[j]
-                tau = ta + _refine_root(disc, mode, za, row, 0.0, tb - ta, ga, gb)
-                if tau < best_tau:
-                    best_tau, best_j = tau, j
-        xe = (disc.flow(mode, best_tau) @ z)[:6]
-        new_mode, xn, kind = _transition(p, modes, mode, m.guard_kinds[best_j], xe)
-        done += best_tau
-        if events is not None:
-            events.append((t0 + done, kind))
-        mode = new_mode
-        z[:6] = xn
-        if h - done <= EVENT_TOL:
+        pos += k
+        tau, jg = hit
+        offset = tau  # time into sub-interval ``pos``
+        z = loc.state(tau)
+        # ---- switch(es), then the rest of this sub-interval in the new mode(s)
+        while True:
+            mode, xn, names = _transition(p, modes, mode, modes[mode].guard_kinds[jg], z[:6])
+            n_events += 1
+            if n_events > MAX_EVENTS_PER_STEP:
+                raise ZenoError(
+                    f"more than {MAX_EVENTS_PER_STEP} mode switches inside one {h:g} s step "
+                    f"at t={t0:g} s (last: {names}, mode {MODE_KEYS[mode]})"
+                )
+            if events is not None:
+                t_ev = float(t0 + pos * delta + offset)
+                events.extend((t_ev, name) for name in names)
+            z[:6] = xn
+            kern = disc.kernel(mode, h)
+            rest = delta - offset
+            loc = _Local(kern, z)
+            if rest <= EVENT_TOL:
+                z = loc.state(max(rest, 0.0))
+                break
+            zb = loc.state(rest)
+            ra, rb = kern.rows @ z, kern.rows @ zb
+            hit = _earliest(disc, mode, loc, rest, ra[:ng], rb[:ng], ra[ng:], rb[ng:])
+            if hit is None:
+                z = zb
+                break
+            tau, jg = hit
+            z = loc.state(tau)
+            offset += tau
+        pos += 1
+        if pos >= n_sub:
             return z[:6].copy(), mode
-    raise ZenoError(
-        f"more than {MAX_EVENTS_PER_STEP} mode switches inside one {h:g} s step at t={t0:g} s"
-    )
 
 
 def initial_state(p: WedgeClutchParams, start: str) -> tuple[np.ndarray, int]:

@@ -124,7 +124,7 @@ def simulate(
         forces[i] = output_force(disc.modes, mode, x)
         torques[i] = output_torque(disc.modes, mode, x) if forces[i] > 0 else 0.0
         if stop_force is not None and forces[i] > stop_force:
-            events.append((ts[i], "overload"))
+            events.append((float(ts[i]), "overload"))
             last = i
             break
         if i == n:
