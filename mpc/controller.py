@@ -2,26 +2,36 @@
 
 Formulation (why: the plant is piecewise affine, and every mode has an exact 1 ms ZOH model
 that the simulator itself uses, so a linear MPC per mode is exact inside a mode, convex, and
-solvable in well under a millisecond; mode switches happen at most twice per engagement):
+solvable in a fraction of a millisecond; the mode changes only at the contact):
 
 * **Fill** (modes ``home``/``open``, no contact): a condensed QP on the exact open-mode model
-  discretised at a coarse step (``fill_dt``, default 10 ms, horizon 30 = 0.3 s, long enough to
-  see the whole braking manoeuvre). It drives the wedge angle to the contact angle plus a small
-  overtravel, with the wedge angle softly bounded by that target: the plan accelerates at the
-  current limit and brakes in time, so the plate is touched at a low speed (a soft arrival).
-  The fill cannot be timed to ``t_fill`` (the preview is only 50 ms), so the clutch closes as
-  fast as possible and then holds a small preload.
+  discretised at a coarse step (``fill_dt`` 10 ms, horizon 20 = 0.2 s, long enough to see the
+  whole braking manoeuvre). It drives the wedge angle to the contact angle plus a small
+  overtravel (``fill_overtravel`` of motor angle), with the wedge angle bounded by that target
+  at every step (soft): the plan accelerates at the current limit and brakes in time, so the
+  plate is touched at a low speed (a soft arrival). The fill cannot be timed to ``t_fill`` (the
+  preview is only 50 ms), so the clutch closes as fast as it can (0.22 s at 10 deg, 0.29 s at
+  6 deg) and then holds a small preload.
 * **Engaged** (slip, ``s = +1``): a condensed tracking QP on the exact 1 ms slip model over
-  ``horizon`` steps, tracking ``max(F_ref, preload)`` from ``info["reference_preview"]``, with
-  ``|I| <= max_current`` (hard), ``0 <= F_n <= force_margin * force_limit`` (soft, slack
-  variables with quadratic + linear penalty, imposed at ``con_steps``) and a terminal cost from
-  the discrete Riccati equation of the same slip model, so that a 30 ms horizon still
-  stabilises the unstable mode below the critical angle (the unconstrained solution is the
-  infinite-horizon LQR; the sign flip of the static gain below alpha* is in the model).
-* **Offset-free**: an additive disturbance estimate enters the prediction and the equilibrium
-  target (see :mod:`mpc.estimator`).
-* **Fallback**: when the solver fails, the rest of the last successful plan of the same phase is
-  used, else the phase's LQR law (clipped); ``last_stats["fallback"]`` is set.
+  ``horizon`` steps, tracking ``clip(F_ref, preload, force_margin * force_limit)`` from
+  ``info["reference_preview"]``, with ``|I| <= max_current`` (hard),
+  ``0 <= F_n <= force_margin * force_limit`` (soft: slacks with quadratic + linear penalty,
+  imposed at ``con_steps``) and a terminal cost from the discrete Riccati equation of the same
+  slip model, so a 30 ms horizon still stabilises the unstable mode below the critical angle
+  (the unconstrained solution is the infinite-horizon LQR; the sign flip of the static gain
+  below alpha* is in the model).
+* **Offset-free**: additive disturbance estimates enter the prediction and the equilibrium
+  target (see :mod:`mpc.estimator`): from the true state in the oracle setting, from a
+  mode-aware Kalman filter on ``[F_n, theta_m, omega_m]`` in the sensors setting.
+* **Solvers**: ``daqp`` (default: a dense active-set QP solver, the fastest and most robust
+  here), ``qrqp``, ``osqp`` (all ``casadi.conic``), ``ipopt`` (the SAME QP through
+  ``casadi.nlpsol``, for a like-for-like speed comparison) and ``ipopt-nlp``: the nonlinear
+  variant of :mod:`mpc.nmpc` with a smoothed contact, which takes over from the fill QP once the
+  fill plan reaches the plate within the NLP's horizon and so plans the touch-down itself.
+  Every returned solution is checked for feasibility (one plugin reports success on violated
+  bounds when badly conditioned); a failed warm-started solve is retried cold.
+* **Fallback**: when the solver still fails, the rest of the last successful plan of the same
+  phase is used, else the phase's LQR law (clipped); ``last_stats["fallback"]`` is set.
 """
 
 from __future__ import annotations
@@ -38,7 +48,11 @@ from wedge_env.params import WedgeClutchParams
 
 from .estimator import DisturbanceObserver, ModeAwareKalmanFilter
 from .model import NX, REDUCED, PredictionModels, lqr, reduce_state, steady_state_map
+from .nmpc import SmoothedContactNLP
 from .qp import NLP_SOLVERS, QP_SOLVERS, CondensedQP, QPWeights
+
+#: every ``MPCConfig.solver``: the QP path, IPOPT on the same QP, and the smoothed-contact NLP
+SOLVERS = QP_SOLVERS + NLP_SOLVERS + ("ipopt-nlp",)
 
 INFORMATION = ("oracle", "sensors")
 _I_THWB = REDUCED.index(TH_WB)
@@ -57,7 +71,9 @@ class MPCConfig:
     """Options of :class:`MPCController` (SI units; forces [N], currents [A], times [s])."""
 
     information: str = "oracle"  #: "oracle" (info["state"]) or "sensors" (observation + KF)
-    solver: str = "daqp"  #: "daqp", "qrqp", "osqp" (QP path) or "ipopt" (same QP via IPOPT)
+    #: "daqp", "qrqp", "osqp" (QP path), "ipopt" (the same QP via IPOPT) or "ipopt-nlp" (the
+    #: smoothed-contact NLP of :mod:`mpc.nmpc` near and in contact, fill QP via IPOPT)
+    solver: str = "daqp"
     params: WedgeClutchParams | None = None  #: model parameters; None: the episode's (info)
     horizon: int = 30  #: engaged horizon [steps of control_dt], at most the 50-step preview
     control_dt: float = 1e-3
@@ -82,14 +98,15 @@ class MPCConfig:
     kf_q_std: tuple[float, ...] = (1e-6, 1e-3, 1e-7, 1e-4, 2e-3, 2.0)
     kf_r_std: tuple[float, float, float] = (2.0, 1e-4, 1e-2)
     max_iter: int | None = None  #: solver iteration limit (tiny values force failures)
+    contact_smoothing: float = 50.0  #: smoothing width of the contact in "ipopt-nlp" [N]
 
     def __post_init__(self) -> None:
         if self.information not in INFORMATION:
             raise ValueError(f"information must be one of {INFORMATION}, got {self.information!r}")
-        if self.solver not in QP_SOLVERS + NLP_SOLVERS:
-            raise ValueError(
-                f"solver must be one of {QP_SOLVERS + NLP_SOLVERS}, got {self.solver!r}"
-            )
+        if self.solver not in SOLVERS:
+            raise ValueError(f"solver must be one of {SOLVERS}, got {self.solver!r}")
+        if not self.contact_smoothing > 0:
+            raise ValueError(f"contact_smoothing must be > 0 N, got {self.contact_smoothing!r}")
         if not 1 <= self.horizon <= 50:
             raise ValueError(f"horizon must lie in 1..50 (the preview), got {self.horizon}")
         for name in ("control_dt", "max_current", "force_limit", "fill_dt", "force_scale"):
@@ -110,6 +127,7 @@ class _Machinery:
     K_fill: np.ndarray
     fill_target: float  # wedge angle [units of theta_contact]
     theta_c: float
+    nonlinear: bool  # the engaged phase is the smoothed-contact NLP (it also sees contact)
 
 
 def _build(cfg: MPCConfig, p: WedgeClutchParams) -> _Machinery:
@@ -124,24 +142,41 @@ def _build(cfg: MPCConfig, p: WedgeClutchParams) -> _Machinery:
     tmap = steady_state_map(m, row, off)
     N = cfg.horizon
     steps = cfg.con_steps if cfg.con_steps is not None else _default_con_steps(N)
-    track = CondensedQP(
-        m,
-        N,
-        row,
-        off,
-        tmap,
-        QPWeights(
-            cfg.q_force, qx, cfg.r_current, cfg.r_rate, P, cfg.slack_weight, cfg.slack_weight / 100
-        ),
-        row,
-        off,
-        0.0,
-        cfg.force_margin * cfg.force_limit / Fs,
-        cfg.max_current,
-        cfg.solver,
-        cfg.max_iter,
-        steps,
+    weights = QPWeights(
+        cfg.q_force, qx, cfg.r_current, cfg.r_rate, P, cfg.slack_weight, cfg.slack_weight / 100
     )
+    nonlinear = cfg.solver == "ipopt-nlp"
+    qp_solver = "ipopt" if nonlinear else cfg.solver
+    if nonlinear:
+        track = SmoothedContactNLP(
+            models.open_dt,
+            m,
+            N,
+            Fs,
+            tmap,
+            weights,
+            cfg.force_margin * cfg.force_limit,
+            cfg.max_current,
+            cfg.contact_smoothing,
+            cfg.max_iter,
+        )
+    else:
+        track = CondensedQP(
+            m,
+            N,
+            row,
+            off,
+            tmap,
+            weights,
+            row,
+            off,
+            0.0,
+            cfg.force_margin * cfg.force_limit / Fs,
+            cfg.max_current,
+            qp_solver,
+            cfg.max_iter,
+            steps,
+        )
     # fill: open model at the coarse step, wedge angle in units of theta_contact
     mf = models.open_fill
     theta_c = p.theta_contact
@@ -164,12 +199,12 @@ def _build(cfg: MPCConfig, p: WedgeClutchParams) -> _Machinery:
         -np.inf,
         target,
         cfg.max_current,
-        cfg.solver,
+        qp_solver,
         cfg.max_iter,
         None,  # the braking bound is needed at every step
         shift_warm=False,
     )
-    return _Machinery(models, track, fill, tmap, fmap, K, Kf, target, theta_c)
+    return _Machinery(models, track, fill, tmap, fmap, K, Kf, target, theta_c, nonlinear)
 
 
 @dataclass
@@ -212,6 +247,7 @@ class MPCController:
         self._u_prev = 0.0
         self._plan: tuple[str, np.ndarray, int] | None = None
         self._phase = "fill"
+        self._approach = False  # NLP variant: took over the last part of the fill
         self._observer: DisturbanceObserver | None = None
         self._kf: ModeAwareKalmanFilter | None = None
         if self._mach is not None:
@@ -238,21 +274,30 @@ class MPCController:
         cfg = self.config
         mach = self._machinery(info)
         x, mode, w, d_F = self._estimate(mach, observation, info)
-        phase = "track" if mode == SLIP_POS else "fill"
-        if phase != self._phase:
-            (mach.track if phase == "track" else mach.fill).reset()
-            self._plan = None
-            self._phase = phase
-        if phase == "track":
-            qp = mach.track
-            preview = np.asarray(info["reference_preview"], dtype=float)[: qp.N]
-            f_hi = cfg.force_margin * cfg.force_limit  # never ask for more than the soft bound
-            ref = (np.clip(preview, cfg.preload, f_hi) - d_F) / cfg.force_scale
-            p = qp.parameters(x, w, self._u_prev, ref)
-        else:
-            qp = mach.fill
-            p = qp.parameters(x, np.zeros(NX), self._u_prev, np.full(qp.N, mach.fill_target))
-        res = qp.solve(p)
+        phase = "track" if mode == SLIP_POS or self._approach else "fill"
+        wall, iters = 0.0, 0
+        for _ in range(2):  # a second pass only when the NLP variant takes over the approach
+            if phase != self._phase:
+                (mach.track if phase == "track" else mach.fill).reset()
+                self._plan = None
+                self._phase = phase
+            if phase == "track":
+                qp = mach.track
+                preview = np.asarray(info["reference_preview"], dtype=float)[: qp.N]
+                f_hi = cfg.force_margin * cfg.force_limit  # never ask for more than the bound
+                ref = (np.clip(preview, cfg.preload, f_hi) - d_F) / cfg.force_scale
+                p = qp.parameters(x, w, self._u_prev, ref)
+            else:
+                qp = mach.fill
+                p = qp.parameters(x, np.zeros(NX), self._u_prev, np.full(qp.N, mach.fill_target))
+            res = qp.solve(p)
+            wall += res.wall_s
+            iters += max(res.iterations, 0)
+            if phase == "fill" and mach.nonlinear and res.success and self._reaches(mach, p, res):
+                self._approach = True  # the fill plan touches the plate within the NLP horizon
+                phase = "track"
+                continue
+            break
         if self._forced_failures > 0:
             self._forced_failures -= 1
             res.success, res.status = False, "forced failure"
@@ -271,8 +316,8 @@ class MPCController:
             self._kf.predict(u)
         self.last_stats = {
             "status": res.status,
-            "iterations": res.iterations,
-            "wall_s": res.wall_s,
+            "iterations": iters if res.iterations >= 0 else -1,
+            "wall_s": wall,
             "act_s": time.perf_counter() - t_start,
             "fallback": fallback,
             "phase": phase,
@@ -318,6 +363,15 @@ class MPCController:
         mode = self._kf.update(y)
         w = mach.models.slip.B * self._kf.d_u
         return self._kf.x, mode, w, self._kf.d_F
+
+    def _reaches(self, mach: _Machinery, p: np.ndarray, res) -> bool:
+        """NLP variant: the fill plan reaches the contact angle within the NLP's horizon."""
+        cfg = self.config
+        k = max(int(cfg.horizon * cfg.control_dt / cfg.fill_dt), 1)
+        frow = np.zeros(NX)
+        frow[_I_THWB] = 1.0
+        theta = mach.fill.predict_output(p, res.plan, frow, 0.0)[:k]
+        return bool(np.max(theta) >= mach.theta_c)
 
     def _fallback(self, mach: _Machinery, phase: str, x, w, p) -> float:
         """Rest of the last plan of this phase, else the phase's LQR law."""

@@ -198,3 +198,53 @@ def test_act_returns_a_bounded_float32_action_and_stats():
     st = ctrl.last_stats
     assert st["phase"] == "fill" and not st["fallback"] and st["wall_s"] > 0
     assert {"status", "iterations", "wall_s", "fallback"} <= set(st)
+
+
+def test_smoothed_contact_nlp_equals_the_qp_deep_in_contact():
+    """Far from the contact the blend is the slip map and the softplus the linear force, so
+    the NLP (IPOPT) and the QP have the same optimum."""
+    from mpc.nmpc import SmoothedContactNLP
+
+    p = WedgeClutchParams(alpha_deg=6.5)
+    models = PredictionModels.build(p, 1e-3, 1e-2)
+    m, qp, _, tmap = _track_qp(p, "daqp")
+    P = lqr(m, 100.0 * np.outer(m.C / 1e3, m.C / 1e3) + np.diag([0, 1e-6, 0, 0]), 0.01)[0]
+    nlp = SmoothedContactNLP(
+        models.open_dt,
+        m,
+        qp.N,
+        1e3,
+        tmap,
+        QPWeights(100.0, np.array([0.0, 1e-6, 0.0, 0.0]), 0.01, 0.0, P),
+        22.5e3,
+        5.0,
+    )
+    x_eq, _ = steady_state(m, 3000.0)
+    x0 = x_eq + np.array([0.02, 0.5, 1e-5, 2e-3])
+    prm = qp.parameters(x0, np.zeros(4), 0.0, np.full(qp.N, 3.0))
+    r_qp, r_nlp = qp.solve(prm), nlp.solve(prm)
+    assert r_qp.success and r_nlp.success
+    np.testing.assert_allclose(r_nlp.plan, r_qp.plan, atol=2e-3)
+
+
+def test_smoothed_contact_nlp_plans_through_the_contact():
+    """From the open wedge just short of the plate, the NLP's plan brings the force up to the
+    reference inside its horizon (the linear models cannot: open predicts no force at all)."""
+    from mpc.nmpc import SmoothedContactNLP
+
+    p = WedgeClutchParams()
+    models = PredictionModels.build(p, 1e-3, 1e-2)
+    m, qp, _, tmap = _track_qp(p, "daqp", N=50)
+    P = lqr(m, 100.0 * np.outer(m.C / 1e3, m.C / 1e3) + np.diag([0, 1e-6, 0, 0]), 0.01)[0]
+    w = QPWeights(100.0, np.array([0.0, 1e-6, 0.0, 0.0]), 0.01, 0.0, P)
+    nlp = SmoothedContactNLP(models.open_dt, m, 50, 1e3, tmap, w, 22.5e3, 5.0)
+    x0 = np.zeros(4)
+    x0[2] = p.theta_contact * (1 - 2e-4)  # 0.4 um of clearance left
+    x0[0] = p.n * x0[2] + 0.01  # shaft slightly wound up
+    prm = nlp.parameters(x0, np.zeros(4), 0.0, np.full(50, 0.5))  # 500 N asked
+    res = nlp.solve(prm)
+    assert res.success
+    z = np.concatenate([res.plan, nlp._z[50:]])
+    F = nlp.predict_force(prm, z)
+    assert F[0] < 50.0  # not in contact yet
+    assert F[-1] == pytest.approx(500.0, abs=50.0)

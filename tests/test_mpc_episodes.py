@@ -136,13 +136,28 @@ def test_soft_force_bound_prevents_overload():
     assert rec.force[-1] == pytest.approx(3600.0, abs=20.0)
 
 
-@pytest.mark.parametrize("solver", ["qrqp", "osqp", "ipopt"])
-def test_other_solvers_close_the_loop(solver):
+@pytest.mark.parametrize(("solver", "seconds"), [("qrqp", 0.7), ("osqp", 0.7), ("ipopt", 0.7)])
+def test_other_solvers_close_the_loop(solver, seconds):
     ctrl = MPCController(MPCConfig(solver=solver))
-    rec = _episode("WedgeClutchUnstable-v0", ctrl, 0, episode_seconds=0.7)
+    rec = _episode("WedgeClutchUnstable-v0", ctrl, 0, episode_seconds=seconds)
     assert rec.termination == ""
     assert rec.metrics.rmse_pct < RMSE_PCT
     assert {s["solver"] for s in rec.stats} == {solver}
+
+
+def test_smoothed_contact_nlp_variant_takes_over_the_approach():
+    """The IPOPT NLP variant: the fill QP hands over before contact (the NLP sees the plate
+    within its horizon), the arrival is soft and the loop tracks (0.45 s: ~3 s of IPOPT)."""
+    ctrl = MPCController(MPCConfig(solver="ipopt-nlp"))
+    rec = _episode("WedgeClutchUnstable-v0", ctrl, 0, episode_seconds=0.45)
+    assert rec.termination == ""
+    phases = [s["phase"] for s in rec.stats]
+    k_track = phases.index("track")
+    k_contact = rec.mode.index("slip+")
+    assert k_track < k_contact  # the NLP planned the last part of the approach
+    assert rec.force[: k_contact + 20].max() < 300.0  # soft arrival (preload 50 N)
+    assert rec.metrics.rmse_pct < RMSE_PCT
+    assert not any(s["fallback"] for s in rec.stats)
 
 
 def test_forced_solver_failures_fall_back_and_are_flagged():
