@@ -62,6 +62,7 @@ class TrackingEvalCallback(BaseCallback):
         env_kwargs: dict[str, Any] | None = None,
         t_start: float | None = None,
         verbose: int = 1,
+        prior=None,
     ) -> None:
         super().__init__(verbose)
         self.env_id = env_id
@@ -72,6 +73,7 @@ class TrackingEvalCallback(BaseCallback):
         self.env_kwargs = dict(env_kwargs or {})
         self.t_start = time.perf_counter() if t_start is None else t_start
         self.best = np.inf
+        self.prior = prior
         self.history: list[dict[str, Any]] = []
 
     def _on_step(self) -> bool:
@@ -82,7 +84,13 @@ class TrackingEvalCallback(BaseCallback):
             return model.predict(x.astype(np.float32), deterministic=True)[0]
 
         metrics = rollout_batch(
-            self.env_id, self.seeds, policy, vn.normalize_obs, self.frame_stack, self.env_kwargs
+            self.env_id,
+            self.seeds,
+            policy,
+            vn.normalize_obs,
+            self.frame_stack,
+            self.env_kwargs,
+            self.prior,
         )
         s = summarize(metrics)
         row = {"timesteps": self.num_timesteps, "wall_s": time.perf_counter() - self.t_start}

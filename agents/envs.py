@@ -1,9 +1,9 @@
 """Vectorised training and evaluation envs for SB3: native vector env, normalisation, history.
 
 Wrapper order (training, evaluation and the exported numpy controller all follow it):
-``vector env -> VecMonitor -> VecNormalize -> VecFrameStack``, i.e. each observation is
-normalised first and the last ``frame_stack`` normalised observations are concatenated
-(oldest first; zeros before the episode's first observation, as ``VecFrameStack`` does).
+``vector env [-> VecResidual] -> VecMonitor -> VecNormalize -> VecFrameStack``, i.e. each
+observation is normalised first and the last ``frame_stack`` normalised observations are
+concatenated (oldest first; zeros before the first observation, as ``VecFrameStack`` does).
 
 Seeds: the training envs of a run with ``--seed S`` are seeded ``S .. S+n_envs-1`` once (later
 episodes continue their generators); evaluation uses disjoint seed blocks (:data:`SEED_BLOCKS`).
@@ -18,6 +18,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import (
     DummyVecEnv,
     VecEnv,
+    VecEnvWrapper,
     VecFrameStack,
     VecMonitor,
     VecNormalize,
@@ -75,6 +76,29 @@ class ZenoGuard(gym.Wrapper):
         return out
 
 
+class VecResidual(VecEnvWrapper):
+    """Residual actions: the env gets ``clip(u_prior(raw obs) + a, -1, 1)`` (agents.prior)."""
+
+    def __init__(self, venv: VecEnv, prior) -> None:
+        super().__init__(venv)
+        self.prior = prior
+        self._obs = None
+
+    def reset(self):
+        self._obs = self.venv.reset()
+        return self._obs
+
+    def step_async(self, actions) -> None:
+        from .prior import residual_action
+
+        self.venv.step_async(residual_action(self.prior, self._obs, actions))
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        self._obs = obs  # after an auto-reset: the new episode's first observation
+        return obs, rewards, dones, infos
+
+
 def native_available() -> bool:
     """Whether the env package ships its native vector env and SB3 adapter."""
     try:
@@ -91,13 +115,14 @@ def make_base_vec(
     seed: int,
     env_kwargs: dict[str, Any] | None = None,
     backend: str = "auto",
+    prior=None,
 ) -> VecEnv:
     """``n_envs`` copies of ``env_id`` as an SB3 ``VecEnv`` (VecMonitor on top), seeded ``seed+i``.
 
     ``backend``: ``"native"`` (the batched ``gymnasium.make_vec`` env through
     ``wedge_env.sb3_vec``), ``"sync"`` (gymnasium ``SyncVectorEnv`` of the single env through
     the same adapter), ``"dummy"`` (SB3 ``DummyVecEnv`` of single envs) or ``"auto"`` (native if
-    available, else dummy).
+    available, else dummy). ``prior``: a :class:`agents.prior.PriorSpec` for residual actions.
     """
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
@@ -123,6 +148,8 @@ def make_base_vec(
             gvec = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="sync", **kwargs)
         venv = SB3VecEnv(gvec)
     venv.seed(seed)
+    if prior is not None:
+        venv = VecResidual(venv, prior)
     return VecMonitor(venv)
 
 

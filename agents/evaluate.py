@@ -52,28 +52,36 @@ def rollout_batch(
     normalize: Callable[[np.ndarray], np.ndarray],
     frame_stack: int = 1,
     env_kwargs: dict[str, Any] | None = None,
+    prior=None,
 ) -> list[EpisodeMetrics]:
     """Episodes on ``seeds`` in lock-step, the policy called once per step on the whole batch.
 
     ``normalize`` maps raw observations ``(k, d)`` to normalised ones; ``policy`` maps the
     stacked normalised observations ``(k, frame_stack*d)`` to actions ``(k, 1)``. The same
-    samples as ``run_episode`` are recorded, so the metrics are the same.
+    samples as ``run_episode`` are recorded, so the metrics are the same. With a ``prior``
+    (:class:`agents.prior.PriorSpec`) the policy's action is a residual on top of it.
     """
+    from .prior import residual_action
+
     envs = [gym.make(env_id, **(env_kwargs or {})) for _ in seeds]
     first = [e.reset(seed=int(s))[0] for e, s in zip(envs, seeds, strict=True)]
     k, d = len(envs), first[0].shape[0]
     stack = np.zeros((k, frame_stack * d))
-    stack[:, -d:] = normalize(np.stack(first))
+    raw = np.stack(first)
+    stack[:, -d:] = normalize(raw)
     rec: list[dict[str, list]] = [{"t": [], "F": [], "I": []} for _ in envs]
     term = [""] * k
     alive = list(range(k))
     obs = np.zeros((k, d), np.float32)
     while alive:
         actions = np.clip(np.asarray(policy(stack[alive]), dtype=np.float32), -1.0, 1.0)
+        if prior is not None:
+            actions = residual_action(prior, raw[alive], actions)
         still = []
         for j, i in enumerate(alive):
             o, _, terminated, truncated, info = envs[i].step(actions[j])
             obs[i] = o
+            raw[i] = o
             rec[i]["t"].append(info["t"])
             rec[i]["F"].append(info["F_n"])
             rec[i]["I"].append(info["current"])

@@ -107,6 +107,7 @@ def export_policy(
         "action_mode": "direct",
         "action": "deterministic mean of the Gaussian policy, clipped to [-1, 1]; "
         "current = max_current * action",
+        "prior": None,
         "frame_stack": int(frame_stack),
         "obs_normalization": {
             "clip_obs": float(vecnorm.clip_obs),
@@ -116,6 +117,14 @@ def export_policy(
             "first observation of an episode)",
         },
     }
+    if meta.get("prior"):
+        full["action_mode"] = "residual_prior"
+        full["prior"] = meta["prior"]
+        full["action"] = (
+            "RESIDUAL on a physics prior (agents/prior.py: braked fill + static feedforward of "
+            "the nominal parameters): applied action = clip(u_prior(raw obs) + clip(mean, -1, "
+            "1), -1, 1); current = max_current * applied action"
+        )
     (out / JSON_NAME).write_text(json.dumps(full, indent=2, default=str) + "\n")
     return out
 
@@ -149,6 +158,7 @@ def export_run(
     meta = {
         "env_id": rec["env_id"],
         "env_kwargs": rec.get("env_kwargs") or {},
+        "prior": rec.get("prior"),
         "algorithm": "PPO (stable-baselines3)",
         "checkpoint": which,
         "training_command": rec["command"],

@@ -20,7 +20,15 @@ DEFAULT_FILE = Path(__file__).with_name("hyperparams") / "ppo.yml"
 #: activation names accepted in policy_kwargs (``nn.Tanh``, ``"tanh"``, ...)
 ACTIVATIONS = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU", "leaky_relu": "LeakyReLU"}
 #: keys that are ours (not PPO arguments)
-OWN_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "frame_stack", "env_kwargs")
+OWN_KEYS = (
+    "n_envs",
+    "n_timesteps",
+    "policy",
+    "normalize",
+    "frame_stack",
+    "env_kwargs",
+    "residual",
+)
 #: PPO constructor arguments settable from the file
 PPO_KEYS = (
     "n_steps",
@@ -136,6 +144,7 @@ def load_hyperparams(
     hp.setdefault("frame_stack", 1)
     hp.setdefault("env_kwargs", {})
     hp.setdefault("normalize", {})
+    hp.setdefault("residual", False)
     return hp
 
 

@@ -36,8 +36,9 @@ ACTIVATION_FUNCS = {
     "elu": lambda x: np.where(x > 0.0, x, np.expm1(np.minimum(x, 0.0))),
     "leaky_relu": lambda x: np.where(x > 0.0, x, 0.01 * x),
 }
-#: action modes: "direct" (current = max_current * action)
-ACTION_MODES = ("direct",)
+#: action modes: "direct" (current = max_current * action), "residual_prior" (action added to
+#: the physics prior of :mod:`agents.prior`, whose numbers are in the metadata)
+ACTION_MODES = ("direct", "residual_prior")
 
 
 @dataclass
@@ -53,6 +54,7 @@ class PolicySpec:
     epsilon: float
     frame_stack: int
     activation: str
+    prior: Any = None
     source: str = ""
 
     @property
@@ -75,7 +77,8 @@ class PolicyController:
 
     ``act`` normalises the observation with the training statistics, stacks the last
     ``frame_stack`` normalised observations (zeros before the first one of the episode) and
-    returns the deterministic mean action clipped to ``[-1, 1]`` (shape ``(1,)``, float32).
+    returns the deterministic mean action clipped to ``[-1, 1]`` (shape ``(1,)``, float32);
+    for ``action_mode == "residual_prior"`` it is added to the prior's action and clipped again.
     """
 
     spec: PolicySpec
@@ -124,8 +127,12 @@ class PolicyController:
         else:
             x = z
         self._fresh = False
-        a = self.forward(x)
-        return np.clip(a, -1.0, 1.0).astype(np.float32)
+        a = np.clip(self.forward(x), -1.0, 1.0)
+        if self.spec.prior is not None:
+            from .prior import residual_action
+
+            return residual_action(self.spec.prior, observation, a)
+        return a.astype(np.float32)
 
 
 def resolve_policy_dir(path_or_env_id: str | Path) -> Path:
@@ -198,6 +205,16 @@ def load_policy_spec(path_or_env_id: str | Path) -> PolicySpec:
     mode = meta.get("action_mode", "direct")
     if mode not in ACTION_MODES:
         raise ValueError(f"{jpath}: unknown action_mode {mode!r}")
+    prior = None
+    if mode == "residual_prior":
+        from .prior import PriorSpec
+
+        if not isinstance(meta.get("prior"), dict):
+            raise ValueError(f"{jpath}: action_mode residual_prior needs a 'prior' object")
+        try:
+            prior = PriorSpec.from_dict(meta["prior"])
+        except ValueError as exc:
+            raise ValueError(f"{jpath}: {exc}") from exc
     norm = _need(meta, "obs_normalization", jpath)
     frame_stack = int(_need(meta, "frame_stack", jpath))
     n_layers = int(_need(meta, "n_layers", jpath))
@@ -229,6 +246,7 @@ def load_policy_spec(path_or_env_id: str | Path) -> PolicySpec:
         epsilon=float(norm.get("epsilon", 1e-8)),
         frame_stack=frame_stack,
         activation=activation,
+        prior=prior,
         source=str(d),
     )
 

@@ -79,9 +79,14 @@ def train(args: argparse.Namespace) -> TrainingRun:
     gamma = float(kw.get("gamma", 0.99))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    prior = None
+    if hp["residual"]:
+        from .prior import PriorSpec
+
+        prior = PriorSpec.for_env(args.env, env_kwargs)
 
     venv = wrap(
-        make_base_vec(args.env, n_envs, args.seed, env_kwargs, args.backend),
+        make_base_vec(args.env, n_envs, args.seed, env_kwargs, args.backend, prior),
         hp["normalize"],
         frame_stack,
         gamma,
@@ -89,7 +94,7 @@ def train(args: argparse.Namespace) -> TrainingRun:
     )
     eval_seed = SEED_BLOCKS["eval_callback"] + 1000 * args.seed
     eval_env = wrap(
-        make_base_vec(args.env, args.eval_episodes, eval_seed, env_kwargs, args.backend),
+        make_base_vec(args.env, args.eval_episodes, eval_seed, env_kwargs, args.backend, prior),
         hp["normalize"],
         frame_stack,
         gamma,
@@ -122,6 +127,7 @@ def train(args: argparse.Namespace) -> TrainingRun:
         out / "best_rmse",
         env_kwargs,
         t_start=t0,
+        prior=prior,
     )
     (out / "eval_log.csv").unlink(missing_ok=True)
     eval_cb = EvalCallback(
@@ -158,6 +164,7 @@ def train(args: argparse.Namespace) -> TrainingRun:
         "hyperparams": hp,
         "frame_stack": frame_stack,
         "env_kwargs": env_kwargs,
+        "prior": None if prior is None else prior.as_dict(),
         "tracking_history": tracking.history,
         "best_tracking_score": tracking.best,
     }

@@ -17,11 +17,14 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack, VecNorm
 
 import wedge_env  # noqa: E402, F401
 from agents import load_policy  # noqa: E402
+from agents.envs import VecResidual  # noqa: E402
 from agents.export import export_run, load_run  # noqa: E402
 from agents.hyperparams import load_hyperparams, parse_overrides, parse_python_literal  # noqa: E402
 from agents.policy import JSON_NAME, NPZ_NAME  # noqa: E402
+from agents.prior import PriorSpec, residual_action  # noqa: E402
 from agents.train import run  # noqa: E402
 
+BACKEND = ["--backend", "dummy"]
 TINY = ["n_envs=2", "n_steps=256", "batch_size=256", "n_epochs=2"]
 
 
@@ -31,17 +34,26 @@ def tiny_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("run")
     argv = ["--env", "WedgeClutch-v0", "--timesteps", "2048", "--seed", "3", "--out", str(out)]
     argv += ["--eval-freq", "1024", "--eval-episodes", "2", "--track-episodes", "2"]
-    argv += ["--no-progress", "--hyperparams", *TINY]
+    argv += ["--no-progress", *BACKEND, "--hyperparams", *TINY]
     return run(argv)
 
 
 @pytest.fixture(scope="module")
 def stacked_run(tmp_path_factory):
-    """A tiny training with a 3-frame observation history (as for WedgeClutchRandom-v0)."""
+    """A tiny residual training with a 3-frame observation history (as for the Random env)."""
     out = tmp_path_factory.mktemp("run_stack")
     argv = ["--env", "WedgeClutchRandom-v0", "--timesteps", "512", "--seed", "4"]
     argv += ["--out", str(out), "--eval-freq", "512", "--eval-episodes", "1"]
-    argv += ["--track-episodes", "1", "--no-progress", "--hyperparams", *TINY, "frame_stack=3"]
+    argv += [
+        "--track-episodes",
+        "1",
+        "--no-progress",
+        *BACKEND,
+        "--hyperparams",
+        *TINY,
+        "frame_stack=3",
+        "residual=true",
+    ]
     return run(argv)
 
 
@@ -117,8 +129,11 @@ def test_numpy_export_frame_stack_matches_vecframestack(stacked_run, tmp_path):
     export_run(stacked_run.out, tmp_path, which="final", evaluate=False)
     ctrl = load_policy(tmp_path)
     assert ctrl.spec.frame_stack == 3 and ctrl.spec.weights[0].shape[1] == 27
+    assert ctrl.spec.meta["action_mode"] == "residual_prior"
+    prior = ctrl.spec.prior
+    assert prior == PriorSpec.for_env("WedgeClutchRandom-v0")
     model, vn, _ = load_run(stacked_run.out, "final")
-    venv = DummyVecEnv([lambda: gym.make("WedgeClutchRandom-v0")])
+    venv = VecResidual(DummyVecEnv([lambda: gym.make("WedgeClutchRandom-v0")]), prior)
     norm = VecNormalize(venv, training=False, norm_reward=False)
     norm.obs_rms = vn.obs_rms
     norm.clip_obs, norm.epsilon = vn.clip_obs, vn.epsilon
@@ -131,9 +146,11 @@ def test_numpy_export_frame_stack_matches_vecframestack(stacked_run, tmp_path):
     for _ in range(200):
         b = model.predict(sobs, deterministic=True)[0]
         a = ctrl.act(obs, info)
-        assert abs(float(a[0]) - float(b[0, 0])) < 1e-6
+        applied = residual_action(prior, obs, b[0])
+        assert abs(float(a[0]) - float(applied[0])) < 1e-6
         sobs, *_ = stack.step(b)
-        obs, _, _, _, info = env.step(b[0])
+        obs, _, _, _, info = env.step(applied)
+        assert abs(info["current"] - 5.0 * float(applied[0])) < 1e-5
 
 
 def test_loader_errors(tiny_run, tmp_path):
