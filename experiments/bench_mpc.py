@@ -1,13 +1,15 @@
 """Speed of the MPC: per-step solve time of the QP path vs IPOPT on the same episodes.
 
-``python experiments/bench_mpc.py [--seeds 2] [--solvers daqp qrqp osqp ipopt]
+``python experiments/bench_mpc.py [--seeds 2] [--solvers daqp qrqp osqp ipopt ipopt-nlp]
 [--out results/bench_mpc.md]``
 
 Every solver runs the same episodes (WedgeClutch-v0 at 10 deg and WedgeClutchUnstable-v0 at
 6.5 deg, oracle state, the same seeds), interleaved episode by episode so that the load of other
-processes on the machine hits all solvers alike. All solvers solve the SAME condensed QP
-(``ipopt`` through ``casadi.nlpsol`` with constant Hessian/Jacobian flags), so the closed loops
-are identical up to solver tolerances and the times compare like with like. Reported per
+processes on the machine hits all solvers alike. ``daqp``, ``qrqp``, ``osqp`` and ``ipopt``
+solve the SAME condensed QP (``ipopt`` through ``casadi.nlpsol`` with constant
+Hessian/Jacobian flags), so their closed loops are identical up to solver tolerances and the
+times compare like with like; ``ipopt-nlp`` is the nonlinear variant (smoothed-contact NLP,
+multiple shooting) shown for its cost. Reported per
 solver: the solver call's wall time (``last_stats["wall_s"]``) and the whole ``act`` call
 (estimator, QP assembly, solve) per control step, median / p99 / max, split by phase (fill on
 the open-mode model, tracking on the slip model), the RMSE (a sanity check that the loops agree)
@@ -71,7 +73,7 @@ def _us(x: np.ndarray, q: float | str) -> float:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=2, help="episodes per case")
-    ap.add_argument("--solvers", nargs="+", default=["daqp", "qrqp", "osqp", "ipopt"])
+    ap.add_argument("--solvers", nargs="+", default=["daqp", "qrqp", "osqp", "ipopt", "ipopt-nlp"])
     ap.add_argument("--out", default=str(ROOT / "results" / "bench_mpc.md"))
     args = ap.parse_args(argv)
 
@@ -116,8 +118,9 @@ def main(argv: list[str] | None = None) -> int:
         "# MPC solve time per control step: QP path vs IPOPT",
         "",
         f"Episodes: {', '.join(f'{e} ({a:g} deg)' for e, a in CASES)}, seeds 0..{args.seeds - 1},"
-        " oracle state, 1500 steps each; every solver solves the same condensed QP "
-        "(IPOPT via nlpsol). Times in microseconds per control step.",
+        " oracle state, 1500 steps each; daqp, qrqp, osqp and ipopt solve the same condensed "
+        "QP (ipopt via nlpsol), ipopt-nlp is the smoothed-contact NLP. Times in microseconds "
+        "per control step; speed-ups are relative to ipopt on the same QP.",
         "",
         "| solver | steps | solve med | solve p99 | solve max | act med | act p99 | "
         "fill med / p99 | track med / p99 | mean iters | x faster than IPOPT (med / p99) | "
