@@ -57,8 +57,9 @@ class Scenario:
     """One benchmark scenario: a registered env id with kwargs, and the controllers' model.
 
     ``model``: ``None`` = model-based controllers use the episode's true parameters
-    (``info["params"]``); a dict = they use ``WedgeClutchParams(**model)`` whatever the plant
-    is (model mismatch). ``ppo_policy``: env id of the shipped PPO policy used by ``ppo``.
+    (``info["params"]``); a dict = they use the episode's parameters with these fields replaced
+    (model mismatch; ``mu_s`` is raised to ``mu_c`` if needed). ``ppo_policy``: env id of the
+    shipped PPO policy used by ``ppo``.
     """
 
     name: str
@@ -69,9 +70,15 @@ class Scenario:
     description: str = ""
 
     @property
+    def randomized(self) -> bool:
+        """Whether the plant is drawn per episode."""
+        reg = wedge_env.SCENARIOS.get(self.env_id, {})
+        return bool(self.env_kwargs.get("randomize", reg.get("randomize")))
+
+    @property
     def alpha_deg(self) -> float | None:
         """Plant wedge angle [deg] if fixed."""
-        if self.env_id == "WedgeClutchRandom-v0":
+        if self.randomized:
             return None
         return float(
             self.env_kwargs.get("alpha_deg", wedge_env.SCENARIOS[self.env_id]["alpha_deg"])
@@ -81,11 +88,20 @@ class Scenario:
     def nominal_friction(self) -> bool:
         return self.model is None and "mu_c" not in self.env_kwargs and self.alpha_deg is not None
 
-    def model_params(self) -> WedgeClutchParams | None:
-        return None if self.model is None else WedgeClutchParams(**self.model)
+    def model_of(self, plant: WedgeClutchParams) -> WedgeClutchParams:
+        """The controllers' model for a plant with parameters ``plant``."""
+        return plant if self.model is None else override(plant, self.model)
 
     def make_env(self) -> gym.Env:
         return gym.make(self.env_id, **self.env_kwargs)
+
+
+def override(p: WedgeClutchParams, changes: dict[str, float]) -> WedgeClutchParams:
+    """``p`` with ``changes``; ``mu_s`` raised to a new ``mu_c`` unless given."""
+    changes = dict(changes)
+    if "mu_c" in changes and "mu_s" not in changes:
+        changes["mu_s"] = max(p.mu_s, changes["mu_c"])
+    return p.replace(**changes)
 
 
 def _angle(alpha: float, policy: str) -> Scenario:
@@ -116,7 +132,7 @@ SCENARIOS: dict[str, Scenario] = {
             "mu0.14/model0.12@7",
             "WedgeClutchNearCritical-v0",
             {"mu_c": 0.14},
-            {"alpha_deg": 7.0, "mu_c": 0.12},
+            {"mu_c": 0.12},
             "WedgeClutchUnstable-v0",
             "plant mu_c 0.14 at 7 deg (unstable), controllers' model mu_c 0.12 (stable)",
         ),
@@ -124,7 +140,7 @@ SCENARIOS: dict[str, Scenario] = {
             "mu0.10/model0.12@6.5",
             "WedgeClutchUnstable-v0",
             {"mu_c": 0.10},
-            {"alpha_deg": 6.5, "mu_c": 0.12},
+            {"mu_c": 0.12},
             "WedgeClutchUnstable-v0",
             "plant mu_c 0.10 at 6.5 deg (stable), controllers' model mu_c 0.12 (unstable)",
         ),
@@ -136,6 +152,15 @@ SCENARIOS: dict[str, Scenario] = {
             "WedgeClutchRandom-v0",
             "alpha U[6,10] deg, mu_c U[0.10,0.14] per episode, unknown to the controllers "
             "(model-based ones use the centre: 8 deg, 0.12)",
+        ),
+        Scenario(
+            "random/alpha-known",
+            "WedgeClutchRandom-v0",
+            {},
+            {"mu_c": 0.12},
+            "WedgeClutchRandom-v0",
+            "the same episodes; model-based controllers know the geometry (alpha) but not the "
+            "friction (model mu_c 0.12); PPO sees the same as in random",
         ),
     ]
 }
@@ -152,6 +177,10 @@ def grid_scenario(alpha_deg: float, mu_c: float) -> Scenario:
 
 
 # --------------------------------------------------------------------------- controllers
+#: prefix of the notes of controllers that raised during an episode
+ERROR = "error"
+
+
 class Unavailable(RuntimeError):
     """A controller cannot run here (missing package or policy); the message says why."""
 
@@ -165,24 +194,67 @@ def _env_limits(env: gym.Env) -> dict[str, float]:
     }
 
 
+class EpisodeModel:
+    """Wraps a model-based controller built with ``params=None`` for a randomised plant: its
+    ``info["params"]`` become the episode's parameters with the scenario's model overrides."""
+
+    def __init__(self, inner: Controller, model: dict[str, float]) -> None:
+        self.inner = inner
+        self.model = dict(model)
+        self._plant: WedgeClutchParams | None = None
+        self._params: WedgeClutchParams | None = None
+
+    @property
+    def last_stats(self) -> dict[str, Any] | None:
+        return getattr(self.inner, "last_stats", None)
+
+    def reset(self, seed: int | None = None) -> None:
+        self.inner.reset(seed)
+
+    def act(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        plant = info["params"]
+        if plant is not self._plant:
+            self._plant, self._params = plant, override(plant, self.model)
+        return self.inner.act(observation, {**info, "params": self._params})
+
+
+def _model_based(
+    build: Callable[[WedgeClutchParams | None], Controller],
+) -> Callable[[gym.Env, Scenario], Controller]:
+    """A factory from ``build(params)``: params None = the episode's (from info), a fixed model
+    when the plant is fixed, or an :class:`EpisodeModel` wrapper when it is randomised."""
+
+    def factory(env: gym.Env, sc: Scenario) -> Controller:
+        if sc.model is None:
+            return build(None)
+        if not sc.randomized:
+            return build(sc.model_of(env.unwrapped.params))
+        return EpisodeModel(build(None), sc.model)
+
+    return factory
+
+
 def _feedforward(env: gym.Env, sc: Scenario) -> Controller:
     from wedge_env.baselines import FeedforwardController
 
-    return FeedforwardController(sc.model_params(), _env_limits(env)["max_current"])
+    lim = _env_limits(env)
+    return _model_based(lambda p: FeedforwardController(p, lim["max_current"]))(env, sc)
 
 
 def _pi(env: gym.Env, sc: Scenario) -> Controller:
     from wedge_env.baselines import PIController
 
     lim = _env_limits(env)
-    return PIController(sc.model_params(), lim["max_current"], dt=lim["control_dt"])
+    build = lambda p: PIController(p, lim["max_current"], dt=lim["control_dt"])  # noqa: E731
+    return _model_based(build)(env, sc)
 
 
 def _gs_pi(env: gym.Env, sc: Scenario) -> Controller:
     from .controllers import GainScheduledPI
 
     lim = _env_limits(env)
-    return GainScheduledPI(sc.model_params(), lim["max_current"], dt=lim["control_dt"])
+    build = lambda p: GainScheduledPI(p, lim["max_current"], dt=lim["control_dt"])  # noqa: E731
+    return _model_based(build)(env, sc)
 
 
 def _import_mpc():
@@ -198,9 +270,12 @@ def _import_mpc():
 def _mpc(information: str) -> Callable[[gym.Env, Scenario], Controller]:
     def factory(env: gym.Env, sc: Scenario) -> Controller:
         mpc = _import_mpc()
-        return mpc.MPCController.make(
-            information=information, params=sc.model_params(), **_env_limits(env)
-        )
+        lim = _env_limits(env)
+
+        def build(p: WedgeClutchParams | None) -> Controller:
+            return mpc.MPCController.make(information=information, params=p, **lim)
+
+        return _model_based(build)(env, sc)
 
     return factory
 
@@ -345,10 +420,11 @@ PRESETS: dict[str, BenchmarkConfig] = {
     ),
     "quick": BenchmarkConfig(
         name="quick",
-        n_seeds=3,
+        n_seeds=5,
         map_alpha_deg=(3.0, 4.5, 6.0, 7.0, 8.0, 10.0),
         map_mu_c=(0.08, 0.10, 0.12, 0.14, 0.16),
-        map_controllers=("feedforward", "pi", "mpc-oracle", "ppo-random"),
+        map_seeds=2,
+        map_controllers=("feedforward", "pi", "mpc-oracle", "mpc-sensors", "ppo-random"),
     ),
     "full": BenchmarkConfig(
         name="full",
@@ -376,7 +452,7 @@ class Result:
 def _row(ctrl: str, sc: Scenario, seed: int, rec: EpisodeRecord, env: gym.Env, wall: float):
     m = rec.metrics
     p = env.unwrapped.params
-    model = sc.model_params()
+    model = None if sc.model is None else sc.model_of(p)
     stats = rec.stats
     n_fallback = sum(1 for s in stats if s.get("fallback"))
     return {
@@ -445,7 +521,7 @@ def run_sweep(
                 try:
                     rec = run_episode(env, ctrl, seed)
                 except Exception as exc:  # a broken controller must not stop the sweep
-                    notes[key] = f"error at seed {seed}: {type(exc).__name__}: {exc}"
+                    notes[key] = f"{ERROR} at seed {seed}: {type(exc).__name__}: {exc}"
                     if bar is not None:
                         bar.update(len(seeds) - i)
                     break
@@ -689,7 +765,8 @@ def run_benchmark(cfg: BenchmarkConfig, out_dir: str | Path = "results") -> Benc
     t_runs = time.perf_counter() - t_start
     agg = aggregate(results)
     smap = _success_map(map_results, cfg)
-    skipped = _skipped(notes)
+    skipped = _skipped({k: v for k, v in notes.items() if not v.startswith(ERROR)})
+    errors = _skipped({k: v for k, v in notes.items() if v.startswith(ERROR)})
     summary = summary_table(agg, cfg.controllers, cfg.scenarios)
 
     files = [out / "benchmark.csv", out / "success_map.csv", out / "benchmark.md"]
@@ -702,6 +779,7 @@ def run_benchmark(cfg: BenchmarkConfig, out_dir: str | Path = "results") -> Benc
         "scenarios": {s.name: asdict(s) for s in scenarios},
         "controllers": {n: CONTROLLERS[n].description for n in cfg.controllers},
         "skipped": skipped,
+        "errors": errors,
         "episodes": len(results),
         "map_episodes": len(map_results),
         "started_utc": started,
@@ -728,7 +806,8 @@ def run_benchmark(cfg: BenchmarkConfig, out_dir: str | Path = "results") -> Benc
 
 
 def _skipped(notes: dict[str, str]) -> dict[str, str]:
-    """Notes per controller (one reason, or per scenario if they differ)."""
+    """Notes per controller: one reason with its scenarios (map cells counted), or one note per
+    scenario if the reasons differ."""
     by_ctrl: dict[str, dict[str, str]] = {}
     for key, reason in notes.items():
         ctrl, scen = key.split("@", 1)
@@ -737,7 +816,10 @@ def _skipped(notes: dict[str, str]) -> dict[str, str]:
     for ctrl, d in by_ctrl.items():
         reasons = set(d.values())
         if len(reasons) == 1:
-            out[ctrl] = f"{reasons.pop()} [scenarios: {', '.join(d)}]"
+            named = [s for s in d if not s.startswith("map:")]
+            n_map = len(d) - len(named)
+            where = named + ([f"{n_map} success-map cells"] if n_map else [])
+            out[ctrl] = f"{reasons.pop()} [{', '.join(where)}]"
         else:
             for scen, reason in d.items():
                 out[f"{ctrl}@{scen}"] = reason
@@ -770,6 +852,9 @@ def _markdown(cfg, agg, summary, skipped, meta) -> str:
     if skipped:
         lines += ["", "## Skipped", ""]
         lines += [f"- `{k}`: {v}" for k, v in skipped.items()]
+    if meta["errors"]:
+        lines += ["", "## Errors (episodes not run after the error)", ""]
+        lines += [f"- `{k}`: {v}" for k, v in meta["errors"].items()]
     lines += ["", "## Aggregates over seeds", "", detail_table(agg), ""]
     return "\n".join(lines)
 
@@ -783,7 +868,7 @@ def build_parser(prog: str = "wedge-env benchmark") -> argparse.ArgumentParser:
     g = ap.add_mutually_exclusive_group()
     for name, help_ in (
         ("tiny", "seconds: 2 scenarios, 1 seed, a 2-cell map (for CI)"),
-        ("quick", "default, about 3 minutes on 2 cores: 3 seeds, a 6x5 map"),
+        ("quick", "default, about 3 minutes on 2 cores: 5 seeds, a 6x5 map with 2 seeds per cell"),
         ("full", "20 seeds, an 11x8 map with 3 seeds per cell (long)"),
     ):
         g.add_argument(f"--{name}", dest="preset", action="store_const", const=name, help=help_)
@@ -860,6 +945,8 @@ def main(argv: Sequence[str] | None = None, prog: str = "wedge-env benchmark") -
     wall = time.perf_counter() - t0
     for key, reason in res.meta["skipped"].items():
         print(f"NOTE: skipped {key}: {reason}")
+    for key, reason in res.meta["errors"].items():
+        print(f"ERROR: {key}: {reason}", file=sys.stderr)
     print()
     print(res.summary)
     print()
@@ -867,7 +954,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "wedge-env benchmark") -
         f"{res.meta['episodes']} episodes + {res.meta['map_episodes']} map episodes in "
         f"{wall:.1f} s; outputs in {res.out_dir}/ (benchmark.md has the full table)"
     )
-    return 0
+    return 1 if res.meta["errors"] else 0
 
 
 if __name__ == "__main__":

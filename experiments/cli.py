@@ -225,7 +225,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     if model is not None:
         from wedge_env.params import WedgeClutchParams
 
-        WedgeClutchParams(**model)  # validate: ValueError names the field
+        bm.override(WedgeClutchParams(), model)  # validate: ValueError names the field
     scenario = bm.Scenario(
         "evaluate", args.env, env_kwargs, model, args.policy or args.env, "command line"
     )
@@ -335,7 +335,8 @@ def build_parser() -> argparse.ArgumentParser:
         type=_key_value,
         default=[],
         metavar="NAME=VALUE",
-        help="the model-based controllers' parameters (default: the episode's true ones)",
+        help="model mismatch: fields of the model-based controllers' parameters that differ "
+        "from the episode's true ones, repeatable (e.g. --model mu_c=0.12)",
     )
     s.add_argument("--policy", help="PPO policy: a shipped env id or a policy directory")
     s.add_argument("--csv", help="write the per-episode rows to this CSV")

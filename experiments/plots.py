@@ -162,7 +162,8 @@ def metric_by_angle(
     ax_r.set_yscale("log")
     ax_r.set_ylabel("tracking RMSE [% of F_final]")
     ax_r.set_title("Tracking error vs wedge angle (mu_c = 0.12; mean, bars min-max)", fontsize=9)
-    ax_r.legend(fontsize=7, ncol=2)
+    if ax_r.get_legend_handles_labels()[0]:
+        ax_r.legend(fontsize=7, ncol=2)
     ax_t.set_ylabel("terminated [%]")
     ax_t.set_ylim(-5, 105)
     ax_t.set_xlabel("wedge angle alpha [deg]")
@@ -188,7 +189,13 @@ def success_map(cells: Sequence[dict], cfg: Any, out: Path) -> Path:
     mus = np.array(sorted(cfg.map_mu_c), dtype=float)
     cols = min(len(names), 3)
     rows = math.ceil(len(names) / cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(4.0 * cols, 3.3 * rows + 0.4), squeeze=False)
+    fig, axes = plt.subplots(
+        rows,
+        cols,
+        figsize=(3.9 * cols + 1.0, 3.2 * rows + 0.5),
+        squeeze=False,
+        layout="constrained",
+    )
     ea = _edges(alphas)
     em = _edges(mus) if mus.size > 1 else np.array([mus[0] - 0.01, mus[0] + 0.01])
     a_line = np.linspace(ea[0], ea[-1], 200)
@@ -209,7 +216,7 @@ def success_map(cells: Sequence[dict], cfg: Any, out: Path) -> Path:
                 txt = f"{c['rmse_pct_mean']:.1f}" if c["rmse_pct_mean"] < 100 else ">100"
             ax.text(alphas[j], mus[i], txt, ha="center", va="center", fontsize=7)
         im = ax.pcolormesh(ea, em, grid, cmap="RdYlGn", vmin=0, vmax=1, shading="flat")
-        ax.plot(a_line, np.tan(np.radians(a_line)), "k-", lw=1.5, label="mu_c = tan(alpha)")
+        ax.plot(a_line, np.tan(np.radians(a_line)), "k-", lw=1.5)
         ax.set_xlim(ea[0], ea[-1])
         ax.set_ylim(em[0], em[-1])
         ax.set_title(name, fontsize=9)
@@ -218,11 +225,10 @@ def success_map(cells: Sequence[dict], cfg: Any, out: Path) -> Path:
         ax.tick_params(labelsize=7)
     for ax in axes.flat[len(names) :]:
         ax.axis("off")
-    if names:
-        axes.flat[0].legend(fontsize=7, loc="upper right")
     fig.suptitle(
-        "Success (no termination, RMSE <= 5 %) over (alpha, mu_c); cell text: RMSE % or "
-        "SL/OL; unstable slip above the line",
+        "Success (no termination, RMSE <= 5 %) over (alpha, mu_c); cell text: mean RMSE % or "
+        "SL/OL (terminations).\nBlack line: critical line mu_c = tan(alpha); the slip model is "
+        "unstable above it.",
         fontsize=8,
     )
     if im is not None:
