@@ -320,7 +320,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     s.add_argument("--env", default="WedgeClutch-v0", help="registered env id")
     s.add_argument("--seeds", type=int, default=5, help="number of episodes (default 5)")
-    s.add_argument("--seed0", type=int, default=10_000, help="first seed (default 10000)")
+    s.add_argument("--seed0", type=int, default=4_000_000, help="first seed (default 4000000)")
     s.add_argument(
         "--env-kwarg",
         action="append",

@@ -82,7 +82,7 @@ def test_evaluate_prints_a_metrics_table(capsys, tmp_path):
     out = capsys.readouterr().out
     assert "| seed |" in out and "mean RMSE" in out and "success 100%" in out
     rows = list(csv.DictReader(path.open()))
-    assert [int(r["seed"]) for r in rows] == [10_000, 10_001]
+    assert [int(r["seed"]) for r in rows] == [4_000_000, 4_000_001]
 
 
 def test_benchmark_subcommand_delegates(tmp_path, capsys):
