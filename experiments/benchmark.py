@@ -626,6 +626,29 @@ def summary_table(agg: Sequence[dict], controllers: Sequence[str], scenarios: Se
     return "\n".join(lines)
 
 
+def controller_table(results: Sequence[Result], controllers: Sequence[str]) -> str:
+    """Markdown table per controller over the whole sweep: episodes, successes, terminations,
+    median RMSE, compute time per action pooled over every call (median, p99)."""
+    lines = [
+        "| controller | episodes | success | self-lock | overload | RMSE % median "
+        "| compute us median / p99 |",
+        "|---|---:|---:|---:|---:|---:|---|",
+    ]
+    for c in controllers:
+        rs = [r for r in results if r.controller == c]
+        if not rs:
+            continue
+        us = np.concatenate([r.compute_s for r in rs]) * 1e6
+        n_ok = sum(r.row["success"] for r in rs)
+        lines.append(
+            f"| {c} | {len(rs)} | {n_ok}/{len(rs)} | {sum(r.row['self_lock'] for r in rs)} "
+            f"| {sum(r.row['overload'] for r in rs)} "
+            f"| {_fmt(float(np.median([r.row['rmse_pct'] for r in rs])))} "
+            f"| {_fmt(float(np.median(us)), 1)} / {_fmt(float(np.percentile(us, 99)), 1)} |"
+        )
+    return "\n".join(lines)
+
+
 def detail_table(agg: Sequence[dict]) -> str:
     """Markdown table of every aggregate."""
     head = (
@@ -768,6 +791,7 @@ def run_benchmark(cfg: BenchmarkConfig, out_dir: str | Path = "results") -> Benc
     skipped = _skipped({k: v for k, v in notes.items() if not v.startswith(ERROR)})
     errors = _skipped({k: v for k, v in notes.items() if v.startswith(ERROR)})
     summary = summary_table(agg, cfg.controllers, cfg.scenarios)
+    summary += "\n\n" + controller_table(results, cfg.controllers)
 
     files = [out / "benchmark.csv", out / "success_map.csv", out / "benchmark.md"]
     write_csv(files[0], [r.row for r in results])
