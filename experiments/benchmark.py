@@ -58,15 +58,17 @@ class Scenario:
 
     ``model``: ``None`` = model-based controllers use the episode's true parameters
     (``info["params"]``); a dict = they use the episode's parameters with these fields replaced
-    (model mismatch; ``mu_s`` is raised to ``mu_c`` if needed). ``ppo_policy``: env id of the
-    shipped PPO policy used by ``ppo``.
+    (model mismatch; ``mu_s`` is raised to ``mu_c`` if needed). ``ppo_policy``: the policy
+    used by ``ppo`` (a shipped env id or a policy directory); ``None`` = automatic: the
+    randomised-scenario policy for randomised plants, else the shipped fixed-angle policy
+    trained nearest to the plant's angle.
     """
 
     name: str
     env_id: str
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     model: dict[str, float] | None = None
-    ppo_policy: str = "WedgeClutch-v0"
+    ppo_policy: str | None = None
     description: str = ""
 
     @property
@@ -104,7 +106,7 @@ def override(p: WedgeClutchParams, changes: dict[str, float]) -> WedgeClutchPara
     return p.replace(**changes)
 
 
-def _angle(alpha: float, policy: str) -> Scenario:
+def _angle(alpha: float) -> Scenario:
     env_id = "WedgeClutchUnstable-v0" if alpha == 6.5 else "WedgeClutch-v0"
     kwargs = {} if alpha in (10.0, 6.5) else {"alpha_deg": alpha}
     crit = math.degrees(math.atan(WedgeClutchParams().mu_c))
@@ -114,7 +116,7 @@ def _angle(alpha: float, policy: str) -> Scenario:
         env_id,
         kwargs,
         None,
-        policy,
+        None,
         f"alpha {alpha:g} deg, mu_c 0.12 (slip model {side}; critical angle {crit:.2f} deg)",
     )
 
@@ -123,17 +125,17 @@ def _angle(alpha: float, policy: str) -> Scenario:
 SCENARIOS: dict[str, Scenario] = {
     s.name: s
     for s in [
-        _angle(10.0, "WedgeClutch-v0"),
-        _angle(7.3, "WedgeClutchUnstable-v0"),
-        _angle(6.84, "WedgeClutchUnstable-v0"),
-        _angle(6.5, "WedgeClutchUnstable-v0"),
-        _angle(6.0, "WedgeClutchUnstable-v0"),
+        _angle(10.0),
+        _angle(7.3),
+        _angle(6.84),
+        _angle(6.5),
+        _angle(6.0),
         Scenario(
             "mu0.14/model0.12@7",
             "WedgeClutchNearCritical-v0",
             {"mu_c": 0.14},
             {"mu_c": 0.12},
-            "WedgeClutchUnstable-v0",
+            None,
             "plant mu_c 0.14 at 7 deg (unstable), controllers' model mu_c 0.12 (stable)",
         ),
         Scenario(
@@ -141,7 +143,7 @@ SCENARIOS: dict[str, Scenario] = {
             "WedgeClutchUnstable-v0",
             {"mu_c": 0.10},
             {"mu_c": 0.12},
-            "WedgeClutchUnstable-v0",
+            None,
             "plant mu_c 0.10 at 6.5 deg (stable), controllers' model mu_c 0.12 (unstable)",
         ),
         Scenario(
@@ -149,7 +151,7 @@ SCENARIOS: dict[str, Scenario] = {
             "WedgeClutchRandom-v0",
             {},
             {"alpha_deg": 8.0, "mu_c": 0.12},
-            "WedgeClutchRandom-v0",
+            None,
             "alpha U[6,10] deg, mu_c U[0.10,0.14] per episode, unknown to the controllers "
             "(model-based ones use the centre: 8 deg, 0.12)",
         ),
@@ -158,7 +160,7 @@ SCENARIOS: dict[str, Scenario] = {
             "WedgeClutchRandom-v0",
             {},
             {"mu_c": 0.12},
-            "WedgeClutchRandom-v0",
+            None,
             "the same episodes; model-based controllers know the geometry (alpha) but not the "
             "friction (model mu_c 0.12); PPO sees the same as in random",
         ),
@@ -171,9 +173,7 @@ def grid_scenario(alpha_deg: float, mu_c: float) -> Scenario:
     ``ppo`` uses the randomised-scenario policy (the one trained over the angle range)."""
     p = WedgeClutchParams()
     kwargs = {"alpha_deg": float(alpha_deg), "mu_c": float(mu_c), "mu_s": max(p.mu_s, mu_c)}
-    return Scenario(
-        f"map:{alpha_deg:g},{mu_c:g}", "WedgeClutch-v0", kwargs, None, "WedgeClutchRandom-v0"
-    )
+    return Scenario(f"map:{alpha_deg:g},{mu_c:g}", "WedgeClutch-v0", kwargs, None, RANDOM_POLICY)
 
 
 # --------------------------------------------------------------------------- controllers
@@ -280,7 +280,31 @@ def _mpc(information: str) -> Callable[[gym.Env, Scenario], Controller]:
     return factory
 
 
-def _ppo(policy_of: Callable[[Scenario], str]) -> Callable[[gym.Env, Scenario], Controller]:
+#: the shipped policy trained over the whole (alpha, mu_c) range of the randomised scenario
+RANDOM_POLICY = "WedgeClutchRandom-v0"
+
+
+def nearest_policy(sc: Scenario, shipped: Sequence[str]) -> str:
+    """The automatic ``ppo`` choice for ``sc`` (see :class:`Scenario`)."""
+    if sc.ppo_policy is not None:
+        return sc.ppo_policy
+    if sc.randomized:
+        return RANDOM_POLICY
+    fixed = {
+        k: v["alpha_deg"]
+        for k, v in wedge_env.SCENARIOS.items()
+        if k in shipped and not v.get("randomize")
+    }
+    if sc.env_id in fixed and not sc.env_kwargs.get("alpha_deg"):
+        return sc.env_id
+    if not fixed:
+        return sc.env_id
+    return min(fixed, key=lambda k: (abs(fixed[k] - sc.alpha_deg), k))
+
+
+def _ppo(
+    policy_of: Callable[[Scenario, Sequence[str]], str],
+) -> Callable[[gym.Env, Scenario], Controller]:
     def factory(env: gym.Env, sc: Scenario) -> Controller:
         try:
             import agents
@@ -289,7 +313,8 @@ def _ppo(policy_of: Callable[[Scenario], str]) -> Callable[[gym.Env, Scenario], 
         load = getattr(agents, "load_policy", None)
         if load is None:
             raise Unavailable("agents.load_policy not found (PPO not built yet)")
-        env_id = policy_of(sc)
+        shipped = getattr(agents, "shipped_policies", list)()
+        env_id = policy_of(sc, shipped)
         try:
             ctrl = load(env_id)
         except (FileNotFoundError, KeyError, ValueError, OSError) as exc:
@@ -322,10 +347,13 @@ CONTROLLERS: dict[str, ControllerSpec] = {
         ControllerSpec(
             "feedforward",
             _feedforward,
-            "open loop: full current until contact, then the static-balance current of F_ref",
+            "open loop: braked fill to contact, then the static-balance current of F_ref",
         ),
         ControllerSpec(
-            "pi", _pi, "force PI + feedforward, anti-windup, fixed gains tuned at 10 deg"
+            "pi",
+            _pi,
+            "force PI + static feedforward + motor-speed damping, anti-windup; fixed gains "
+            "tuned once at 10 deg",
         ),
         ControllerSpec(
             "gs-pi",
@@ -338,12 +366,13 @@ CONTROLLERS: dict[str, ControllerSpec] = {
         ),
         ControllerSpec(
             "ppo",
-            _ppo(lambda sc: sc.ppo_policy),
-            "shipped PPO policy of the scenario's id, else of the nearest trained angle",
+            _ppo(nearest_policy),
+            "shipped PPO policy: the randomised one on randomised plants, else the fixed-angle "
+            "one trained nearest to the plant's angle (column policy of the CSV)",
         ),
         ControllerSpec(
             "ppo-random",
-            _ppo(lambda sc: "WedgeClutchRandom-v0"),
+            _ppo(lambda sc, shipped: RANDOM_POLICY),
             "shipped PPO policy of WedgeClutchRandom-v0 (trained over 6-10 deg, mu_c 0.10-0.14)",
         ),
     ]
@@ -449,7 +478,9 @@ class Result:
     record: EpisodeRecord | None = None
 
 
-def _row(ctrl: str, sc: Scenario, seed: int, rec: EpisodeRecord, env: gym.Env, wall: float):
+def _row(
+    ctrl: str, sc: Scenario, seed: int, rec: EpisodeRecord, env: gym.Env, wall: float, policy: str
+) -> dict[str, Any]:
     m = rec.metrics
     p = env.unwrapped.params
     model = None if sc.model is None else sc.model_of(p)
@@ -478,6 +509,7 @@ def _row(ctrl: str, sc: Scenario, seed: int, rec: EpisodeRecord, env: gym.Env, w
         "compute_us_median": m.compute_us_median,
         "compute_us_p99": m.compute_us_p99,
         "fallbacks": n_fallback,
+        "policy": policy,
         "steps": len(rec.t),
         "wall_s": wall,
     }
@@ -526,7 +558,7 @@ def run_sweep(
                         bar.update(len(seeds) - i)
                     break
                 wall = time.perf_counter() - t0
-                row = _row(name, sc, seed, rec, env, wall)
+                row = _row(name, sc, seed, rec, env, wall, str(getattr(ctrl, "env_id", "")))
                 keep = rec if (keep_first and i == 0) else None
                 results.append(Result(name, sc.name, seed, row, rec.compute_s, keep))
                 if bar is not None:

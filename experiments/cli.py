@@ -226,9 +226,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         from wedge_env.params import WedgeClutchParams
 
         bm.override(WedgeClutchParams(), model)  # validate: ValueError names the field
-    scenario = bm.Scenario(
-        "evaluate", args.env, env_kwargs, model, args.policy or args.env, "command line"
-    )
+    scenario = bm.Scenario("evaluate", args.env, env_kwargs, model, args.policy, "command line")
     seeds = [args.seed0 + k for k in range(args.seeds)]
     notes: dict[str, str] = {}
     results = bm.run_sweep([scenario], [args.controller], seeds, False, notes)
@@ -338,7 +336,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="model mismatch: fields of the model-based controllers' parameters that differ "
         "from the episode's true ones, repeatable (e.g. --model mu_c=0.12)",
     )
-    s.add_argument("--policy", help="PPO policy: a shipped env id or a policy directory")
+    s.add_argument(
+        "--policy",
+        help="policy of the ppo controller: a shipped env id or a policy directory (default: "
+        "the env's own, else the shipped one trained nearest to its angle)",
+    )
     s.add_argument("--csv", help="write the per-episode rows to this CSV")
     s.set_defaults(func=_cmd_evaluate)
 
