@@ -45,16 +45,14 @@ class _Model:
         """``(omega_wb', F_n)`` in slip with sign ``s``: wedge and plate equations solved."""
         p, rt = self.p, self.rt
         e = self.t - s * p.mu_c
-        # J_w w' + e R F_n = drive - c_w w - R t F_rs
-        # -M_cp R t w' + F_n = c_wp R t w + k_wp (R t theta - S_wb0)
-        mat = np.array([[p.J_w, e * p.R_cp], [-p.M_cp * rt, 1.0]])
-        rhs = np.array(
-            [
-                self.drive(x) - p.c_w * x[3] - rt * p.F_rs,
-                p.c_wp * rt * x[3] + p.k_wp * (rt * x[2] - p.S_wb0),
-            ]
-        )
-        acc, force = np.linalg.solve(mat, rhs)
+        # J_w w' + e R F_n = r1 (wedge), -M_cp R t w' + F_n = r2 (plate, v' = R t w')
+        r1 = self.drive(x) - p.c_w * x[3] - rt * p.F_rs
+        r2 = p.c_wp * rt * x[3] + p.k_wp * (rt * x[2] - p.S_wb0)
+        a12 = e * p.R_cp
+        a21 = -p.M_cp * rt
+        det = p.J_w - a12 * a21
+        acc = (r1 - a12 * r2) / det
+        force = (p.J_w * r2 - a21 * r1) / det
         return float(acc), float(force)
 
     def stick_force_torque(self, x: np.ndarray) -> tuple[float, float]:

@@ -374,7 +374,9 @@ def _transition(
         new, y, name = _enter_contact_mode(p, modes, x, via_impact=True)
         return new, y, [name]
     if kind == G_SEPARATE:
-        return OPEN, x.copy(), ["separate"]
+        y = x.copy()
+        _project_contact(p, y)  # drop rounding drift of the plate copy: the gap starts at 0
+        return OPEN, y, ["separate"]
     if kind == G_RELSPEED:
         new, y = stick_or_slip(p, modes, x)
         if new == mode:
@@ -384,6 +386,7 @@ def _transition(
         names = ["stick" if new == STICK else "slip"]
     elif kind in (G_SLIP_POS, G_SLIP_NEG):
         new, y, names = (SLIP_POS if kind == G_SLIP_POS else SLIP_NEG), x.copy(), ["slip"]
+        _project_contact(p, y)
     else:
         raise AssertionError(f"unknown guard kind {kind}")
     if output_force_raw(modes, new, y) < 0.0:  # the new contact mode cannot push: it separates
