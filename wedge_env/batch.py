@@ -1,20 +1,21 @@
 """Step kernels of the exact integrator for the envs: one product per step, one or many clutches.
 
-For a step of ``h`` seconds at constant current, the kernel ``K_m`` of mode ``m`` is an
-``(7 + n_sub * n_guards_m, 8)`` matrix with ``K_m @ [x, I, 1]`` = the state at the end of the step
-(rows 0-5), the clamp force ``F_n`` at the end (row 6, before clipping at 0; 0 without contact)
-and the mode's guards sampled at ``tau_k = k h / n_sub``, ``k = 1..n_sub`` (sample-major). The
-rows are built exactly as :meth:`wedge_env.integrator.Discretisation.stacked` builds its own.
+For a step of ``h`` seconds at constant current, the kernel ``K_m`` of mode ``m`` is a matrix
+with ``K_m @ [x, I, 1]`` = the state at the end of the step (rows 0-5), the clamp force ``F_n``
+at the end (row 6, before clipping at 0; 0 without contact), then for every sample
+``tau_k = k h / n_sub`` (``k = 0..n_sub``) and every guard of the mode ``g + 2 delta g'`` and
+``g - 2 delta g'`` (``delta = h / n_sub``, ``g'`` the guard's rate). Their maximum is the
+screen of :func:`wedge_env.integrator.advance`, ``g + 2 delta |g'|``: where it stays <= 0 no
+switch (sign change or graze) can happen inside the step, and the end state is exact (the fast
+path). Otherwise the step is redone by ``advance``, which locates the switches: that fallback
+is the only place where events are handled, so the envs and :func:`wedge_env.simulate` share
+one integrator. The rows are built from ``Discretisation.kernel`` (its powers ``E^k``).
 
-If no guard sample is positive, no switch happens inside the step and the end state is exact
-(the fast path). Otherwise the step is redone by :func:`wedge_env.integrator.advance`, which
-locates the switches: that fallback is the only place where events are handled, so the envs
-and :func:`wedge_env.simulate` share one integrator.
-
-:class:`BatchKernel` does the same for ``N`` clutches with numpy arrays: envs are grouped by
-mode, each group takes one matrix product, and only envs with a positive guard sample fall back
-to ``advance``. With per-env parameters the kernels are stacked per env, and their
-discretisation is batched (:func:`stacked_kernels`, one ``scipy.linalg.expm`` call on a stack).
+:class:`BatchKernel` does the same for ``N`` clutches with numpy arrays (states as columns):
+envs are grouped by mode, each group takes one matrix product, and only the flagged envs fall
+back to ``advance``. With per-env parameters the kernels are stacked per env and discretised in
+one batch at reset (:func:`stacked_kernels`: ``scipy.linalg.expm`` on the stack of all modes of
+all envs); each env's ``Discretisation`` for the fallback is built on first need.
 """
 
 from __future__ import annotations
@@ -24,12 +25,12 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.linalg import expm
 
-from .integrator import Discretisation, advance, n_samples, output_force
-from .modes import G_NONE, N_GUARDS, AffineMode
+from .integrator import Discretisation, advance, output_force
+from .modes import G_NONE, N_GUARDS, AffineMode, build_modes
 from .params import WedgeClutchParams
 
 N_MODES = 5
-#: rows before the guard samples: the end state (6) and the end force (1)
+#: rows before the guard screen: the end state (6) and the end force (1)
 HEAD = 7
 
 
@@ -37,66 +38,79 @@ def _active(m: AffineMode) -> list[int]:
     return [j for j, k in enumerate(m.guard_kinds) if k != G_NONE]
 
 
-def _compose(m: AffineMode, flow_h: np.ndarray, flow_sub: np.ndarray, n_sub: int, rows: int):
-    """Kernel rows of mode ``m`` from ``expm(M h)`` and ``expm(M h / n_sub)``.
+def _screen_rows(modes: Sequence[AffineMode], delta: np.ndarray) -> np.ndarray:
+    """``(n, 2 g, 8)``: rows ``g + 2 delta g'`` then ``g - 2 delta g'`` of the active guards of
+    one mode for ``n`` parameter sets (all with the same guard kinds) acting on ``z``."""
+    act = _active(modes[0])
+    out = np.zeros((len(modes), 2 * len(act), 8))
+    for i, m in enumerate(modes):
+        g = np.zeros((len(act), 8))
+        g[:, :6] = m.G[act]
+        g[:, 7] = m.g0[act]
+        rate = g @ m.augmented  # d/dt (g z) = g M z
+        out[i, : len(act)] = g + 2.0 * delta[i] * rate
+        out[i, len(act) :] = g - 2.0 * delta[i] * rate
+    return out
 
-    Works on stacks (leading axes) of flows. Rows beyond the mode's own are padding guards
-    that evaluate to -1 (never positive).
-    """
-    lead = flow_h.shape[:-2]
-    act = _active(m)
-    Ggz = np.zeros((len(act), 8))
-    Ggz[:, :6] = m.G[act]
-    Ggz[:, 7] = m.g0[act]
-    K = np.zeros((*lead, rows, 8))
-    K[..., :6, :] = flow_h[..., :6, :]
-    Faug = np.zeros(8)
-    Faug[:6] = m.F
-    K[..., 6, :] = Faug @ flow_h  # F_n = F x + f0 at the end of the step (0 without contact)
-    K[..., 6, 7] += m.f0
-    E = np.broadcast_to(np.eye(8), flow_sub.shape).copy()
-    g = len(act)
-    for k in range(n_sub):
-        E = flow_sub @ E
-        K[..., HEAD + k * g : HEAD + (k + 1) * g, :] = Ggz @ E
-    K[..., HEAD + n_sub * g :, 7] = -1.0
+
+def _compose(
+    modes: Sequence[AffineMode], powers: np.ndarray, delta: np.ndarray, rows: int
+) -> np.ndarray:
+    """Kernels ``(n, rows, 8)`` of one mode for ``n`` parameter sets from the stacked powers
+    ``E^k`` (``(n, n_sub + 1, 8, 8)``, the last one the flow over the whole step). Rows beyond
+    the mode's own are padding that evaluates to -1 (never flags)."""
+    screen = _screen_rows(modes, delta)
+    n, s = screen.shape[:2]
+    n_samp = powers.shape[1]
+    K = np.zeros((n, rows, 8))
+    K[:, :6, :] = powers[:, -1, :6, :]
+    Faug = np.zeros((n, 1, 8))
+    for i, m in enumerate(modes):
+        Faug[i, 0, :6] = m.F
+    K[:, 6, :] = np.matmul(Faug, powers[:, -1])[:, 0, :]  # F_n = F x + f0 at the end
+    K[:, 6, 7] += np.array([m.f0 for m in modes])
+    for k in range(n_samp):
+        K[:, HEAD + k * s : HEAD + (k + 1) * s, :] = np.matmul(screen, powers[:, k])
+    K[:, HEAD + n_samp * s :, 7] = -1.0
     return K
 
 
-def kernel_rows(h: float) -> int:
+def kernel_rows(n_sub: int) -> int:
     """Rows of a kernel padded for the mode with the most guards."""
-    return HEAD + n_samples(h) * N_GUARDS
+    return HEAD + (n_sub + 1) * 2 * N_GUARDS
 
 
 def mode_kernels(disc: Discretisation, h: float) -> tuple[np.ndarray, ...]:
-    """The five mode kernels of one parameter set for step ``h`` [s] (each with its own rows)."""
-    n_sub = n_samples(h)
+    """The five mode kernels of one parameter set for step ``h`` [s] (each with its own rows),
+    from the integrator's own discretisation ``disc.kernel(mode, h)``."""
     out = []
     for mode, m in enumerate(disc.modes):
-        rows = HEAD + n_sub * len(_active(m))
-        K = _compose(m, disc.flow(mode, h), disc.flow(mode, h / n_sub), n_sub, rows)
+        kern = disc.kernel(mode, h)
+        powers = np.array(kern.powers)[None]
+        rows = HEAD + (kern.n_sub + 1) * 2 * len(_active(m))
+        K = _compose([m], powers, np.array([kern.delta]), rows)[0]
         K.flags.writeable = False
         out.append(K)
     return tuple(out)
 
 
-def stacked_kernels(discs: Sequence[Discretisation], h: float) -> np.ndarray:
-    """Kernels of many parameter sets, ``(5, n, kernel_rows(h), 8)``, discretised in one batch.
-
-    Every parameter set has the same mode structure (guards and outputs differ in value only),
-    so the per-mode composition is applied to a stack of flows.
-    """
-    n_sub = n_samples(h)
-    rows = kernel_rows(h)
-    n = len(discs)
-    aug = np.stack([[m.augmented for m in d.modes] for d in discs])  # (n, 5, 8, 8)
+def stacked_kernels(params: Sequence[WedgeClutchParams], h: float, n_sub: int) -> np.ndarray:
+    """Kernels of many parameter sets, ``(5, n, kernel_rows(n_sub), 8)``, discretised in one
+    batch (``scipy.linalg.expm`` on the stack of all modes of all sets)."""
+    modes = [build_modes(p) for p in params]
+    n = len(params)
+    delta = np.full(n, h / n_sub)
+    aug = np.stack([[m.augmented for m in ms] for ms in modes])  # (n, 5, 8, 8)
     flow_h = expm(aug * h)
-    flow_sub = expm(aug * (h / n_sub))
-    out = np.empty((N_MODES, n, rows, 8))
+    E = expm(aug * (h / n_sub))
+    powers = np.empty((n, N_MODES, n_sub + 1, 8, 8))
+    powers[:, :, 0] = np.eye(8)
+    for k in range(1, n_sub):
+        powers[:, :, k] = np.matmul(E, powers[:, :, k - 1])
+    powers[:, :, n_sub] = flow_h
+    out = np.empty((N_MODES, n, kernel_rows(n_sub), 8))
     for mode in range(N_MODES):
-        for i, d in enumerate(discs):
-            # guards and outputs are per parameter set: compose env by env on the batched flows
-            out[mode, i] = _compose(d.modes[mode], flow_h[i, mode], flow_sub[i, mode], n_sub, rows)
+        out[mode] = _compose([ms[mode] for ms in modes], powers[:, mode], delta, out.shape[2])
     return out
 
 
@@ -124,78 +138,114 @@ def step_one(
     return x, mode, (f if f > 0.0 else 0.0)
 
 
-__all__ = ["BatchKernel", "kernel_rows", "mode_kernels", "stacked_kernels", "step_one"]
-
-
 class BatchKernel:
     """Steps ``N`` clutches at once (see the module docstring).
 
-    ``discs``: one :class:`Discretisation` shared by all envs (nominal parameters) or a list of
-    ``N`` (per-env parameters, updated with :meth:`set_envs`).
+    The states are columns: ``Zt`` is ``(8, N)`` with column ``i = [x_i, I_i, 1]``. ``disc``:
+    one :class:`Discretisation` shared by all envs, or ``None`` for per-env parameters (set
+    with :meth:`set_envs`).
     """
 
     def __init__(self, n: int, h: float, disc: Discretisation | None = None) -> None:
         self.n, self.h = n, h
         self.shared = disc is not None
-        self.discs: list[Discretisation | None] = [disc] * n
+        self.n_slow = 0  # env-steps redone by ``advance`` so far
+        self.last_slow = _EMPTY
+        self.params: list[WedgeClutchParams | None] = [None] * n
+        self._discs: list[Discretisation | None] = [disc] * n
         if disc is not None:
-            self.kts = tuple(np.ascontiguousarray(K.T) for K in mode_kernels(disc, h))
+            self.kernels = mode_kernels(disc, h)
+            self.n_sub = disc.n_sub(h)
         else:
-            self.stack = np.zeros((N_MODES, n, kernel_rows(h), 8))
-            self.stack[:, :, HEAD:, 7] = -1.0
+            self.n_sub = 0
+            self.stack = np.zeros((N_MODES, n, 0, 8))
 
-    def set_envs(self, idx: np.ndarray, discs: Sequence[Discretisation]) -> None:
-        """Per-env parameters: new discretisations for envs ``idx`` (batched)."""
+    def disc(self, i: int) -> Discretisation:
+        """Env ``i``'s discretisation (built on first need under per-env parameters)."""
+        d = self._discs[i]
+        if d is None:
+            d = self._discs[i] = Discretisation(self.params[i])
+            if d.n_sub(self.h) != self.n_sub:
+                raise RuntimeError(
+                    f"env {i}: the integrator samples guards {d.n_sub(self.h)} times per step "
+                    f"for {self.params[i]}, the batched kernels {self.n_sub}: randomise fewer "
+                    "parameters at once"
+                )
+        return d
+
+    def modes(self, i: int):
+        """Env ``i``'s affine modes."""
+        d = self._discs[i]
+        return d.modes if d is not None else build_modes(self.params[i])
+
+    def set_envs(self, idx: np.ndarray, params: Sequence[WedgeClutchParams]) -> None:
+        """Per-env parameters: discretise envs ``idx`` for ``params`` (batched)."""
         if self.shared:
             raise RuntimeError("set_envs needs a BatchKernel built without a shared disc")
-        if len(idx):
-            self.stack[:, idx] = stacked_kernels(discs, self.h)
-        for i, d in zip(idx, discs, strict=True):
-            self.discs[i] = d
+        if not len(idx):
+            return
+        # the integrator's sub-interval count for these parameters (it flags on that grid)
+        if not self.n_sub:
+            self.n_sub = Discretisation(params[0]).n_sub(self.h)
+            self.stack = np.zeros((N_MODES, self.n, kernel_rows(self.n_sub), 8))
+            self.stack[:, :, HEAD:, 7] = -1.0
+        self.stack[:, idx] = stacked_kernels(params, self.h, self.n_sub)
+        for i, p in zip(idx.tolist(), params, strict=True):
+            self.params[i] = p
+            self._discs[i] = None
 
-    def _products(self, Z: np.ndarray, idx: np.ndarray | None, m: int) -> np.ndarray:
+    def _products(self, Zt: np.ndarray, idx: np.ndarray | None, m: int) -> np.ndarray:
+        """``(rows, n)`` kernel outputs of mode ``m`` for envs ``idx`` (None: all)."""
         if self.shared:
-            return (Z if idx is None else Z[idx]) @ self.kts[m]
-        if idx is None:
-            return np.matmul(self.stack[m], Z[:, :, None])[:, :, 0]
-        return np.matmul(self.stack[m][idx], Z[idx, :, None])[:, :, 0]
+            return self.kernels[m] @ (Zt if idx is None else Zt[:, idx])
+        K = self.stack[m] if idx is None else self.stack[m][idx]
+        Z = (Zt if idx is None else Zt[:, idx]).T[:, :, None]
+        return np.matmul(K, Z)[:, :, 0].T
 
-    def step(self, Z: np.ndarray, mode: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Advance all envs by ``h``: ``Z`` (N, 8) rows ``[x, I, 1]`` and ``mode`` (N,) are
-        updated in place. Returns ``(F_n, slow)``: the end clamp forces [N] (N,) and the indices
-        of the envs that fell back to ``advance``."""
-        F = np.empty(self.n)
+    def step(self, Zt: np.ndarray, mode: np.ndarray) -> np.ndarray:
+        """Advance all envs by ``h``: columns of ``Zt`` (8, N) and ``mode`` (N,) are updated in
+        place. Returns the end clamp forces [N] (N,); ``self.last_slow`` holds the envs redone
+        by ``advance``."""
         m0 = int(mode[0])
         if (mode == m0).all():
             groups = [(m0, None)]
         else:
             groups = [(m, np.flatnonzero(mode == m)) for m in np.unique(mode).tolist()]
         redo = []
-        for m, idx in groups:
-            Y = self._products(Z, idx, m)
-            hit = Y[:, HEAD:].max(axis=1) > 0.0
+        if len(groups) == 1:
+            Y = self._products(Zt, None, m0)
+            hit = Y[HEAD:].max(axis=0) > 0.0
             if hit.any():
-                where = np.flatnonzero(hit) if idx is None else idx[hit]
-                redo.append((where, Z[where].copy()))
-            if idx is None:
-                Z[:, :6] = Y[:, :6]
-                F[:] = Y[:, 6]
-            else:
-                Z[idx, :6] = Y[:, :6]
-                F[idx] = Y[:, 6]
-        np.maximum(F, 0.0, out=F)
+                where = np.flatnonzero(hit)
+                redo.append((where, Zt[:, where].T.copy()))
+            Zt[:6] = Y[:6]
+            F = np.maximum(Y[6], 0.0)
+        else:
+            F = np.empty(self.n)
+            for m, idx in groups:
+                Y = self._products(Zt, idx, m)
+                hit = Y[HEAD:].max(axis=0) > 0.0
+                if hit.any():
+                    where = idx[hit]
+                    redo.append((where, Zt[:, where].T.copy()))
+                Zt[:6, idx] = Y[:6]
+                F[idx] = Y[6]
+            np.maximum(F, 0.0, out=F)
         if not redo:
-            return F, np.empty(0, dtype=np.intp)
+            self.last_slow = _EMPTY
+            return F
         for where, Z0 in redo:
+            self.n_slow += len(where)
             for i, z0 in zip(where.tolist(), Z0, strict=True):
-                d = self.discs[i]
+                d = self.disc(i)
                 x, m = advance(d, z0[:6], int(mode[i]), float(z0[6]), self.h)
-                Z[i, :6] = x
+                Zt[:6, i] = x
                 mode[i] = m
                 F[i] = output_force(d.modes, m, x)
-        return F, np.concatenate([w for w, _ in redo])
+        self.last_slow = np.concatenate([w for w, _ in redo])
+        return F
 
 
-def make_discretisation(params: WedgeClutchParams) -> Discretisation:
-    """A fresh :class:`Discretisation` (kept here so the envs build it in one place)."""
-    return Discretisation(params)
+_EMPTY = np.empty(0, dtype=np.intp)
+
+__all__ = ["HEAD", "BatchKernel", "kernel_rows", "mode_kernels", "stacked_kernels", "step_one"]

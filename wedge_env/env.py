@@ -25,6 +25,7 @@ from .task import (
     step_reward,
     termination_penalty,
 )
+from .threads import limit_scipy_blas_threads
 
 #: parameter sets whose discretisation an env keeps (nominal + a few randomised ones)
 DISC_CACHE_SIZE = 8
@@ -131,7 +132,9 @@ class WedgeClutchEnv(gym.Env):
     ``force_limit`` [N] (25e3), ``start`` ("home"), ``randomize`` (dict field -> (lo, hi) drawn
     uniformly per episode, or None), ``w_track``, ``w_current``, ``w_rate``, ``reward_clip``,
     ``termination_penalty``, ``sensor_noise`` (std of the force sensor noise [N], 0 = off),
-    ``render_mode`` (None | "rgb_array": a plot of force vs reference, current and mode).
+    ``render_mode`` (None | "rgb_array": a plot of force vs reference, current and mode),
+    ``blas_threads`` (scipy's OpenBLAS threads set at construction, default 1, see
+    :mod:`wedge_env.threads`; None leaves them alone).
     Invalid values raise ``ValueError`` naming the argument.
 
     ## Version History
@@ -141,7 +144,11 @@ class WedgeClutchEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
 
-    def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
+    def __init__(
+        self, render_mode: str | None = None, blas_threads: int | None = 1, **kwargs: Any
+    ) -> None:
+        if blas_threads is not None:
+            limit_scipy_blas_threads(blas_threads)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode

@@ -313,9 +313,14 @@ def reference_grid(config: TaskConfig, reference) -> np.ndarray:
 def reference_observation(config: TaskConfig, grid: np.ndarray) -> np.ndarray:
     """Reference part of the observation after ``k`` steps, ``(n_steps+1, 1+len(PREVIEW_S))``."""
     k = np.arange(config.n_steps + 1)[:, None] + np.array((0, *config.preview_steps))
-    block = np.clip(grid[k] * _INV_F, -OBS_BOUND, OBS_BOUND).astype(np.float32)
+    block = ref_obs_values(grid[k])
     block.flags.writeable = False
     return block
+
+
+def ref_obs_values(forces: np.ndarray) -> np.ndarray:
+    """Reference forces [N] as observation entries (over 5 kN, clipped, float32)."""
+    return np.clip(forces * _INV_F, -OBS_BOUND, OBS_BOUND).astype(np.float32)
 
 
 def initial_condition(
@@ -328,6 +333,7 @@ def initial_condition(
     ``"initial_state"`` (6,) with ``"initial_mode"`` (a :data:`MODE_KEYS` name).
     """
     opts = dict(options or {})
+    opts.pop("reset_mask", None)  # a vector env's option, passed on by SyncVectorEnv
     unknown = set(opts) - {"start", "initial_force", "initial_state", "initial_mode"}
     if unknown:
         raise ValueError(f"unknown reset option(s): {sorted(unknown)}")
@@ -409,9 +415,10 @@ def step_reward(force, f_ref, inv_scale, u, u_prev, w: RewardWeights):
 
 
 def termination_penalty(steps_left, w: RewardWeights):
-    """Penalty [reward units] subtracted on the terminating step (see :class:`RewardWeights`)."""
+    """Penalty [reward units] subtracted on the terminating step (see :class:`RewardWeights`);
+    ``steps_left`` is an int or an array of ints."""
     if w.termination_penalty is not None:
-        return w.termination_penalty + 0.0 * steps_left
+        return w.termination_penalty * np.ones_like(steps_left, dtype=float)
     return w.clip * steps_left
 
 
