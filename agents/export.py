@@ -148,7 +148,11 @@ def evaluate_export(out_dir: str | Path, n_episodes: int = N_TEST_EPISODES) -> d
 
 
 def export_run(
-    run_dir: str | Path, out_dir: str | Path, which: str = "best_rmse", evaluate: bool = True
+    run_dir: str | Path,
+    out_dir: str | Path,
+    which: str = "best_rmse",
+    evaluate: bool = True,
+    notes: str = "",
 ) -> dict[str, Any]:
     """Export a run's checkpoint and (optionally) evaluate it; returns the metadata written."""
     import stable_baselines3
@@ -161,6 +165,7 @@ def export_run(
         "prior": rec.get("prior"),
         "algorithm": "PPO (stable-baselines3)",
         "checkpoint": which,
+        "notes": notes,
         "training_command": rec["command"],
         "seed": rec["seed"],
         "train_seeds": rec["train_seeds"],
@@ -186,8 +191,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--out", required=True)
     ap.add_argument("--which", default="best_rmse", choices=tuple(CHECKPOINTS))
     ap.add_argument("--no-eval", action="store_true")
+    ap.add_argument("--notes", default="", help="free text stored in policy.json")
     args = ap.parse_args(argv)
-    meta = export_run(args.run_dir, args.out, args.which, evaluate=not args.no_eval)
+    meta = export_run(args.run_dir, args.out, args.which, not args.no_eval, args.notes)
     ev = meta.get("evaluation")
     if ev:
         print(json.dumps({k: v for k, v in ev.items() if k != "rmse_pct_per_episode"}, indent=1))

@@ -19,8 +19,9 @@ WedgeClutch-v0:
   n_epochs: 10
   max_grad_norm: 0.5
   normalize: "dict(norm_obs=True, norm_reward=True, clip_obs=10.0)"
-  policy_kwargs: "dict(log_std_init=-1.5, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh, ortho_init=True)"
+  policy_kwargs: "dict(log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh, ortho_init=True)"
   frame_stack: 1
+  residual: true
 
 WedgeClutchNearCritical-v0:
   n_envs: 16
@@ -37,8 +38,9 @@ WedgeClutchNearCritical-v0:
   n_epochs: 10
   max_grad_norm: 0.5
   normalize: "dict(norm_obs=True, norm_reward=True, clip_obs=10.0)"
-  policy_kwargs: "dict(log_std_init=-1.5, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh, ortho_init=True)"
+  policy_kwargs: "dict(log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh, ortho_init=True)"
   frame_stack: 1
+  residual: true
 
 WedgeClutchUnstable-v0:
   n_envs: 16
@@ -55,8 +57,9 @@ WedgeClutchUnstable-v0:
   n_epochs: 10
   max_grad_norm: 0.5
   normalize: "dict(norm_obs=True, norm_reward=True, clip_obs=10.0)"
-  policy_kwargs: "dict(log_std_init=-1.5, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh, ortho_init=True)"
+  policy_kwargs: "dict(log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh, ortho_init=True)"
   frame_stack: 1
+  residual: true
 
 WedgeClutchRandom-v0:
   n_envs: 16
@@ -73,5 +76,6 @@ WedgeClutchRandom-v0:
   n_epochs: 10
   max_grad_norm: 0.5
   normalize: "dict(norm_obs=True, norm_reward=True, clip_obs=10.0)"
-  policy_kwargs: "dict(log_std_init=-1.5, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh, ortho_init=True)"
+  policy_kwargs: "dict(log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh, ortho_init=True)"
   frame_stack: 4
+  residual: true
