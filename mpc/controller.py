@@ -43,10 +43,10 @@ from typing import Any
 
 import numpy as np
 
-from wedge_env.modes import HOME, MODE_KEYS, OPEN, SLIP_POS, TH_WB
+from wedge_env.modes import HOME, MODE_KEYS, OM_WB, OPEN, SLIP_POS, TH_M, TH_WB
 from wedge_env.params import WedgeClutchParams
 
-from .estimator import DisturbanceObserver, ModeAwareKalmanFilter
+from .estimator import DisturbanceObserver, ModeAwareKalmanFilter, contact_shift
 from .model import NX, REDUCED, PredictionModels, lqr, reduce_state, steady_state_map
 from .nmpc import SmoothedContactNLP
 from .qp import NLP_SOLVERS, QP_SOLVERS, CondensedQP, QPWeights
@@ -56,6 +56,8 @@ SOLVERS = QP_SOLVERS + NLP_SOLVERS + ("ipopt-nlp",)
 
 INFORMATION = ("oracle", "sensors")
 _I_THWB = REDUCED.index(TH_WB)
+_I_OMWB = REDUCED.index(OM_WB)
+_I_THM = REDUCED.index(TH_M)
 
 
 def _default_con_steps(N: int) -> tuple[int, ...]:
@@ -99,6 +101,10 @@ class MPCConfig:
     kf_r_std: tuple[float, float, float] = (2.0, 1e-4, 1e-2)
     max_iter: int | None = None  #: solver iteration limit (tiny values force failures)
     contact_smoothing: float = 50.0  #: smoothing width of the contact in "ipopt-nlp" [N]
+    #: re-anchor the model's contact angle where the plate is first met (unknown geometry)
+    adapt_contact: bool = True
+    #: motor speed [rad/s] at which the fill target creeps on when it is reached without contact
+    fill_creep_speed: float = 20.0
 
     def __post_init__(self) -> None:
         if self.information not in INFORMATION:
@@ -248,6 +254,10 @@ class MPCController:
         self._plan: tuple[str, np.ndarray, int] | None = None
         self._phase = "fill"
         self._approach = False  # NLP variant: took over the last part of the fill
+        self._shift = 0.0  # wedge-angle shift into the model's coordinates [rad]
+        self._anchored = False
+        self._fill_extra = 0.0  # creep of the fill target [units of theta_contact]
+        self._creeping = False
         self._observer: DisturbanceObserver | None = None
         self._kf: ModeAwareKalmanFilter | None = None
         if self._mach is not None:
@@ -289,8 +299,12 @@ class MPCController:
                 p = qp.parameters(x, w, self._u_prev, ref)
             else:
                 qp = mach.fill
-                p = qp.parameters(x, np.zeros(NX), self._u_prev, np.full(qp.N, mach.fill_target))
-            res = qp.solve(p)
+                target, ramp = self._fill_target(mach, x)
+                p = qp.parameters(x, np.zeros(NX), self._u_prev, target + ramp)
+            if phase == "track":
+                res = qp.solve(p)
+            else:
+                res = qp.solve(p, self._fill_extra + ramp[np.asarray(qp.con_steps) - 1])
             wall += res.wall_s
             iters += max(res.iterations, 0)
             if phase == "fill" and mach.nonlinear and res.success and self._reaches(mach, p, res):
@@ -343,7 +357,10 @@ class MPCController:
             self._observer = DisturbanceObserver(mach.models, self.config.disturbance_gain)
         else:
             self._kf = ModeAwareKalmanFilter(
-                mach.models, np.asarray(self.config.kf_q_std), np.asarray(self.config.kf_r_std)
+                mach.models,
+                np.asarray(self.config.kf_q_std),
+                np.asarray(self.config.kf_r_std),
+                adapt_contact=self.config.adapt_contact,
             )
         return mach
 
@@ -354,6 +371,13 @@ class MPCController:
             x = reduce_state(info["state"])
             mode = MODE_KEYS.index(info["mode"])
             mode = OPEN if mode == OPEN else (HOME if mode == HOME else SLIP_POS)
+            if mode == SLIP_POS and not self._anchored:
+                self._anchored = True
+                if self.config.adapt_contact:
+                    self._shift = contact_shift(mach.models, x[_I_THWB], float(info["F_n"]))
+            if self._shift:
+                x[_I_THWB] += self._shift
+                x[_I_THM] += mach.models.params.n * self._shift
             w, d_F = self._observer.update(x, mode, float(info["F_n"]))
             return x, mode, w, d_F
         from .measure import from_observation
@@ -363,6 +387,24 @@ class MPCController:
         mode = self._kf.update(y)
         w = mach.models.slip.B * self._kf.d_u
         return self._kf.x, mode, w, self._kf.d_F
+
+    def _fill_target(self, mach: _Machinery, x: np.ndarray) -> tuple[float, np.ndarray]:
+        """The fill target [units of theta_contact] and its ramp over the fill horizon.
+
+        Once the wedge has (nearly) stopped at the target without touching the plate (the
+        plate is further than the model says), the target moves on at ``fill_creep_speed``
+        (of the motor) until contact."""
+        cfg = self.config
+        N = cfg.fill_horizon
+        creep = cfg.fill_creep_speed / mach.models.params.n / mach.theta_c  # [theta_c / s]
+        if not self._creeping:
+            target = mach.fill_target + self._fill_extra
+            near = x[_I_THWB] / mach.theta_c >= target - 0.5 * (mach.fill_target - 1.0)
+            self._creeping = bool(near and x[_I_OMWB] / mach.theta_c < creep)
+        if not self._creeping:
+            return mach.fill_target + self._fill_extra, np.zeros(N)
+        self._fill_extra += creep * cfg.control_dt
+        return mach.fill_target + self._fill_extra, creep * cfg.fill_dt * np.arange(1, N + 1)
 
     def _reaches(self, mach: _Machinery, p: np.ndarray, res) -> bool:
         """NLP variant: the fill plan reaches the contact angle within the NLP's horizon."""
@@ -393,7 +435,7 @@ class MPCController:
             K = mach.K_track
         else:
             S, s0 = mach.fill_map
-            r = mach.fill_target
+            r = mach.fill_target + self._fill_extra
             K = mach.K_fill
         ss = S @ np.concatenate([[r], w]) + s0
         return float(ss[NX] - K @ (x - ss[:NX]))

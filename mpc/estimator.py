@@ -23,6 +23,19 @@ _I_OMM = REDUCED.index(OM_M)
 _I_THWB = REDUCED.index(TH_WB)
 
 
+def contact_shift(models: PredictionModels, theta_wb: float, force: float) -> float:
+    """Wedge-angle shift [rad] that puts the model's contact angle where the plate was met.
+
+    ``theta_wb`` [rad] is the wedge angle at the first sample in contact and ``force`` [N] the
+    force measured there; the plate was met at about ``theta_wb - force / (k_wp R tan)``.
+    Adding ``shift * [n, 0, 1, 0]`` to the plant's reduced state (the shaft twist is kept)
+    gives the model's coordinates.
+    """
+    p = models.params
+    met = theta_wb - max(force, 0.0) / (p.k_wp * p.R_cp * p.tan_alpha)
+    return float(p.theta_contact - met)
+
+
 class DisturbanceObserver:
     """Model-error estimates from exact state and force measurements (oracle setting).
 
@@ -73,8 +86,15 @@ class ModeAwareKalmanFilter:
         q_std: process noise std per step of ``[theta_m, omega_m, theta_wb, omega_wb, d_u, d_F]``.
         r_std: measurement noise std of ``[F_n [N], theta_m [rad], omega_m [rad/s]]``.
         force_on: measured force [N] above which the plate counts as in contact (default
-            ``1 N + 4 r_std[0]``); below it, contact is taken from the estimated wedge angle
-            (closed clearance), so sensor noise does not flip the mode during the fill.
+            ``1 N + 4 r_std[0]``; the first contact needs ``1 N + 5 r_std[0]``). Once in
+            contact, a closed clearance in the estimate also counts as contact, so sensor noise
+            does not flip the mode at low forces.
+        adapt_contact: at the first contact, shift the model's coordinates so that its contact
+            angle is where the plate was actually met (see :func:`contact_shift`); makes the
+            filter and the MPC tolerate an unknown wedge geometry.
+
+    The filter works in the model's coordinates: ``x`` is the plant's reduced state plus
+    ``shift * [n, 0, 1, 0]`` (``shift`` [rad] of wedge angle, 0 until anchored).
     """
 
     def __init__(
@@ -84,6 +104,7 @@ class ModeAwareKalmanFilter:
         r_std: np.ndarray,
         force_on: float | None = None,
         estimate_disturbance: bool = True,
+        adapt_contact: bool = True,
     ) -> None:
         self.models = models
         self.Qn = np.diag(np.asarray(q_std, dtype=float) ** 2)
@@ -91,7 +112,9 @@ class ModeAwareKalmanFilter:
         if self.Qn.shape != (NX + 2, NX + 2) or self.Rn.shape != (3, 3):
             raise ValueError("q_std needs 6 entries and r_std 3 entries")
         self.force_on = 1.0 + 4.0 * float(r_std[0]) if force_on is None else float(force_on)
+        self.force_first = max(self.force_on, 1.0 + 5.0 * float(r_std[0]))
         self.estimate_disturbance = bool(estimate_disturbance)
+        self.adapt_contact = bool(adapt_contact)
         p = models.params
         self._theta_c = p.theta_contact
         self._release = (p.n * p.k_sc, p.R_cp * p.tan_alpha * p.F_rs)
@@ -105,6 +128,8 @@ class ModeAwareKalmanFilter:
         self.P = np.diag([1e-4, 1e-2, 1e-8, 1e-4, 1e-6, 1e2])
         self.mode = HOME
         self._started = False
+        self.shift = 0.0
+        self._anchored = False
 
     # ------------------------------------------------------------------ internals
     def _augmented(self, mode: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -119,13 +144,25 @@ class ModeAwareKalmanFilter:
 
     def _guess_mode(self, force_meas: float) -> int:
         x = self.xi  # the prior estimate
-        if force_meas > self.force_on or x[_I_THWB] >= self._theta_c:
+        if not self._anchored:  # before the first contact: the force sensor alone
+            if force_meas > self.force_first:
+                return SLIP_POS
+        elif force_meas > self.force_on or x[_I_THWB] >= self._theta_c:
             return SLIP_POS
         k, t0 = self._release
         net = k * (x[_I_THM] - self.models.params.n * x[_I_THWB]) - t0
-        if x[_I_THWB] <= 0.0 and net <= 0.0:
+        if x[_I_THWB] <= self.shift and net <= 0.0:
             return HOME
         return OPEN
+
+    def _anchor(self, force_meas: float) -> None:
+        """First contact: fix the coordinate shift (if adapting) and apply it to the state."""
+        self._anchored = True
+        if not self.adapt_contact:
+            return
+        self.shift = contact_shift(self.models, self.xi[_I_THWB], force_meas)
+        self.xi[_I_THWB] += self.shift
+        self.xi[_I_THM] += self.models.params.n * self.shift
 
     # ------------------------------------------------------------------ public
     def update(self, y: np.ndarray) -> int:
@@ -136,7 +173,12 @@ class ModeAwareKalmanFilter:
             self.xi[_I_THM], self.xi[_I_OMM] = y[1], y[2]
             self.xi[_I_THWB] = max(y[1] / self.models.params.n, 0.0)
             self._started = True
+        y = y.copy()
+        y[1] += self.models.params.n * self.shift  # into the model's coordinates
         mode = self._guess_mode(float(y[0]))
+        if mode == SLIP_POS and not self._anchored:
+            self._anchor(float(y[0]))
+            y[1] += self.models.params.n * self.shift
         m = self.models.slip
         if mode == SLIP_POS:
             H = np.zeros((3, NX + 2))
@@ -155,8 +197,8 @@ class ModeAwareKalmanFilter:
         self.xi = self.xi + K @ (yy - yhat)
         Ikh = np.eye(NX + 2) - K @ H
         self.P = Ikh @ self.P @ Ikh.T + K @ R @ K.T
-        if mode != SLIP_POS and self.xi[_I_THWB] < 0.0:
-            self.xi[_I_THWB] = 0.0  # the wedge cannot pass its end stop
+        if mode != SLIP_POS and self.xi[_I_THWB] < self.shift:
+            self.xi[_I_THWB] = self.shift  # the wedge cannot pass its end stop
         self.mode = mode
         return mode
 

@@ -220,6 +220,7 @@ class CondensedQP:
     def _build_constraints(self, con_row, con_off, con_lo, con_hi) -> None:
         N, nz, npar = self.N, self.nz, self.np_
         Phi, Gam, Psi_c, Psi_w = self._pred
+        self._has_con = con_row is not None
         if con_row is None:  # a dummy row keeps one code path: 0 <= s_hi <= inf
             self.A = np.zeros((1, nz))
             self.A[0, N] = 1.0
@@ -315,13 +316,19 @@ class CondensedQP:
             [np.asarray(x0, float), np.asarray(w, float), [u_prev], ref[: self.N]]
         )
 
-    def solve(self, p: np.ndarray) -> SolveResult:
+    def solve(self, p: np.ndarray, bound_shift: float | np.ndarray = 0.0) -> SolveResult:
         """Solve for parameters ``p`` (see :meth:`parameters`), warm-started from the previous
-        solution; a failed warm-started solve is retried once from a cold start."""
+        solution; a failed warm-started solve is retried once from a cold start.
+        ``bound_shift`` (scalar, or one value per step of ``con_steps``) moves both soft output
+        bounds (in output units) for this call."""
         N = self.N
         g = self.Gp @ p + self.g0
         Ap = self.Ap_lo @ p
         lba, uba = self.a_lo - Ap, self.a_hi - Ap
+        if self._has_con and np.any(bound_shift):
+            shift = np.broadcast_to(bound_shift, (len(self.con_steps),))
+            shift = np.concatenate([shift, shift])
+            lba, uba = lba + shift, uba + shift
         warm = self._have_warm
         if warm and not self.shift_warm:
             start = (self._z, self._lam_x, self._lam_a)

@@ -10,7 +10,11 @@ import pytest
 pytest.importorskip("casadi")
 
 from mpc import MPCConfig, MPCController  # noqa: E402
-from mpc.estimator import DisturbanceObserver, ModeAwareKalmanFilter  # noqa: E402
+from mpc.estimator import (  # noqa: E402
+    DisturbanceObserver,
+    ModeAwareKalmanFilter,
+    contact_shift,
+)
 from mpc.model import (  # noqa: E402
     PredictionModels,
     discrete_model,
@@ -158,7 +162,9 @@ def test_kalman_filter_tracks_the_slip_state_from_the_sensors():
     p = WedgeClutchParams(alpha_deg=6.5)
     models = PredictionModels.build(p, 1e-3, 1e-2)
     m = models.slip
-    kf = ModeAwareKalmanFilter(models, np.array(MPCConfig.kf_q_std), np.array([2.0, 1e-4, 1e-2]))
+    kf = ModeAwareKalmanFilter(
+        models, np.array(MPCConfig.kf_q_std), np.array([2.0, 1e-4, 1e-2]), adapt_contact=False
+    )
     x, current = steady_state(m, 3000.0)
     x = x + np.array([0.0, 0.0, 2e-6, 0.0])  # slightly off the (unstable) equilibrium
     kf.reset(x + np.array([0.01, 0.0, 0.0, 0.0]))
@@ -170,6 +176,21 @@ def test_kalman_filter_tracks_the_slip_state_from_the_sensors():
         x = m.step(x, current)
     assert abs(m.C @ kf.x + m.f0 + kf.d_F - (m.C @ x + m.f0)) < 1.0  # force within 1 N
     assert kf.x[0] == pytest.approx(x[0], abs=1e-4)
+
+
+def test_contact_shift_maps_the_plants_contact_angle_onto_the_models():
+    """A plant with another wedge angle meets the plate elsewhere; the shift measured at the
+    first contact sample (with some force already built) maps it onto the model's angle."""
+    model = WedgeClutchParams(alpha_deg=8.0)
+    plant = WedgeClutchParams(alpha_deg=7.0)
+    models = PredictionModels.build(model, 1e-3, 1e-2)
+    x, _ = plant.equilibrium_state(20.0)  # 20 N in, at rest
+    shift = contact_shift(models, x[2], 20.0)
+    # the plate was met at the plant's contact angle; the static force of the plant's wedge
+    # is read through the model's tan(alpha): a small error proportional to the force
+    expected = model.theta_contact - plant.theta_contact
+    assert shift == pytest.approx(expected, rel=2e-3)
+    assert contact_shift(models, model.theta_contact, 0.0) == 0.0
 
 
 @pytest.mark.parametrize(

@@ -83,6 +83,22 @@ def test_mismatch_without_disturbance_estimate_leaves_an_offset():
     assert abs(err) > 2.0
 
 
+@pytest.mark.parametrize(("alpha_plant", "information"), [(7.0, "oracle"), (9.0, "sensors")])
+def test_unknown_wedge_angle_still_engages_and_holds(alpha_plant, information):
+    """Model at 8 deg, plant at 7 deg (the plate is 13 % further: the fill target creeps on
+    until contact) or 9 deg (met 11 % early: the contact angle is re-anchored). Degraded
+    tracking around the contact, but no termination and no steady-state error."""
+    ctrl = MPCController(
+        MPCConfig(params=WedgeClutchParams(alpha_deg=8.0), information=information)
+    )
+    rec = _episode("WedgeClutch-v0", ctrl, 0, alpha_deg=alpha_plant)
+    assert rec.termination == ""
+    assert "slip+" in rec.mode
+    last = rec.t > rec.t[-1] - 0.2
+    assert np.max(np.abs(rec.force[last] - rec.reference[last])) < 0.005 * rec.reference[-1]
+    assert rec.metrics.rmse_pct < 10.0
+
+
 @pytest.mark.parametrize(
     ("env_id", "noise"),
     [("WedgeClutch-v0", 0.0), ("WedgeClutchUnstable-v0", 0.0), ("WedgeClutchUnstable-v0", 20.0)],
