@@ -30,6 +30,15 @@ solvable in a fraction of a millisecond; the mode changes only at the contact):
   fill plan reaches the plate within the NLP's horizon and so plans the touch-down itself.
   Every returned solution is checked for feasibility (one plugin reports success on violated
   bounds when badly conditioned); a failed warm-started solve is retried cold.
+* **Unknown geometry** (``adapt_contact``): if the wedge stops at the fill target without
+  touching the plate, the target creeps on at ``fill_creep_speed`` until contact; at the first
+  contact the model's coordinates are shifted so that its contact angle is where the plate was
+  met (:func:`mpc.estimator.contact_shift`); the rest is left to the disturbance estimates.
+* **Information**: the reference preview comes from ``info["reference_preview"]`` in both
+  settings (it is the command, not a measurement); the sensors setting reads nothing else
+  from ``info`` (measurements decoded from the observation by :mod:`mpc.measure`) except
+  ``info["params"]`` when ``MPCConfig.params`` is None (then the model is the episode's true
+  parameter set: pass ``params`` to model a nominal clutch).
 * **Fallback**: when the solver still fails, the rest of the last successful plan of the same
   phase is used, else the phase's LQR law (clipped); ``last_stats["fallback"]`` is set.
 """
