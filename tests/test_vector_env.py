@@ -130,28 +130,37 @@ def test_batched_discretisation_equals_single():
             assert np.all(stack[m, i, rows:] @ z == -1.0)  # padding never flags
 
 
-def test_fast_path_screen_matches_advance():
-    """Where the kernel does not flag, advance returns the kernel's end state exactly."""
-    from wedge_env.integrator import advance
+@pytest.mark.parametrize(("alpha", "start"), [(10.0, "home"), (6.5, "contact")])
+def test_fast_path_screens_agree_with_advance(alpha, start):
+    """Where the kernel does not flag, or flags but may_switch dismisses the step, advance
+    finds no switch and returns the kernel's end state; every switch was flagged and kept."""
+    from wedge_env.batch import may_switch
+    from wedge_env.integrator import advance, initial_state
 
-    p = WedgeClutchParams(alpha_deg=6.5)
+    p = WedgeClutchParams(alpha_deg=alpha)
     disc = Discretisation(p)
     kernels = mode_kernels(disc, 1e-3)
-    rng = np.random.default_rng(0)
-    x, mode = p.equilibrium_state(4000.0)[0], 2
-    x = np.array(x)
-    unflagged = 0
-    for _ in range(300):
-        current = float(rng.uniform(-1, 3))
-        z = np.r_[x, current, 1.0]
-        y = kernels[mode] @ z
-        x_ref, mode_ref = advance(disc, x, mode, current, 1e-3)
-        if y[HEAD:].max() <= 0:
-            unflagged += 1
-            assert mode_ref == mode
-            np.testing.assert_allclose(y[:6], x_ref, rtol=1e-13, atol=1e-13)
-        x, mode = x_ref, mode_ref
-    assert unflagged > 100
+    rng = np.random.default_rng(1)
+    counts = {"clean": 0, "dismissed": 0, "switch": 0}
+    for episode in range(4):
+        x, mode = initial_state(p, start)
+        for _ in range(400):
+            current = float(rng.uniform(-5, 5)) if episode % 2 else float(rng.uniform(-1, 4))
+            z = np.r_[x, current, 1.0]
+            y = kernels[mode] @ z
+            flagged = y[HEAD:].max() > 0
+            kept = flagged and may_switch(disc, mode, 1e-3, z[:, None])[0]
+            events = []
+            x_ref, mode_ref = advance(disc, x, mode, current, 1e-3, 0.0, events)
+            if events:
+                assert kept, events
+                counts["switch"] += 1
+            else:
+                assert mode_ref == mode
+                np.testing.assert_allclose(y[:6], x_ref, rtol=1e-12, atol=1e-12)
+                counts["dismissed" if flagged else "clean"] += 1
+            x, mode = x_ref, mode_ref
+    assert counts["clean"] > 100 and counts["switch"] > 5 and counts["dismissed"] > 0, counts
 
 
 def test_bad_inputs():

@@ -7,9 +7,12 @@ at the end (row 6, before clipping at 0; 0 without contact), then for every samp
 ``g - 2 delta g'`` (``delta = h / n_sub``, ``g'`` the guard's rate). Their maximum is the
 screen of :func:`wedge_env.integrator.advance`, ``g + 2 delta |g'|``: where it stays <= 0 no
 switch (sign change or graze) can happen inside the step, and the end state is exact (the fast
-path). Otherwise the step is redone by ``advance``, which locates the switches: that fallback
-is the only place where events are handled, so the envs and :func:`wedge_env.simulate` share
-one integrator. The rows are built from ``Discretisation.kernel`` (its powers ``E^k``).
+path). A flagged step is screened again, on the integrator's own guard samples and rates, with
+the test by which ``advance`` dismisses a sub-interval (no sign change, and the rates keep any
+maximum below zero: :func:`may_switch`); only steps that pass it are redone by ``advance``,
+which locates the switches. That fallback is the only place where events are handled, so the
+envs and :func:`wedge_env.simulate` share one integrator. The rows are built from
+``Discretisation.kernel`` (its powers ``E^k``).
 
 :class:`BatchKernel` does the same for ``N`` clutches with numpy arrays (states as columns):
 envs are grouped by mode, each group takes one matrix product, and only the flagged envs fall
@@ -114,6 +117,25 @@ def stacked_kernels(params: Sequence[WedgeClutchParams], h: float, n_sub: int) -
     return out
 
 
+def may_switch(disc: Discretisation, mode: int, h: float, Z: np.ndarray) -> np.ndarray:
+    """Whether ``advance`` could find a switch in a step of ``h`` from the columns of ``Z``
+    (8, n) in ``mode``: on the integrator's samples of the guards ``g`` and rates ``d`` at both
+    ends ``a, b`` of every sub-interval, ``g_b > 0``, or ``d_a > 0 > d_b`` with
+    ``min(g_a + 2 delta d_a, g_b - 2 delta d_b) > 0`` (a maximum that may reach zero). Where
+    this is False, ``advance`` returns the unswitched end state. Returns a bool array (n,)."""
+    kern = disc.kernel(mode, h)
+    act = _active(disc.modes[mode])
+    if not act:
+        return np.zeros(Z.shape[1], dtype=bool)
+    n_samp, ng = kern.n_sub + 1, N_GUARDS
+    Y = (kern.tail(kern.n_sub) @ Z)[6:].reshape(n_samp, 2 * ng, -1)
+    g, d = Y[:, act], Y[:, [ng + j for j in act]]
+    ga, gb, da, db = g[:-1], g[1:], d[:-1], d[1:]
+    two = 2.0 * kern.delta
+    bulge = (da > 0.0) & (db < 0.0) & (np.minimum(ga + two * da, gb - two * db) > 0.0)
+    return ((gb > 0.0) | bulge).any(axis=(0, 1))
+
+
 def step_one(
     disc: Discretisation,
     kernels: Sequence[np.ndarray],
@@ -128,7 +150,7 @@ def step_one(
     """
     y = kernels[mode] @ z
     v = y.tolist()
-    if max(v[HEAD:]) > 0.0:
+    if max(v[HEAD:]) > 0.0 and may_switch(disc, mode, h, z[:, None])[0]:
         x, mode = advance(disc, z[:6], mode, z[6], h, t0)
         z[:6] = x
         return x.copy(), mode, output_force(disc.modes, mode, x)
@@ -150,6 +172,7 @@ class BatchKernel:
         self.n, self.h = n, h
         self.shared = disc is not None
         self.n_slow = 0  # env-steps redone by ``advance`` so far
+        self.n_flagged = 0  # env-steps flagged by the kernel's screen so far
         self.last_slow = _EMPTY
         self.params: list[WedgeClutchParams | None] = [None] * n
         self._discs: list[Discretisation | None] = [disc] * n
@@ -202,6 +225,18 @@ class BatchKernel:
         Z = (Zt if idx is None else Zt[:, idx]).T[:, :, None]
         return np.matmul(K, Z)[:, :, 0].T
 
+    def _screen(self, where: np.ndarray, Z0: np.ndarray, m: int) -> np.ndarray:
+        """:func:`may_switch` for the flagged envs ``where`` (rows of ``Z0``) in mode ``m``."""
+        if self.shared:
+            return may_switch(self._discs[0], m, self.h, Z0.T)
+        return np.array(
+            [
+                may_switch(self.disc(i), m, self.h, z[:, None])[0]
+                for i, z in zip(where, Z0, strict=True)
+            ],
+            dtype=bool,
+        )
+
     def step(self, Zt: np.ndarray, mode: np.ndarray) -> np.ndarray:
         """Advance all envs by ``h``: columns of ``Zt`` (8, N) and ``mode`` (N,) are updated in
         place. Returns the end clamp forces [N] (N,); ``self.last_slow`` holds the envs redone
@@ -231,6 +266,13 @@ class BatchKernel:
                 Zt[:6, idx] = Y[:6]
                 F[idx] = Y[6]
             np.maximum(F, 0.0, out=F)
+        kept = []
+        for where, Z0 in redo:
+            self.n_flagged += len(where)
+            keep = self._screen(where, Z0, int(mode[where[0]]))
+            if keep.any():
+                kept.append((where[keep], Z0[keep]))
+        redo = kept
         if not redo:
             self.last_slow = _EMPTY
             return F

@@ -34,7 +34,7 @@ DISC_CACHE_SIZE = 8
 def action_to_unit(action: Any) -> float:
     """The action as a float in ``[-1, 1]`` (clipped); non-finite or misshaped -> ValueError."""
     if type(action) is np.ndarray and action.size == 1:
-        a = float(action.reshape(-1)[0])
+        a = float(action.item())
     else:
         try:
             arr = np.asarray(action, dtype=float).reshape(-1)

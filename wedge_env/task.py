@@ -391,7 +391,7 @@ def observe_sensors(out: np.ndarray, force, theta_m, omega_m, u, ref_obs) -> np.
     out[..., 2] = omega_m * _INV_OM
     out[..., 3] = u
     out[..., 4:] = ref_obs
-    return np.clip(out, -OBS_BOUND, OBS_BOUND, out=out)
+    return _clip_obs(out)
 
 
 def observe_state(out: np.ndarray, x, u, ref_obs) -> np.ndarray:
@@ -400,7 +400,13 @@ def observe_state(out: np.ndarray, x, u, ref_obs) -> np.ndarray:
     out[..., :6] = x * _INV_STATE
     out[..., 6] = u
     out[..., 7:] = ref_obs
-    return np.clip(out, -OBS_BOUND, OBS_BOUND, out=out)
+    return _clip_obs(out)
+
+
+def _clip_obs(out: np.ndarray) -> np.ndarray:
+    """Clip to the observation bounds in place (two ufuncs: cheaper than ``np.clip``)."""
+    np.minimum(out, OBS_BOUND, out=out)
+    return np.maximum(out, -OBS_BOUND, out=out)
 
 
 # ----------------------------------------------------------------------------- reward, end
