@@ -52,6 +52,7 @@ def run_case(env_id: str, solver: str, seed: int) -> dict:
     stats = rec.stats
     return {
         "solve": np.array([s["wall_s"] for s in stats]),
+        "cpu": np.array([s["cpu_s"] for s in stats]),
         "act": np.array([s["act_s"] for s in stats]),
         "phase": np.array([s["phase"] for s in stats]),
         "iters": np.array([s["iterations"] for s in stats]),
@@ -90,6 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for solver, rs in runs.items():
         solve = np.concatenate([r["solve"] for r in rs])
+        cpu = np.concatenate([r["cpu"] for r in rs])
         act = np.concatenate([r["act"] for r in rs])
         phase = np.concatenate([r["phase"] for r in rs])
         iters = np.concatenate([r["iters"] for r in rs])
@@ -100,6 +102,8 @@ def main(argv: list[str] | None = None) -> int:
                 "med": _us(solve, 50),
                 "p99": _us(solve, 99),
                 "max": _us(solve, "max"),
+                "cpu_med": _us(cpu, 50),
+                "cpu_p99": _us(cpu, 99),
                 "act_med": _us(act, 50),
                 "act_p99": _us(act, 99),
                 "fill_med": _us(solve[phase == "fill"], 50),
@@ -122,20 +126,24 @@ def main(argv: list[str] | None = None) -> int:
         "QP (ipopt via nlpsol), ipopt-nlp is the smoothed-contact NLP. Times in microseconds "
         "per control step; speed-ups are relative to ipopt on the same QP.",
         "",
-        "| solver | steps | solve med | solve p99 | solve max | act med | act p99 | "
-        "fill med / p99 | track med / p99 | mean iters | x faster than IPOPT (med / p99) | "
-        "RMSE % per episode | fallbacks | terminations | build ms |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| solver | steps | solve med | solve p99 | solve max | solve CPU med / p99 | act med | "
+        "act p99 | fill med / p99 | track med / p99 | mean iters | x faster than IPOPT (wall med"
+        " / p99; CPU p99) | RMSE % per episode | fallbacks | terminations | build ms |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         if ref is not None and r is not ref:
-            speed = f"{ref['med'] / r['med']:.1f} / {ref['p99'] / r['p99']:.1f}"
+            speed = (
+                f"{ref['med'] / r['med']:.1f} / {ref['p99'] / r['p99']:.1f}; "
+                f"{ref['cpu_p99'] / r['cpu_p99']:.1f}"
+            )
         else:
             speed = "-"
         iters = "n/a" if np.isnan(r["iters"]) else f"{r['iters']:.1f}"
         lines.append(
             f"| {r['solver']} | {r['steps']} | {r['med']:.0f} | {r['p99']:.0f} | {r['max']:.0f} "
-            f"| {r['act_med']:.0f} | {r['act_p99']:.0f} | {r['fill_med']:.0f} / "
+            f"| {r['cpu_med']:.0f} / {r['cpu_p99']:.0f} | {r['act_med']:.0f} "
+            f"| {r['act_p99']:.0f} | {r['fill_med']:.0f} / "
             f"{r['fill_p99']:.0f} | {r['track_med']:.0f} / {r['track_p99']:.0f} | {iters} | "
             f"{speed} | {' '.join(f'{x:.2f}' for x in r['rmse'])} | {r['fallbacks']} | "
             f"{r['terminations']} | {r['build_ms']:.0f} |"
@@ -150,8 +158,12 @@ def main(argv: list[str] | None = None) -> int:
         f"Wall time of the benchmark: {wall:.0f} s.",
         "",
         "Targets (issue 4): QP median <= 1000 us, p99 <= 3000 us, >= 5x faster than IPOPT. "
-        "`solve` is the CasADi solver call (plus a cold retry if a warm start failed); `act` "
-        "is the whole controller call. daqp does not report iterations through CasADi.",
+        "`solve` is the wall time of the CasADi solver call (plus a cold retry if a warm start "
+        "failed), `solve CPU` the CPU time of this process over the same call (what the solver "
+        "itself costs: when other processes keep both cores busy, the OS pre-empts this one "
+        "for whole time slices of a few ms, which shows in the wall-time p99 of every solver "
+        "alike); `act` is the whole controller call (wall). daqp does not report iterations "
+        "through CasADi.",
     ]
     text = "\n".join(lines) + "\n"
     print(text)

@@ -228,7 +228,8 @@ class MPCController:
 
     ``act(observation, info)`` returns the action ``I / max_current`` in ``[-1, 1]``, shape
     (1,). ``last_stats`` after each call: ``status``, ``iterations``, ``wall_s`` (solver wall
-    time [s]), ``act_s`` (whole call [s]), ``fallback`` (bool), ``phase`` ("fill"/"track"),
+    time [s]), ``cpu_s`` (its CPU time [s], not counting time the OS gave to other
+    processes), ``act_s`` (whole call [s]), ``fallback`` (bool), ``phase`` ("fill"/"track"),
     ``mode`` (model used), ``current`` [A], ``solver``.
 
     In the sensors setting ``measure(observation, info) -> [F_n, theta_m, omega_m]`` extracts
@@ -294,7 +295,7 @@ class MPCController:
         mach = self._machinery(info)
         x, mode, w, d_F = self._estimate(mach, observation, info)
         phase = "track" if mode == SLIP_POS or self._approach else "fill"
-        wall, iters = 0.0, 0
+        wall, cpu, iters = 0.0, 0.0, 0
         for _ in range(2):  # a second pass only when the NLP variant takes over the approach
             if phase != self._phase:
                 (mach.track if phase == "track" else mach.fill).reset()
@@ -315,6 +316,7 @@ class MPCController:
             else:
                 res = qp.solve(p, self._fill_extra + ramp[np.asarray(qp.con_steps) - 1])
             wall += res.wall_s
+            cpu += res.cpu_s
             iters += max(res.iterations, 0)
             if phase == "fill" and mach.nonlinear and res.success and self._reaches(mach, p, res):
                 self._approach = True  # the fill plan touches the plate within the NLP horizon
@@ -341,6 +343,7 @@ class MPCController:
             "status": res.status,
             "iterations": iters if res.iterations >= 0 else -1,
             "wall_s": wall,
+            "cpu_s": cpu,
             "act_s": time.perf_counter() - t_start,
             "fallback": fallback,
             "phase": phase,

@@ -144,6 +144,7 @@ class SmoothedContactNLP:
     def solve(self, p: np.ndarray) -> SolveResult:
         """Solve for parameters ``p``, warm-started from the shifted previous solution."""
         z0 = self._initial_guess(p)
+        c0 = time.process_time()
         t0 = time.perf_counter()
         out = self._solver(
             x0=z0,
@@ -156,6 +157,7 @@ class SmoothedContactNLP:
             lam_g0=self._lam_g,
         )
         wall = time.perf_counter() - t0
+        cpu = time.process_time() - c0
         st = self._solver.stats()
         z = np.asarray(out["x"]).ravel()
         gval = np.asarray(out["g"]).ravel()
@@ -176,6 +178,7 @@ class SmoothedContactNLP:
             iterations=int(st.get("iter_count", -1)),
             wall_s=wall,
             success=ok,
+            cpu_s=cpu,
         )
 
     def predict_force(self, p: np.ndarray, z: np.ndarray) -> np.ndarray:

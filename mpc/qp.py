@@ -52,8 +52,9 @@ class QPWeights:
 
 @dataclass
 class SolveResult:
-    """Outcome of one QP solve: the current plan [A], solver status, iterations, wall time [s]
-    and whether the solver reported success."""
+    """Outcome of one QP solve: the current plan [A], solver status, iterations, wall time [s],
+    CPU time of this process [s] (excludes time the OS gave to other processes) and
+    whether the solve succeeded."""
 
     plan: np.ndarray
     slack: np.ndarray
@@ -61,6 +62,7 @@ class SolveResult:
     iterations: int
     wall_s: float
     success: bool
+    cpu_s: float = float("nan")
 
 
 def _prediction(model: DiscreteModel, N: int):
@@ -340,13 +342,14 @@ class CondensedQP:
             )
         else:
             start = self._cold()
-        z, lam_x, lam_a, st, wall = self._call(g, lba, uba, *start)
+        z, lam_x, lam_a, st, wall, cpu = self._call(g, lba, uba, *start)
         success = self._ok(st, z, lba, uba)
         iters = int(st.get("iter_count", -1))
         if not success and warm:
-            z, lam_x, lam_a, st, wall2 = self._call(g, lba, uba, *self._cold())
+            z, lam_x, lam_a, st, wall2, cpu2 = self._call(g, lba, uba, *self._cold())
             success = self._ok(st, z, lba, uba)
             wall += wall2
+            cpu += cpu2
             iters = max(iters, 0) + int(st.get("iter_count", -1))
         if success:
             self._z, self._lam_x, self._lam_a = z, lam_x, lam_a
@@ -360,6 +363,7 @@ class CondensedQP:
             iterations=iters,
             wall_s=wall,
             success=success,
+            cpu_s=cpu,
         )
 
     def _cold(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -375,6 +379,7 @@ class CondensedQP:
         return bool(viol <= FEAS_TOL)
 
     def _call(self, g, lba, uba, z0, lx, la):
+        c0 = time.process_time()
         t0 = time.perf_counter()
         if self.solver_name in QP_SOLVERS:
             out = self._solver(
@@ -403,6 +408,7 @@ class CondensedQP:
             )
             lam_a = out["lam_g"]
         wall = time.perf_counter() - t0
+        cpu = time.process_time() - c0
         st = self._solver.stats()
         return (
             np.asarray(out["x"]).ravel(),
@@ -410,6 +416,7 @@ class CondensedQP:
             np.asarray(lam_a).ravel(),
             st,
             wall,
+            cpu,
         )
 
     def predict_output(self, p: np.ndarray, plan: np.ndarray, row: np.ndarray, off: float):
