@@ -44,26 +44,44 @@ def _single_rate(env_id: str, seconds: float, **kwargs) -> float:
             return n / dt
 
 
-def _vector_rate(env_id: str, num_envs: int, seconds: float, **kwargs) -> tuple[float, float]:
-    """(env-steps per second, fraction of env-steps redone by ``advance``) of make_vec."""
+def _engaging_policy(obs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """A crude force P controller with noise on the sensor observation (vectorised): closes the
+    clearance, makes contact and tracks roughly, like a policy early in training."""
+    u = 0.25 + 4.0 * (obs[:, 4] - obs[:, 0]) - 0.4 * obs[:, 2]
+    u += 0.1 * rng.standard_normal(len(obs))
+    return np.clip(u, -1.0, 1.0).astype(np.float32)[:, None]
+
+
+def _vector_rate(
+    env_id: str, num_envs: int, seconds: float, policy: str = "random", **kwargs
+) -> tuple[float, float, float]:
+    """(env-steps per second of ``step()`` alone, share of env-steps flagged by the kernel's
+    screen, share redone by ``advance``) of ``make_vec(env_id, num_envs)``."""
     env = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)
-    env.reset(seed=0)
+    obs, _ = env.reset(seed=0)
     env.action_space.seed(0)
+    rng = np.random.default_rng(0)
     actions = [env.action_space.sample() for _ in range(64)]
     kernel = getattr(env.unwrapped, "kernel", None)
-    steps = 0
-    slow0 = kernel.n_slow if kernel is not None else 0
-    t0 = time.perf_counter()
-    while True:
+    steps, busy = 0, 0.0
+    start = (kernel.n_flagged, kernel.n_slow) if kernel is not None else (0, 0)
+    while busy < seconds:
         for a in actions:
-            env.step(a)
+            if policy != "random":
+                a = _engaging_policy(obs, rng)
+            t0 = time.perf_counter()
+            obs, *_ = env.step(a)
+            busy += time.perf_counter() - t0
         steps += len(actions)
-        dt = time.perf_counter() - t0
-        if dt >= seconds:
-            break
-    slow = (kernel.n_slow - slow0) / (steps * num_envs) if kernel is not None else float("nan")
     env.close()
-    return steps * num_envs / dt, slow
+    if kernel is None:
+        return steps * num_envs / busy, float("nan"), float("nan")
+    total = steps * num_envs
+    return (
+        total / busy,
+        (kernel.n_flagged - start[0]) / total,
+        (kernel.n_slow - start[1]) / total,
+    )
 
 
 def main(argv: list[str] | None = None) -> str:
@@ -89,27 +107,36 @@ def main(argv: list[str] | None = None) -> str:
         r = _single_rate(env_id, args.seconds)
         lines.append(f"| {env_id} | {r:,.0f} | {r / pend:.2f} |")
 
-    lines += ["", "## Vector env (make_vec, vector_entry_point), env-steps/s", ""]
+    lines += ["", "## Vector env (make_vec, vector_entry_point), env-steps/s of step()", ""]
     lines += [
-        "| envs | CartPoleVectorEnv | WedgeClutch-v0 | ratio | without info | ratio "
-        "| redone by advance | WedgeClutchRandom-v0 |",
-        "|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| envs | CartPoleVectorEnv | WedgeClutch-v0 | ratio | no info | ratio "
+        "| flagged / redone | engaging policy | flagged / redone | Random-v0 no info |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for n in args.sizes:
-        cart, _ = _vector_rate("CartPole-v1", n, args.seconds)
-        full, slow = _vector_rate("WedgeClutch-v0", n, args.seconds)
-        lean, _ = _vector_rate("WedgeClutch-v0", n, args.seconds, full_info=False)
-        rand, _ = _vector_rate("WedgeClutchRandom-v0", n, args.seconds, full_info=False)
+        cart, _, _ = _vector_rate("CartPole-v1", n, args.seconds)
+        full, _, _ = _vector_rate("WedgeClutch-v0", n, args.seconds)
+        lean, flag, slow = _vector_rate("WedgeClutch-v0", n, args.seconds, full_info=False)
+        eng, eflag, eslow = _vector_rate(
+            "WedgeClutch-v0", n, args.seconds, policy="engaging", full_info=False
+        )
+        rand, _, _ = _vector_rate("WedgeClutchRandom-v0", n, args.seconds, full_info=False)
         lines.append(
             f"| {n} | {cart:,.0f} | {full:,.0f} | {full / cart:.2f} | {lean:,.0f} | "
-            f"{lean / cart:.2f} | {100 * slow:.2f} % | {rand:,.0f} |"
+            f"{lean / cart:.2f} | {100 * flag:.2f} / {100 * slow:.2f} % | {eng:,.0f} | "
+            f"{100 * eflag:.2f} / {100 * eslow:.2f} % | {rand:,.0f} |"
         )
     lines += [
         "",
         "Targets (issue 3): single env >= 1x Pendulum-v1; vector env >= 1x CartPoleVectorEnv at "
-        "1024 envs and >= 2e6 env-steps/s at 4096 envs. 'redone by advance': share of env-steps "
-        "whose sampled guards flagged a possible switch, stepped by the exact event-locating "
-        "integrator one env at a time.",
+        "1024 envs and >= 2e6 env-steps/s at 4096 envs. Random actions are uniform in [-1, 1] "
+        "(the wedge chatters between its home stop and free motion: about 1 % of env-steps "
+        "switch mode); 'engaging policy' is a noisy force P controller (contact, tracking, "
+        "separations). 'flagged': env-steps whose kernel screen saw a possible switch; "
+        "'redone': those that passed the second screen and were stepped by the exact "
+        "event-locating integrator (`advance`), one env at a time. 'no info': full_info=False "
+        "(only info['termination'], what the SB3 adapter uses); the other column builds every "
+        "key of the single env's info. Only env.step() is timed (not the policy).",
     ]
     text = "\n".join(lines) + "\n"
     print(text)

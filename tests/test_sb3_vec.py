@@ -68,7 +68,7 @@ def test_adapter_over_sync_and_sb3_check():
 def test_ppo_trains_on_the_native_env():
     from stable_baselines3 import PPO
 
-    venv = make_sb3_vec("WedgeClutchUnstable-v0", 8, seed=0)
+    venv = make_sb3_vec("WedgeClutchUnstable-v0", 8, seed=0, on_zeno="truncate")
     model = PPO("MlpPolicy", venv, n_steps=64, batch_size=128, n_epochs=1, seed=0, device="cpu")
     model.learn(total_timesteps=1024)
     assert model.num_timesteps >= 1024

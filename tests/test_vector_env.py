@@ -221,3 +221,38 @@ def test_pickle_and_async_vector_env():
         assert obs2.shape == (2, 9) and np.isfinite(obs2).all()
     finally:
         asyn.close()
+
+
+def test_zeno_error_raises_or_truncates(monkeypatch):
+    """on_zeno="truncate" ends the episode (truncated, info["zeno"]) instead of raising."""
+    import wedge_env.batch as batch
+    from wedge_env.integrator import ZenoError
+
+    def zeno(*args, **kwargs):
+        raise ZenoError("forced")
+
+    monkeypatch.setattr(batch, "advance", zeno)
+    a = np.ones((2, 1), np.float32)
+    single = gym.make("WedgeClutch-v0", on_zeno="truncate")
+    single.reset(seed=0)
+    steps = 0
+    while steps < 5:  # leaving home (the release event) needs advance
+        steps += 1
+        _, _, term, trunc, info = single.step(a[0])
+        if trunc:
+            break
+    assert trunc and not term and info["zeno"] and info["mode"] == "home"
+    raising = gym.make("WedgeClutch-v0")
+    raising.reset(seed=0)
+    with pytest.raises(ZenoError):
+        for _ in range(steps):
+            raising.step(a[0])
+    vec = gym.make_vec("WedgeClutch-v0", num_envs=2, on_zeno="truncate")
+    vec.reset(seed=0)
+    for _ in range(steps):
+        _, _, term, trunc, info = vec.step(a)
+    assert trunc.all() and not term.any() and info["zeno"].all()
+    _, rew, _, trunc, info = vec.step(a)  # next-step autoreset
+    assert not trunc.any() and (rew == 0).all() and "zeno" not in info
+    with pytest.raises(ValueError, match="on_zeno"):
+        gym.make("WedgeClutch-v0", on_zeno="ignore")

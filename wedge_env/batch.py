@@ -1,8 +1,9 @@
 """Step kernels of the exact integrator for the envs: one product per step, one or many clutches.
 
 For a step of ``h`` seconds at constant current, the kernel ``K_m`` of mode ``m`` is a matrix
-with ``K_m @ [x, I, 1]`` = the state at the end of the step (rows 0-5), the clamp force ``F_n``
-at the end (row 6, before clipping at 0; 0 without contact), then for every sample
+with ``K_m @ [x, I, 1]`` = the state at the end of the step (rows 0-5), ``I`` and ``1`` (rows
+6-7, so that the first 8 rows are the next ``z``), the clamp force ``F_n`` at the end (row 8,
+before clipping at 0; 0 without contact), then for every sample
 ``tau_k = k h / n_sub`` (``k = 0..n_sub``) and every guard of the mode ``g + 2 delta g'`` and
 ``g - 2 delta g'`` (``delta = h / n_sub``, ``g'`` the guard's rate). Their maximum is the
 screen of :func:`wedge_env.integrator.advance`, ``g + 2 delta |g'|``: where it stays <= 0 no
@@ -28,13 +29,15 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.linalg import expm
 
-from .integrator import Discretisation, advance, output_force
+from .integrator import Discretisation, ZenoError, advance, output_force
 from .modes import G_NONE, N_GUARDS, AffineMode, build_modes
 from .params import WedgeClutchParams
 
 N_MODES = 5
-#: rows before the guard screen: the end state (6) and the end force (1)
-HEAD = 7
+#: rows before the guard screen: the end state (6), I and 1 (2), the end force (1)
+HEAD = 9
+#: row of the end force
+F_ROW = 8
 
 
 def _active(m: AffineMode) -> list[int]:
@@ -67,11 +70,12 @@ def _compose(
     n_samp = powers.shape[1]
     K = np.zeros((n, rows, 8))
     K[:, :6, :] = powers[:, -1, :6, :]
+    K[:, 6, 6] = K[:, 7, 7] = 1.0  # I and 1 carried over exactly
     Faug = np.zeros((n, 1, 8))
     for i, m in enumerate(modes):
         Faug[i, 0, :6] = m.F
-    K[:, 6, :] = np.matmul(Faug, powers[:, -1])[:, 0, :]  # F_n = F x + f0 at the end
-    K[:, 6, 7] += np.array([m.f0 for m in modes])
+    K[:, F_ROW, :] = np.matmul(Faug, powers[:, -1])[:, 0, :]  # F_n = F x + f0 at the end
+    K[:, F_ROW, 7] += np.array([m.f0 for m in modes])
     for k in range(n_samp):
         K[:, HEAD + k * s : HEAD + (k + 1) * s, :] = np.matmul(screen, powers[:, k])
     K[:, HEAD + n_samp * s :, 7] = -1.0
@@ -156,7 +160,7 @@ def step_one(
         return x.copy(), mode, output_force(disc.modes, mode, x)
     x = y[:6]
     z[:6] = x
-    f = v[6]
+    f = v[F_ROW]
     return x, mode, (f if f > 0.0 else 0.0)
 
 
@@ -168,8 +172,12 @@ class BatchKernel:
     with :meth:`set_envs`).
     """
 
-    def __init__(self, n: int, h: float, disc: Discretisation | None = None) -> None:
+    def __init__(
+        self, n: int, h: float, disc: Discretisation | None = None, on_zeno: str = "raise"
+    ) -> None:
         self.n, self.h = n, h
+        self.on_zeno = on_zeno
+        self.last_zeno: list[int] = []
         self.shared = disc is not None
         self.n_slow = 0  # env-steps redone by ``advance`` so far
         self.n_flagged = 0  # env-steps flagged by the kernel's screen so far
@@ -237,57 +245,85 @@ class BatchKernel:
             dtype=bool,
         )
 
-    def step(self, Zt: np.ndarray, mode: np.ndarray) -> np.ndarray:
-        """Advance all envs by ``h``: columns of ``Zt`` (8, N) and ``mode`` (N,) are updated in
-        place. Returns the end clamp forces [N] (N,); ``self.last_slow`` holds the envs redone
-        by ``advance``."""
+    def step(
+        self,
+        Zt: np.ndarray,
+        mode: np.ndarray,
+        uniform: bool | None = None,
+        skip: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Advance all envs by ``h`` from the columns ``[x, I, 1]`` of ``Zt`` (8, N) in
+        ``mode`` (N,, updated in place). ``uniform``: whether all envs are known to share
+        ``mode[0]`` (None: check). ``skip``: bool mask of envs whose result is discarded (not
+        redone by ``advance``). Returns ``(Zt_new, F_n)``: the new columns (a fresh array, or
+        ``Zt`` updated in place) and the end clamp forces [N] (N,). ``self.last_slow`` holds
+        the envs redone by ``advance``."""
         m0 = int(mode[0])
-        if (mode == m0).all():
-            groups = [(m0, None)]
-        else:
-            groups = [(m, np.flatnonzero(mode == m)) for m in np.unique(mode).tolist()]
+        if uniform is None:
+            uniform = bool((mode == m0).all())
         redo = []
-        if len(groups) == 1:
+        if uniform:
             Y = self._products(Zt, None, m0)
-            hit = Y[HEAD:].max(axis=0) > 0.0
-            if hit.any():
-                where = np.flatnonzero(hit)
+            screen = Y[HEAD:]
+            if screen.max() > 0.0:
+                where = np.flatnonzero(screen.max(axis=0) > 0.0)
                 redo.append((where, Zt[:, where].T.copy()))
-            Zt[:6] = Y[:6]
-            F = np.maximum(Y[6], 0.0)
+            Zt = Y[:8]
+            F = np.maximum(Y[F_ROW], 0.0)
         else:
             F = np.empty(self.n)
-            for m, idx in groups:
+            for m in np.unique(mode).tolist():
+                idx = np.flatnonzero(mode == m)
                 Y = self._products(Zt, idx, m)
                 hit = Y[HEAD:].max(axis=0) > 0.0
                 if hit.any():
                     where = idx[hit]
                     redo.append((where, Zt[:, where].T.copy()))
                 Zt[:6, idx] = Y[:6]
-                F[idx] = Y[6]
+                F[idx] = Y[F_ROW]
             np.maximum(F, 0.0, out=F)
         kept = []
         for where, Z0 in redo:
+            if skip is not None:
+                live = ~skip[where]
+                where, Z0 = where[live], Z0[live]
+                if not len(where):
+                    continue
             self.n_flagged += len(where)
             keep = self._screen(where, Z0, int(mode[where[0]]))
             if keep.any():
                 kept.append((where[keep], Z0[keep]))
-        redo = kept
-        if not redo:
+        self.last_zeno = []
+        if not kept:
             self.last_slow = _EMPTY
-            return F
-        for where, Z0 in redo:
+            return Zt, F
+        for where, Z0 in kept:
             self.n_slow += len(where)
             for i, z0 in zip(where.tolist(), Z0, strict=True):
                 d = self.disc(i)
-                x, m = advance(d, z0[:6], int(mode[i]), float(z0[6]), self.h)
+                try:
+                    x, m = advance(d, z0[:6], int(mode[i]), float(z0[6]), self.h)
+                except ZenoError:
+                    if self.on_zeno == "raise":
+                        raise
+                    # hold the state of the step's start; the env ends the episode
+                    self.last_zeno.append(i)
+                    x, m = z0[:6], int(mode[i])
                 Zt[:6, i] = x
                 mode[i] = m
                 F[i] = output_force(d.modes, m, x)
-        self.last_slow = np.concatenate([w for w, _ in redo])
-        return F
+        self.last_slow = np.concatenate([w for w, _ in kept])
+        return Zt, F
 
 
 _EMPTY = np.empty(0, dtype=np.intp)
 
-__all__ = ["HEAD", "BatchKernel", "kernel_rows", "mode_kernels", "stacked_kernels", "step_one"]
+__all__ = [
+    "F_ROW",
+    "HEAD",
+    "BatchKernel",
+    "kernel_rows",
+    "mode_kernels",
+    "stacked_kernels",
+    "step_one",
+]

@@ -10,7 +10,7 @@ import numpy as np
 from gymnasium import spaces
 
 from .batch import mode_kernels, step_one
-from .integrator import Discretisation, output_force
+from .integrator import Discretisation, ZenoError, output_force
 from .modes import MODE_KEYS
 from .params import WedgeClutchParams
 from .task import (
@@ -132,6 +132,8 @@ class WedgeClutchEnv(gym.Env):
     ``force_limit`` [N] (25e3), ``start`` ("home"), ``randomize`` (dict field -> (lo, hi) drawn
     uniformly per episode, or None), ``w_track``, ``w_current``, ``w_rate``, ``reward_clip``,
     ``termination_penalty``, ``sensor_noise`` (std of the force sensor noise [N], 0 = off),
+    ``on_zeno`` ("raise" | "truncate": if the integrator raises ``ZenoError``, too many switches
+    in one step, hold the state and truncate the episode with ``info["zeno"] = True``),
     ``render_mode`` (None | "rgb_array": a plot of force vs reference, current and mode),
     ``blas_threads`` (scipy's OpenBLAS threads set at construction, default 1, see
     :mod:`wedge_env.threads`; None leaves them alone).
@@ -234,9 +236,17 @@ class WedgeClutchEnv(gym.Env):
         current = a * self.max_current
         k = self._k
         self._z[6] = current
-        x, self._mode, force = step_one(
-            self._disc, self._kern, self._z, self._mode, self.control_dt, k * self.control_dt
-        )
+        zeno = False
+        try:
+            x, self._mode, force = step_one(
+                self._disc, self._kern, self._z, self._mode, self.control_dt, k * self.control_dt
+            )
+        except ZenoError:
+            if self.config.on_zeno == "raise":
+                raise
+            zeno = True  # hold the state of the step's start and end the episode (truncated)
+            x = self._z[:6].copy()
+            force = output_force(self._disc.modes, self._mode, x)
         k += 1
         self._k = k
         n = self.n_steps
@@ -251,6 +261,8 @@ class WedgeClutchEnv(gym.Env):
         obs = self._observe(force, x, a, kr)
         info = self._info(kr, x, force, current, termination)
         info["t"] = k * self.control_dt
+        if zeno:
+            info["zeno"] = True
         if self.render_mode is not None:
             h = self._history
             h["t"].append(info["t"])
@@ -258,7 +270,7 @@ class WedgeClutchEnv(gym.Env):
             h["ref"].append(info["reference"])
             h["I"].append(current)
             h["mode"].append(self._mode)
-        return obs, float(reward), bool(terminated), k >= n, info
+        return obs, float(reward), bool(terminated), zeno or k >= n, info
 
     # ------------------------------------------------------------------ pieces
     def _observe(self, force: float, x: np.ndarray, u: float, k: int) -> np.ndarray:

@@ -87,7 +87,10 @@ _TASK_KWARGS = (
     "reward_clip",
     "termination_penalty",
     "sensor_noise",
+    "on_zeno",
 )
+#: what the envs do when the integrator raises ZenoError (too many switches in one step)
+ON_ZENO = ("raise", "truncate")
 
 
 @dataclass(frozen=True)
@@ -121,6 +124,7 @@ class TaskConfig:
     randomize: tuple[tuple[str, float, float], ...]
     weights: RewardWeights
     sensor_noise: float
+    on_zeno: str = "raise"
 
     @property
     def n_steps(self) -> int:
@@ -156,6 +160,12 @@ def _nonnegative(name: str, value: Any) -> float:
     if value < 0:
         raise ValueError(f"{name} must be >= 0, got {value!r}")
     return float(value)
+
+
+def _choice(name: str, value: Any, options: tuple[str, ...]) -> str:
+    if value not in options:
+        raise ValueError(f"{name} must be one of {options}, got {value!r}")
+    return value
 
 
 def _randomize(base: WedgeClutchParams, spec: Any) -> tuple[tuple[str, float, float], ...]:
@@ -250,6 +260,7 @@ def make_config(**kwargs: Any) -> TaskConfig:
         randomize=_randomize(params, kwargs.get("randomize")),
         weights=weights,
         sensor_noise=_nonnegative("sensor_noise", kwargs.get("sensor_noise", 0.0)),
+        on_zeno=_choice("on_zeno", kwargs.get("on_zeno", "raise"), ON_ZENO),
     )
 
 
@@ -384,23 +395,26 @@ def new_episode(
 # ----------------------------------------------------------------------------- observation
 def observe_sensors(out: np.ndarray, force, theta_m, omega_m, u, ref_obs) -> np.ndarray:
     """Fill ``out`` (``(..., 9)`` float32) with the sensor observation :data:`SENSOR_OBS`:
-    ``F_n / 5 kN``, ``theta_m / 20 rad``, ``omega_m / 200 rad/s``, ``I / max_current``, and the
-    reference at ``t, t+5, +10, +20, +50 ms`` over 5 kN (``ref_obs``). Clipped to the bounds."""
+    ``F_n / 5 kN``, ``theta_m / 20 rad``, ``omega_m / 200 rad/s``, ``I / max_current`` (the
+    clipped action), and the reference at ``t, t+5, +10, +20, +50 ms`` over 5 kN (``ref_obs``,
+    from :func:`ref_obs_values`, already inside the bounds). Clipped to the bounds."""
     out[..., 0] = force * _INV_F
     out[..., 1] = theta_m * _INV_TH
     out[..., 2] = omega_m * _INV_OM
+    _clip_obs(out[..., :3])
     out[..., 3] = u
     out[..., 4:] = ref_obs
-    return _clip_obs(out)
+    return out
 
 
 def observe_state(out: np.ndarray, x, u, ref_obs) -> np.ndarray:
     """Fill ``out`` (``(..., 12)`` float32) with :data:`STATE_OBS`: the state over
     :data:`STATE_SCALE`, ``I / max_current`` and the reference part as in the sensors."""
     out[..., :6] = x * _INV_STATE
+    _clip_obs(out[..., :6])
     out[..., 6] = u
     out[..., 7:] = ref_obs
-    return _clip_obs(out)
+    return out
 
 
 def _clip_obs(out: np.ndarray) -> np.ndarray:

@@ -129,7 +129,7 @@ class WedgeClutchVectorEnv(VectorEnv):
         self._offsets = np.array((0, *cfg.preview_steps))
         self._randomized = bool(cfg.randomize)
         shared = None if self._randomized else Discretisation(cfg.params)
-        self.kernel = BatchKernel(n, cfg.control_dt, shared)
+        self.kernel = BatchKernel(n, cfg.control_dt, shared, cfg.on_zeno)
         self._rngs: list[np.random.Generator | None] = [None] * n
         self._arange = np.arange(n)
         # per-env state, one column per env
@@ -141,6 +141,8 @@ class WedgeClutchVectorEnv(VectorEnv):
         self._u = np.zeros(n)
         self._F = np.zeros(n)
         self._grid_t = np.zeros((cfg.grid_length, n))  # F_ref(k dt) [N], time-major
+        self._grid_obs = np.zeros((cfg.grid_length, n), np.float32)  # as observed
+        self._uniform = True  # all envs in one mode
         self._grid = np.zeros((n, cfg.grid_length)) if self.full_info else None
         self._inv_scale = np.ones(n)
         self._self_lock = np.zeros(n, dtype=bool)
@@ -178,6 +180,7 @@ class WedgeClutchVectorEnv(VectorEnv):
             self._Zt[:6, i] = ep.x0
             self._mode[i] = ep.mode0
             self._grid_t[:, i] = ep.grid
+            self._grid_obs[:, i] = ref_obs_values(ep.grid)
             if self._grid is not None:
                 self._grid[i] = ep.grid
             self._inv_scale[i] = ep.inv_scale
@@ -193,6 +196,7 @@ class WedgeClutchVectorEnv(VectorEnv):
         self._done[idx] = False
         k0 = int(self._k[0])
         self._sync = k0 if (self._k == k0).all() else None
+        self._uniform = bool((self._mode == self._mode[0]).all())
 
     def reset(
         self,
@@ -231,7 +235,7 @@ class WedgeClutchVectorEnv(VectorEnv):
         if a.size != self.num_envs:
             raise ValueError(f"actions must have shape ({self.num_envs}, 1), got {a.shape}")
         a = a.reshape(self.num_envs)
-        if not np.isfinite(a).all():
+        if not np.isfinite(a.sum()) and not np.isfinite(a).all():
             bad = np.flatnonzero(~np.isfinite(a))[:8].tolist()
             raise ValueError(f"actions must be finite; non-finite action in env(s) {bad}")
         return np.minimum(np.maximum(a, -1.0), 1.0)
@@ -248,7 +252,10 @@ class WedgeClutchVectorEnv(VectorEnv):
         a = self._actions(actions)
         Zt = self._Zt
         Zt[6] = a * self.max_current
-        F = self.kernel.step(Zt, self._mode)
+        skip = self._done if self.autoreset_mode == AutoresetMode.NEXT_STEP else None
+        self._Zt, F = self.kernel.step(Zt, self._mode, self._uniform, skip)
+        if len(self.kernel.last_slow):
+            self._uniform = bool((self._mode == self._mode[0]).all())
         self._F = F
         self._k += 1
         if self._sync is not None:
@@ -256,6 +263,9 @@ class WedgeClutchVectorEnv(VectorEnv):
             truncated = np.full(self.num_envs, self._sync >= self.max_episode_steps)
         else:
             truncated = self._k >= self.max_episode_steps
+        zeno = self.kernel.last_zeno
+        if zeno:
+            truncated[zeno] = True  # on_zeno="truncate": the episode ends there
         f_ref = self._refs()
         reward = step_reward(F, f_ref, self._inv_scale, a, self._u, self._weights)
         self._u = a
@@ -267,7 +277,7 @@ class WedgeClutchVectorEnv(VectorEnv):
             reward = np.where(terminated, reward - penalty, reward)
             term_code = terminated * (1 + self._self_lock)
         ended = terminated | truncated
-        current = Zt[6].copy()
+        current = self._Zt[6].copy()
 
         mode_ar = self.autoreset_mode
         if mode_ar == AutoresetMode.NEXT_STEP:
@@ -307,17 +317,20 @@ class WedgeClutchVectorEnv(VectorEnv):
             self._done = ended
             obs = self._observe()
             info = self._info(current, term_code, f_ref)
+        if zeno:
+            info["zeno"] = np.zeros(self.num_envs, dtype=bool)
+            info["zeno"][zeno] = True
+            info["_zeno"] = info["zeno"].copy()
         return obs, reward, terminated, truncated, info
 
     # ------------------------------------------------------------------ pieces
     def _observe(self) -> np.ndarray:
         """Observations (N, d) float32 (a transposed view of a fresh (d, N) array)."""
         if self._sync is not None:
-            rows = min(self._sync, self._n_ref) + self._offsets
-            refo = ref_obs_values(self._grid_t[rows])
+            refo = self._grid_obs[min(self._sync, self._n_ref) + self._offsets]
         else:
             kr = np.minimum(self._k, self._n_ref)
-            refo = ref_obs_values(self._grid_t[kr[None, :] + self._offsets[:, None], self._arange])
+            refo = self._grid_obs[kr[None, :] + self._offsets[:, None], self._arange]
         out = np.empty((self._obs_dim, self.num_envs), np.float32).T
         Zt = self._Zt
         if self._sensors:
