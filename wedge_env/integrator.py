@@ -59,8 +59,6 @@ EVENT_TOL = 1e-12
 MAX_EVENTS_PER_STEP = 200
 #: a guard maximum between samples counts as a crossing only above this many roundings
 GRAZE_ROUNDING = 64.0 * np.finfo(float).eps
-#: a guard touched by a switch is probed this long after it [s] to see which way it goes
-TOUCH_PROBE = 1e-9
 #: largest balanced norm times sub-interval length: the local Taylor series converges fast
 TAYLOR_RADIUS = 2.5
 #: highest Taylor order kept for the flow inside a sub-interval
@@ -155,6 +153,7 @@ class Discretisation:
     modes: tuple[AffineMode, ...] = field(init=False)
     _aug: tuple[np.ndarray, ...] = field(init=False, repr=False)
     _bal: tuple[tuple[np.ndarray, np.ndarray], ...] = field(init=False, repr=False)
+    _held: tuple[np.ndarray, ...] = field(init=False, repr=False)
     _taylor: tuple[np.ndarray, ...] = field(init=False, repr=False)
     _guard_rows: tuple[np.ndarray, ...] = field(init=False, repr=False)
     _rate: float = field(init=False, repr=False)
@@ -177,6 +176,7 @@ class Discretisation:
             # back to the original coordinates: exact, the scaling is by powers of two
             taylor.append(np.array(P) * sc[None, :, None] / sc[None, None, :])
         self._guard_rows = tuple(rows)
+        self._held = tuple(np.flatnonzero(~M.any(axis=1)) for M in self._aug)
         self._bal = tuple(bal)
         self._taylor = tuple(taylor)
         # the largest balanced 1-norm bounds the Taylor terms of the flow [1/s]
@@ -196,7 +196,10 @@ class Discretisation:
     def flow(self, mode: int, h: float) -> np.ndarray:
         """8x8 transition matrix ``expm(M h)`` of ``z = [x, I, 1]``."""
         Mb, sc = self._bal[mode]
-        return _expm_pade(Mb * h) * sc[:, None] / sc[None, :]
+        E = _expm_pade(Mb * h) * sc[:, None] / sc[None, :]
+        held = self._held[mode]
+        E[held] = np.eye(8)[held]  # coordinates without dynamics stay exactly where they are
+        return E
 
     def guard_rows(self, mode: int) -> np.ndarray:
         """``(2 N_GUARDS, 8)``: rows giving the guards and their time derivatives from ``z``."""
@@ -368,8 +371,10 @@ def _transition(
     if kind == G_HOME:
         y = x.copy()
         y[TH_WB], y[OM_WB] = 0.0, 0.0  # plastic stop
-        net = float(modes[HOME].G[0] @ y + modes[HOME].g0[0])
-        return (OPEN if net > 0 else HOME), y, ["home"]
+        G, g0 = modes[HOME].G[0], modes[HOME].g0[0]
+        net = float(G @ y + g0)  # net torque on the wedge [N m]
+        noise = GRAZE_ROUNDING * float(np.abs(G) @ np.abs(y) + abs(g0))
+        return (OPEN if net > noise else HOME), y, ["home"]
     if kind == G_CONTACT:
         new, y, name = _enter_contact_mode(p, modes, x, via_impact=True)
         return new, y, [name]
@@ -407,33 +412,27 @@ def _peval(c: list[float], tau: float) -> tuple[float, float]:
 def _poly_root(c: list[float], ta: float, tb: float, ga: float, gb: float) -> float:
     """Root of the polynomial ``c`` in ``[ta, tb]`` with ``ga <= 0 < gb`` (its values there).
 
-    Safeguarded Newton with an Illinois fallback; the result lies on the crossed side or within
-    ``EVENT_TOL`` of it.
+    Newton safeguarded by bisection (the bracket always keeps ``g(ta) <= 0 < g(tb)``). A left
+    end exactly on zero (a touch) starts from the midpoint so it cannot be taken for the root.
     """
-    tau = ta - ga * (tb - ta) / (gb - ga)
-    side = 0
-    for _ in range(80):
+    tau = ta - ga * (tb - ta) / (gb - ga) if ga < 0.0 else 0.5 * (ta + tb)
+    step_old = tb - ta
+    for _ in range(200):
         g, dg = _peval(c, tau)
-        if g > 0:
-            tb, gb = tau, g
-            if side == 1:
-                ga *= 0.5
-            side = 1
+        if g > 0.0:
+            tb = tau
         else:
-            ta, ga = tau, g
-            if side == -1:
-                gb *= 0.5
-            side = -1
+            ta = tau
         if tb - ta <= EVENT_TOL:
-            break
+            return tb
         new = tau - g / dg if dg != 0.0 else math.nan
-        if not (ta < new < tb):
-            new = ta - ga * (tb - ta) / (gb - ga)
-        if abs(new - tau) <= EVENT_TOL * 0.5:
-            tau = new
-            break
+        if not (ta < new < tb) or abs(2.0 * g) > abs(step_old * dg):
+            new = 0.5 * (ta + tb)
+        step_old = abs(new - tau)
+        if step_old <= 0.25 * EVENT_TOL:
+            return min(max(new, ta), tb)
         tau = new
-    return min(max(tau, ta), tb)
+    return tb
 
 
 class _Local:
@@ -469,41 +468,33 @@ def _root_in(
         return None  # no sign change, and the rates keep any maximum in between below zero
     c = loc.poly(row)
     absrow = np.abs(row)
-    tol0 = GRAZE_ROUNDING * float(absrow @ np.abs(loc.W[0]))
-    g0 = c[0]
-    if g0 > tol0:
+    # rounding level of the guard over the interval: the size of the terms of its series
+    tol0 = GRAZE_ROUNDING * float(np.abs(loc.W) @ absrow @ (length**loc.k))
+    if c[0] > tol0:
         return 0.0  # already across (a state that entered the mode over the guard)
-    lo, g_lo = 0.0, min(g0, 0.0)
-    d_lo = c[1]
-    if g0 >= -tol0:
-        # on zero (e.g. a guard touched by the last switch): which way does it leave?
-        lo = min(TOUCH_PROBE, 1e-3 * length)
-        q = _peval(c[1:], lo)[0] * lo  # g(lo) - g(0)
-        noise = sum(
-            GRAZE_ROUNDING * float(absrow @ np.abs(w)) * lo**k for k, w in enumerate(loc.W[1:], 1)
-        )
-        if q > noise:
-            return 0.0
-        g_lo, d_lo = _peval(c, lo)
-        g_lo = min(g_lo, 0.0)
+    if c[0] >= -tol0:
+        # on zero within rounding (e.g. a guard touched by the last switch): look for the
+        # crossing of a level just above the rounding instead, so noise cannot fire it
+        c[0] -= 2.0 * tol0
     dc = [k * ck for k, ck in enumerate(c)][1:]
+    ga, da = c[0], dc[0]
     gb, db = _peval(c, length)
     if gb > 0.0:
-        if d_lo <= 0.0 < db:  # falling first: the crossing comes after the minimum
-            t_min = _poly_root(dc, lo, length, d_lo, db)
+        if da <= 0.0 < db:  # falling first: the crossing comes after the minimum
+            t_min = _poly_root(dc, 0.0, length, da, db)
             g_min = _peval(c, t_min)[0]
             if g_min <= 0.0:
                 return _poly_root(c, t_min, length, g_min, gb)
-            return _poly_root(c, lo, t_min, g_lo, g_min)
-        return _poly_root(c, lo, length, g_lo, gb)
-    if not d_lo > 0.0 > db:
+            return _poly_root(c, 0.0, t_min, ga, g_min)
+        return _poly_root(c, 0.0, length, ga, gb)
+    if not da > 0.0 > db:
         return None
     # a local maximum between two non-positive ends: locate it, then its height
-    t_max = _poly_root([-v for v in dc], lo, length, -d_lo, -db)
+    t_max = _poly_root([-v for v in dc], 0.0, length, -da, -db)
     g_max = _peval(c, t_max)[0]
-    if g_max <= GRAZE_ROUNDING * float(absrow @ np.abs(loc.state(t_max))):
+    if g_max <= tol0:
         return None
-    return _poly_root(c, lo, t_max, g_lo, g_max)
+    return _poly_root(c, 0.0, t_max, ga, g_max)
 
 
 def _earliest(
