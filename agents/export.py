@@ -168,6 +168,7 @@ def export_run(
         "notes": notes,
         "training_command": rec["command"],
         "seed": rec["seed"],
+        "init_from": rec.get("init_from"),
         "train_seeds": rec["train_seeds"],
         "timesteps": rec["timesteps"],
         "wall_s": round(rec["wall_s"], 1),

@@ -43,6 +43,14 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--tensorboard", default=None, help="TensorBoard log dir (if installed)")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     ap.add_argument("--export", default=None, help="export the best_rmse policy to this dir")
+    ap.add_argument(
+        "--init-from",
+        default=None,
+        metavar="RUN_DIR[:which]",
+        help="warm start: actor-critic weights and VecNormalize statistics of a run of your own "
+        "(which: best_rmse|best|final; same architecture and frame stack); log_std is reset to "
+        "log_std_init",
+    )
     ap.add_argument("--verbose", type=int, default=0)
     return ap
 
@@ -115,6 +123,8 @@ def train(args: argparse.Namespace) -> TrainingRun:
         device="cpu",
         **kw,
     )
+    if args.init_from:
+        _warm_start(model, venv, args.init_from, kw.get("policy_kwargs", {}))
     t0 = time.perf_counter()
     track_seeds = [
         SEED_BLOCKS["tracking"] + 1000 * args.seed + i for i in range(args.track_episodes)
@@ -153,6 +163,7 @@ def train(args: argparse.Namespace) -> TrainingRun:
         "env_id": args.env,
         "command": "python -m agents.train " + shlex.join(args.argv),
         "seed": args.seed,
+        "init_from": args.init_from,
         "train_seeds": [args.seed, args.seed + n_envs - 1],
         "eval_callback_seeds": [eval_seed, eval_seed + args.eval_episodes - 1],
         "tracking_seeds": [track_seeds[0], track_seeds[-1]],
@@ -176,6 +187,39 @@ def train(args: argparse.Namespace) -> TrainingRun:
 
         export_run(out, args.export, which="best_rmse")
     return TrainingRun(model, find_vec_normalize(venv), record, out)
+
+
+def _warm_start(model, venv, spec: str, policy_kwargs: dict[str, Any]) -> None:
+    """Load weights and normalisation statistics of another run into ``model`` / ``venv``."""
+    import torch
+
+    from .envs import find_vec_normalize
+    from .export import load_run
+
+    run_dir, _, which = spec.partition(":")
+    old, old_vn, _ = load_run(run_dir, which or "best_rmse")
+    new_sd = model.policy.state_dict()
+    sd = {}
+    for key, w in old.policy.state_dict().items():
+        target = new_sd[key]
+        if w.shape != target.shape:
+            # a longer observation history: the old first layer reads the newest frame,
+            # the older frames start with zero weights (the same function at the start)
+            if w.ndim != 2 or w.shape[0] != target.shape[0] or target.shape[1] % w.shape[1]:
+                raise ValueError(f"--init-from {spec}: {key} shape {tuple(w.shape)} differs")
+            pad = torch.zeros_like(target)
+            pad[:, -w.shape[1] :] = w
+            w = pad
+        sd[key] = w
+    model.policy.load_state_dict(sd)
+    if hasattr(model.policy, "log_std") and "log_std_init" in policy_kwargs:
+        with torch.no_grad():
+            model.policy.log_std.fill_(float(policy_kwargs["log_std_init"]))
+    vn = find_vec_normalize(venv)
+    if old_vn.obs_rms.mean.shape != vn.obs_rms.mean.shape:
+        raise ValueError(f"--init-from {spec}: observation shape differs")
+    vn.obs_rms = old_vn.obs_rms.copy()
+    vn.ret_rms = old_vn.ret_rms.copy()
 
 
 def run(argv: Sequence[str]) -> TrainingRun:

@@ -4,6 +4,11 @@
 # the time a 2.5 kN force change takes at the current limit (TASK.md), and more than the 50 ms
 # reference preview in the observation.
 # frame_stack: observations stacked (SB3 VecFrameStack over the normalised observation).
+# residual: the action is added to the physics prior of agents/prior.py (plain PPO did not
+#   learn to engage in the time budget; see agents/README.md).
+# normalize: clip_reward=1000 because SB3's default clip (10) cuts the termination penalty
+#   (4 per remaining step) to less than the cost of continuing, which taught the policy at
+#   6.5 deg that a self-lock is cheap.
 WedgeClutch-v0:
   n_envs: 16
   n_timesteps: 1.5e6
@@ -18,7 +23,7 @@ WedgeClutch-v0:
   clip_range: 0.2
   n_epochs: 10
   max_grad_norm: 0.5
-  normalize: "dict(norm_obs=True, norm_reward=True, clip_obs=10.0)"
+  normalize: "dict(norm_obs=True, norm_reward=True, clip_obs=10.0, clip_reward=1000.0)"
   policy_kwargs: "dict(log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh, ortho_init=True)"
   frame_stack: 1
   residual: true
@@ -37,7 +42,7 @@ WedgeClutchNearCritical-v0:
   clip_range: 0.2
   n_epochs: 10
   max_grad_norm: 0.5
-  normalize: "dict(norm_obs=True, norm_reward=True, clip_obs=10.0)"
+  normalize: "dict(norm_obs=True, norm_reward=True, clip_obs=10.0, clip_reward=1000.0)"
   policy_kwargs: "dict(log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh, ortho_init=True)"
   frame_stack: 1
   residual: true
@@ -56,7 +61,7 @@ WedgeClutchUnstable-v0:
   clip_range: 0.2
   n_epochs: 10
   max_grad_norm: 0.5
-  normalize: "dict(norm_obs=True, norm_reward=True, clip_obs=10.0)"
+  normalize: "dict(norm_obs=True, norm_reward=True, clip_obs=10.0, clip_reward=1000.0)"
   policy_kwargs: "dict(log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh, ortho_init=True)"
   frame_stack: 1
   residual: true
@@ -75,7 +80,7 @@ WedgeClutchRandom-v0:
   clip_range: 0.2
   n_epochs: 10
   max_grad_norm: 0.5
-  normalize: "dict(norm_obs=True, norm_reward=True, clip_obs=10.0)"
+  normalize: "dict(norm_obs=True, norm_reward=True, clip_obs=10.0, clip_reward=1000.0)"
   policy_kwargs: "dict(log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh, ortho_init=True)"
   frame_stack: 4
   residual: true
