@@ -122,6 +122,7 @@ class _Kernel:
     taylor: np.ndarray  # (order+1, 8, 8): M^k / k!, the local flow on one sub-interval
     k: np.ndarray  # 0..order as floats
     tails: dict[int, np.ndarray] = field(default_factory=dict)
+    screens: dict[int, np.ndarray] = field(default_factory=dict)
 
     def tail(self, j: int) -> np.ndarray:
         """``(6 + 2 N_GUARDS (j+1), 8)``: end state after ``j`` sub-intervals, then guards and
@@ -133,6 +134,20 @@ class _Kernel:
             T = np.vstack(blocks)
             self.tails[j] = T
         return T
+
+    def screen(self, j: int) -> np.ndarray:
+        """``(6 + 2 N_GUARDS (j+1), 8)``: end state after ``j`` sub-intervals, then the bounds
+        ``g + 2 delta d`` and ``g - 2 delta d`` of the guards ``g`` with rates ``d`` at the
+        samples: if none is positive, no guard can reach zero in the step (:func:`_flagged`)."""
+        S = self.screens.get(j)
+        if S is None:
+            g, d = self.rows[:N_GUARDS], self.rows[N_GUARDS:]
+            c = 2.0 * self.delta
+            up = np.vstack([(g + c * d) @ P for P in self.powers[: j + 1]])
+            down = np.vstack([(g - c * d) @ P for P in self.powers[: j + 1]])
+            S = np.vstack([self.powers[j][:6], up, down])
+            self.screens[j] = S
+        return S
 
 
 @dataclass
@@ -572,8 +587,10 @@ def advance(
     while True:
         # ---- whole sub-intervals pos..n_sub in the current mode: one product
         j = n_sub - pos
-        y = kern.tail(j) @ z
-        gd = y[6:].reshape(j + 1, 2 * ng)
+        y = kern.screen(j) @ z
+        if y[6:].max() <= 0.0:  # no guard can reach zero inside the step
+            return y[:6], mode
+        gd = (kern.tail(j) @ z)[6:].reshape(j + 1, 2 * ng)
         g, d = gd[:, :ng], gd[:, ng:]
         hit = None
         for k in _flagged(g, d, delta).tolist():

@@ -119,11 +119,24 @@ def simulate(
     amps = np.zeros(n + 1)
     mode_ids = np.empty(n + 1, dtype=np.int8)
     last = n
+    if sched is not None:
+        times, levels = sched
+        # level in force at every step start, and the steps with a breakpoint strictly inside
+        start_idx = (np.searchsorted(times, ts + 1e-15, side="right") - 1).tolist()
+        cell = np.floor(times / dt).astype(np.int64)
+        split = {
+            int(c)
+            for c, b in zip(cell, times, strict=True)
+            if 0 <= c < n and ts[c] + 1e-15 < b < ts[c + 1] - 1e-15
+        }
+        level_list = levels.tolist()
+    modes = disc.modes
     for i in range(n + 1):
         states[i], mode_ids[i] = x, mode
-        forces[i] = output_force(disc.modes, mode, x)
-        torques[i] = output_torque(disc.modes, mode, x) if forces[i] > 0 else 0.0
-        if stop_force is not None and forces[i] > stop_force:
+        f = output_force(modes, mode, x)
+        forces[i] = f
+        torques[i] = output_torque(modes, mode, x) if f > 0 else 0.0
+        if stop_force is not None and f > stop_force:
             events.append((float(ts[i]), "overload"))
             last = i
             break
@@ -135,8 +148,13 @@ def simulate(
             amps[i] = I
             x, mode = advance(disc, x, mode, I, dt, t0, events)
             continue
+        if i not in split:
+            k = start_idx[i]
+            I = level_list[k] if k >= 0 else 0.0
+            amps[i] = I
+            x, mode = advance(disc, x, mode, I, dt, t0, events)
+            continue
         # split the step at every schedule breakpoint inside it
-        times, levels = sched
         t_a = t0
         t1 = ts[i + 1]
         first = True
