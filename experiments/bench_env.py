@@ -5,8 +5,9 @@ Prints a markdown table and writes ``results/bench_env.md``. All numbers come fr
 one process (ratios are taken within it); both sides step uniformly random actions and are
 built the same way (``gymnasium.make`` with its default wrappers for the single envs,
 ``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")`` for the vector envs).
-The wedge vector env is timed with its full info (every key of the single env's info) and
-with ``full_info=False`` (what the SB3 adapter uses). Episodes reset inside the timing.
+The wedge vector env is timed over one whole episode (1500 steps and the autoreset step, which
+resets every env), with its full info (every key of the single env's info) and with
+``full_info=False`` (what the SB3 adapter uses); CartPole over ``--seconds``.
 """
 
 from __future__ import annotations
@@ -65,14 +66,18 @@ def _vector_rate(
     kernel = getattr(env.unwrapped, "kernel", None)
     steps, busy = 0, 0.0
     start = (kernel.n_flagged, kernel.n_slow) if kernel is not None else (0, 0)
-    while busy < seconds:
+    # the wedge envs run whole episodes (events cluster early in an episode), CartPole a budget
+    episode = getattr(env.unwrapped, "max_episode_steps", 0) if kernel is not None else 0
+    while busy < seconds if kernel is None else steps < episode + 1:
         for a in actions:
             if policy != "random":
                 a = _engaging_policy(obs, rng)
             t0 = time.perf_counter()
             obs, *_ = env.step(a)
             busy += time.perf_counter() - t0
-        steps += len(actions)
+            steps += 1
+            if kernel is not None and steps >= episode + 1:
+                break
     env.close()
     if kernel is None:
         return steps * num_envs / busy, float("nan"), float("nan")

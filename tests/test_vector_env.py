@@ -134,12 +134,13 @@ def test_batched_discretisation_equals_single():
 def test_fast_path_screens_agree_with_advance(alpha, start):
     """Where the kernel does not flag, or flags but may_switch dismisses the step, advance
     finds no switch and returns the kernel's end state; every switch was flagged and kept."""
-    from wedge_env.batch import may_switch
+    from wedge_env.batch import guard_screens, may_switch
     from wedge_env.integrator import advance, initial_state
 
     p = WedgeClutchParams(alpha_deg=alpha)
     disc = Discretisation(p)
     kernels = mode_kernels(disc, 1e-3)
+    screens = guard_screens(disc, 1e-3)
     rng = np.random.default_rng(1)
     counts = {"clean": 0, "dismissed": 0, "switch": 0}
     for episode in range(4):
@@ -149,7 +150,7 @@ def test_fast_path_screens_agree_with_advance(alpha, start):
             z = np.r_[x, current, 1.0]
             y = kernels[mode] @ z
             flagged = y[HEAD:].max() > 0
-            kept = flagged and may_switch(disc, mode, 1e-3, z[:, None])[0]
+            kept = flagged and may_switch(screens[mode], z[:, None])[0]
             events = []
             x_ref, mode_ref = advance(disc, x, mode, current, 1e-3, 0.0, events)
             if events:

@@ -25,6 +25,7 @@ all envs); each env's ``Discretisation`` for the fallback is built on first need
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import expm
@@ -121,40 +122,66 @@ def stacked_kernels(params: Sequence[WedgeClutchParams], h: float, n_sub: int) -
     return out
 
 
-def may_switch(disc: Discretisation, mode: int, h: float, Z: np.ndarray) -> np.ndarray:
-    """Whether ``advance`` could find a switch in a step of ``h`` from the columns of ``Z``
-    (8, n) in ``mode``: on the integrator's samples of the guards ``g`` and rates ``d`` at both
-    ends ``a, b`` of every sub-interval, ``g_b > 0``, or ``d_a > 0 > d_b`` with
-    ``min(g_a + 2 delta d_a, g_b - 2 delta d_b) > 0`` (a maximum that may reach zero). Where
-    this is False, ``advance`` returns the unswitched end state. Returns a bool array (n,)."""
+@dataclass(frozen=True)
+class Screen:
+    """The guards ``g`` and rates ``d`` of one mode's active guards at the integrator's samples
+    ``tau_k = k delta``, ``k = 0..n_samp-1``: ``S @ z`` gives ``g`` (sample-major) then ``d``."""
+
+    S: np.ndarray
+    n_samp: int
+    n_act: int
+    delta: float
+
+
+def guard_screen(disc: Discretisation, mode: int, h: float) -> Screen:
+    """:class:`Screen` of ``mode`` for steps of ``h`` from ``disc.guard_rows`` and the powers
+    ``E^k`` of ``disc.kernel`` (the integrator's own samples)."""
     kern = disc.kernel(mode, h)
     act = _active(disc.modes[mode])
-    if not act:
+    rows = disc.guard_rows(mode)
+    g_rows, d_rows = rows[act], rows[[N_GUARDS + j for j in act]]
+    P = kern.powers[: kern.n_sub + 1]
+    S = np.vstack([g_rows @ Pk for Pk in P] + [d_rows @ Pk for Pk in P]) if act else None
+    return Screen(S, len(P), len(act), kern.delta)
+
+
+def may_switch(screen: Screen, Z: np.ndarray) -> np.ndarray:
+    """Whether ``advance`` could find a switch in the step from the columns ``[x, I, 1]`` of
+    ``Z`` (8, n): on the samples of the guards ``g`` and rates ``d`` at both ends ``a, b`` of
+    every sub-interval, ``g_b > 0``, or ``d_a > 0 > d_b`` with
+    ``min(g_a + 2 delta d_a, g_b - 2 delta d_b) > 0`` (a maximum that may reach zero), the test
+    by which the integrator dismisses a sub-interval. Where this is False, ``advance`` returns
+    the unswitched end state. Returns a bool array (n,)."""
+    if screen.S is None:
         return np.zeros(Z.shape[1], dtype=bool)
-    n_samp, ng = kern.n_sub + 1, N_GUARDS
-    Y = (kern.tail(kern.n_sub) @ Z)[6:].reshape(n_samp, 2 * ng, -1)
-    g, d = Y[:, act], Y[:, [ng + j for j in act]]
+    Y = (screen.S @ Z).reshape(2, screen.n_samp, screen.n_act, -1)
+    g, d = Y[0], Y[1]
     ga, gb, da, db = g[:-1], g[1:], d[:-1], d[1:]
-    two = 2.0 * kern.delta
+    two = 2.0 * screen.delta
     bulge = (da > 0.0) & (db < 0.0) & (np.minimum(ga + two * da, gb - two * db) > 0.0)
     return ((gb > 0.0) | bulge).any(axis=(0, 1))
+
+
+def guard_screens(disc: Discretisation, h: float) -> tuple[Screen, ...]:
+    """The :class:`Screen` of every mode."""
+    return tuple(guard_screen(disc, m, h) for m in range(N_MODES))
 
 
 def step_one(
     disc: Discretisation,
     kernels: Sequence[np.ndarray],
+    screens: Sequence[Screen],
     z: np.ndarray,
     mode: int,
     h: float,
     t0: float = 0.0,
 ) -> tuple[np.ndarray, int, float]:
-    """Advance one clutch by ``h`` [s]: ``z = [x, I, 1]`` is updated in place.
-
-    Returns ``(x_new, mode_new, F_n)`` with ``x_new`` a fresh array.
+    """Advance one clutch by ``h`` [s] (``kernels``/``screens`` of ``disc`` for ``h``):
+    ``z = [x, I, 1]`` is updated in place. Returns ``(x_new, mode_new, F_n)``, ``x_new`` fresh.
     """
     y = kernels[mode] @ z
     v = y.tolist()
-    if max(v[HEAD:]) > 0.0 and may_switch(disc, mode, h, z[:, None])[0]:
+    if max(v[HEAD:]) > 0.0 and may_switch(screens[mode], z[:, None])[0]:
         x, mode = advance(disc, z[:6], mode, z[6], h, t0)
         z[:6] = x
         return x.copy(), mode, output_force(disc.modes, mode, x)
@@ -186,6 +213,7 @@ class BatchKernel:
         self._discs: list[Discretisation | None] = [disc] * n
         if disc is not None:
             self.kernels = mode_kernels(disc, h)
+            self.screens = guard_screens(disc, h)
             self.n_sub = disc.n_sub(h)
         else:
             self.n_sub = 0
@@ -236,10 +264,10 @@ class BatchKernel:
     def _screen(self, where: np.ndarray, Z0: np.ndarray, m: int) -> np.ndarray:
         """:func:`may_switch` for the flagged envs ``where`` (rows of ``Z0``) in mode ``m``."""
         if self.shared:
-            return may_switch(self._discs[0], m, self.h, Z0.T)
+            return may_switch(self.screens[m], Z0.T)
         return np.array(
             [
-                may_switch(self.disc(i), m, self.h, z[:, None])[0]
+                may_switch(guard_screen(self.disc(i), m, self.h), z[:, None])[0]
                 for i, z in zip(where, Z0, strict=True)
             ],
             dtype=bool,

@@ -9,7 +9,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .batch import mode_kernels, step_one
+from .batch import guard_screens, mode_kernels, step_one
 from .integrator import Discretisation, ZenoError, output_force
 from .modes import MODE_KEYS
 from .params import WedgeClutchParams
@@ -25,7 +25,7 @@ from .task import (
     step_reward,
     termination_penalty,
 )
-from .threads import limit_scipy_blas_threads
+from .threads import limit_blas_threads
 
 #: parameter sets whose discretisation an env keeps (nominal + a few randomised ones)
 DISC_CACHE_SIZE = 8
@@ -135,7 +135,7 @@ class WedgeClutchEnv(gym.Env):
     ``on_zeno`` ("raise" | "truncate": if the integrator raises ``ZenoError``, too many switches
     in one step, hold the state and truncate the episode with ``info["zeno"] = True``),
     ``render_mode`` (None | "rgb_array": a plot of force vs reference, current and mode),
-    ``blas_threads`` (scipy's OpenBLAS threads set at construction, default 1, see
+    ``blas_threads`` (numpy's and scipy's OpenBLAS threads, set at construction, default 1, see
     :mod:`wedge_env.threads`; None leaves them alone).
     Invalid values raise ``ValueError`` naming the argument.
 
@@ -150,7 +150,7 @@ class WedgeClutchEnv(gym.Env):
         self, render_mode: str | None = None, blas_threads: int | None = 1, **kwargs: Any
     ) -> None:
         if blas_threads is not None:
-            limit_scipy_blas_threads(blas_threads)
+            limit_blas_threads(blas_threads)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
@@ -178,7 +178,11 @@ class WedgeClutchEnv(gym.Env):
         entry = self._discs.get(params)
         if entry is None:
             disc = Discretisation(params)
-            entry = (disc, mode_kernels(disc, self.control_dt))
+            entry = (
+                disc,
+                mode_kernels(disc, self.control_dt),
+                guard_screens(disc, self.control_dt),
+            )
             self._discs[params] = entry
             if len(self._discs) > DISC_CACHE_SIZE:
                 self._discs.popitem(last=False)
@@ -208,7 +212,7 @@ class WedgeClutchEnv(gym.Env):
         self.episode = ep
         self.params = ep.params
         self.reference = ep.reference
-        self._disc, self._kern = self._discretisation(ep.params)
+        self._disc, self._kern, self._screens = self._discretisation(ep.params)
         self._z[:6] = ep.x0
         self._z[6] = 0.0
         self._mode = ep.mode0
@@ -239,7 +243,13 @@ class WedgeClutchEnv(gym.Env):
         zeno = False
         try:
             x, self._mode, force = step_one(
-                self._disc, self._kern, self._z, self._mode, self.control_dt, k * self.control_dt
+                self._disc,
+                self._kern,
+                self._screens,
+                self._z,
+                self._mode,
+                self.control_dt,
+                k * self.control_dt,
             )
         except ZenoError:
             if self.config.on_zeno == "raise":

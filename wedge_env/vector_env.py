@@ -47,7 +47,7 @@ from .task import (
     step_reward,
     termination_penalty,
 )
-from .threads import limit_scipy_blas_threads
+from .threads import limit_blas_threads
 
 _MODE_ARR = np.array(MODE_KEYS, dtype=object)
 _TERM_ARR = np.array(["", "overload", "self_lock"], dtype=object)
@@ -73,7 +73,7 @@ class WedgeClutchVectorEnv(VectorEnv):
             the episode also ends after ``episode_seconds``, as in the single env.
         autoreset_mode: ``AutoresetMode`` or its value (default ``NEXT_STEP``).
         full_info: whether info carries every key of the single env's info.
-        blas_threads: scipy's OpenBLAS threads (see :mod:`wedge_env.threads`).
+        blas_threads: numpy's and scipy's OpenBLAS threads (see :mod:`wedge_env.threads`).
         **kwargs: the single env's kwargs (``alpha_deg``, ``randomize``, ``reference``...).
     """
 
@@ -102,7 +102,7 @@ class WedgeClutchVectorEnv(VectorEnv):
                 f"autoreset_mode must be an AutoresetMode, got {autoreset_mode!r}"
             ) from exc
         if blas_threads is not None:
-            limit_scipy_blas_threads(blas_threads)
+            limit_blas_threads(blas_threads)
         self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
         self.config = cfg = make_config(**kwargs)
         self.num_envs = n = int(num_envs)
