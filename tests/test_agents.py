@@ -24,8 +24,8 @@ from agents.policy import JSON_NAME, NPZ_NAME  # noqa: E402
 from agents.prior import PriorSpec, residual_action  # noqa: E402
 from agents.train import run  # noqa: E402
 
-BACKEND = ["--backend", "dummy"]
-TINY = ["n_envs=2", "n_steps=256", "batch_size=256", "n_epochs=2"]
+BACKEND = ["--backend", "native"]
+TINY = ["n_envs=2", "n_steps=256", "batch_size=256", "n_epochs=2", "residual=false"]
 
 
 @pytest.fixture(scope="module")
@@ -117,6 +117,8 @@ def test_numpy_export_matches_sb3_predict(tiny_run, tmp_path):
     for _ in range(300):
         a = ctrl.act(obs, info)
         b = model.predict(vn.normalize_obs(obs[None]), deterministic=True)[0][0]
+        if ctrl.spec.prior is not None:  # residual policy: the prior's action is added
+            b = residual_action(ctrl.spec.prior, obs, b)
         assert a.shape == (1,) and a.dtype == np.float32
         assert abs(float(a[0]) - float(b[0])) < 1e-6
         obs, _, term, trunc, info = env.step(a)
