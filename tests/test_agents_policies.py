@@ -43,8 +43,8 @@ def test_shipped_policy(env_id):
     np.testing.assert_allclose([m.rmse_pct for m in metrics], stored, atol=2e-3)
     assert summary["self_lock"] == meta["evaluation"]["self_lock"]
     assert summary["overload"] == meta["evaluation"]["overload"]
-    if env_id != "WedgeClutchRandom-v0":
-        assert summary["self_lock"] == 0 and summary["overload"] == 0
+    # zero terminations on all three (the Random policy does not track, but never crashes)
+    assert summary["self_lock"] == 0 and summary["overload"] == 0
 
 
 def test_shipped_policy_reaches_target_at_10_deg():
