@@ -70,8 +70,10 @@ def _vector_rate(
     episode = getattr(env.unwrapped, "max_episode_steps", 0) if kernel is not None else 0
     while busy < seconds if kernel is None else steps < episode + 1:
         for a in actions:
-            if policy != "random":
+            if policy == "engaging":
                 a = _engaging_policy(obs, rng)
+            elif policy == "hold":
+                a = np.zeros((num_envs, 1), np.float32)
             t0 = time.perf_counter()
             obs, *_ = env.step(a)
             busy += time.perf_counter() - t0
@@ -115,8 +117,9 @@ def main(argv: list[str] | None = None) -> str:
     lines += ["", "## Vector env (make_vec, vector_entry_point), env-steps/s of step()", ""]
     lines += [
         "| envs | CartPoleVectorEnv | WedgeClutch-v0 | ratio | no info | ratio "
-        "| flagged / redone | engaging policy | flagged / redone | Random-v0 no info |",
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| flagged / redone | engaging policy | flagged / redone | Random-v0 no info "
+        "| no switches |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for n in args.sizes:
         cart, _, _ = _vector_rate("CartPole-v1", n, args.seconds)
@@ -126,10 +129,11 @@ def main(argv: list[str] | None = None) -> str:
             "WedgeClutch-v0", n, args.seconds, policy="engaging", full_info=False
         )
         rand, _, _ = _vector_rate("WedgeClutchRandom-v0", n, args.seconds, full_info=False)
+        hold, _, _ = _vector_rate("WedgeClutch-v0", n, args.seconds, "hold", full_info=False)
         lines.append(
             f"| {n} | {cart:,.0f} | {full:,.0f} | {full / cart:.2f} | {lean:,.0f} | "
             f"{lean / cart:.2f} | {100 * flag:.2f} / {100 * slow:.2f} % | {eng:,.0f} | "
-            f"{100 * eflag:.2f} / {100 * eslow:.2f} % | {rand:,.0f} |"
+            f"{100 * eflag:.2f} / {100 * eslow:.2f} % | {rand:,.0f} | {hold:,.0f} |"
         )
     lines += [
         "",
@@ -141,7 +145,9 @@ def main(argv: list[str] | None = None) -> str:
         "'redone': those that passed the second screen and were stepped by the exact "
         "event-locating integrator (`advance`), one env at a time. 'no info': full_info=False "
         "(only info['termination'], what the SB3 adapter uses); the other column builds every "
-        "key of the single env's info. Only env.step() is timed (not the policy).",
+        "key of the single env's info. 'no switches': zero current from home (the clutch stays "
+        "on its stop: the kernel product alone, no event). Only env.step() is timed (not the "
+        "policy).",
     ]
     text = "\n".join(lines) + "\n"
     print(text)

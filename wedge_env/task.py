@@ -281,7 +281,7 @@ class Episode:
     params: WedgeClutchParams
     reference: Any
     grid: np.ndarray
-    ref_obs: np.ndarray
+    ref_obs: np.ndarray | None
     inv_scale: float
     x0: np.ndarray
     mode0: int
@@ -368,9 +368,13 @@ def initial_condition(
 
 
 def new_episode(
-    config: TaskConfig, rng: np.random.Generator, options: Mapping[str, Any] | None = None
+    config: TaskConfig,
+    rng: np.random.Generator,
+    options: Mapping[str, Any] | None = None,
+    with_ref_obs: bool = True,
 ) -> Episode:
-    """Draw an episode from ``rng``: parameters, then the reference, then the sensor noise."""
+    """Draw an episode from ``rng``: parameters, then the reference, then the sensor noise.
+    ``with_ref_obs=False`` leaves ``ref_obs`` None (the vector env builds its own)."""
     params = sample_params(config, rng)
     reference = sample_reference(config, rng)
     grid = reference_grid(config, reference)
@@ -383,7 +387,7 @@ def new_episode(
         params=params,
         reference=reference,
         grid=grid,
-        ref_obs=reference_observation(config, grid),
+        ref_obs=reference_observation(config, grid) if with_ref_obs else None,
         inv_scale=1.0 / scale,
         x0=x0,
         mode0=mode0,

@@ -171,22 +171,23 @@ class WedgeClutchVectorEnv(VectorEnv):
     def _reset_envs(self, idx: np.ndarray, options: dict[str, Any] | None = None) -> None:
         """Start new episodes in envs ``idx`` (drawn from their own generators)."""
         cfg = self.config
-        eps = [new_episode(cfg, self._rngs[i], options) for i in idx.tolist()]
+        eps = [new_episode(cfg, self._rngs[i], options, False) for i in idx.tolist()]
         if not eps:
             return
         if self._randomized:
             self.kernel.set_envs(idx, [ep.params for ep in eps])
+        grids = np.array([ep.grid for ep in eps])  # (n, L): written column-wise in one go
+        self._grid_t[:, idx] = grids.T
+        self._grid_obs[:, idx] = ref_obs_values(grids).T
+        if self._grid is not None:
+            self._grid[idx] = grids
+        if self._noise_t is not None:
+            self._noise_t[:, idx] = np.array([ep.noise for ep in eps]).T
+        self._Zt[:6, idx] = np.array([ep.x0 for ep in eps]).T
         for i, ep in zip(idx.tolist(), eps, strict=True):
-            self._Zt[:6, i] = ep.x0
             self._mode[i] = ep.mode0
-            self._grid_t[:, i] = ep.grid
-            self._grid_obs[:, i] = ref_obs_values(ep.grid)
-            if self._grid is not None:
-                self._grid[i] = ep.grid
             self._inv_scale[i] = ep.inv_scale
             self._self_lock[i] = ep.termination == "self_lock"
-            if self._noise_t is not None:
-                self._noise_t[:, i] = ep.noise
             self.params[i] = ep.params
             self.references[i] = ep.reference
             self._F[i] = output_force(self.kernel.modes(i), ep.mode0, ep.x0)
