@@ -20,7 +20,8 @@ class Trajectory:
     """Sampled run of the wedge clutch at the step grid ``t``.
 
     Attributes: ``t`` [s] (n,), ``state`` (n, 6) in SI units, ``normal_force`` ``F_n`` [N] (n,),
-    ``friction_torque`` ``T_f`` [N m] (n,), ``current`` [A] applied from each sample on (n,),
+    ``friction_torque`` ``T_f`` [N m] (n,), ``current`` [A] applied from each sample on (n,; the
+    last sample repeats the level before it),
     ``mode`` names (``home``, ``open``, ``slip``, ``stick``) (n,), ``mode_id`` ints of
     :data:`wedge_env.modes.MODE_KEYS` (n,), ``events`` list of ``(time [s], kind)``.
     """
@@ -171,6 +172,8 @@ def simulate(
                 dur = dt  # keep the cached nominal discretisation
             x, mode = advance(disc, x, mode, I, dur, t_a, events)
             t_a = t_b
+    if last > 0:
+        amps[last] = amps[last - 1]  # nothing is applied from the last sample: repeat the level
     sl = slice(0, last + 1)
     mode_ids = mode_ids[sl]
     return Trajectory(
