@@ -47,7 +47,7 @@ class FeedforwardController:
         params: WedgeClutchParams | None = None,
         max_current: float = 5.0,
         fill: str = "brake",
-        brake_fraction: float = 0.5,
+        brake_fraction: float = 0.8,
         speed_gain: float = 1.0,
     ) -> None:
         if fill not in FILLS:
