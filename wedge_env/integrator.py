@@ -17,6 +17,7 @@ The same kernel serves :func:`wedge_env.simulate`, the single env and the vector
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -512,26 +513,41 @@ def _root_in(
     return _poly_root(c, 0.0, t_max, ga, g_max)
 
 
+def _screen(length: float, ga: float, gb: float, da: float, db: float) -> bool:
+    """Whether a guard with end values ``ga, gb`` and rates ``da, db`` over ``length`` may rise
+    through zero in between: a positive end, or a maximum that the rates let reach zero."""
+    return gb > 0.0 or (da > 0.0 > db and min(ga + 2 * length * da, gb - 2 * length * db) > 0)
+
+
 def _earliest(
     disc: Discretisation,
     mode: int,
-    loc: _Local,
+    kern: _Kernel,
+    za: np.ndarray | Callable[[], np.ndarray],
     length: float,
-    g_a: np.ndarray,
-    g_b: np.ndarray,
-    d_a: np.ndarray,
-    d_b: np.ndarray,
-) -> tuple[float, int] | None:
-    """Earliest switch ``(tau, guard)`` over all guards of ``mode`` in ``[0, length]``."""
-    best: tuple[float, int] | None = None
+    g_a: Sequence[float],
+    g_b: Sequence[float],
+    d_a: Sequence[float],
+    d_b: Sequence[float],
+) -> tuple[float, int, _Local] | None:
+    """Earliest switch ``(tau, guard, local flow)`` over the guards of ``mode`` in
+    ``[0, length]`` from the state ``za`` (or a function giving it, called only if a guard
+    passes the screen)."""
     kinds = disc.modes[mode].guard_kinds
+    cands = [
+        j
+        for j in range(N_GUARDS)
+        if kinds[j] != G_NONE and _screen(length, g_a[j], g_b[j], d_a[j], d_b[j])
+    ]
+    if not cands:
+        return None
+    loc = _Local(kern, za() if callable(za) else za)
     rows = disc._guard_rows[mode]
-    for j in range(N_GUARDS):
-        if kinds[j] == G_NONE:
-            continue
+    best: tuple[float, int, _Local] | None = None
+    for j in cands:
         tau = _root_in(loc, rows[j], length, g_a[j], g_b[j], d_a[j], d_b[j])
         if tau is not None and (best is None or tau < best[0]):
-            best = (tau, j)
+            best = (tau, j, loc)
     return best
 
 
@@ -592,16 +608,17 @@ def advance(
             return y[:6], mode
         gd = (kern.tail(j) @ z)[6:].reshape(j + 1, 2 * ng)
         g, d = gd[:, :ng], gd[:, ng:]
+        gl, dl = g.tolist(), d.tolist()
         hit = None
         for k in _flagged(g, d, delta).tolist():
-            loc = _Local(kern, kern.powers[k] @ z if k else z)
-            hit = _earliest(disc, mode, loc, delta, g[k], g[k + 1], d[k], d[k + 1])
+            za = (lambda k=k, P=kern.powers, z0=z: P[k] @ z0) if k else z
+            hit = _earliest(disc, mode, kern, za, delta, gl[k], gl[k + 1], dl[k], dl[k + 1])
             if hit is not None:
                 break
         if hit is None:
             return y[:6], mode
         pos += k
-        tau, jg = hit
+        tau, jg, loc = hit
         offset = tau  # time into sub-interval ``pos``
         z = loc.state(tau)
         # ---- switch(es), then the rest of this sub-interval in the new mode(s)
@@ -624,12 +641,12 @@ def advance(
                 z = loc.state(max(rest, 0.0))
                 break
             zb = loc.state(rest)
-            ra, rb = kern.rows @ z, kern.rows @ zb
-            hit = _earliest(disc, mode, loc, rest, ra[:ng], rb[:ng], ra[ng:], rb[ng:])
+            ra, rb = (kern.rows @ z).tolist(), (kern.rows @ zb).tolist()
+            hit = _earliest(disc, mode, kern, z, rest, ra[:ng], rb[:ng], ra[ng:], rb[ng:])
             if hit is None:
                 z = zb
                 break
-            tau, jg = hit
+            tau, jg, loc = hit
             z = loc.state(tau)
             offset += tau
         pos += 1
