@@ -12,7 +12,8 @@ plant, identically for all controllers). Metrics are those of TASK.md
 * ``benchmark.md``: a summary (RMSE % per controller and scenario) and the aggregates (mean,
   std, min, max over seeds; compute time pooled over all calls: median and p99).
 * ``success_map.csv`` and PNGs: ``tracking_<scenario>.png`` (all controllers, first seed),
-  ``tracking_overview.png``, ``metric_by_angle.png``, ``success_map.png`` (per controller, over
+  ``tracking_overview.png``, ``tracking_highlights.png`` (four scenarios, the README figure),
+  ``metric_by_angle.png``, ``success_map.png`` (per controller, over
   a grid of (alpha, mu_c) with the critical line ``mu_c = tan(alpha)``).
 * ``benchmark_meta.json``: configuration, seeds, package versions, git commit, skipped
   controllers and why, wall times.
@@ -166,6 +167,10 @@ SCENARIOS: dict[str, Scenario] = {
         ),
     ]
 }
+
+
+#: scenarios of ``tracking_highlights.png`` (the README figure)
+HIGHLIGHTS = ("alpha=10", "alpha=6.84", "alpha=6.5", "mu0.14/model0.12@7")
 
 
 def grid_scenario(alpha_deg: float, mu_c: float) -> Scenario:
@@ -851,6 +856,10 @@ def run_benchmark(cfg: BenchmarkConfig, out_dir: str | Path = "results") -> Benc
 
         traces = {(r.scenario, r.controller): r.record for r in results if r.record is not None}
         files += plots.tracking_plots(traces, scenarios, cfg.controllers, out)
+        shown = [s for s in HIGHLIGHTS if any(k[0] == s for k in traces)]
+        if shown:
+            path = out / "tracking_highlights.png"
+            files.append(plots.tracking_overview(traces, shown, cfg.controllers, path, dpi=80))
         files.append(plots.metric_by_angle(agg, scenarios, cfg.controllers, out))
         if smap:
             files.append(plots.success_map(smap, cfg, out))

@@ -90,7 +90,11 @@ def tracking_plots(
 
 
 def tracking_overview(
-    traces: Mapping, scenarios: Sequence[str], controllers: Sequence[str], path: Path
+    traces: Mapping,
+    scenarios: Sequence[str],
+    controllers: Sequence[str],
+    path: Path,
+    dpi: int = DPI,
 ) -> Path:
     """Force tracking panels of several scenarios in one figure (shared legend)."""
     n = len(scenarios)
@@ -118,8 +122,8 @@ def tracking_overview(
                 handles.append(h)
                 labels.append(key)
     fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8, frameon=False)
-    fig.tight_layout(rect=(0, 0.06, 1, 1))
-    fig.savefig(path, dpi=DPI)
+    fig.tight_layout(rect=(0, 0.08 if rows == 1 else 0.06, 1, 1))
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path
 
