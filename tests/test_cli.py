@@ -165,3 +165,44 @@ def test_console_script_is_lazy_and_exits_2():
     assert res.stdout.strip() == "[]", res.stderr
     res = run_cli("stability", "--alpha", "0")
     assert res.returncode == 2 and "alpha_deg" in res.stderr
+
+
+@pytest.mark.skipif(
+    importlib.util.find_spec("experiments.reproduce_paper") is None, reason="no reproduce_paper"
+)
+def test_reproduce_subcommand_writes_the_comparison(tmp_path):
+    assert main(["reproduce", "--quick", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "paper_comparison.md").stat().st_size > 0
+    assert list(tmp_path.glob("*.png"))
+
+
+@pytest.mark.skipif(
+    importlib.util.find_spec("stable_baselines3") is None, reason="stable-baselines3 missing"
+)
+def test_train_subcommand_runs_a_tiny_training(tmp_path):
+    res = run_cli(
+        "train",
+        "--env",
+        "WedgeClutch-v0",
+        "--timesteps",
+        "512",
+        "--out",
+        str(tmp_path),
+        "--hyperparams",
+        "n_envs=2",
+        "n_steps=256",
+        "batch_size=128",
+        "n_epochs=1",
+        "--no-progress",
+        "--eval-freq",
+        "100000",
+        "--eval-episodes",
+        "1",
+        "--track-episodes",
+        "1",
+    )
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert "trained WedgeClutch-v0" in res.stdout
+    assert (tmp_path / "final_model.zip").exists()
+    res = run_cli("train", "--env", "NoSuchEnv-v0", "--out", str(tmp_path / "x"))
+    assert res.returncode != 0
