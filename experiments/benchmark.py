@@ -384,8 +384,8 @@ CONTROLLERS: dict[str, ControllerSpec] = {
 }
 
 
-#: the default selection (gs-pi differs from pi by about 10 %: an option, see its docstring)
-DEFAULT_CONTROLLERS = tuple(c for c in CONTROLLERS if c != "gs-pi")
+#: the default selection: every controller
+DEFAULT_CONTROLLERS = tuple(CONTROLLERS)
 
 
 # --------------------------------------------------------------------------- configuration
@@ -458,7 +458,7 @@ PRESETS: dict[str, BenchmarkConfig] = {
         map_alpha_deg=(3.0, 4.5, 6.0, 7.0, 8.0, 10.0),
         map_mu_c=(0.08, 0.10, 0.12, 0.14, 0.16),
         map_seeds=2,
-        map_controllers=("feedforward", "pi", "mpc-oracle", "mpc-sensors", "ppo-random"),
+        map_controllers=("feedforward", "pi", "gs-pi", "mpc-oracle", "mpc-sensors", "ppo-random"),
     ),
     "full": BenchmarkConfig(
         name="full",

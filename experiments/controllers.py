@@ -10,9 +10,9 @@ at 10 deg) with its force gains scheduled on the model's geometry and friction:
   angle nears the critical one and turns negative below it, and ``kp`` gets
   ``(e_10 - e) R / (n K_t)`` on top to keep that stiffness at its 10 deg value.
 
-Measured (see the README): with the speed damping of the baseline PI the proportional term
-dominates ``e R`` by far, so the schedule changes the RMSE by only about 10 %; it is kept as an
-option (``--controllers gs-pi``), not in the default benchmark.
+Measured (benchmark, see the README): with the speed damping of the baseline PI the
+proportional term already dominates ``e R``, so the schedule lowers the RMSE by only 15-20 %
+below 7 deg (e.g. 1.4 -> 1.1 % at 6 deg, 6.5 -> 5.4 % at 3 deg).
 """
 
 from __future__ import annotations

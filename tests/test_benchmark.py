@@ -186,3 +186,16 @@ def test_bad_config_names_the_culprit():
         bm.BenchmarkConfig(scenarios=("alpha=11",))
     with pytest.raises(ValueError, match="n_seeds"):
         bm.BenchmarkConfig(n_seeds=0)
+
+
+def test_gain_schedule_is_identity_at_10_deg_and_compensates_below():
+    from experiments.controllers import TUNED_AT, scheduled_gains
+    from wedge_env.params import WedgeClutchParams
+
+    assert scheduled_gains(TUNED_AT, 7.5e-3, 0.1) == pytest.approx((7.5e-3, 0.1))
+    p = WedgeClutchParams(alpha_deg=6.5)
+    kp, ki = scheduled_gains(p, 7.5e-3, 0.1)
+    extra = (TUNED_AT.e(1) - p.e(1)) * p.R_cp / (p.n * p.K_t)
+    assert kp == pytest.approx(7.5e-3 * TUNED_AT.tan_alpha / p.tan_alpha + extra)
+    assert ki / kp == pytest.approx(0.1 / 7.5e-3)
+    assert kp > 7.5e-3
