@@ -286,3 +286,13 @@ def test_transition_rules():
     mode, y = ig.stick_or_slip(qb, mb, x0)
     assert mode == STICK and y[3] == 0.0
     assert MODE_KEYS[mode] == "stick"
+
+
+def test_reusing_a_discretisation():
+    disc = ig.Discretisation(P)
+    a = simulate(P, [(0.0, 3.0)], 0.3, disc=disc)
+    b = simulate(P, [(0.0, 3.0)], 0.3, disc=disc)
+    np.testing.assert_array_equal(a.normal_force, b.normal_force)
+    np.testing.assert_array_equal(a.normal_force, simulate(P, [(0.0, 3.0)], 0.3).normal_force)
+    with pytest.raises(ValueError, match="other parameters"):
+        simulate(P.replace(alpha_deg=8.0), [(0.0, 3.0)], 0.3, disc=disc)

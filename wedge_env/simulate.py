@@ -8,8 +8,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .integrator import Discretisation, advance, initial_state, output_force, output_torque
-from .modes import MODE_NAMES
+from .integrator import Discretisation, advance, initial_state
+from .modes import IN_CONTACT, MODE_NAMES
 from .params import WedgeClutchParams
 
 CurrentSpec = Sequence[tuple[float, float]] | Callable[[float], float]
@@ -80,6 +80,7 @@ def simulate(
     dt: float = 1e-3,
     start: str = "home",
     stop_force: float | None = None,
+    disc: Discretisation | None = None,
 ) -> Trajectory:
     """Simulate the wedge clutch exactly for ``t_end`` seconds.
 
@@ -93,6 +94,8 @@ def simulate(
         start: ``"home"`` or ``"contact"`` (MODEL.md initial states).
         stop_force: optional clamp force [N]; the run stops (event ``overload``) once ``F_n``
             exceeds it at a grid point.
+        disc: optional :class:`~wedge_env.integrator.Discretisation` of ``params`` to reuse
+            (its kernels are cached per step size: repeated runs skip the setup).
     """
     if not isinstance(params, WedgeClutchParams):
         raise TypeError(f"params must be a WedgeClutchParams, got {type(params).__name__}")
@@ -110,7 +113,10 @@ def simulate(
     else:
         sched = _step_schedule(current)
 
-    disc = Discretisation(params)
+    if disc is None:
+        disc = Discretisation(params)
+    elif disc.params != params:
+        raise ValueError("disc was built for other parameters than params")
     x, mode = initial_state(params, start)
     events: list[tuple[float, str]] = []
     ts = np.arange(n + 1) * dt
@@ -131,12 +137,19 @@ def simulate(
             if 0 <= c < n and ts[c] + 1e-15 < b < ts[c + 1] - 1e-15
         }
         level_list = levels.tolist()
-    modes = disc.modes
+    # F_n and T_f of every mode in one product: rows (F, T) and offsets (f0, t0)
+    out_rows = [np.vstack([m.F, m.T]) for m in disc.modes]
+    out_offs = [(m.f0, m.t0) for m in disc.modes]
     for i in range(n + 1):
         states[i], mode_ids[i] = x, mode
-        f = output_force(modes, mode, x)
-        forces[i] = f
-        torques[i] = output_torque(modes, mode, x) if f > 0 else 0.0
+        if IN_CONTACT[mode]:
+            ft = (out_rows[mode] @ x).tolist()
+            f = ft[0] + out_offs[mode][0]
+            f = f if f > 0.0 else 0.0
+            forces[i] = f
+            torques[i] = ft[1] + out_offs[mode][1] if f > 0.0 else 0.0
+        else:
+            f = forces[i] = torques[i] = 0.0
         if stop_force is not None and f > stop_force:
             events.append((float(ts[i]), "overload"))
             last = i
