@@ -481,6 +481,7 @@ class Result:
     row: dict[str, Any]
     compute_s: np.ndarray
     record: EpisodeRecord | None = None
+    solver_cpu_s: np.ndarray | None = None  #: CPU time per solve, if the controller reports it
 
 
 def _row(
@@ -491,6 +492,9 @@ def _row(
     model = None if sc.model is None else sc.model_of(p)
     stats = rec.stats
     n_fallback = sum(1 for s in stats if s.get("fallback"))
+    cpu = _solver_cpu(rec)
+    cpu_med = "" if cpu is None else float(np.median(cpu)) * 1e6
+    cpu_p99 = "" if cpu is None else float(np.percentile(cpu, 99)) * 1e6
     return {
         "controller": ctrl,
         "scenario": sc.name,
@@ -513,11 +517,19 @@ def _row(
         "success": int(m.success),
         "compute_us_median": m.compute_us_median,
         "compute_us_p99": m.compute_us_p99,
+        "solver_cpu_us_median": cpu_med,
+        "solver_cpu_us_p99": cpu_p99,
         "fallbacks": n_fallback,
         "policy": policy,
         "steps": len(rec.t),
         "wall_s": wall,
     }
+
+
+def _solver_cpu(rec: EpisodeRecord) -> np.ndarray | None:
+    """CPU time [s] per solve from ``last_stats["cpu_s"]`` (MPC), None if not reported."""
+    cpu = [s["cpu_s"] for s in rec.stats if "cpu_s" in s]
+    return np.asarray(cpu, dtype=float) if len(cpu) == len(rec.t) and cpu else None
 
 
 def _progress(total: int, enabled: bool):
@@ -565,7 +577,8 @@ def run_sweep(
                 wall = time.perf_counter() - t0
                 row = _row(name, sc, seed, rec, env, wall, str(getattr(ctrl, "env_id", "")))
                 keep = rec if (keep_first and i == 0) else None
-                results.append(Result(name, sc.name, seed, row, rec.compute_s, keep))
+                cpu = _solver_cpu(rec)
+                results.append(Result(name, sc.name, seed, row, rec.compute_s, keep, cpu))
                 if bar is not None:
                     bar.update(1)
         env.close()
@@ -665,11 +678,13 @@ def summary_table(agg: Sequence[dict], controllers: Sequence[str], scenarios: Se
 
 def controller_table(results: Sequence[Result], controllers: Sequence[str]) -> str:
     """Markdown table per controller over the whole sweep: episodes, successes, terminations,
-    median RMSE, compute time per action pooled over every call (median, p99)."""
+    median RMSE, compute time per action pooled over every call (median, p99): wall time of
+    ``act``, and the solver's CPU time where the controller reports it (MPC; wall time minus
+    what the OS gave to other processes, so less sensitive to a loaded machine)."""
     lines = [
         "| controller | episodes | success | self-lock | overload | RMSE % median "
-        "| compute us median / p99 |",
-        "|---|---:|---:|---:|---:|---:|---|",
+        "| act wall us median / p99 | solver CPU us median / p99 |",
+        "|---|---:|---:|---:|---:|---:|---|---|",
     ]
     for c in controllers:
         rs = [r for r in results if r.controller == c]
@@ -677,11 +692,17 @@ def controller_table(results: Sequence[Result], controllers: Sequence[str]) -> s
             continue
         us = np.concatenate([r.compute_s for r in rs]) * 1e6
         n_ok = sum(r.row["success"] for r in rs)
+        cpus = [r.solver_cpu_s for r in rs if r.solver_cpu_s is not None]
+        cpu_txt = "-"
+        if len(cpus) == len(rs):
+            cu = np.concatenate(cpus) * 1e6
+            cpu_txt = f"{_fmt(float(np.median(cu)), 1)} / {_fmt(float(np.percentile(cu, 99)), 1)}"
         lines.append(
             f"| {c} | {len(rs)} | {n_ok}/{len(rs)} | {sum(r.row['self_lock'] for r in rs)} "
             f"| {sum(r.row['overload'] for r in rs)} "
             f"| {_fmt(float(np.median([r.row['rmse_pct'] for r in rs])))} "
-            f"| {_fmt(float(np.median(us)), 1)} / {_fmt(float(np.percentile(us, 99)), 1)} |"
+            f"| {_fmt(float(np.median(us)), 1)} / {_fmt(float(np.percentile(us, 99)), 1)} "
+            f"| {cpu_txt} |"
         )
     return "\n".join(lines)
 
