@@ -153,9 +153,11 @@ def _check_states(p: WedgeClutchParams, traj) -> None:
     scale_v = np.max(np.abs(x[:, 5])) + rt * (abs(p.slip_speed) + np.max(np.abs(x[:, 3]))) + 1e-9
     gap = rt * x[:, 2] - p.S_wb0 - x[:, 4]
     contact = np.isin(mid, [SLIP_POS, SLIP_NEG, STICK])
-    assert np.all(np.abs(gap[contact]) <= 1e-9 * scale_s)
-    assert np.all(np.abs(rt * x[contact, 3] - x[contact, 5]) <= 1e-9 * scale_v)
-    assert np.all(gap[~contact] <= 1e-9 * scale_s)  # no interpenetration without contact
+    # the plate coordinates are integrated copies in contact: rounding drift only (absolute
+    # floors 1e-13 m and 1e-10 m/s for runs with tiny motion)
+    assert np.all(np.abs(gap[contact]) <= 1e-9 * scale_s + 1e-13)
+    assert np.all(np.abs(rt * x[contact, 3] - x[contact, 5]) <= 1e-9 * scale_v + 1e-10)
+    assert np.all(gap[~contact] <= 1e-9 * scale_s + 1e-13)  # no interpenetration without contact
     home = mid == HOME
     assert np.all(x[home, 2] == 0.0) and np.all(x[home, 3] == 0.0)
     assert np.all(x[mid == OPEN, 2] >= -1e-12)
