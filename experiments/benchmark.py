@@ -458,7 +458,7 @@ PRESETS: dict[str, BenchmarkConfig] = {
         map_alpha_deg=(3.0, 4.5, 6.0, 7.0, 8.0, 10.0),
         map_mu_c=(0.08, 0.10, 0.12, 0.14, 0.16),
         map_seeds=2,
-        map_controllers=("feedforward", "pi", "gs-pi", "mpc-oracle", "mpc-sensors", "ppo-random"),
+        map_controllers=("feedforward", "pi", "gs-pi", "mpc-oracle", "ppo-random"),
     ),
     "full": BenchmarkConfig(
         name="full",
