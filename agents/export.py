@@ -121,12 +121,45 @@ def export_policy(
         full["action_mode"] = "residual_prior"
         full["prior"] = meta["prior"]
         full["action"] = (
-            "RESIDUAL on a physics prior (agents/prior.py: braked fill + static feedforward of "
-            "the nominal parameters): applied action = clip(u_prior(raw obs) + clip(mean, -1, "
-            "1), -1, 1); current = max_current * applied action"
+            f"RESIDUAL on a physics prior (agents/prior.py: {describe_prior(meta['prior'])}): "
+            "applied action = clip(u_prior(raw obs) + clip(mean, -1, 1), -1, 1); "
+            "current = max_current * applied action"
         )
     (out / JSON_NAME).write_text(json.dumps(full, indent=2, default=str) + "\n")
     return out
+
+
+def describe_prior(prior: dict[str, Any]) -> str:
+    """One line saying what a prior (``PriorSpec.as_dict()``) does."""
+    parts = ["braked fill"]
+    if prior.get("creep_speed"):
+        parts[0] += f" then a creep at >= {prior['creep_speed']:g} rad/s until contact"
+    if prior.get("k_p") or prior.get("k_d"):
+        parts.append(
+            f"PD force feedback (k_p {prior.get('k_p', 0):g} A/N, k_d {prior.get('k_d', 0):g} "
+            "A/(N/s)), i.e. a PD controller plus feedforward"
+        )
+    ff = "static" + (" + ramp" if prior.get("k_rate") else "") + " feedforward"
+    parts.append(ff + " of the nominal parameters")
+    return "; ".join(parts)
+
+
+def evaluate_prior_alone(ctrl, seeds) -> dict[str, Any]:
+    """The residual policy's prior without the PPO residual, on the same seeds (for honesty)."""
+    from .evaluate import rollout_batch, summarize
+
+    metrics = rollout_batch(
+        ctrl.env_id,
+        seeds,
+        lambda x: np.zeros((len(x), 1)),
+        lambda o: o,
+        1,
+        ctrl.spec.env_kwargs,
+        ctrl.spec.prior,
+    )
+    s = summarize(metrics)
+    keys = ("rmse_pct_mean", "rmse_pct_max", "self_lock", "overload", "success_rate")
+    return {k: s[k] for k in keys} | {"seeds": [seeds[0], seeds[-1]]}
 
 
 def evaluate_export(out_dir: str | Path, n_episodes: int = N_TEST_EPISODES) -> dict[str, Any]:
@@ -143,6 +176,8 @@ def evaluate_export(out_dir: str | Path, n_episodes: int = N_TEST_EPISODES) -> d
     path = Path(out_dir) / JSON_NAME
     meta = json.loads(path.read_text())
     meta["evaluation"] = summary
+    if ctrl.spec.prior is not None:
+        meta["prior_alone_evaluation"] = evaluate_prior_alone(ctrl, seeds)
     path.write_text(json.dumps(meta, indent=2, default=str) + "\n")
     return summary
 

@@ -28,6 +28,7 @@ OWN_KEYS = (
     "frame_stack",
     "env_kwargs",
     "residual",
+    "prior",
 )
 #: PPO constructor arguments settable from the file
 PPO_KEYS = (
@@ -134,7 +135,7 @@ def load_hyperparams(
     unknown = set(hp) - set(OWN_KEYS + PPO_KEYS)
     if unknown:
         raise ValueError(f"unknown hyperparameter(s) {sorted(unknown)} for {env_id!r} in {path}")
-    for key in ("policy_kwargs", "normalize", "env_kwargs"):
+    for key in ("policy_kwargs", "normalize", "env_kwargs", "prior"):
         if isinstance(hp.get(key), str):
             hp[key] = parse_python_literal(hp[key])
     if hp.get("normalize") is True:
@@ -145,6 +146,9 @@ def load_hyperparams(
     hp.setdefault("env_kwargs", {})
     hp.setdefault("normalize", {})
     hp.setdefault("residual", False)
+    hp.setdefault("prior", {})
+    if not isinstance(hp["prior"], dict):
+        raise ValueError(f"prior must be a mapping of prior options, got {hp['prior']!r}")
     return hp
 
 

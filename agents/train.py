@@ -91,7 +91,7 @@ def train(args: argparse.Namespace) -> TrainingRun:
     if hp["residual"]:
         from .prior import PriorSpec
 
-        prior = PriorSpec.for_env(args.env, env_kwargs)
+        prior = PriorSpec.for_env(args.env, env_kwargs, hp["prior"])
 
     venv = wrap(
         make_base_vec(args.env, n_envs, args.seed, env_kwargs, args.backend, prior),

@@ -133,7 +133,9 @@ def test_numpy_export_frame_stack_matches_vecframestack(stacked_run, tmp_path):
     assert ctrl.spec.frame_stack == 3 and ctrl.spec.weights[0].shape[1] == 27
     assert ctrl.spec.meta["action_mode"] == "residual_prior"
     prior = ctrl.spec.prior
-    assert prior == PriorSpec.for_env("WedgeClutchRandom-v0")
+    assert prior == PriorSpec.for_env(
+        "WedgeClutchRandom-v0", None, load_hyperparams("WedgeClutchRandom-v0")["prior"]
+    )
     model, vn, _ = load_run(stacked_run.out, "final")
     venv = VecResidual(DummyVecEnv([lambda: gym.make("WedgeClutchRandom-v0")]), prior)
     norm = VecNormalize(venv, training=False, norm_reward=False)

@@ -52,7 +52,22 @@ def test_shipped_policy_reaches_target_at_10_deg():
     assert summary["rmse_pct_max"] < TARGET, summary
 
 
-@pytest.mark.xfail(strict=True, reason="the shipped 6.5 deg policy reaches ~6 % mean, ~10 % max")
 def test_shipped_policy_reaches_target_at_6_5_deg():
     summary = _evaluate("WedgeClutchUnstable-v0")[1]
     assert summary["rmse_pct_max"] < TARGET, summary
+    assert summary["rmse_pct_mean"] < 0.5 * TARGET, summary
+
+
+def test_shipped_random_policy_tracks():
+    """Not an issue target (the issue asks to report it): a regression bound on the shipped
+    Random policy, which tracks with the angle and friction unknown (mean well below 10 %)."""
+    summary = _evaluate("WedgeClutchRandom-v0")[1]
+    assert summary["rmse_pct_mean"] < 10.0 and summary["rmse_pct_max"] < 25.0, summary
+
+
+def test_shipped_policies_say_what_they_are():
+    for env_id in REQUIRED:
+        meta = load_policy(env_id).spec.meta
+        assert meta["action_mode"] == "residual_prior" and "RESIDUAL" in meta["action"]
+        if meta["prior"].get("k_p"):
+            assert "PD controller plus feedforward" in meta["action"]

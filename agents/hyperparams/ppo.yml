@@ -10,23 +10,27 @@
 #   (4 per remaining step) to less than the cost of continuing, which taught the policy at
 #   6.5 deg that a self-lock is cheap.
 WedgeClutch-v0:
-  n_envs: 16
-  n_timesteps: 1.5e6
+  n_envs: 32
+  n_timesteps: 1.0e6
   policy: MlpPolicy
   n_steps: 256
-  batch_size: 1024
+  batch_size: 2048
   gamma: 0.99
   gae_lambda: 0.95
-  learning_rate: lin_3e-4
+  learning_rate: 1.0e-4
   ent_coef: 0.0
   vf_coef: 0.5
-  clip_range: 0.2
+  clip_range: 0.1
+  target_kl: 0.03
   n_epochs: 10
   max_grad_norm: 0.5
   normalize: "dict(norm_obs=True, norm_reward=True, clip_obs=10.0, clip_reward=1000.0)"
-  policy_kwargs: "dict(log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh, ortho_init=True)"
+  policy_kwargs: "dict(log_std_init=-3.0, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh, ortho_init=True)"
   frame_stack: 1
   residual: true
+  # PD force feedback + static and ramp feedforward; the fill brakes at 0.9 of the maximum
+  # deceleration (as at 6.5 deg): alone 0.14 % rmse (mean of 20 training-range seeds)
+  prior: "dict(k_p=1.0e-2, k_d=5.0e-4, brake_fraction=0.9, rate_feedforward=True)"
 
 WedgeClutchNearCritical-v0:
   n_envs: 16
@@ -48,39 +52,48 @@ WedgeClutchNearCritical-v0:
   residual: true
 
 WedgeClutchUnstable-v0:
-  n_envs: 16
-  n_timesteps: 1.5e6
+  n_envs: 32
+  n_timesteps: 1.0e6
   policy: MlpPolicy
   n_steps: 256
-  batch_size: 1024
+  batch_size: 2048
   gamma: 0.99
   gae_lambda: 0.95
-  learning_rate: lin_3e-4
+  learning_rate: 1.0e-4
   ent_coef: 0.0
   vf_coef: 0.5
-  clip_range: 0.2
+  clip_range: 0.1
+  target_kl: 0.03
   n_epochs: 10
   max_grad_norm: 0.5
   normalize: "dict(norm_obs=True, norm_reward=True, clip_obs=10.0, clip_reward=1000.0)"
-  policy_kwargs: "dict(log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh, ortho_init=True)"
+  policy_kwargs: "dict(log_std_init=-3.0, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh, ortho_init=True)"
   frame_stack: 1
   residual: true
+  # PD force feedback + static and ramp feedforward; the fill brakes at 0.9 of the maximum
+  # deceleration (at 0.5 it reached contact at 6.5 deg only after t_fill): alone 0.8 % rmse
+  prior: "dict(k_p=1.0e-2, k_d=5.0e-4, brake_fraction=0.9, rate_feedforward=True)"
 
 WedgeClutchRandom-v0:
-  n_envs: 16
-  n_timesteps: 2.0e6
+  n_envs: 32
+  n_timesteps: 1.0e6
   policy: MlpPolicy
   n_steps: 256
-  batch_size: 1024
+  batch_size: 2048
   gamma: 0.99
   gae_lambda: 0.95
-  learning_rate: lin_3e-4
+  learning_rate: 3.0e-4
   ent_coef: 0.0
   vf_coef: 0.5
-  clip_range: 0.2
+  clip_range: 0.1
+  target_kl: 0.05
   n_epochs: 10
   max_grad_norm: 0.5
   normalize: "dict(norm_obs=True, norm_reward=True, clip_obs=10.0, clip_reward=1000.0)"
-  policy_kwargs: "dict(log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh, ortho_init=True)"
-  frame_stack: 4
+  policy_kwargs: "dict(log_std_init=-2.5, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh, ortho_init=True)"
+  frame_stack: 8
   residual: true
+  # the angle is unknown: fill to the 9 deg contact angle, then creep at >= 60 rad/s until the
+  # force sensor shows contact; PD feedback dominates the centre-of-range feedforward
+  # (k_F of 8 deg, 0.12 is 1.25e-4 A/N; over the ranges the true one is -2.1e-4 .. 4.7e-4)
+  prior: "dict(k_p=2.0e-2, k_d=5.0e-4, brake_fraction=0.9, fill_alpha_deg=9.0, creep_speed=60.0)"
