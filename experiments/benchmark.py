@@ -308,7 +308,7 @@ def nearest_policy(sc: Scenario, shipped: Sequence[str]) -> str:
 
 
 def _ppo(
-    policy_of: Callable[[Scenario, Sequence[str]], str],
+    policy_of: Callable[[Scenario, Sequence[str]], str], prior_only: bool = False
 ) -> Callable[[gym.Env, Scenario], Controller]:
     def factory(env: gym.Env, sc: Scenario) -> Controller:
         try:
@@ -331,6 +331,13 @@ def _ppo(
             raise Unavailable(
                 f"PPO policy {env_id} expects {need} observations, the env gives {have}"
             )
+        if prior_only:
+            from .controllers import PriorOnly
+
+            try:
+                return PriorOnly(ctrl)
+            except ValueError as exc:
+                raise Unavailable(str(exc)) from exc
         return ctrl
 
     return factory
@@ -374,6 +381,11 @@ CONTROLLERS: dict[str, ControllerSpec] = {
             _ppo(nearest_policy),
             "shipped PPO policy: the randomised one on randomised plants, else the fixed-angle "
             "one trained nearest to the plant's angle (column policy of the CSV)",
+        ),
+        ControllerSpec(
+            "ppo-prior",
+            _ppo(nearest_policy, prior_only=True),
+            "the physics prior of the ppo policy alone (its learned residual set to zero)",
         ),
         ControllerSpec(
             "ppo-random",

@@ -314,7 +314,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument(
         "--controller",
         required=True,
-        help="feedforward, pi, gs-pi, mpc-oracle, mpc-sensors, ppo, ppo-random",
+        help="feedforward, pi, gs-pi, mpc-oracle, mpc-sensors, ppo, ppo-prior, ppo-random",
     )
     s.add_argument("--env", default="WedgeClutch-v0", help="registered env id")
     s.add_argument("--seeds", type=int, default=5, help="number of episodes (default 5)")

@@ -22,6 +22,7 @@ COLOURS = {
     "mpc-oracle": "#1f77b4",
     "mpc-sensors": "#17becf",
     "ppo": "#2ca02c",
+    "ppo-prior": "#bcbd22",
     "ppo-random": "#9467bd",
 }
 DPI = 110
