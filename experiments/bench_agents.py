@@ -158,6 +158,12 @@ def main(argv: list[str] | None = None) -> str:
         "since the start of learning, evaluations included. numpy act includes the residual "
         "prior and the normalisation.",
         "",
+        "Throughput: with the current Unstable entry (32 envs, n_steps 256, batch 2048, 10 epochs, "
+        "target_kl 0.03) the PPO update takes most of the time and target_kl's early stop "
+        "varies it between runs, so the backends come out close; with 16 envs and batch 1024 "
+        "(the earlier entry) the native env gave 10.8k vs 5.7k steps/s for SyncVectorEnv. The "
+        "machine was shared with other jobs (load ~2 on 2 cores).",
+        "",
     ]
     for env_id, meta in metas.items():
         lines.append(f"- {env_id}: action_mode `{meta.get('action_mode')}`. {meta.get('notes')}")
