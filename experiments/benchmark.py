@@ -60,9 +60,8 @@ class Scenario:
     ``model``: ``None`` = model-based controllers use the episode's true parameters
     (``info["params"]``); a dict = they use the episode's parameters with these fields replaced
     (model mismatch; ``mu_s`` is raised to ``mu_c`` if needed). ``ppo_policy``: the policy
-    used by ``ppo`` (a shipped env id or a policy directory); ``None`` = automatic: the
-    randomised-scenario policy for randomised plants, else the shipped fixed-angle policy
-    trained nearest to the plant's angle.
+    used by ``ppo`` (a shipped env id or a policy directory); ``None`` = automatic
+    (:func:`ppo_policy_for`).
     """
 
     name: str
@@ -289,22 +288,18 @@ def _mpc(information: str) -> Callable[[gym.Env, Scenario], Controller]:
 RANDOM_POLICY = "WedgeClutchRandom-v0"
 
 
-def nearest_policy(sc: Scenario, shipped: Sequence[str]) -> str:
-    """The automatic ``ppo`` choice for ``sc`` (see :class:`Scenario`)."""
+def ppo_policy_for(sc: Scenario, shipped: Sequence[str]) -> str:
+    """The policy ``ppo`` runs on ``sc``: ``sc.ppo_policy`` if set; else the shipped policy of
+    the scenario's env id when the plant has that id's geometry (``WedgeClutch-v0`` at 10 deg,
+    ``WedgeClutchUnstable-v0`` at 6.5 deg, the randomised one on randomised plants); else the
+    randomised-scenario policy, the one trained over the whole angle range."""
     if sc.ppo_policy is not None:
         return sc.ppo_policy
     if sc.randomized:
         return RANDOM_POLICY
-    fixed = {
-        k: v["alpha_deg"]
-        for k, v in wedge_env.SCENARIOS.items()
-        if k in shipped and not v.get("randomize")
-    }
-    if sc.env_id in fixed and not sc.env_kwargs.get("alpha_deg"):
+    if sc.env_id in shipped and "alpha_deg" not in sc.env_kwargs:
         return sc.env_id
-    if not fixed:
-        return sc.env_id
-    return min(fixed, key=lambda k: (abs(fixed[k] - sc.alpha_deg), k))
+    return RANDOM_POLICY
 
 
 def _ppo(
@@ -378,13 +373,13 @@ CONTROLLERS: dict[str, ControllerSpec] = {
         ),
         ControllerSpec(
             "ppo",
-            _ppo(nearest_policy),
-            "shipped PPO policy: the randomised one on randomised plants, else the fixed-angle "
-            "one trained nearest to the plant's angle (column policy of the CSV)",
+            _ppo(ppo_policy_for),
+            "shipped PPO policy of the scenario's id where the geometry matches (10 and 6.5 deg), "
+            "else the randomised-scenario one (column policy of the CSV)",
         ),
         ControllerSpec(
             "ppo-prior",
-            _ppo(nearest_policy, prior_only=True),
+            _ppo(ppo_policy_for, prior_only=True),
             "the physics prior of the ppo policy alone (its learned residual set to zero)",
         ),
         ControllerSpec(

@@ -338,8 +338,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     s.add_argument(
         "--policy",
-        help="policy of the ppo controller: a shipped env id or a policy directory (default: "
-        "the env's own, else the shipped one trained nearest to its angle)",
+        help="policy of the ppo controllers: a shipped env id or a policy directory (default: "
+        "the env's own if shipped and the angle is not overridden, else the randomised one)",
     )
     s.add_argument("--csv", help="write the per-episode rows to this CSV")
     s.set_defaults(func=_cmd_evaluate)
