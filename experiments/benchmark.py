@@ -365,7 +365,7 @@ CONTROLLERS: dict[str, ControllerSpec] = {
         ControllerSpec(
             "gs-pi",
             _gs_pi,
-            "PI with gains scheduled on the model's wedge factor tan(alpha) - mu_c",
+            "the PI with kp, ki scheduled on the model's tan(alpha) and tan(alpha) - mu_c",
         ),
         ControllerSpec("mpc-oracle", _mpc("oracle"), "mode-aware linear MPC, true state (info)"),
         ControllerSpec(
