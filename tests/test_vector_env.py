@@ -249,6 +249,7 @@ def test_zeno_error_raises_or_truncates(monkeypatch):
         for _ in range(steps):
             raising.step(a[0])
     vec = gym.make_vec("WedgeClutch-v0", num_envs=2, on_zeno="truncate")
+    vec.unwrapped.kernel.locator = None  # every switch through advance (one switch: no Zeno)
     vec.reset(seed=0)
     for _ in range(steps):
         _, _, term, trunc, info = vec.step(a)

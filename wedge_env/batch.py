@@ -30,8 +30,17 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
-from .integrator import Discretisation, ZenoError, advance, output_force
-from .modes import G_NONE, N_GUARDS, AffineMode, build_modes
+from .integrator import (
+    EVENT_TOL,
+    GRAZE_ROUNDING,
+    Discretisation,
+    ZenoError,
+    _poly_root,
+    _transition,
+    advance,
+    output_force,
+)
+from .modes import G_NONE, IN_CONTACT, N_GUARDS, AffineMode, build_modes
 from .params import WedgeClutchParams
 
 N_MODES = 5
@@ -39,6 +48,9 @@ N_MODES = 5
 HEAD = 9
 #: row of the end force
 F_ROW = 8
+IN_CONTACT_ARR = np.array(IN_CONTACT, dtype=bool)
+#: :meth:`EventLocator.advance` status: left to ``advance``, no switch possible, located
+FALLBACK, DISMISSED, LOCATED = 0, 1, 2
 
 
 def _active(m: AffineMode) -> list[int]:
@@ -207,16 +219,21 @@ class BatchKernel:
         self.last_zeno: list[int] = []
         self.shared = disc is not None
         self.n_slow = 0  # env-steps redone by ``advance`` so far
+        self.n_batched = 0  # env-steps with a switch located by the batched EventLocator
         self.n_flagged = 0  # env-steps flagged by the kernel's screen so far
         self.last_slow = _EMPTY
         self.params: list[WedgeClutchParams | None] = [None] * n
         self._discs: list[Discretisation | None] = [disc] * n
         if disc is not None:
             self.kernels = mode_kernels(disc, h)
+            self.locator: EventLocator | None = EventLocator(disc, h)
+            self._F_rows = np.array([m.F for m in disc.modes])
+            self._f0 = np.array([m.f0 for m in disc.modes])
             self.screens = guard_screens(disc, h)
             self.n_sub = disc.n_sub(h)
         else:
             self.n_sub = 0
+            self.locator = None
             self.stack = np.zeros((N_MODES, n, 0, 8))
 
     def disc(self, i: int) -> Discretisation:
@@ -283,9 +300,10 @@ class BatchKernel:
         """Advance all envs by ``h`` from the columns ``[x, I, 1]`` of ``Zt`` (8, N) in
         ``mode`` (N,, updated in place). ``uniform``: whether all envs are known to share
         ``mode[0]`` (None: check). ``skip``: bool mask of envs whose result is discarded (not
-        redone by ``advance``). Returns ``(Zt_new, F_n)``: the new columns (a fresh array, or
-        ``Zt`` updated in place) and the end clamp forces [N] (N,). ``self.last_slow`` holds
-        the envs redone by ``advance``."""
+        redone). Returns ``(Zt_new, F_n)``: the new columns (a fresh array, or ``Zt`` updated
+        in place) and the end clamp forces [N] (N,). ``self.last_slow`` holds the envs whose
+        step was redone with its switches located (by the :class:`EventLocator` or by
+        ``advance``): only these can have changed mode."""
         m0 = int(mode[0])
         if uniform is None:
             uniform = bool((mode == m0).all())
@@ -310,38 +328,249 @@ class BatchKernel:
                 Zt[:6, idx] = Y[:6]
                 F[idx] = Y[F_ROW]
             np.maximum(F, 0.0, out=F)
-        kept = []
-        for where, Z0 in redo:
-            if skip is not None:
-                live = ~skip[where]
-                where, Z0 = where[live], Z0[live]
-                if not len(where):
-                    continue
-            self.n_flagged += len(where)
-            keep = self._screen(where, Z0, int(mode[where[0]]))
-            if keep.any():
-                kept.append((where[keep], Z0[keep]))
+        if skip is not None:
+            redo = [(w[~skip[w]], Z0[~skip[w]]) for w, Z0 in redo]
+            redo = [(w, Z0) for w, Z0 in redo if len(w)]
         self.last_zeno = []
-        if not kept:
+        if not redo:
             self.last_slow = _EMPTY
             return Zt, F
-        for where, Z0 in kept:
-            self.n_slow += len(where)
-            for i, z0 in zip(where.tolist(), Z0, strict=True):
-                d = self.disc(i)
-                try:
-                    x, m = advance(d, z0[:6], int(mode[i]), float(z0[6]), self.h)
-                except ZenoError:
-                    if self.on_zeno == "raise":
-                        raise
-                    # hold the state of the step's start; the env ends the episode
-                    self.last_zeno.append(i)
-                    x, m = z0[:6], int(mode[i])
-                Zt[:6, i] = x
-                mode[i] = m
-                F[i] = output_force(d.modes, m, x)
-        self.last_slow = np.concatenate([w for w, _ in kept])
+        where = np.concatenate([w for w, _ in redo]) if len(redo) > 1 else redo[0][0]
+        Z0 = np.concatenate([z for _, z in redo]) if len(redo) > 1 else redo[0][1]
+        self.n_flagged += len(where)
+        if self.locator is not None:
+            # the integrator's screen, and the common one-switch steps located, batched
+            X, M, status = self.locator.advance(Z0, mode[where])
+            hit = status == LOCATED
+            if hit.any():
+                done = where[hit]
+                Zt[:6, done] = X[hit].T
+                mode[done] = M[hit]
+                F[done] = self._forces(X[hit], M[hit])
+                self.n_batched += len(done)
+            keep = status != DISMISSED
+            slow = status == FALLBACK
+        else:
+            keep = np.zeros(len(where), dtype=bool)
+            for m in np.unique(mode[where]).tolist():
+                sel = np.flatnonzero(mode[where] == m)
+                keep[sel] = self._screen(where[sel], Z0[sel], m)
+            slow = keep
+        self.last_slow = where[keep]
+        self.n_slow += int(slow.sum())
+        for i, z0 in zip(where[slow].tolist(), Z0[slow], strict=True):
+            d = self.disc(i)
+            try:
+                x, m = advance(d, z0[:6], int(mode[i]), float(z0[6]), self.h)
+            except ZenoError:
+                if self.on_zeno == "raise":
+                    raise
+                # hold the state of the step's start; the env ends the episode
+                self.last_zeno.append(i)
+                x, m = z0[:6], int(mode[i])
+            Zt[:6, i] = x
+            mode[i] = m
+            F[i] = output_force(d.modes, m, x)
         return Zt, F
+
+    def _forces(self, X: np.ndarray, M: np.ndarray) -> np.ndarray:
+        """End clamp forces [N] of the rows ``X`` (n, 6) in modes ``M`` (shared disc):
+        ``output_force`` batched (0 without contact, clipped at 0)."""
+        F = (self._F_rows[M] * X).sum(axis=1) + self._f0[M]
+        return np.where(IN_CONTACT_ARR[M], np.maximum(F, 0.0), 0.0)
+
+
+# ------------------------------------------------------------------------ batched events
+def _pows(t: np.ndarray, K: int) -> np.ndarray:
+    """``(n, K)``: ``t[i] ** k`` for ``k = 0..K-1`` (by cumulative products)."""
+    P = np.empty((len(t), K))
+    P[:, 0] = 1.0
+    P[:, 1:] = t[:, None]
+    np.cumprod(P[:, 1:], axis=1, out=P[:, 1:])
+    return P
+
+
+def _candidates(g: np.ndarray, d: np.ndarray, length, active: np.ndarray) -> np.ndarray:
+    """The integrator's screen of a guard on a sub-interval (``integrator._screen``: a
+    positive right end, or a maximum the rates let reach zero) from the guards ``g`` and rates
+    ``d`` (``(n, n_samp, N_GUARDS)``) at the samples: ``(n, n_samp - 1, N_GUARDS)``.
+    ``length``: the sub-interval length [s] (a float or ``(n, 1, 1)``); ``active``: ``(n, 1,
+    N_GUARDS)``, the guards with a kind."""
+    ga, gb, da, db = g[:, :-1], g[:, 1:], d[:, :-1], d[:, 1:]
+    two = 2.0 * length
+    bulge = (da > 0.0) & (db < 0.0) & (np.minimum(ga + two * da, gb - two * db) > 0.0)
+    return ((gb > 0.0) | bulge) & active
+
+
+def _poly_roots(
+    C: np.ndarray, length: float, ga: np.ndarray, gb: np.ndarray, max_iter: int = 6
+) -> np.ndarray:
+    """``integrator._poly_root(c, 0, length, ga, gb)`` for the polynomials ``c`` (rows of
+    ``C``, ``ga <= 0 < gb`` their end values) at once: the same safeguarded Newton iteration,
+    element by element, to ``EVENT_TOL`` (the polynomials evaluated as power sums, not by
+    Horner: the same root to rounding). Elements not converged after ``max_iter`` iterations
+    are NaN."""
+    n, K = C.shape
+    out = np.full(n, np.nan)
+    live = np.arange(n)
+    ta, tb = np.zeros(n), np.full(n, length)
+    tau = np.where(ga < 0.0, -ga * length / (gb - ga), 0.5 * length)
+    step_old = np.full(n, length)
+    dC = C[:, 1:] * np.arange(1.0, K)
+    for _ in range(max_iter):
+        pw = _pows(tau, K)
+        g = (C * pw).sum(axis=1)
+        dg = (dC * pw[:, :-1]).sum(axis=1)
+        up = g > 0.0
+        tb = np.where(up, tau, tb)
+        ta = np.where(up, ta, tau)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            new = tau - g / dg
+        bad = ~((ta < new) & (new < tb)) | (np.abs(2.0 * g) > np.abs(step_old * dg))
+        new = np.where(bad, 0.5 * (ta + tb), new)
+        step_old = np.abs(new - tau)
+        narrow = tb - ta <= EVENT_TOL
+        small = ~narrow & (step_old <= 0.25 * EVENT_TOL)
+        out[live[narrow]] = tb[narrow]
+        out[live[small]] = np.minimum(np.maximum(new, ta), tb)[small]
+        go = ~(narrow | small)
+        if not go.any():
+            break
+        live, C, dC = live[go], C[go], dC[go]
+        ta, tb, tau, step_old = ta[go], tb[go], new[go], step_old[go]
+    return out
+
+
+class EventLocator:
+    """Batched :func:`~wedge_env.integrator.advance` of many clutches of ONE parameter set (in
+    any modes) for the steps with at most one switch of the common kind (home/open chatter,
+    contact, separation, stick/slip).
+
+    :meth:`advance` follows ``advance`` on its own kernels (``Discretisation.kernel``: the same
+    samples, rates and local Taylor flows): the first sub-interval where a guard passes the
+    integrator's screen, the root of that guard on the local flow by the same safeguarded
+    Newton iteration (batched; the same root to ``EVENT_TOL``), the transition law
+    (``integrator._transition``, per env: cheap), then the integrator's screens of the rest of
+    that sub-interval and of the remaining ones in the new mode. Envs for which ``advance``
+    would do anything else (several candidate guards in the sub-interval, a guard falling
+    first or grazing, a second switch, a switch within ``EVENT_TOL`` of the sub-interval's
+    end) come back as ``FALLBACK``: the caller steps them with ``advance``. So there is one
+    definition of when a switch happens: the integrator's.
+    """
+
+    def __init__(self, disc: Discretisation, h: float) -> None:
+        self.disc, self.h = disc, h
+        kerns = [disc.kernel(m, h) for m in range(N_MODES)]
+        if len({(kn.n_sub, len(kn.k)) for kn in kerns}) != 1:
+            raise RuntimeError("the modes' kernels must share the sub-interval grid")
+        self.n_sub, self.delta = kerns[0].n_sub, kerns[0].delta
+        self.powers = np.array([kn.powers for kn in kerns])  # (5, n_sub + 1, 8, 8)
+        self.taylor = np.array([kn.taylor for kn in kerns])  # (5, K, 8, 8)
+        self.rows = np.array([kn.rows for kn in kerns])  # (5, 2 N_GUARDS, 8)
+        # (5, 8, (n_sub + 1) 2 N_GUARDS): guards and rates at the samples, acting on z
+        self.samples = np.array([kn.tail(kn.n_sub)[6:].T for kn in kerns])
+        self.kinds = np.array([m.guard_kinds for m in disc.modes])  # (5, N_GUARDS)
+        self.active = self.kinds != G_NONE
+        self.K = self.taylor.shape[1]
+        self.last_times = np.empty(0)
+
+    def _local(self, z: np.ndarray, modes: np.ndarray) -> np.ndarray:
+        """``(n, K, 8)``: the Taylor coefficients of the flow from the rows ``z`` (n, 8)."""
+        W = np.empty((len(z), self.K, 8))
+        for m in np.unique(modes).tolist():
+            sel = modes == m
+            W[sel] = np.tensordot(z[sel], self.taylor[m], axes=([1], [2]))
+        return W
+
+    def advance(
+        self, Z: np.ndarray, modes: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Step the rows ``Z = [x, I, 1]`` (n, 8) in ``modes`` (n,) by ``h``
+        (``last_times``: the located switch times [s] from the step's start, NaN elsewhere).
+        Returns
+        ``(X (n, 6), modes (n,), status (n,))``: ``LOCATED`` (one switch, located: ``X`` and
+        ``modes`` hold the end), ``DISMISSED`` (the integrator's screen finds no possible
+        switch: the end state is the unswitched flow, ``X``) or ``FALLBACK`` (step it with
+        ``advance``; entries unset)."""
+        n, ng, S = len(Z), N_GUARDS, self.n_sub + 1
+        n_sub, delta, K = self.n_sub, self.delta, self.K
+        X = np.zeros((n, 6))
+        new_modes = modes.copy()
+        ok = np.zeros(n, dtype=np.int8)  # FALLBACK
+        self.last_times = np.full(n, np.nan)
+        gd = np.matmul(Z[:, None, :], self.samples[modes])[:, 0].reshape(n, S, 2 * ng)
+        act = self.active[modes][:, None, :]
+        cand = _candidates(gd[:, :, :ng], gd[:, :, ng:], delta, act)  # (n, n_sub, ng)
+        per_k = cand.sum(axis=2)  # (n, n_sub)
+        has = per_k.any(axis=1)
+        if not has.all():  # no guard can switch: the unswitched end state, as advance
+            none = np.flatnonzero(~has)
+            X[none] = np.matmul(self.powers[modes[none], n_sub, :6], Z[none, :, None])[..., 0]
+            ok[none] = DISMISSED
+        idx = np.flatnonzero(has)
+        k = per_k[idx].argmax(axis=1)  # the first sub-interval with a candidate
+        single = per_k[idx, k] == 1
+        idx, k = idx[single], k[single]
+        if not len(idx):
+            return X, new_modes, ok
+        m0 = modes[idx]
+        jg = cand[idx, k].argmax(axis=1)  # its guard
+        za = np.matmul(self.powers[m0, k], Z[idx, :, None])[..., 0]  # at the sub-interval start
+        W = self._local(za, m0)
+        row = self.rows[m0, jg]  # (n, 8)
+        C = np.matmul(W, row[:, :, None])[..., 0]  # (n, K): the guard's series
+        lpow = delta ** np.arange(K, dtype=float)
+        absC = np.matmul(np.abs(W), np.abs(row)[:, :, None])[..., 0]
+        tol0 = GRAZE_ROUNDING * (absC @ lpow)
+        c0 = C[:, 0]
+        at_start = c0 > tol0  # already across: the switch is at the sub-interval's start
+        shift = ~at_start & (c0 >= -tol0)
+        C[shift, 0] -= 2.0 * tol0[shift]
+        gb = C @ lpow
+        da = C[:, 1]
+        db = (C[:, 1:] * np.arange(1.0, K)) @ lpow[:-1]
+        simple = at_start | ((gb > 0.0) & ~((da <= 0.0) & (db > 0.0)))
+        tau = np.zeros(len(idx))
+        root = np.flatnonzero(simple & ~at_start)
+        if len(root):
+            tau[root] = _poly_roots(C[root], delta, C[root, 0], gb[root])
+            for r in root[np.isnan(tau[root])].tolist():  # slow ones: the integrator's own
+                tau[r] = _poly_root(C[r].tolist(), 0.0, delta, float(C[r, 0]), float(gb[r]))
+        rest = delta - tau
+        simple &= rest > EVENT_TOL
+        idx, k, jg, m0, W = idx[simple], k[simple], jg[simple], m0[simple], W[simple]
+        tau, rest = tau[simple], rest[simple]
+        if not len(idx):
+            return X, new_modes, ok
+        ze = np.matmul(_pows(tau, K)[:, None, :], W)[:, 0]  # the state at the switch
+        p, dm = self.disc.params, self.disc.modes
+        m1 = np.empty(len(idx), dtype=np.intp)
+        kinds = self.kinds[m0, jg].tolist()
+        for r, (mr, kr) in enumerate(zip(m0.tolist(), kinds, strict=True)):
+            m1[r], ze[r, :6], _ = _transition(p, dm, mr, kr, ze[r, :6])
+        # the rest of the sub-interval in the new mode: no second switch?
+        W2 = self._local(ze, m1)
+        zb = np.matmul(_pows(rest, K)[:, None, :], W2)[:, 0]
+        R = self.rows[m1]  # (n, 2 ng, 8)
+        ra = np.matmul(R, ze[:, :, None])[..., 0]
+        rb = np.matmul(R, zb[:, :, None])[..., 0]
+        g2 = np.stack([ra[:, :ng], rb[:, :ng]], axis=1)
+        d2 = np.stack([ra[:, ng:], rb[:, ng:]], axis=1)
+        act2 = self.active[m1][:, None, :]
+        again = _candidates(g2, d2, rest[:, None, None], act2).any(axis=(1, 2))
+        # ... and none in the remaining whole sub-intervals (advance's outer loop)
+        rem = n_sub - 1 - k
+        gd2 = np.matmul(zb[:, None, :], self.samples[m1])[:, 0].reshape(len(idx), S, 2 * ng)
+        c2 = _candidates(gd2[:, :, :ng], gd2[:, :, ng:], delta, act2).any(axis=2)
+        c2 &= np.arange(n_sub)[None, :] < rem[:, None]
+        again |= c2.any(axis=1)
+        fine = ~again
+        cols = idx[fine]
+        X[cols] = np.matmul(self.powers[m1[fine], rem[fine], :6], zb[fine, :, None])[..., 0]
+        new_modes[cols] = m1[fine]
+        ok[cols] = LOCATED
+        self.last_times[cols] = k[fine] * delta + tau[fine]
+        return X, new_modes, ok
 
 
 _EMPTY = np.empty(0, dtype=np.intp)
@@ -350,6 +579,7 @@ __all__ = [
     "F_ROW",
     "HEAD",
     "BatchKernel",
+    "EventLocator",
     "kernel_rows",
     "mode_kernels",
     "stacked_kernels",
