@@ -403,20 +403,26 @@ def _candidates(g: np.ndarray, d: np.ndarray, length, active: np.ndarray) -> np.
 
 
 def _poly_roots(
-    C: np.ndarray, length: float, ga: np.ndarray, gb: np.ndarray, max_iter: int = 6
+    C: np.ndarray,
+    length: float,
+    ga: np.ndarray,
+    gb: np.ndarray,
+    max_iter: int = 4,
 ) -> np.ndarray:
     """``integrator._poly_root(c, 0, length, ga, gb)`` for the polynomials ``c`` (rows of
     ``C``, ``ga <= 0 < gb`` their end values) at once: the same safeguarded Newton iteration,
     element by element, to ``EVENT_TOL`` (the polynomials evaluated as power sums, not by
-    Horner: the same root to rounding). Elements not converged after ``max_iter`` iterations
-    are NaN."""
+    Horner: the same root to ``EVENT_TOL``). One difference: a Newton step below the tolerance
+    ends the iteration there, also where it lands on the bracket's end (the scalar iteration
+    then bisects on to ``EVENT_TOL``: the same root within it). Elements not converged after
+    ``max_iter`` iterations are NaN."""
     n, K = C.shape
     out = np.full(n, np.nan)
     live = np.arange(n)
     ta, tb = np.zeros(n), np.full(n, length)
+    dC = C[:, 1:] * np.arange(1.0, K)
     tau = np.where(ga < 0.0, -ga * length / (gb - ga), 0.5 * length)
     step_old = np.full(n, length)
-    dC = C[:, 1:] * np.arange(1.0, K)
     for _ in range(max_iter):
         pw = _pows(tau, K)
         g = (C * pw).sum(axis=1)
@@ -424,16 +430,21 @@ def _poly_roots(
         up = g > 0.0
         tb = np.where(up, tau, tb)
         ta = np.where(up, ta, tau)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            new = tau - g / dg
+        newton = g / np.where(dg != 0.0, dg, np.nan)  # NaN: bisect, as the scalar one
+        new = tau - newton
+        there = np.abs(newton) <= 0.25 * EVENT_TOL  # converged (to rounding)
         bad = ~((ta < new) & (new < tb)) | (np.abs(2.0 * g) > np.abs(step_old * dg))
-        new = np.where(bad, 0.5 * (ta + tb), new)
+        new = np.where(bad & ~there, 0.5 * (ta + tb), new)
         step_old = np.abs(new - tau)
         narrow = tb - ta <= EVENT_TOL
-        small = ~narrow & (step_old <= 0.25 * EVENT_TOL)
+        small = ~narrow & ((step_old <= 0.25 * EVENT_TOL) | there)
         out[live[narrow]] = tb[narrow]
         out[live[small]] = np.minimum(np.maximum(new, ta), tb)[small]
-        go = ~(narrow | small)
+        stop = narrow | small
+        if not stop.any():
+            tau = new
+            continue
+        go = ~stop
         if not go.any():
             break
         live, C, dC = live[go], C[go], dC[go]
@@ -469,6 +480,9 @@ class EventLocator:
         self.rows = np.array([kn.rows for kn in kerns])  # (5, 2 N_GUARDS, 8)
         # (5, 8, (n_sub + 1) 2 N_GUARDS): guards and rates at the samples, acting on z
         self.samples = np.array([kn.tail(kn.n_sub)[6:].T for kn in kerns])
+        # the same for all modes side by side, so that one product serves envs in any modes
+        self._samples_all = np.ascontiguousarray(self.samples.transpose(1, 0, 2).reshape(8, -1))
+        self._taylor_all = np.ascontiguousarray(self.taylor.transpose(3, 0, 1, 2).reshape(8, -1))
         self.kinds = np.array([m.guard_kinds for m in disc.modes])  # (5, N_GUARDS)
         self.active = self.kinds != G_NONE
         self.K = self.taylor.shape[1]
@@ -476,11 +490,14 @@ class EventLocator:
 
     def _local(self, z: np.ndarray, modes: np.ndarray) -> np.ndarray:
         """``(n, K, 8)``: the Taylor coefficients of the flow from the rows ``z`` (n, 8)."""
-        W = np.empty((len(z), self.K, 8))
-        for m in np.unique(modes).tolist():
-            sel = modes == m
-            W[sel] = np.tensordot(z[sel], self.taylor[m], axes=([1], [2]))
-        return W
+        W = (z @ self._taylor_all).reshape(len(z), N_MODES, self.K, 8)
+        return W[np.arange(len(z)), modes]
+
+    def _guards(self, z: np.ndarray, modes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Guards and rates ``(n, n_sub + 1, N_GUARDS)`` at the samples from the rows ``z``."""
+        gd = (z @ self._samples_all).reshape(len(z), N_MODES, self.n_sub + 1, 2 * N_GUARDS)
+        gd = gd[np.arange(len(z)), modes]
+        return gd[:, :, :N_GUARDS], gd[:, :, N_GUARDS:]
 
     def advance(
         self, Z: np.ndarray, modes: np.ndarray
@@ -492,15 +509,15 @@ class EventLocator:
         ``modes`` hold the end), ``DISMISSED`` (the integrator's screen finds no possible
         switch: the end state is the unswitched flow, ``X``) or ``FALLBACK`` (step it with
         ``advance``; entries unset)."""
-        n, ng, S = len(Z), N_GUARDS, self.n_sub + 1
+        n, ng = len(Z), N_GUARDS
         n_sub, delta, K = self.n_sub, self.delta, self.K
         X = np.zeros((n, 6))
         new_modes = modes.copy()
         ok = np.zeros(n, dtype=np.int8)  # FALLBACK
         self.last_times = np.full(n, np.nan)
-        gd = np.matmul(Z[:, None, :], self.samples[modes])[:, 0].reshape(n, S, 2 * ng)
+        g, d = self._guards(Z, modes)
         act = self.active[modes][:, None, :]
-        cand = _candidates(gd[:, :, :ng], gd[:, :, ng:], delta, act)  # (n, n_sub, ng)
+        cand = _candidates(g, d, delta, act)  # (n, n_sub, ng)
         per_k = cand.sum(axis=2)  # (n, n_sub)
         has = per_k.any(axis=1)
         if not has.all():  # no guard can switch: the unswitched end state, as advance
@@ -560,8 +577,7 @@ class EventLocator:
         again = _candidates(g2, d2, rest[:, None, None], act2).any(axis=(1, 2))
         # ... and none in the remaining whole sub-intervals (advance's outer loop)
         rem = n_sub - 1 - k
-        gd2 = np.matmul(zb[:, None, :], self.samples[m1])[:, 0].reshape(len(idx), S, 2 * ng)
-        c2 = _candidates(gd2[:, :, :ng], gd2[:, :, ng:], delta, act2).any(axis=2)
+        c2 = _candidates(*self._guards(zb, m1), delta, act2).any(axis=2)
         c2 &= np.arange(n_sub)[None, :] < rem[:, None]
         again |= c2.any(axis=1)
         fine = ~again
