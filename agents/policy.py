@@ -135,27 +135,45 @@ class PolicyController:
         return a.astype(np.float32)
 
 
-def resolve_policy_dir(path_or_env_id: str | Path) -> Path:
-    """A shipped env id (``"WedgeClutch-v0"``), a policy directory or a ``policy.json`` path."""
+#: shipped policy variants besides the default (residual) ones: sub-directories of
+#: :data:`POLICY_ROOT` holding one directory per env id ("plain": plain PPO, no physics prior)
+VARIANTS = ("plain",)
+
+
+def resolve_policy_dir(path_or_env_id: str | Path, variant: str | None = None) -> Path:
+    """A shipped env id (``"WedgeClutch-v0"``), a shipped variant (``"plain/WedgeClutch-v0"``, or
+    the env id with ``variant="plain"``), a policy directory or a ``policy.json`` path."""
+    if variant is not None:
+        if variant not in VARIANTS:
+            raise ValueError(f"variant must be one of {VARIANTS} or None, got {variant!r}")
+        path_or_env_id = f"{variant}/{path_or_env_id}"
     p = Path(path_or_env_id)
     if p.name == JSON_NAME or p.name == NPZ_NAME:
         return p.parent
-    if p.is_dir():
+    if p.is_dir() and variant is None:
         return p
-    shipped = POLICY_ROOT / str(path_or_env_id)
-    if "/" not in str(path_or_env_id) and shipped.is_dir():
+    name = str(path_or_env_id)
+    shipped = POLICY_ROOT / name
+    head, sep, tail = name.partition("/")
+    if (not sep or (head in VARIANTS and "/" not in tail)) and shipped.is_dir():
         return shipped
     raise FileNotFoundError(
-        f"no policy at {str(path_or_env_id)!r} (not a directory, policy.json, or shipped env id; "
-        f"shipped: {shipped_policies()})"
+        f"no policy at {name!r} (not a directory, policy.json, or shipped env id; "
+        f"shipped: {shipped_policies()}, plain: {shipped_policies('plain')})"
     )
 
 
-def shipped_policies() -> list[str]:
-    """Env ids with a shipped policy."""
-    if not POLICY_ROOT.is_dir():
+def shipped_policies(variant: str | None = None) -> list[str]:
+    """Env ids with a shipped policy (``variant=None``: the default residual ones; ``"plain"``:
+    the plain PPO ones under ``policies/plain/``)."""
+    root = POLICY_ROOT
+    if variant is not None:
+        if variant not in VARIANTS:
+            raise ValueError(f"variant must be one of {VARIANTS} or None, got {variant!r}")
+        root = POLICY_ROOT / variant
+    if not root.is_dir():
         return []
-    return sorted(d.name for d in POLICY_ROOT.iterdir() if (d / JSON_NAME).is_file())
+    return sorted(d.name for d in root.iterdir() if (d / JSON_NAME).is_file())
 
 
 def _read_json(path: Path) -> dict[str, Any]:
@@ -190,9 +208,10 @@ def _need(meta: dict[str, Any], key: str, path: Path) -> Any:
     return meta[key]
 
 
-def load_policy_spec(path_or_env_id: str | Path) -> PolicySpec:
-    """Read and check a policy directory (see the module docstring for what is trusted)."""
-    d = resolve_policy_dir(path_or_env_id)
+def load_policy_spec(path_or_env_id: str | Path, variant: str | None = None) -> PolicySpec:
+    """Read and check a policy directory (see the module docstring for what is trusted);
+    ``variant`` as in :func:`resolve_policy_dir`."""
+    d = resolve_policy_dir(path_or_env_id, variant)
     jpath, npath = d / JSON_NAME, d / NPZ_NAME
     meta = _read_json(jpath)
     arrays = _read_npz(npath)
@@ -251,9 +270,13 @@ def load_policy_spec(path_or_env_id: str | Path) -> PolicySpec:
     )
 
 
-def load_policy(path_or_env_id: str | Path) -> PolicyController:
-    """A :class:`PolicyController` from a policy directory, ``policy.json`` or shipped env id."""
-    return PolicyController(load_policy_spec(path_or_env_id))
+def load_policy(path_or_env_id: str | Path, variant: str | None = None) -> PolicyController:
+    """A :class:`PolicyController` from a policy directory, ``policy.json`` or shipped env id.
+
+    ``load_policy("WedgeClutch-v0")`` is the shipped residual policy (PPO on a physics prior);
+    ``load_policy("plain/WedgeClutch-v0")`` or ``load_policy("WedgeClutch-v0", variant="plain")``
+    the shipped plain PPO policy (no prior)."""
+    return PolicyController(load_policy_spec(path_or_env_id, variant))
 
 
 def make_env(spec_or_controller: PolicySpec | PolicyController, **overrides: Any):

@@ -6,6 +6,7 @@ Writes into ``--out``: ``final_model.zip`` + ``final_vecnormalize.pkl``; ``best/
 best mean reward: ``best_model.zip`` + ``vecnormalize.pkl``); ``best_rmse/`` (lowest tracking
 rmse_pct without terminations: ``model.zip`` + ``vecnormalize.pkl``); ``eval_log.csv`` (rmse_pct
 over timesteps and wall time); ``run.json`` (hyperparameters, command, seeds, wall time).
+``--variant plain`` reads the yml entry ``<env>-plain`` (plain PPO, no physics prior).
 ``--export DIR`` then writes the numpy policy (:mod:`agents.export`) of ``best_rmse`` there.
 """
 
@@ -36,6 +37,12 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--out", required=True, help="output directory")
     ap.add_argument("--hyperparams", nargs="*", default=[], metavar="KEY=VALUE")
     ap.add_argument("--hyperparams-file", default=None, help="default: agents/hyperparams/ppo.yml")
+    ap.add_argument(
+        "--variant",
+        default=None,
+        help="use the yml entry '<env>-<variant>' instead of '<env>' (e.g. 'plain': plain PPO, "
+        "no physics prior)",
+    )
     ap.add_argument("--backend", default="auto", choices=("auto", "native", "dummy", "sync"))
     ap.add_argument("--eval-freq", type=int, default=DEFAULT_EVAL_FREQ, help="env steps")
     ap.add_argument("--eval-episodes", type=int, default=4, help="EvalCallback episodes")
@@ -78,7 +85,8 @@ def train(args: argparse.Namespace) -> TrainingRun:
     torch.set_num_threads(1)
     if not 0 <= args.seed < MAX_TRAIN_SEED:
         raise ValueError(f"--seed must be in [0, {MAX_TRAIN_SEED}), got {args.seed}")
-    hp = load_hyperparams(args.env, parse_overrides(args.hyperparams), args.hyperparams_file)
+    hp_key = args.env if not args.variant else f"{args.env}-{args.variant}"
+    hp = load_hyperparams(hp_key, parse_overrides(args.hyperparams), args.hyperparams_file)
     n_envs = int(hp["n_envs"])
     timesteps = int(args.timesteps if args.timesteps is not None else float(hp["n_timesteps"]))
     frame_stack = int(hp["frame_stack"])
@@ -163,6 +171,8 @@ def train(args: argparse.Namespace) -> TrainingRun:
         "env_id": args.env,
         "command": "python -m agents.train " + shlex.join(args.argv),
         "seed": args.seed,
+        "hyperparams_key": hp_key,
+        "variant": args.variant,
         "init_from": args.init_from,
         "train_seeds": [args.seed, args.seed + n_envs - 1],
         "eval_callback_seeds": [eval_seed, eval_seed + args.eval_episodes - 1],

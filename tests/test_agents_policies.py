@@ -71,3 +71,39 @@ def test_shipped_policies_say_what_they_are():
         assert meta["action_mode"] == "residual_prior" and "RESIDUAL" in meta["action"]
         if meta["prior"].get("k_p"):
             assert "PD controller plus feedforward" in meta["action"]
+
+
+# ---------------------------------------------------------------- plain PPO (no physics prior)
+PLAIN_ENV = "WedgeClutch-v0"
+#: held-out seeds for the plain policy (the first of the stored 20-episode block)
+PLAIN_SEEDS = SEEDS[:5]
+#: regression bound on the shipped plain policy's mean rmse_pct over PLAIN_SEEDS: what it reached
+#: (policy.json "evaluation") plus a margin; NOT the 5 % target, which plain PPO does not meet
+PLAIN_RMSE_MEAN_BOUND = 20.0
+
+
+def test_plain_policy_loads_by_name_and_variant():
+    assert PLAIN_ENV in shipped_policies("plain")
+    assert "plain" not in shipped_policies()  # the default list is unchanged
+    a = load_policy(f"plain/{PLAIN_ENV}")
+    b = load_policy(PLAIN_ENV, variant="plain")
+    assert a.spec.source == b.spec.source != load_policy(PLAIN_ENV).spec.source
+    meta = a.spec.meta
+    assert meta["env_id"] == PLAIN_ENV
+    assert meta["action_mode"] == "direct" and meta["prior"] is None and a.spec.prior is None
+    assert meta["notes"].startswith("plain PPO, no prior")
+    with pytest.raises(ValueError, match="variant"):
+        load_policy(PLAIN_ENV, variant="no-such-variant")
+    with pytest.raises(FileNotFoundError, match="no policy"):
+        load_policy("plain/NoSuchEnv-v0")
+
+
+def test_plain_policy_on_held_out_seeds():
+    ctrl = load_policy(PLAIN_ENV, variant="plain")
+    lo, hi = ctrl.spec.meta["train_seeds"]
+    assert hi < MAX_TRAIN_SEED and min(PLAIN_SEEDS) > hi >= lo
+    summary, metrics = evaluate_controller(ctrl, PLAIN_ENV, PLAIN_SEEDS, ctrl.spec.env_kwargs)
+    stored = ctrl.spec.meta["evaluation"]["rmse_pct_per_episode"][: len(PLAIN_SEEDS)]
+    np.testing.assert_allclose([m.rmse_pct for m in metrics], stored, atol=2e-3)
+    assert summary["self_lock"] == 0 and summary["overload"] == 0
+    assert summary["rmse_pct_mean"] < PLAIN_RMSE_MEAN_BOUND, summary

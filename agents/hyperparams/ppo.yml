@@ -97,3 +97,37 @@ WedgeClutchRandom-v0:
   # force sensor shows contact; PD feedback dominates the centre-of-range feedforward
   # (k_F of 8 deg, 0.12 is 1.25e-4 A/N; over the ranges the true one is -2.1e-4 .. 4.7e-4)
   prior: "dict(k_p=2.0e-2, k_d=5.0e-4, brake_fraction=0.9, fill_alpha_deg=9.0, creep_speed=60.0)"
+
+# ---------------------------------------------------------------- plain PPO (no physics prior)
+# `python -m agents.train --env WedgeClutch-v0 --variant plain ...` reads `<env>-plain`.
+# The action is the current command itself (no prior, no feedforward), the env's default
+# sensors observation. What made it learn to engage (agents/README.md, "Plain PPO"):
+# - use_sde (gSDE, noise resampled every sde_sample_freq = 100 steps = 100 ms): white Gaussian
+#   noise at 1 kHz is low-passed away by the motor inertia and never closes the 2 mm clearance;
+#   with i.i.d. noise (log_std_init -1) the policy stayed at home (75 % rmse) for 750k steps;
+# - gamma 0.995 (~200 ms horizon: the fill takes ~0.18 s before any force appears);
+# - env_kwargs: on_zeno='truncate' (rare chattering steps under exploration end the episode
+#   instead of raising); reward_clip=2.0 (per-step cost clip, default 4; the termination
+#   penalty is clip x steps left, so an overload still costs at least twice staying at home
+#   for the rest of the episode: a crash never pays, but the fear of one is halved).
+WedgeClutch-v0-plain:
+  n_envs: 32
+  n_timesteps: 5.0e6
+  policy: MlpPolicy
+  n_steps: 512
+  batch_size: 4096
+  gamma: 0.995
+  gae_lambda: 0.95
+  learning_rate: lin_3e-4
+  ent_coef: 0.0
+  vf_coef: 0.5
+  clip_range: 0.2
+  n_epochs: 10
+  max_grad_norm: 0.5
+  use_sde: true
+  sde_sample_freq: 100
+  normalize: "dict(norm_obs=True, norm_reward=True, clip_obs=10.0, clip_reward=1000.0)"
+  policy_kwargs: "dict(log_std_init=-2.5, net_arch=dict(pi=[128, 128], vf=[128, 128]), activation_fn=nn.Tanh, ortho_init=True)"
+  env_kwargs: "dict(on_zeno='truncate', reward_clip=2.0)"
+  frame_stack: 1
+  residual: false
