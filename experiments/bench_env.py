@@ -55,9 +55,10 @@ def _engaging_policy(obs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
 
 def _vector_rate(
     env_id: str, num_envs: int, seconds: float, policy: str = "random", **kwargs
-) -> tuple[float, float, float]:
+) -> tuple[float, float, float, float]:
     """(env-steps per second of ``step()`` alone, share of env-steps flagged by the kernel's
-    screen, share redone by ``advance``) of ``make_vec(env_id, num_envs)``."""
+    screen, share with a switch located by the batched locator, share redone by ``advance``)
+    of ``make_vec(env_id, num_envs)``."""
     env = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)
     obs, _ = env.reset(seed=0)
     env.action_space.seed(0)
@@ -65,7 +66,7 @@ def _vector_rate(
     actions = [env.action_space.sample() for _ in range(64)]
     kernel = getattr(env.unwrapped, "kernel", None)
     steps, busy = 0, 0.0
-    start = (kernel.n_flagged, kernel.n_slow) if kernel is not None else (0, 0)
+    start = (kernel.n_flagged, kernel.n_batched, kernel.n_slow) if kernel is not None else None
     # the wedge envs run whole episodes (events cluster early in an episode), CartPole a budget
     episode = getattr(env.unwrapped, "max_episode_steps", 0) if kernel is not None else 0
     while busy < seconds if kernel is None else steps < episode + 1:
@@ -82,12 +83,13 @@ def _vector_rate(
                 break
     env.close()
     if kernel is None:
-        return steps * num_envs / busy, float("nan"), float("nan")
+        return steps * num_envs / busy, float("nan"), float("nan"), float("nan")
     total = steps * num_envs
     return (
         total / busy,
         (kernel.n_flagged - start[0]) / total,
-        (kernel.n_slow - start[1]) / total,
+        (kernel.n_batched - start[1]) / total,
+        (kernel.n_slow - start[2]) / total,
     )
 
 
@@ -116,24 +118,26 @@ def main(argv: list[str] | None = None) -> str:
 
     lines += ["", "## Vector env (make_vec, vector_entry_point), env-steps/s of step()", ""]
     lines += [
-        "| envs | CartPoleVectorEnv | WedgeClutch-v0 | ratio | no info | ratio "
-        "| flagged / redone | engaging policy | flagged / redone | Random-v0 no info "
-        "| no switches |",
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| envs | CartPoleVectorEnv | random actions | ratio | no info | ratio "
+        "| flagged / located / advance | engaging policy | ratio | flagged / located / advance "
+        "| Random-v0 no info | no switches |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for n in args.sizes:
-        cart, _, _ = _vector_rate("CartPole-v1", n, args.seconds)
-        full, _, _ = _vector_rate("WedgeClutch-v0", n, args.seconds)
-        lean, flag, slow = _vector_rate("WedgeClutch-v0", n, args.seconds, full_info=False)
-        eng, eflag, eslow = _vector_rate(
+        cart = _vector_rate("CartPole-v1", n, args.seconds)[0]
+        full = _vector_rate("WedgeClutch-v0", n, args.seconds)[0]
+        lean, flag, loc, slow = _vector_rate("WedgeClutch-v0", n, args.seconds, full_info=False)
+        eng, eflag, eloc, eslow = _vector_rate(
             "WedgeClutch-v0", n, args.seconds, policy="engaging", full_info=False
         )
-        rand, _, _ = _vector_rate("WedgeClutchRandom-v0", n, args.seconds, full_info=False)
-        hold, _, _ = _vector_rate("WedgeClutch-v0", n, args.seconds, "hold", full_info=False)
+        rand = _vector_rate("WedgeClutchRandom-v0", n, args.seconds, full_info=False)[0]
+        hold = _vector_rate("WedgeClutch-v0", n, args.seconds, "hold", full_info=False)[0]
         lines.append(
             f"| {n} | {cart:,.0f} | {full:,.0f} | {full / cart:.2f} | {lean:,.0f} | "
-            f"{lean / cart:.2f} | {100 * flag:.2f} / {100 * slow:.2f} % | {eng:,.0f} | "
-            f"{100 * eflag:.2f} / {100 * eslow:.2f} % | {rand:,.0f} | {hold:,.0f} |"
+            f"{lean / cart:.2f} | {100 * flag:.2f} / {100 * loc:.2f} / {100 * slow:.3f} % | "
+            f"{eng:,.0f} | {eng / cart:.2f} | "
+            f"{100 * eflag:.2f} / {100 * eloc:.2f} / {100 * eslow:.3f} % | {rand:,.0f} | "
+            f"{hold:,.0f} |"
         )
     lines += [
         "",
@@ -141,9 +145,11 @@ def main(argv: list[str] | None = None) -> str:
         "1024 envs and >= 2e6 env-steps/s at 4096 envs. Random actions are uniform in [-1, 1] "
         "(the wedge chatters between its home stop and free motion: about 1 % of env-steps "
         "switch mode); 'engaging policy' is a noisy force P controller (contact, tracking, "
-        "separations). 'flagged': env-steps whose kernel screen saw a possible switch; "
-        "'redone': those that passed the second screen and were stepped by the exact "
-        "event-locating integrator (`advance`), one env at a time. 'no info': full_info=False "
+        "separations; 'ratio' always to CartPoleVectorEnv at the same size). 'flagged': "
+        "env-steps whose kernel screen saw a possible switch; 'located': those whose switch the "
+        "batched event locator (`wedge_env.batch.EventLocator`, all flagged envs of a step at "
+        "once) located; 'advance': those left to the exact scalar integrator (`advance`, one "
+        "env at a time: several switches in a step, grazes). 'no info': full_info=False "
         "(only info['termination'], what the SB3 adapter uses); the other column builds every "
         "key of the single env's info. 'no switches': zero current from home (the clutch stays "
         "on its stop: the kernel product alone, no event). Only env.step() is timed (not the "

@@ -141,7 +141,6 @@ class WedgeClutchVectorEnv(VectorEnv):
         self._u = np.zeros(n)
         self._F = np.zeros(n)
         self._grid_t = np.zeros((cfg.grid_length, n))  # F_ref(k dt) [N], time-major
-        self._grid_obs = np.zeros((cfg.grid_length, n), np.float32)  # as observed
         self._uniform = True  # all envs in one mode
         self._grid = np.zeros((n, cfg.grid_length)) if self.full_info else None
         self._inv_scale = np.ones(n)
@@ -178,7 +177,6 @@ class WedgeClutchVectorEnv(VectorEnv):
             self.kernel.set_envs(idx, [ep.params for ep in eps])
         grids = np.array([ep.grid for ep in eps])  # (n, L): written column-wise in one go
         self._grid_t[:, idx] = grids.T
-        self._grid_obs[:, idx] = ref_obs_values(grids).T
         if self._grid is not None:
             self._grid[idx] = grids
         if self._noise_t is not None:
@@ -327,11 +325,12 @@ class WedgeClutchVectorEnv(VectorEnv):
     # ------------------------------------------------------------------ pieces
     def _observe(self) -> np.ndarray:
         """Observations (N, d) float32 (a transposed view of a fresh (d, N) array)."""
+        # the reference part, made observation entries here (not for the whole grid at reset)
         if self._sync is not None:
-            refo = self._grid_obs[min(self._sync, self._n_ref) + self._offsets]
+            refo = ref_obs_values(self._grid_t[min(self._sync, self._n_ref) + self._offsets])
         else:
             kr = np.minimum(self._k, self._n_ref)
-            refo = self._grid_obs[kr[None, :] + self._offsets[:, None], self._arange]
+            refo = ref_obs_values(self._grid_t[kr[None, :] + self._offsets[:, None], self._arange])
         out = np.empty((self._obs_dim, self.num_envs), np.float32).T
         Zt = self._Zt
         if self._sensors:
