@@ -93,3 +93,40 @@ def test_vector_env_locates_most_switches_batched():
     assert k.n_batched > 20 and k.n_slow <= 0.1 * k.n_batched, (k.n_batched, k.n_slow)
     X, M, st = k.locator.advance(np.zeros((0, 8)), np.zeros(0, dtype=np.intp))
     assert X.shape == (0, 6) and len(M) == len(st) == 0
+
+
+def test_per_env_locator_equals_advance():
+    """With per-env parameters (randomised envs) the locator uses each env's own batched
+    discretisation and agrees with ``advance`` on that env's ``Discretisation``."""
+    from wedge_env.batch import BatchKernel
+
+    rng = np.random.default_rng(11)
+    params = [
+        WedgeClutchParams(alpha_deg=float(a), mu_c=float(m))
+        for a, m in zip(rng.uniform(6, 10, 4), rng.uniform(0.10, 0.14, 4), strict=True)
+    ]
+    kernel = BatchKernel(len(params), H)
+    kernel.set_envs(np.arange(len(params)), params)
+    Z, modes, envs, discs = [], [], [], []
+    for i, p in enumerate(params):
+        start = "home" if i % 2 else "contact"
+        disc, cases = _flagged_cases(p, start, lambda r: float(r.uniform(-5, 5)), rng, 150, 3)
+        discs.append(disc)
+        Z += [z for z, _ in cases]
+        modes += [m for _, m in cases]
+        envs += [i] * len(cases)
+    Z, modes, envs = np.array(Z), np.array(modes), np.array(envs)
+    loc = kernel.locator
+    X, M, status = loc.advance(Z, modes.copy(), envs)
+    for i in np.flatnonzero(status != FALLBACK):
+        events: list = []
+        x_ref, m_ref = advance(discs[envs[i]], Z[i, :6], modes[i], Z[i, 6], H, 0.0, events)
+        assert M[i] == m_ref, (i, events)
+        scale = 1.0 + np.abs(x_ref)
+        np.testing.assert_allclose(X[i] / scale, x_ref / scale, rtol=0, atol=1e-9)
+        if status[i] == LOCATED:
+            assert abs(loc.last_times[i] - events[0][0]) <= 1e-11
+        else:
+            assert not events
+    counts = np.bincount(status, minlength=3)
+    assert counts[LOCATED] >= 20 and counts[FALLBACK] < 0.25 * len(Z), counts

@@ -33,6 +33,8 @@ from scipy.linalg import expm
 from .integrator import (
     EVENT_TOL,
     GRAZE_ROUNDING,
+    TAYLOR_MAX_ORDER,
+    TAYLOR_RADIUS,
     Discretisation,
     ZenoError,
     _poly_root,
@@ -117,6 +119,12 @@ def mode_kernels(disc: Discretisation, h: float) -> tuple[np.ndarray, ...]:
 def stacked_kernels(params: Sequence[WedgeClutchParams], h: float, n_sub: int) -> np.ndarray:
     """Kernels of many parameter sets, ``(5, n, kernel_rows(n_sub), 8)``, discretised in one
     batch (``scipy.linalg.expm`` on the stack of all modes of all sets)."""
+    return _stacked(params, h, n_sub)[0]
+
+
+def _stacked(params: Sequence[WedgeClutchParams], h: float, n_sub: int):
+    """:func:`stacked_kernels`, and the modes, ``M`` (augmented), ``expm(M h / n_sub)`` and
+    ``expm(M h)`` of every set (the last three ``(n, 5, 8, 8)``)."""
     modes = [build_modes(p) for p in params]
     n = len(params)
     delta = np.full(n, h / n_sub)
@@ -131,7 +139,7 @@ def stacked_kernels(params: Sequence[WedgeClutchParams], h: float, n_sub: int) -
     out = np.empty((N_MODES, n, kernel_rows(n_sub), 8))
     for mode in range(N_MODES):
         out[mode] = _compose([ms[mode] for ms in modes], powers[:, mode], delta, out.shape[2])
-    return out
+    return out, modes, aug, E, flow_h
 
 
 @dataclass(frozen=True)
@@ -224,6 +232,7 @@ class BatchKernel:
         self.last_slow = _EMPTY
         self.params: list[WedgeClutchParams | None] = [None] * n
         self._discs: list[Discretisation | None] = [disc] * n
+        self._modes: list[tuple[AffineMode, ...] | None] = [None] * n
         if disc is not None:
             self.kernels = mode_kernels(disc, h)
             self.locator: EventLocator | None = EventLocator(disc, h)
@@ -252,7 +261,9 @@ class BatchKernel:
     def modes(self, i: int):
         """Env ``i``'s affine modes."""
         d = self._discs[i]
-        return d.modes if d is not None else build_modes(self.params[i])
+        if d is not None:
+            return d.modes
+        return self._modes[i] if self._modes[i] is not None else build_modes(self.params[i])
 
     def set_envs(self, idx: np.ndarray, params: Sequence[WedgeClutchParams]) -> None:
         """Per-env parameters: discretise envs ``idx`` for ``params`` (batched)."""
@@ -265,9 +276,14 @@ class BatchKernel:
             self.n_sub = Discretisation(params[0]).n_sub(self.h)
             self.stack = np.zeros((N_MODES, self.n, kernel_rows(self.n_sub), 8))
             self.stack[:, :, HEAD:, 7] = -1.0
-        self.stack[:, idx] = stacked_kernels(params, self.h, self.n_sub)
-        for i, p in zip(idx.tolist(), params, strict=True):
+        K, modes, aug, E, flow_h = _stacked(params, self.h, self.n_sub)
+        self.stack[:, idx] = K
+        if self.locator is None:
+            self.locator = PerEnvLocator(self.n, self.h, self.n_sub, modes[0])
+        self.locator.set(idx, params, modes, aug, E, flow_h)
+        for i, p, ms in zip(idx.tolist(), params, modes, strict=True):
             self.params[i] = p
+            self._modes[i] = ms
             self._discs[i] = None
 
     def _products(self, Zt: np.ndarray, idx: np.ndarray | None, m: int) -> np.ndarray:
@@ -340,13 +356,17 @@ class BatchKernel:
         self.n_flagged += len(where)
         if self.locator is not None:
             # the integrator's screen, and the common one-switch steps located, batched
-            X, M, status = self.locator.advance(Z0, mode[where])
+            X, M, status = self.locator.advance(Z0, mode[where], None if self.shared else where)
             hit = status == LOCATED
             if hit.any():
                 done = where[hit]
                 Zt[:6, done] = X[hit].T
                 mode[done] = M[hit]
-                F[done] = self._forces(X[hit], M[hit])
+                if self.shared:
+                    F[done] = self._forces(X[hit], M[hit])
+                else:
+                    for i, x, m in zip(done.tolist(), X[hit], M[hit].tolist(), strict=True):
+                        F[i] = output_force(self._modes[i], m, x)
                 self.n_batched += len(done)
             keep = status != DISMISSED
             slow = status == FALLBACK
@@ -488,19 +508,31 @@ class EventLocator:
         self.K = self.taylor.shape[1]
         self.last_times = np.empty(0)
 
-    def _local(self, z: np.ndarray, modes: np.ndarray) -> np.ndarray:
+    def _local(self, z: np.ndarray, modes: np.ndarray, envs) -> np.ndarray:
         """``(n, K, 8)``: the Taylor coefficients of the flow from the rows ``z`` (n, 8)."""
         W = (z @ self._taylor_all).reshape(len(z), N_MODES, self.K, 8)
         return W[np.arange(len(z)), modes]
 
-    def _guards(self, z: np.ndarray, modes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Guards and rates ``(n, n_sub + 1, N_GUARDS)`` at the samples from the rows ``z``."""
+    def _guards(self, z: np.ndarray, modes: np.ndarray, envs):
+        """Guards and rates ``(n, n_sub + 1, N_GUARDS)`` at the samples from the rows ``z``,
+        and ``flow(sel, k)``: the states ``(len(sel), 8)`` after ``k`` sub-intervals."""
         gd = (z @ self._samples_all).reshape(len(z), N_MODES, self.n_sub + 1, 2 * N_GUARDS)
         gd = gd[np.arange(len(z)), modes]
-        return gd[:, :, :N_GUARDS], gd[:, :, N_GUARDS:]
+
+        def flow(sel: np.ndarray, k: np.ndarray) -> np.ndarray:
+            return np.matmul(self.powers[modes[sel], k], z[sel, :, None])[..., 0]
+
+        return gd[:, :, :N_GUARDS], gd[:, :, N_GUARDS:], flow
+
+    def _rows(self, modes: np.ndarray, envs) -> np.ndarray:
+        """``(n, 2 N_GUARDS, 8)``: guard and rate rows of the modes."""
+        return self.rows[modes]
+
+    def _transition(self, env: int, mode: int, kind: int, x: np.ndarray):
+        return _transition(self.disc.params, self.disc.modes, mode, kind, x)[:2]
 
     def advance(
-        self, Z: np.ndarray, modes: np.ndarray
+        self, Z: np.ndarray, modes: np.ndarray, envs: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Step the rows ``Z = [x, I, 1]`` (n, 8) in ``modes`` (n,) by ``h``
         (``last_times``: the located switch times [s] from the step's start, NaN elsewhere).
@@ -515,14 +547,14 @@ class EventLocator:
         new_modes = modes.copy()
         ok = np.zeros(n, dtype=np.int8)  # FALLBACK
         self.last_times = np.full(n, np.nan)
-        g, d = self._guards(Z, modes)
+        g, d, flow = self._guards(Z, modes, envs)
         act = self.active[modes][:, None, :]
         cand = _candidates(g, d, delta, act)  # (n, n_sub, ng)
         per_k = cand.sum(axis=2)  # (n, n_sub)
         has = per_k.any(axis=1)
         if not has.all():  # no guard can switch: the unswitched end state, as advance
             none = np.flatnonzero(~has)
-            X[none] = np.matmul(self.powers[modes[none], n_sub, :6], Z[none, :, None])[..., 0]
+            X[none] = flow(none, np.full(len(none), n_sub))[:, :6]
             ok[none] = DISMISSED
         idx = np.flatnonzero(has)
         k = per_k[idx].argmax(axis=1)  # the first sub-interval with a candidate
@@ -532,9 +564,10 @@ class EventLocator:
             return X, new_modes, ok
         m0 = modes[idx]
         jg = cand[idx, k].argmax(axis=1)  # its guard
-        za = np.matmul(self.powers[m0, k], Z[idx, :, None])[..., 0]  # at the sub-interval start
-        W = self._local(za, m0)
-        row = self.rows[m0, jg]  # (n, 8)
+        e0 = None if envs is None else envs[idx]
+        za = flow(idx, k)  # at the sub-interval start
+        W = self._local(za, m0, e0)
+        row = self._rows(m0, e0)[np.arange(len(idx)), jg]  # (n, 8)
         C = np.matmul(W, row[:, :, None])[..., 0]  # (n, K): the guard's series
         lpow = delta ** np.arange(K, dtype=float)
         absC = np.matmul(np.abs(W), np.abs(row)[:, :, None])[..., 0]
@@ -556,19 +589,20 @@ class EventLocator:
         rest = delta - tau
         simple &= rest > EVENT_TOL
         idx, k, jg, m0, W = idx[simple], k[simple], jg[simple], m0[simple], W[simple]
+        e0 = None if envs is None else envs[idx]
         tau, rest = tau[simple], rest[simple]
         if not len(idx):
             return X, new_modes, ok
         ze = np.matmul(_pows(tau, K)[:, None, :], W)[:, 0]  # the state at the switch
-        p, dm = self.disc.params, self.disc.modes
         m1 = np.empty(len(idx), dtype=np.intp)
         kinds = self.kinds[m0, jg].tolist()
-        for r, (mr, kr) in enumerate(zip(m0.tolist(), kinds, strict=True)):
-            m1[r], ze[r, :6], _ = _transition(p, dm, mr, kr, ze[r, :6])
+        env_list = idx.tolist() if envs is None else e0.tolist()
+        for r, (er, mr, kr) in enumerate(zip(env_list, m0.tolist(), kinds, strict=True)):
+            m1[r], ze[r, :6] = self._transition(er, mr, kr, ze[r, :6])
         # the rest of the sub-interval in the new mode: no second switch?
-        W2 = self._local(ze, m1)
+        W2 = self._local(ze, m1, e0)
         zb = np.matmul(_pows(rest, K)[:, None, :], W2)[:, 0]
-        R = self.rows[m1]  # (n, 2 ng, 8)
+        R = self._rows(m1, e0)  # (n, 2 ng, 8)
         ra = np.matmul(R, ze[:, :, None])[..., 0]
         rb = np.matmul(R, zb[:, :, None])[..., 0]
         g2 = np.stack([ra[:, :ng], rb[:, :ng]], axis=1)
@@ -577,16 +611,85 @@ class EventLocator:
         again = _candidates(g2, d2, rest[:, None, None], act2).any(axis=(1, 2))
         # ... and none in the remaining whole sub-intervals (advance's outer loop)
         rem = n_sub - 1 - k
-        c2 = _candidates(*self._guards(zb, m1), delta, act2).any(axis=2)
+        g2, d2, flow2 = self._guards(zb, m1, e0)
+        c2 = _candidates(g2, d2, delta, act2).any(axis=2)
         c2 &= np.arange(n_sub)[None, :] < rem[:, None]
         again |= c2.any(axis=1)
         fine = ~again
         cols = idx[fine]
-        X[cols] = np.matmul(self.powers[m1[fine], rem[fine], :6], zb[fine, :, None])[..., 0]
+        X[cols] = flow2(np.flatnonzero(fine), rem[fine])[:, :6]
         new_modes[cols] = m1[fine]
         ok[cols] = LOCATED
         self.last_times[cols] = k[fine] * delta + tau[fine]
         return X, new_modes, ok
+
+
+class PerEnvLocator(EventLocator):
+    """:class:`EventLocator` for envs with their own parameters (``randomize``): the flows of
+    the flagged envs' modes are taken from their batched discretisation (``expm(M h/n_sub)``,
+    ``expm(M h)`` from :func:`stacked_kernels`, states at the samples by repeated products),
+    their local Taylor flows from ``M`` (``W_k = M W_{k-1} / k``), so no per-env
+    ``Discretisation`` is built. All envs share the sub-interval grid ``n_sub`` (as the
+    batched kernels do; the fallback ``advance`` checks it)."""
+
+    def __init__(self, n: int, h: float, n_sub: int, modes: Sequence[AffineMode]) -> None:
+        self.h, self.n_sub, self.delta = h, n_sub, h / n_sub
+        self.aug = np.zeros((n, N_MODES, 8, 8))
+        self.E = np.zeros((n, N_MODES, 8, 8))
+        self.Fh = np.zeros((n, N_MODES, 8, 8))
+        self.rows_env = np.zeros((n, N_MODES, 2 * N_GUARDS, 8))
+        self.params: list[WedgeClutchParams | None] = [None] * n
+        self.modes_env: list[tuple[AffineMode, ...] | None] = [None] * n
+        self.kinds = np.array([m.guard_kinds for m in modes])
+        self.active = self.kinds != G_NONE
+        # Taylor order for the largest local norm the integrator allows (TAYLOR_RADIUS)
+        order, term = 1, TAYLOR_RADIUS
+        while order < TAYLOR_MAX_ORDER and term > 1e-18:
+            order += 1
+            term *= TAYLOR_RADIUS / order
+        self.K = order + 1
+        self.last_times = np.empty(0)
+
+    def set(self, idx, params, modes, aug, E, flow_h) -> None:
+        """Envs ``idx`` now have ``params`` (their ``modes`` and matrices from ``_stacked``)."""
+        self.aug[idx], self.E[idx], self.Fh[idx] = aug, E, flow_h
+        g = np.zeros((len(idx), N_MODES, N_GUARDS, 8))
+        for r, ms in enumerate(modes):
+            for m, mode in enumerate(ms):
+                g[r, m, :, :6] = mode.G
+                g[r, m, :, 7] = mode.g0
+        self.rows_env[idx] = np.concatenate([g, np.matmul(g, aug)], axis=2)
+        for i, p, ms in zip(idx.tolist(), params, modes, strict=True):
+            self.params[i], self.modes_env[i] = p, ms
+
+    def _guards(self, z, modes, envs):
+        n, S = len(z), self.n_sub + 1
+        Em = self.E[envs, modes]
+        zs = np.empty((n, S, 8))
+        zs[:, 0] = z
+        for k in range(1, S - 1):
+            zs[:, k] = np.matmul(Em, zs[:, k - 1, :, None])[..., 0]
+        zs[:, S - 1] = np.matmul(self.Fh[envs, modes], z[:, :, None])[..., 0]
+        gd = np.matmul(zs, self.rows_env[envs, modes].transpose(0, 2, 1))  # (n, S, 2 ng)
+
+        def flow(sel: np.ndarray, k: np.ndarray) -> np.ndarray:
+            return zs[sel, k]
+
+        return gd[:, :, :N_GUARDS], gd[:, :, N_GUARDS:], flow
+
+    def _local(self, z, modes, envs):
+        M = self.aug[envs, modes]
+        W = np.empty((len(z), self.K, 8))
+        W[:, 0] = z
+        for k in range(1, self.K):
+            W[:, k] = np.matmul(M, W[:, k - 1, :, None])[..., 0] / k
+        return W
+
+    def _rows(self, modes, envs):
+        return self.rows_env[envs, modes]
+
+    def _transition(self, env, mode, kind, x):
+        return _transition(self.params[env], self.modes_env[env], mode, kind, x)[:2]
 
 
 _EMPTY = np.empty(0, dtype=np.intp)
@@ -596,6 +699,7 @@ __all__ = [
     "HEAD",
     "BatchKernel",
     "EventLocator",
+    "PerEnvLocator",
     "kernel_rows",
     "mode_kernels",
     "stacked_kernels",
