@@ -59,36 +59,41 @@ def _active(m: AffineMode) -> list[int]:
     return [j for j, k in enumerate(m.guard_kinds) if k != G_NONE]
 
 
-def _screen_rows(modes: Sequence[AffineMode], delta: np.ndarray) -> np.ndarray:
+def _screen_rows(
+    modes: Sequence[AffineMode], delta: np.ndarray, aug: np.ndarray | None = None
+) -> np.ndarray:
     """``(n, 2 g, 8)``: rows ``g + 2 delta g'`` then ``g - 2 delta g'`` of the active guards of
     one mode for ``n`` parameter sets (all with the same guard kinds) acting on ``z``."""
     act = _active(modes[0])
-    out = np.zeros((len(modes), 2 * len(act), 8))
-    for i, m in enumerate(modes):
-        g = np.zeros((len(act), 8))
-        g[:, :6] = m.G[act]
-        g[:, 7] = m.g0[act]
-        rate = g @ m.augmented  # d/dt (g z) = g M z
-        out[i, : len(act)] = g + 2.0 * delta[i] * rate
-        out[i, len(act) :] = g - 2.0 * delta[i] * rate
-    return out
+    g = np.zeros((len(modes), len(act), 8))
+    if act:
+        g[:, :, :6] = np.array([m.G[act] for m in modes])
+        g[:, :, 7] = np.array([m.g0[act] for m in modes])
+    if aug is None:
+        aug = np.array([m.augmented for m in modes])
+    rate = np.matmul(g, aug)  # d/dt (g z) = g M z
+    c = 2.0 * np.asarray(delta)[:, None, None]
+    return np.concatenate([g + c * rate, g - c * rate], axis=1)
 
 
 def _compose(
-    modes: Sequence[AffineMode], powers: np.ndarray, delta: np.ndarray, rows: int
+    modes: Sequence[AffineMode],
+    powers: np.ndarray,
+    delta: np.ndarray,
+    rows: int,
+    aug: np.ndarray | None = None,
 ) -> np.ndarray:
     """Kernels ``(n, rows, 8)`` of one mode for ``n`` parameter sets from the stacked powers
     ``E^k`` (``(n, n_sub + 1, 8, 8)``, the last one the flow over the whole step). Rows beyond
     the mode's own are padding that evaluates to -1 (never flags)."""
-    screen = _screen_rows(modes, delta)
+    screen = _screen_rows(modes, delta, aug)
     n, s = screen.shape[:2]
     n_samp = powers.shape[1]
     K = np.zeros((n, rows, 8))
     K[:, :6, :] = powers[:, -1, :6, :]
     K[:, 6, 6] = K[:, 7, 7] = 1.0  # I and 1 carried over exactly
     Faug = np.zeros((n, 1, 8))
-    for i, m in enumerate(modes):
-        Faug[i, 0, :6] = m.F
+    Faug[:, 0, :6] = np.array([m.F for m in modes])
     K[:, F_ROW, :] = np.matmul(Faug, powers[:, -1])[:, 0, :]  # F_n = F x + f0 at the end
     K[:, F_ROW, 7] += np.array([m.f0 for m in modes])
     for k in range(n_samp):
@@ -138,7 +143,9 @@ def _stacked(params: Sequence[WedgeClutchParams], h: float, n_sub: int):
     powers[:, :, n_sub] = flow_h
     out = np.empty((N_MODES, n, kernel_rows(n_sub), 8))
     for mode in range(N_MODES):
-        out[mode] = _compose([ms[mode] for ms in modes], powers[:, mode], delta, out.shape[2])
+        out[mode] = _compose(
+            [ms[mode] for ms in modes], powers[:, mode], delta, out.shape[2], aug[:, mode]
+        )
     return out, modes, aug, E, flow_h
 
 
