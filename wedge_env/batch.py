@@ -16,10 +16,16 @@ envs and :func:`wedge_env.simulate` share one integrator. The rows are built fro
 ``Discretisation.kernel`` (its powers ``E^k``).
 
 :class:`BatchKernel` does the same for ``N`` clutches with numpy arrays (states as columns):
-envs are grouped by mode, each group takes one matrix product, and only the flagged envs fall
-back to ``advance``. With per-env parameters the kernels are stacked per env and discretised in
-one batch at reset (:func:`stacked_kernels`: ``scipy.linalg.expm`` on the stack of all modes of
-all envs); each env's ``Discretisation`` for the fallback is built on first need.
+envs are grouped by mode, each group takes one matrix product. The flagged envs of a step go
+together to the :class:`EventLocator` (:class:`PerEnvLocator` under per-env parameters), which
+applies the integrator's screen to all of them at once and locates, batched, the switch of the
+common steps with one switch (home/open chatter, contact, separation, stick/slip): the same
+sub-interval, the same root on the same local Taylor flow (to ``EVENT_TOL``), the integrator's
+own transition law, and the integrator's screens of the rest of the step in the new mode. The
+rest (several candidate guards, grazes, a second switch: about 0.5 % of the flagged steps) is
+redone by ``advance``. With per-env parameters the kernels are stacked per env and discretised
+in one batch at reset (:func:`stacked_kernels`: ``scipy.linalg.expm`` on the stack of all modes
+of all envs); an env's ``Discretisation`` is built only if ``advance`` is needed for it.
 """
 
 from __future__ import annotations

@@ -2,12 +2,13 @@
 
 The native vector env of every registered id (``gymnasium.make_vec(id, num_envs=N)``). It runs
 the same task functions (:mod:`wedge_env.task`) and the same exact integrator as the single
-env: one kernel product per mode group and step (:class:`wedge_env.batch.BatchKernel`), with
-the envs whose sampled guards cross inside the step redone by ``advance``. Per-env parameters
-(``randomize``) are discretised in one batch at reset. Sub-env ``i`` reset with seed ``s + i``
-gives the same episodes as a single env reset with that seed (to rounding of the matrix
-products, about 1e-12 relative), so ``make_vec(id, N)`` and ``make_vec(id, N,
-vectorization_mode="sync")`` agree.
+env: one kernel product per mode group and step (:class:`wedge_env.batch.BatchKernel`), the
+switches of the flagged envs located in one batch (:class:`wedge_env.batch.EventLocator`, the
+integrator's screens, roots and transition law) and the rare hard steps redone by
+``advance``. Per-env parameters (``randomize``) are discretised in one batch at reset.
+Sub-env ``i`` reset with seed ``s + i`` gives the same episodes as a single env reset with that
+seed (to rounding of the matrix products, about 1e-12 relative), so ``make_vec(id, N)`` and
+``make_vec(id, N, vectorization_mode="sync")`` agree.
 
 Autoreset (``autoreset_mode``, ``metadata["autoreset_mode"]``): gymnasium 1.x ``NEXT_STEP``
 (default): the step after an episode ended ignores that env's action and returns its reset
