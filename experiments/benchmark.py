@@ -302,6 +302,24 @@ def ppo_policy_for(sc: Scenario, shipped: Sequence[str]) -> str:
     return RANDOM_POLICY
 
 
+#: the plain PPO policies (no prior): agents/policies/plain/<env-id>/
+PLAIN_PREFIX = "plain/"
+
+
+def plain_policy_for(sc: Scenario, shipped: Sequence[str]) -> str:
+    """The plain policy ``ppo-plain`` runs on ``sc``: the one of the scenario's env id when the
+    plant has that id's geometry and such a policy is shipped, else the 10 deg one."""
+    from agents.policy import resolve_policy_dir
+
+    if not sc.randomized and "alpha_deg" not in sc.env_kwargs:
+        try:
+            resolve_policy_dir(PLAIN_PREFIX + sc.env_id)
+            return PLAIN_PREFIX + sc.env_id
+        except (FileNotFoundError, ValueError):
+            pass
+    return PLAIN_PREFIX + "WedgeClutch-v0"
+
+
 def _ppo(
     policy_of: Callable[[Scenario, Sequence[str]], str], prior_only: bool = False
 ) -> Callable[[gym.Env, Scenario], Controller]:
@@ -381,6 +399,12 @@ CONTROLLERS: dict[str, ControllerSpec] = {
             "ppo-prior",
             _ppo(ppo_policy_for, prior_only=True),
             "the physics prior of the ppo policy alone (its learned residual set to zero)",
+        ),
+        ControllerSpec(
+            "ppo-plain",
+            _ppo(plain_policy_for),
+            "shipped plain PPO policy (no prior, no feedforward) of the scenario's id where one "
+            "is shipped, else the plain WedgeClutch-v0 one (trained at 10 deg)",
         ),
         ControllerSpec(
             "ppo-random",
