@@ -77,9 +77,11 @@ def test_shipped_policies_say_what_they_are():
 PLAIN_ENV = "WedgeClutch-v0"
 #: held-out seeds for the plain policy (the first of the stored 20-episode block)
 PLAIN_SEEDS = SEEDS[:5]
-#: regression bound on the shipped plain policy's mean rmse_pct over PLAIN_SEEDS: what it reached
-#: (policy.json "evaluation") plus a margin; NOT the 5 % target, which plain PPO does not meet
+#: regression bounds on the shipped plain policy's rmse_pct over PLAIN_SEEDS: what it reached
+#: (policy.json "evaluation": mean 14.4, max 17.5 on these 5 seeds; 16.0 / 32.2 on all 20) plus
+#: a margin; NOT the 5 % target, which plain PPO does not meet
 PLAIN_RMSE_MEAN_BOUND = 20.0
+PLAIN_RMSE_MAX_BOUND = 25.0
 
 
 def test_plain_policy_loads_by_name_and_variant():
@@ -91,7 +93,7 @@ def test_plain_policy_loads_by_name_and_variant():
     meta = a.spec.meta
     assert meta["env_id"] == PLAIN_ENV
     assert meta["action_mode"] == "direct" and meta["prior"] is None and a.spec.prior is None
-    assert meta["notes"].startswith("plain PPO, no prior")
+    assert meta["label"] == "plain PPO, no prior" and meta["notes"].startswith(meta["label"])
     with pytest.raises(ValueError, match="variant"):
         load_policy(PLAIN_ENV, variant="no-such-variant")
     with pytest.raises(FileNotFoundError, match="no policy"):
@@ -107,3 +109,4 @@ def test_plain_policy_on_held_out_seeds():
     np.testing.assert_allclose([m.rmse_pct for m in metrics], stored, atol=2e-3)
     assert summary["self_lock"] == 0 and summary["overload"] == 0
     assert summary["rmse_pct_mean"] < PLAIN_RMSE_MEAN_BOUND, summary
+    assert summary["rmse_pct_max"] < PLAIN_RMSE_MAX_BOUND, summary

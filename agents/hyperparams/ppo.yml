@@ -131,3 +131,27 @@ WedgeClutch-v0-plain:
   env_kwargs: "dict(on_zeno='truncate', reward_clip=2.0)"
   frame_stack: 1
   residual: false
+
+# 6.5 deg (the slip model is unstable): the same settings; the shipped plain policy was
+# warm-started from the plain WedgeClutch-v0 one (--init-from; agents/README.md).
+WedgeClutchUnstable-v0-plain:
+  n_envs: 32
+  n_timesteps: 5.0e6
+  policy: MlpPolicy
+  n_steps: 512
+  batch_size: 4096
+  gamma: 0.998
+  gae_lambda: 0.97
+  learning_rate: lin_3e-4
+  ent_coef: 0.0
+  vf_coef: 0.5
+  clip_range: 0.2
+  n_epochs: 10
+  max_grad_norm: 0.5
+  use_sde: true
+  sde_sample_freq: 100
+  normalize: "dict(norm_obs=True, norm_reward=True, clip_obs=10.0, clip_reward=1000.0)"
+  policy_kwargs: "dict(log_std_init=-2.5, net_arch=dict(pi=[128, 128], vf=[128, 128]), activation_fn=nn.Tanh, ortho_init=True)"
+  env_kwargs: "dict(on_zeno='truncate', reward_clip=2.0)"
+  frame_stack: 1
+  residual: false
