@@ -110,6 +110,9 @@ WedgeClutchRandom-v0:
 #   instead of raising); reward_clip=2.0 (per-step cost clip, default 4; the termination
 #   penalty is clip x steps left, so an overload still costs at least twice staying at home
 #   for the rest of the episode: a crash never pays, but the fear of one is halved).
+# The shipped plain policy (agents/policies/plain/WedgeClutch-v0) is this entry for 5M steps
+# (seed 21), continued for 8M steps (seed 22) with --init-from <stage 1 run>:best_rmse and
+# --hyperparams gamma=0.998 gae_lambda=0.97 (longer credit for the fill); see agents/README.md.
 WedgeClutch-v0-plain:
   n_envs: 32
   n_timesteps: 5.0e6
