@@ -62,6 +62,11 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def hyperparams_key(env_id: str, variant: str | None = None) -> str:
+    """The ``ppo.yml`` entry of a training: ``env_id``, or ``<env_id>-<variant>``."""
+    return f"{env_id}-{variant}" if variant else env_id
+
+
 @dataclass
 class TrainingRun:
     """What a training produced: the final model, its VecNormalize, the run record."""
@@ -85,7 +90,7 @@ def train(args: argparse.Namespace) -> TrainingRun:
     torch.set_num_threads(1)
     if not 0 <= args.seed < MAX_TRAIN_SEED:
         raise ValueError(f"--seed must be in [0, {MAX_TRAIN_SEED}), got {args.seed}")
-    hp_key = args.env if not args.variant else f"{args.env}-{args.variant}"
+    hp_key = hyperparams_key(args.env, args.variant)
     hp = load_hyperparams(hp_key, parse_overrides(args.hyperparams), args.hyperparams_file)
     n_envs = int(hp["n_envs"])
     timesteps = int(args.timesteps if args.timesteps is not None else float(hp["n_timesteps"]))

@@ -22,7 +22,7 @@ from agents.export import export_run, load_run  # noqa: E402
 from agents.hyperparams import load_hyperparams, parse_overrides, parse_python_literal  # noqa: E402
 from agents.policy import JSON_NAME, NPZ_NAME  # noqa: E402
 from agents.prior import PriorSpec, residual_action  # noqa: E402
-from agents.train import run  # noqa: E402
+from agents.train import build_parser, hyperparams_key, run  # noqa: E402
 
 BACKEND = ["--backend", "native"]
 TINY = ["n_envs=2", "n_steps=256", "batch_size=256", "n_epochs=2", "residual=false"]
@@ -70,6 +70,22 @@ def test_hyperparams_yaml_and_overrides():
         parse_overrides(["no_such_key=1"])
     with pytest.raises(ValueError, match="key=value"):
         parse_overrides(["gamma"])
+
+
+def test_plain_variant_hyperparams():
+    """``--variant plain`` reads ``<env>-plain``: plain PPO (no prior) with gSDE exploration."""
+    args = build_parser().parse_args(
+        ["--env", "WedgeClutch-v0", "--out", "x", "--variant", "plain"]
+    )
+    assert hyperparams_key(args.env, args.variant) == "WedgeClutch-v0-plain"
+    assert hyperparams_key("WedgeClutch-v0") == "WedgeClutch-v0"
+    for env_id in ("WedgeClutch-v0", "WedgeClutchUnstable-v0"):
+        hp = load_hyperparams(hyperparams_key(env_id, "plain"))
+        assert hp["residual"] is False and hp["use_sde"] is True and hp["frame_stack"] == 1
+        assert hp["env_kwargs"]["reward_clip"] == 2.0
+        assert load_hyperparams(env_id)["residual"] is True  # the default entries unchanged
+    with pytest.raises(ValueError, match="no hyperparameters"):
+        load_hyperparams(hyperparams_key("WedgeClutch-v0", "no-such-variant"))
 
 
 def test_training_saves_and_loads_bit_identically(tiny_run):
