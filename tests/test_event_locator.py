@@ -84,11 +84,12 @@ def test_vector_env_locates_most_switches_batched():
     ``advance``; an empty batch is fine."""
     import gymnasium as gym
 
-    env = gym.make_vec("WedgeClutch-v0", num_envs=64, full_info=False)
+    n = 512  # enough flagged envs per step for the locator (a few go to advance directly)
+    env = gym.make_vec("WedgeClutch-v0", num_envs=n, full_info=False)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
-    for _ in range(100):
-        env.step(rng.uniform(-1, 1, (64, 1)).astype(np.float32))
+    for _ in range(60):
+        env.step(rng.uniform(-1, 1, (n, 1)).astype(np.float32))
     k = env.unwrapped.kernel
     assert k.n_batched > 20 and k.n_slow <= 0.1 * k.n_batched, (k.n_batched, k.n_slow)
     X, M, st = k.locator.advance(np.zeros((0, 8)), np.zeros(0, dtype=np.intp))

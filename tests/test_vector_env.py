@@ -44,8 +44,12 @@ def _actions(rng, n):
         ("WedgeClutchRandom-v0", AutoresetMode.SAME_STEP),
     ],
 )
-def test_vector_equals_single_envs(env_id, mode):
+def test_vector_equals_single_envs(env_id, mode, monkeypatch):
     """The native env equals SyncVectorEnv of single envs with seeds seed + i (to rounding)."""
+    import wedge_env.batch
+
+    # every flagged env through the batched event locator (not only steps with many)
+    monkeypatch.setattr(wedge_env.batch, "SCALAR_UP_TO", 0)
     n = 4
     native = gym.make_vec(env_id, num_envs=n, autoreset_mode=mode, sensor_noise=10.0)
     sync = gym.make_vec(

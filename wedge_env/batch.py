@@ -57,6 +57,9 @@ HEAD = 9
 #: row of the end force
 F_ROW = 8
 IN_CONTACT_ARR = np.array(IN_CONTACT, dtype=bool)
+#: with a shared discretisation, at most this many flagged envs in a step are left to
+#: ``advance`` (one env takes ~70 us there, a call of the batched locator ~250 us and more)
+SCALAR_UP_TO = 4
 #: :meth:`EventLocator.advance` status: left to ``advance``, no switch possible, located
 FALLBACK, DISMISSED, LOCATED = 0, 1, 2
 
@@ -367,7 +370,7 @@ class BatchKernel:
         where = np.concatenate([w for w, _ in redo]) if len(redo) > 1 else redo[0][0]
         Z0 = np.concatenate([z for _, z in redo]) if len(redo) > 1 else redo[0][1]
         self.n_flagged += len(where)
-        if self.locator is not None:
+        if self.locator is not None and (not self.shared or len(where) > SCALAR_UP_TO):
             # the integrator's screen, and the common one-switch steps located, batched
             X, M, status = self.locator.advance(Z0, mode[where], None if self.shared else where)
             hit = status == LOCATED
