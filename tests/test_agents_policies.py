@@ -74,39 +74,45 @@ def test_shipped_policies_say_what_they_are():
 
 
 # ---------------------------------------------------------------- plain PPO (no physics prior)
-PLAIN_ENV = "WedgeClutch-v0"
-#: held-out seeds for the plain policy (the first of the stored 20-episode block)
+PLAIN_ENVS = ("WedgeClutch-v0", "WedgeClutchUnstable-v0")
+#: held-out seeds for the plain policies (the first of the stored 20-episode block)
 PLAIN_SEEDS = SEEDS[:5]
-#: regression bounds on the shipped plain policy's rmse_pct over PLAIN_SEEDS: what it reached
-#: (policy.json "evaluation": mean 14.4, max 17.5 on these 5 seeds; 16.0 / 32.2 on all 20) plus
-#: a margin; NOT the 5 % target, which plain PPO does not meet
-PLAIN_RMSE_MEAN_BOUND = 20.0
-PLAIN_RMSE_MAX_BOUND = 25.0
+#: regression bounds (mean, max) on the shipped plain policies' rmse_pct over PLAIN_SEEDS: what
+#: they reached (policy.json "evaluation") plus a margin; NOT the 5 % target, which plain PPO
+#: does not meet. Reached on these 5 seeds (all 20 in brackets), mean / max:
+#: WedgeClutch-v0 14.4 / 17.5 (16.0 / 32.2), WedgeClutchUnstable-v0 27.0 / 30.5 (28.4 / 38.2)
+PLAIN_RMSE_BOUNDS = {"WedgeClutch-v0": (20.0, 25.0), "WedgeClutchUnstable-v0": (33.0, 40.0)}
 
 
-def test_plain_policy_loads_by_name_and_variant():
-    assert PLAIN_ENV in shipped_policies("plain")
+@pytest.mark.parametrize("env_id", PLAIN_ENVS)
+def test_plain_policy_loads_by_name_and_variant(env_id):
+    assert env_id in shipped_policies("plain")
     assert "plain" not in shipped_policies()  # the default list is unchanged
-    a = load_policy(f"plain/{PLAIN_ENV}")
-    b = load_policy(PLAIN_ENV, variant="plain")
-    assert a.spec.source == b.spec.source != load_policy(PLAIN_ENV).spec.source
+    a = load_policy(f"plain/{env_id}")
+    b = load_policy(env_id, variant="plain")
+    assert a.spec.source == b.spec.source != load_policy(env_id).spec.source
     meta = a.spec.meta
-    assert meta["env_id"] == PLAIN_ENV
+    assert meta["env_id"] == env_id
     assert meta["action_mode"] == "direct" and meta["prior"] is None and a.spec.prior is None
     assert meta["label"] == "plain PPO, no prior" and meta["notes"].startswith(meta["label"])
+
+
+def test_plain_policy_loader_errors():
     with pytest.raises(ValueError, match="variant"):
-        load_policy(PLAIN_ENV, variant="no-such-variant")
+        load_policy("WedgeClutch-v0", variant="no-such-variant")
     with pytest.raises(FileNotFoundError, match="no policy"):
         load_policy("plain/NoSuchEnv-v0")
 
 
-def test_plain_policy_on_held_out_seeds():
-    ctrl = load_policy(PLAIN_ENV, variant="plain")
+@pytest.mark.parametrize("env_id", PLAIN_ENVS)
+def test_plain_policy_on_held_out_seeds(env_id):
+    ctrl = load_policy(env_id, variant="plain")
     lo, hi = ctrl.spec.meta["train_seeds"]
     assert hi < MAX_TRAIN_SEED and min(PLAIN_SEEDS) > hi >= lo
-    summary, metrics = evaluate_controller(ctrl, PLAIN_ENV, PLAIN_SEEDS, ctrl.spec.env_kwargs)
+    summary, metrics = evaluate_controller(ctrl, env_id, PLAIN_SEEDS, ctrl.spec.env_kwargs)
     stored = ctrl.spec.meta["evaluation"]["rmse_pct_per_episode"][: len(PLAIN_SEEDS)]
     np.testing.assert_allclose([m.rmse_pct for m in metrics], stored, atol=2e-3)
     assert summary["self_lock"] == 0 and summary["overload"] == 0
-    assert summary["rmse_pct_mean"] < PLAIN_RMSE_MEAN_BOUND, summary
-    assert summary["rmse_pct_max"] < PLAIN_RMSE_MAX_BOUND, summary
+    mean_bound, max_bound = PLAIN_RMSE_BOUNDS[env_id]
+    assert summary["rmse_pct_mean"] < mean_bound, summary
+    assert summary["rmse_pct_max"] < max_bound, summary
