@@ -80,8 +80,8 @@ PLAIN_SEEDS = SEEDS[:5]
 #: regression bounds (mean, max) on the shipped plain policies' rmse_pct over PLAIN_SEEDS: what
 #: they reached (policy.json "evaluation") plus a margin; NOT the 5 % target, which plain PPO
 #: does not meet. Reached on these 5 seeds (all 20 in brackets), mean / max:
-#: WedgeClutch-v0 14.4 / 17.5 (16.0 / 32.2), WedgeClutchUnstable-v0 27.0 / 30.5 (28.4 / 38.2)
-PLAIN_RMSE_BOUNDS = {"WedgeClutch-v0": (20.0, 25.0), "WedgeClutchUnstable-v0": (33.0, 40.0)}
+#: WedgeClutch-v0 14.4 / 17.5 (16.0 / 32.2), WedgeClutchUnstable-v0 17.2 / 19.7 (18.0 / 30.8)
+PLAIN_RMSE_BOUNDS = {"WedgeClutch-v0": (20.0, 25.0), "WedgeClutchUnstable-v0": (23.0, 26.0)}
 
 
 @pytest.mark.parametrize("env_id", PLAIN_ENVS)
