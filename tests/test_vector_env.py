@@ -75,7 +75,7 @@ def test_vector_equals_single_envs(env_id, mode, monkeypatch):
             np.testing.assert_allclose(r1[4][key], r2[4][key], rtol=1e-9, atol=1e-6, err_msg=key)
         for key in ("mode", "termination"):
             np.testing.assert_array_equal(r1[4][key], r2[4][key])
-        assert [p == q for p, q in zip(r1[4]["params"], r2[4]["params"], strict=True)]
+        assert all(p == q for p, q in zip(r1[4]["params"], r2[4]["params"], strict=True))
         if mode == AutoresetMode.SAME_STEP and "final_obs" in r2[4]:
             np.testing.assert_array_equal(r1[4]["_final_obs"], r2[4]["_final_obs"])
             for a_, b_ in zip(r1[4]["final_obs"], r2[4]["final_obs"], strict=True):
@@ -253,7 +253,7 @@ def test_zeno_error_raises_or_truncates(monkeypatch):
         for _ in range(steps):
             raising.step(a[0])
     vec = gym.make_vec("WedgeClutch-v0", num_envs=2, on_zeno="truncate")
-    vec.unwrapped.kernel.locator = None  # every switch through advance (one switch: no Zeno)
+    monkeypatch.setattr(batch, "SCALAR_UP_TO", 10**9)  # every switch through advance
     vec.reset(seed=0)
     for _ in range(steps):
         _, _, term, trunc, info = vec.step(a)

@@ -24,8 +24,10 @@ sub-interval, the same root on the same local Taylor flow (to ``EVENT_TOL``), th
 own transition law, and the integrator's screens of the rest of the step in the new mode. The
 rest (several candidate guards, grazes, a second switch: about 0.5 % of the flagged steps) is
 redone by ``advance``. With per-env parameters the kernels are stacked per env and discretised
-in one batch at reset (:func:`stacked_kernels`: ``scipy.linalg.expm`` on the stack of all modes
-of all envs); an env's ``Discretisation`` is built only if ``advance`` is needed for it.
+in one batch at reset (:func:`stacked_kernels`: the integrator's Pade-13 ``expm_pade`` on the
+stack of all modes of all envs); an env's ``Discretisation`` is built only if ``advance`` is
+needed for it. The screens use the integrator's one screen law (``may_cross``) and its switch
+laws (:func:`wedge_env.modes.transition`).
 """
 
 from __future__ import annotations
@@ -34,21 +36,28 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm
 
 from .integrator import (
     EVENT_TOL,
-    GRAZE_ROUNDING,
-    TAYLOR_MAX_ORDER,
     TAYLOR_RADIUS,
     Discretisation,
     ZenoError,
-    _poly_root,
-    _transition,
     advance,
-    output_force,
+    expm_pade,
+    may_cross,
+    poly_root,
+    taylor_order,
 )
-from .modes import G_NONE, IN_CONTACT, N_GUARDS, AffineMode, build_modes
+from .modes import (
+    G_NONE,
+    GRAZE_ROUNDING,
+    IN_CONTACT,
+    N_GUARDS,
+    AffineMode,
+    build_modes,
+    output_force,
+    transition,
+)
 from .params import WedgeClutchParams
 
 N_MODES = 5
@@ -132,7 +141,7 @@ def mode_kernels(disc: Discretisation, h: float) -> tuple[np.ndarray, ...]:
 
 def stacked_kernels(params: Sequence[WedgeClutchParams], h: float, n_sub: int) -> np.ndarray:
     """Kernels of many parameter sets, ``(5, n, kernel_rows(n_sub), 8)``, discretised in one
-    batch (``scipy.linalg.expm`` on the stack of all modes of all sets)."""
+    batch (``expm_pade`` on the stack of all modes of all sets)."""
     return _stacked(params, h, n_sub)[0]
 
 
@@ -143,8 +152,8 @@ def _stacked(params: Sequence[WedgeClutchParams], h: float, n_sub: int):
     n = len(params)
     delta = np.full(n, h / n_sub)
     aug = np.stack([[m.augmented for m in ms] for ms in modes])  # (n, 5, 8, 8)
-    flow_h = expm(aug * h)
-    E = expm(aug * (h / n_sub))
+    flow_h = _flows(aug, h)
+    E = _flows(aug, h / n_sub)
     powers = np.empty((n, N_MODES, n_sub + 1, 8, 8))
     powers[:, :, 0] = np.eye(8)
     for k in range(1, n_sub):
@@ -156,6 +165,44 @@ def _stacked(params: Sequence[WedgeClutchParams], h: float, n_sub: int):
             [ms[mode] for ms in modes], powers[:, mode], delta, out.shape[2], aug[:, mode]
         )
     return out, modes, aug, E, flow_h
+
+
+def _balance(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Diagonal balancing of a stack of square matrices by powers of two (the scaling of
+    LAPACK's ``gebal``, batched): ``Mb = D^-1 M D`` with ``D = diag(d)``; exact in floating
+    point. Returns ``(Mb, d)``."""
+    Mb = M.copy()
+    d = np.ones(M.shape[:-1])
+    n = M.shape[-1]
+    off = ~np.eye(n, dtype=bool)
+    for _ in range(40):
+        changed = False
+        for i in range(n):
+            c = np.sqrt((Mb[..., :, i] ** 2 * off[i]).sum(axis=-1))  # column i off the diagonal
+            r = np.sqrt((Mb[..., i, :] ** 2 * off[i]).sum(axis=-1))  # row i off the diagonal
+            ok = (c > 0.0) & (r > 0.0)
+            f = np.exp2(np.round(0.5 * np.log2(np.where(ok, r, 1.0) / np.where(ok, c, 1.0))))
+            better = ok & (c * f + r / f < 0.95 * (c + r))
+            if not better.any():
+                continue
+            changed = True
+            f = np.where(better, f, 1.0)
+            Mb[..., :, i] *= f[..., None]
+            Mb[..., i, :] /= f[..., None]
+            d[..., i] *= f
+        if not changed:
+            break
+    return Mb, d
+
+
+def _flows(aug: np.ndarray, h: float) -> np.ndarray:
+    """``expm(M h)`` of a stack of augmented mode matrices ``M`` (``(..., 8, 8)``), as
+    ``Discretisation.flow`` does it: balanced, the integrator's ``expm_pade``, rows without
+    dynamics (``I``, ``1``, held coordinates) kept exactly."""
+    Mb, d = _balance(aug)
+    E = expm_pade(Mb * h) * d[..., :, None] / d[..., None, :]
+    held = ~aug.any(axis=-1)  # (..., 8)
+    return np.where(held[..., None], np.eye(8), E)
 
 
 @dataclass(frozen=True)
@@ -192,10 +239,7 @@ def may_switch(screen: Screen, Z: np.ndarray) -> np.ndarray:
         return np.zeros(Z.shape[1], dtype=bool)
     Y = (screen.S @ Z).reshape(2, screen.n_samp, screen.n_act, -1)
     g, d = Y[0], Y[1]
-    ga, gb, da, db = g[:-1], g[1:], d[:-1], d[1:]
-    two = 2.0 * screen.delta
-    bulge = (da > 0.0) & (db < 0.0) & (np.minimum(ga + two * da, gb - two * db) > 0.0)
-    return ((gb > 0.0) | bulge).any(axis=(0, 1))
+    return may_cross(screen.delta, g[:-1], g[1:], d[:-1], d[1:]).any(axis=(0, 1))
 
 
 def guard_screens(disc: Discretisation, h: float) -> tuple[Screen, ...]:
@@ -203,32 +247,9 @@ def guard_screens(disc: Discretisation, h: float) -> tuple[Screen, ...]:
     return tuple(guard_screen(disc, m, h) for m in range(N_MODES))
 
 
-def step_one(
-    disc: Discretisation,
-    kernels: Sequence[np.ndarray],
-    screens: Sequence[Screen],
-    z: np.ndarray,
-    mode: int,
-    h: float,
-    t0: float = 0.0,
-) -> tuple[np.ndarray, int, float]:
-    """Advance one clutch by ``h`` [s] (``kernels``/``screens`` of ``disc`` for ``h``):
-    ``z = [x, I, 1]`` is updated in place. Returns ``(x_new, mode_new, F_n)``, ``x_new`` fresh.
-    """
-    y = kernels[mode] @ z
-    v = y.tolist()
-    if max(v[HEAD:]) > 0.0 and may_switch(screens[mode], z[:, None])[0]:
-        x, mode = advance(disc, z[:6], mode, z[6], h, t0)
-        z[:6] = x
-        return x.copy(), mode, output_force(disc.modes, mode, x)
-    x = y[:6]
-    z[:6] = x
-    f = v[F_ROW]
-    return x, mode, (f if f > 0.0 else 0.0)
-
-
 class BatchKernel:
-    """Steps ``N`` clutches at once (see the module docstring).
+    """The stepping engine of both envs: steps ``N`` clutches at once (see the module
+    docstring); :meth:`step_one` is its specialisation to one clutch (the single env).
 
     The states are columns: ``Zt`` is ``(8, N)`` with column ``i = [x_i, I_i, 1]``. ``disc``:
     one :class:`Discretisation` shared by all envs, or ``None`` for per-env parameters (set
@@ -249,17 +270,40 @@ class BatchKernel:
         self.params: list[WedgeClutchParams | None] = [None] * n
         self._discs: list[Discretisation | None] = [disc] * n
         self._modes: list[tuple[AffineMode, ...] | None] = [None] * n
+        self._locator: EventLocator | None = None
         if disc is not None:
             self.kernels = mode_kernels(disc, h)
-            self.locator: EventLocator | None = EventLocator(disc, h)
             self._F_rows = np.array([m.F for m in disc.modes])
             self._f0 = np.array([m.f0 for m in disc.modes])
             self.screens = guard_screens(disc, h)
             self.n_sub = disc.n_sub(h)
         else:
             self.n_sub = 0
-            self.locator = None
             self.stack = np.zeros((N_MODES, n, 0, 8))
+
+    @property
+    def locator(self) -> EventLocator | None:
+        """The batched event locator (built on first use under a shared discretisation)."""
+        if self._locator is None and self.shared:
+            self._locator = EventLocator(self._discs[0], self.h)
+        return self._locator
+
+    def step_one(self, z: np.ndarray, mode: int, t0: float = 0.0) -> tuple[np.ndarray, int, float]:
+        """:meth:`step` of one clutch (shared discretisation), as Python scalars: ``z = [x, I,
+        1]`` (8,) is updated in place. The kernel of ``mode`` gives the end state, force and
+        screen in one product; a flagged step that :func:`may_switch` keeps is redone by
+        ``advance``. Returns ``(x_new, mode_new, F_n)``, ``x_new`` a fresh array."""
+        y = self.kernels[mode] @ z
+        v = y.tolist()
+        if max(v[HEAD:]) > 0.0 and may_switch(self.screens[mode], z[:, None])[0]:
+            disc = self._discs[0]
+            x, mode = advance(disc, z[:6], mode, z[6], self.h, t0)
+            z[:6] = x
+            return x.copy(), mode, output_force(disc.modes, mode, x)
+        x = y[:6]
+        z[:6] = x
+        f = v[F_ROW]
+        return x, mode, (f if f > 0.0 else 0.0)
 
     def disc(self, i: int) -> Discretisation:
         """Env ``i``'s discretisation (built on first need under per-env parameters)."""
@@ -294,9 +338,9 @@ class BatchKernel:
             self.stack[:, :, HEAD:, 7] = -1.0
         K, modes, aug, E, flow_h = _stacked(params, self.h, self.n_sub)
         self.stack[:, idx] = K
-        if self.locator is None:
-            self.locator = PerEnvLocator(self.n, self.h, self.n_sub, modes[0])
-        self.locator.set(idx, params, modes, aug, E, flow_h)
+        if self._locator is None:
+            self._locator = PerEnvLocator(self.n, self.h, self.n_sub, modes[0])
+        self._locator.set(idx, params, modes, aug, E, flow_h)
         for i, p, ms in zip(idx.tolist(), params, modes, strict=True):
             self.params[i] = p
             self._modes[i] = ms
@@ -370,7 +414,7 @@ class BatchKernel:
         where = np.concatenate([w for w, _ in redo]) if len(redo) > 1 else redo[0][0]
         Z0 = np.concatenate([z for _, z in redo]) if len(redo) > 1 else redo[0][1]
         self.n_flagged += len(where)
-        if self.locator is not None and (not self.shared or len(where) > SCALAR_UP_TO):
+        if (not self.shared or len(where) > SCALAR_UP_TO) and self.locator is not None:
             # the integrator's screen, and the common one-switch steps located, batched
             X, M, status = self.locator.advance(Z0, mode[where], None if self.shared else where)
             hit = status == LOCATED
@@ -432,10 +476,7 @@ def _candidates(g: np.ndarray, d: np.ndarray, length, active: np.ndarray) -> np.
     ``d`` (``(n, n_samp, N_GUARDS)``) at the samples: ``(n, n_samp - 1, N_GUARDS)``.
     ``length``: the sub-interval length [s] (a float or ``(n, 1, 1)``); ``active``: ``(n, 1,
     N_GUARDS)``, the guards with a kind."""
-    ga, gb, da, db = g[:, :-1], g[:, 1:], d[:, :-1], d[:, 1:]
-    two = 2.0 * length
-    bulge = (da > 0.0) & (db < 0.0) & (np.minimum(ga + two * da, gb - two * db) > 0.0)
-    return ((gb > 0.0) | bulge) & active
+    return may_cross(length, g[:, :-1], g[:, 1:], d[:, :-1], d[:, 1:]) & active
 
 
 def _poly_roots(
@@ -545,7 +586,7 @@ class EventLocator:
         return self.rows[modes]
 
     def _transition(self, env: int, mode: int, kind: int, x: np.ndarray):
-        return _transition(self.disc.params, self.disc.modes, mode, kind, x)[:2]
+        return transition(self.disc.params, self.disc.modes, mode, kind, x)[:2]
 
     def advance(
         self, Z: np.ndarray, modes: np.ndarray, envs: np.ndarray | None = None
@@ -601,7 +642,7 @@ class EventLocator:
         if len(root):
             tau[root] = _poly_roots(C[root], delta, C[root, 0], gb[root])
             for r in root[np.isnan(tau[root])].tolist():  # slow ones: the integrator's own
-                tau[r] = _poly_root(C[r].tolist(), 0.0, delta, float(C[r, 0]), float(gb[r]))
+                tau[r] = poly_root(C[r].tolist(), 0.0, delta, float(C[r, 0]), float(gb[r]))
         rest = delta - tau
         simple &= rest > EVENT_TOL
         idx, k, jg, m0, W = idx[simple], k[simple], jg[simple], m0[simple], W[simple]
@@ -659,11 +700,7 @@ class PerEnvLocator(EventLocator):
         self.kinds = np.array([m.guard_kinds for m in modes])
         self.active = self.kinds != G_NONE
         # Taylor order for the largest local norm the integrator allows (TAYLOR_RADIUS)
-        order, term = 1, TAYLOR_RADIUS
-        while order < TAYLOR_MAX_ORDER and term > 1e-18:
-            order += 1
-            term *= TAYLOR_RADIUS / order
-        self.K = order + 1
+        self.K = taylor_order(TAYLOR_RADIUS) + 1
         self.last_times = np.empty(0)
 
     def set(self, idx, params, modes, aug, E, flow_h) -> None:
@@ -705,7 +742,7 @@ class PerEnvLocator(EventLocator):
         return self.rows_env[envs, modes]
 
     def _transition(self, env, mode, kind, x):
-        return _transition(self.params[env], self.modes_env[env], mode, kind, x)[:2]
+        return transition(self.params[env], self.modes_env[env], mode, kind, x)[:2]
 
 
 _EMPTY = np.empty(0, dtype=np.intp)
@@ -717,7 +754,8 @@ __all__ = [
     "EventLocator",
     "PerEnvLocator",
     "kernel_rows",
+    "guard_screens",
+    "may_switch",
     "mode_kernels",
     "stacked_kernels",
-    "step_one",
 ]

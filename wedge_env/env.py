@@ -9,42 +9,32 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .batch import guard_screens, mode_kernels, step_one
-from .integrator import Discretisation, ZenoError, output_force
-from .modes import MODE_KEYS
+from . import task
+from .batch import BatchKernel
+from .integrator import Discretisation
+from .modes import MODE_KEYS, output_force
 from .params import WedgeClutchParams
-from .task import (
-    INFO_PREVIEW_STEPS,
-    Episode,
-    TaskConfig,
-    make_config,
-    new_episode,
-    observation_space,
-    observe_sensors,
-    observe_state,
-    step_reward,
-    termination_penalty,
-)
+from .task import INFO_PREVIEW_STEPS, Episode, TaskConfig, make_config, observation_space
 from .threads import limit_blas_threads
 
 #: parameter sets whose discretisation an env keeps (nominal + a few randomised ones)
 DISC_CACHE_SIZE = 8
+#: dtype kinds accepted as actions: bool, complex, strings and objects are refused
+REAL_KINDS = ("f", "i", "u")
 
 
 def action_to_unit(action: Any) -> float:
-    """The action as a float in ``[-1, 1]`` (clipped); non-finite or misshaped -> ValueError."""
-    if type(action) is np.ndarray and action.size == 1:
+    """The action as a float in ``[-1, 1]`` (clipped); not real, non-finite or misshaped ->
+    ValueError."""
+    if type(action) is np.ndarray and action.size == 1 and action.dtype.kind in REAL_KINDS:
         a = float(action.item())
     else:
-        try:
-            arr = np.asarray(action, dtype=float).reshape(-1)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(
-                f"action must be a number or shape (1,) array, got {action!r}"
-            ) from exc
+        arr = np.asarray(action) if not isinstance(action, str | bytes) else None
+        if arr is None or arr.dtype.kind not in REAL_KINDS:
+            raise ValueError(f"action must be a real number or shape (1,) array, got {action!r}")
         if arr.size != 1:
             raise ValueError(f"action must have shape (1,), got {np.shape(action)}")
-        a = float(arr[0])
+        a = float(arr.reshape(-1)[0])
     if not (-np.inf < a < np.inf):
         raise ValueError(f"action must be finite, got {action!r}")
     return -1.0 if a < -1.0 else (1.0 if a > 1.0 else a)
@@ -167,33 +157,28 @@ class WedgeClutchEnv(gym.Env):
         self.reference = None
         self.episode: Episode | None = None
         self._discs: OrderedDict = OrderedDict()
-        self._sensors = cfg.observation == "sensors"
-        self._weights = cfg.weights
+        self._engine_for(cfg.params)  # the nominal discretisation: bad step sizes fail here
         self._z = np.zeros(8)
         self._z[7] = 1.0
         self._history: dict[str, list] = {}
 
     # ------------------------------------------------------------------ discretisation cache
-    def _discretisation(self, params: WedgeClutchParams):
-        entry = self._discs.get(params)
-        if entry is None:
-            disc = Discretisation(params)
-            entry = (
-                disc,
-                mode_kernels(disc, self.control_dt),
-                guard_screens(disc, self.control_dt),
-            )
-            self._discs[params] = entry
+    def _engine_for(self, params: WedgeClutchParams) -> BatchKernel:
+        """The stepping engine (one clutch) of ``params`` (cached, least recently used)."""
+        engine = self._discs.get(params)
+        if engine is None:
+            engine = BatchKernel(1, self.control_dt, Discretisation(params), self.config.on_zeno)
+            self._discs[params] = engine
             if len(self._discs) > DISC_CACHE_SIZE:
                 self._discs.popitem(last=False)
         else:
             self._discs.move_to_end(params)
-        return entry
+        return engine
 
     @property
     def discretisation(self) -> Discretisation:
         """The exact discretisation of the episode's parameters."""
-        return self._disc
+        return self._engine.disc(0)
 
     @property
     def state(self) -> np.ndarray:
@@ -208,16 +193,18 @@ class WedgeClutchEnv(gym.Env):
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        ep = new_episode(self.config, self.np_random, options)
+        cfg = self.config
+        ep = task.initial(cfg, self.np_random, options)
         self.episode = ep
         self.params = ep.params
         self.reference = ep.reference
-        self._disc, self._kern, self._screens = self._discretisation(ep.params)
+        self._engine = self._engine_for(ep.params)
         self._z[:6] = ep.x0
         self._z[6] = 0.0
         self._mode = ep.mode0
         self._k = 0
         self._u = 0.0
+        self._done = False
         self._grid = ep.grid
         self._grid_list = ep.grid.tolist()
         self._ref_obs = ep.ref_obs
@@ -225,9 +212,13 @@ class WedgeClutchEnv(gym.Env):
         self._inv_scale = ep.inv_scale
         self._term_kind = ep.termination
         x = ep.x0.copy()
-        force = output_force(self._disc.modes, self._mode, x)
-        obs = self._observe(force, x, 0.0, 0)
-        info = self._info(0, x, force, 0.0, "")
+        force = output_force(self._engine.modes(0), self._mode, x)
+        encoder = None
+        if cfg.encoder_counts is not None:
+            self._enc = task.encoder_angle(cfg, x[0])
+            encoder = (self._enc, 0.0)  # no earlier reading: speed 0
+        obs = self._observe(force, x, 0.0, 0, encoder)
+        info = self._info(0.0, 0, x, force, 0.0, "")
         if self.render_mode is not None:
             self._history = {"t": [0.0], "F": [force], "ref": [info["reference"]], "I": [0.0]}
             self._history["mode"] = [self._mode]
@@ -236,41 +227,35 @@ class WedgeClutchEnv(gym.Env):
     def step(self, action: Any):
         if self.episode is None:
             raise RuntimeError("call reset() before step()")
+        if self._done:
+            raise RuntimeError("the episode terminated: call reset() before step()")
+        cfg = self.config
         a = action_to_unit(action)
         current = a * self.max_current
         k = self._k
         self._z[6] = current
-        zeno = False
-        try:
-            x, self._mode, force = step_one(
-                self._disc,
-                self._kern,
-                self._screens,
-                self._z,
-                self._mode,
-                self.control_dt,
-                k * self.control_dt,
-            )
-        except ZenoError:
-            if self.config.on_zeno == "raise":
-                raise
-            zeno = True  # hold the state of the step's start and end the episode (truncated)
-            x = self._z[:6].copy()
-            force = output_force(self._disc.modes, self._mode, x)
+        x, self._mode, force, zeno = task.transition(
+            self._engine, self._z, self._mode, k * self.control_dt, cfg.on_zeno
+        )
         k += 1
         self._k = k
         n = self.n_steps
         kr = k if k <= n else n
-        reward = step_reward(force, self._grid_list[kr], self._inv_scale, a, self._u, self._weights)
+        terminated = task.terminal(cfg, force)
+        reward = task.reward(
+            cfg, force, self._grid_list[kr], self._inv_scale, a, self._u, terminated, max(n - k, 0)
+        )
         self._u = a
-        terminated = force > self.force_limit
         termination = ""
         if terminated:
             termination = self._term_kind
-            reward -= termination_penalty(max(n - k, 0), self._weights)
-        obs = self._observe(force, x, a, kr)
-        info = self._info(kr, x, force, current, termination)
-        info["t"] = k * self.control_dt
+            self._done = True
+        encoder = None
+        if cfg.encoder_counts is not None:
+            encoder = task.encoder_reading(cfg, x[0], self._enc)
+            self._enc = encoder[0]
+        obs = self._observe(force, x, a, kr, encoder)
+        info = self._info(k * self.control_dt, kr, x, force, current, termination)
         if zeno:
             info["zeno"] = True
         if self.render_mode is not None:
@@ -282,27 +267,17 @@ class WedgeClutchEnv(gym.Env):
             h["mode"].append(self._mode)
         return obs, float(reward), bool(terminated), zeno or k >= n, info
 
-    # ------------------------------------------------------------------ pieces
-    def _observe(self, force: float, x: np.ndarray, u: float, k: int) -> np.ndarray:
+    # ------------------------------------------------------------------ views of the task core
+    def _observe(self, force: float, x: np.ndarray, u: float, k: int, encoder) -> np.ndarray:
         out = np.empty(self.observation_space.shape, np.float32)
-        if self._sensors:
-            if self._noise is not None:
-                force = force + self._noise[k]
-            return observe_sensors(out, force, x[0], x[1], u, self._ref_obs[k])
-        return observe_state(out, x, u, self._ref_obs[k])
+        if self._noise is not None:
+            force = force + self._noise[k]
+        return task.observation(self.config, out, force, x, u, self._ref_obs[k], encoder)
 
-    def _info(self, k: int, x: np.ndarray, force: float, current: float, termination: str):
-        return {
-            "t": k * self.control_dt,
-            "state": x,
-            "mode": MODE_KEYS[self._mode],
-            "F_n": force,
-            "reference": self._grid_list[k],
-            "reference_preview": self._grid[k + 1 : k + 1 + INFO_PREVIEW_STEPS].copy(),
-            "current": current,
-            "params": self.params,
-            "termination": termination,
-        }
+    def _info(self, t: float, k: int, x: np.ndarray, force: float, current: float, term: str):
+        preview = self._grid[k + 1 : k + 1 + INFO_PREVIEW_STEPS].copy()
+        mode = MODE_KEYS[self._mode]
+        return task.info(t, x, mode, force, self._grid_list[k], preview, current, self.params, term)
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:

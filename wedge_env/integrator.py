@@ -1,4 +1,4 @@
-"""Exact, event-located integration of the hybrid wedge clutch.
+"""The stepping engine: exact, event-located integration of the hybrid wedge clutch.
 
 With the current held over a step, every mode's flow is ``z(tau) = expm(M tau) z0`` for
 ``z = [x, I, 1]``. :class:`Discretisation` caches, per mode and step size, kernels that give in
@@ -9,9 +9,14 @@ A switch is found in a sub-interval either by a sign change of a sampled guard o
 has a local maximum between two negative samples that may reach zero (a graze: stick-slip
 chatter makes these common), by locating that maximum on the exact flow. The root is then refined
 by safeguarded Newton on the exact flow, the transition law of MODEL.md is applied, and the step
-continues in the new mode on the same sub-interval grid.
+continues in the new mode on the same sub-interval grid. The modes, guards and switch laws
+are those of the hybrid automaton, :mod:`wedge_env.modes`.
 
-The same kernel serves :func:`wedge_env.simulate`, the single env and the vectorised env.
+The same engine serves :func:`wedge_env.simulate`, both envs (their one-product fast path,
+:mod:`wedge_env.batch`, falls back to :func:`advance`) and the MPC's prediction model
+(:class:`Discretisation`). The work of one step is bounded: at most
+:data:`MAX_SUB_INTERVALS` guard sub-intervals (else ``ValueError``) and
+:data:`MAX_EVENTS_PER_STEP` switches (else :class:`ZenoError`).
 """
 
 from __future__ import annotations
@@ -21,32 +26,20 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.linalg import matrix_balance
 
 from .modes import (
-    G_CONTACT,
-    G_HOME,
     G_NONE,
-    G_RELEASE,
-    G_RELSPEED,
-    G_SEPARATE,
-    G_SLIP_NEG,
-    G_SLIP_POS,
-    HOME,
-    IN_CONTACT,
+    GRAZE_ROUNDING,
     MODE_KEYS,
     N_GUARDS,
-    OM_WB,
-    OPEN,
-    S_CP,
-    SLIP_NEG,
-    SLIP_POS,
-    STICK,
-    TH_M,
-    TH_WB,
-    V_CP,
     AffineMode,
     build_modes,
+    impact,
+    initial_state,
+    output_force,
+    output_force_raw,
+    stick_or_slip,
+    transition,
 )
 from .params import WedgeClutchParams
 
@@ -58,14 +51,18 @@ MAX_SUB_PHASE = 1.0
 EVENT_TOL = 1e-12
 #: at most this many switches inside one step (guards against Zeno behaviour)
 MAX_EVENTS_PER_STEP = 200
-#: a guard maximum between samples counts as a crossing only above this many roundings
-GRAZE_ROUNDING = 64.0 * np.finfo(float).eps
 #: largest balanced norm times sub-interval length: the local Taylor series converges fast
 TAYLOR_RADIUS = 2.5
 #: highest Taylor order kept for the flow inside a sub-interval
 TAYLOR_MAX_ORDER = 40
 #: kernels cached per Discretisation (nominal step sizes; remainders reuse them)
 MAX_CACHED_KERNELS = 256
+#: most guard sub-intervals of one step: bounds the work and memory of a step (a larger count
+#: means a step far longer than the fastest mode: refused with a ValueError)
+MAX_SUB_INTERVALS = 1024
+#: per-mode caches of partial kernels (``tail``/``screen``) are kept up to this many
+#: sub-intervals (their memory grows with the square of the count)
+MAX_CACHED_SUB = 64
 
 
 class ZenoError(RuntimeError):
@@ -75,11 +72,37 @@ class ZenoError(RuntimeError):
 def n_samples(h: float, rate: float = 0.0) -> int:
     """Number of guard sub-intervals for a step of ``h`` seconds: at least 4, at least
     ``SAMPLES_PER_MS`` per ms, and at least ``h rate / MAX_SUB_PHASE`` (``rate`` [1/s]: how
-    fast the fastest mode turns, see :attr:`Discretisation.rate`)."""
-    n = max(4, math.ceil(h * 1e3 * SAMPLES_PER_MS - 1e-9))
+    fast the fastest mode turns, see :attr:`Discretisation.rate`). More than
+    :data:`MAX_SUB_INTERVALS` raises ``ValueError`` (the step is too long)."""
+    n = _check_sub_count(h * 1e3 * SAMPLES_PER_MS, h, "SAMPLES_PER_MS per ms")
+    n = max(4, n)
     if rate > 0.0:
-        n = max(n, math.ceil(h * rate / MAX_SUB_PHASE - 1e-9))
+        n = max(
+            n, _check_sub_count(h * rate / MAX_SUB_PHASE, h, f"the fastest mode, {rate:.3g} 1/s")
+        )
     return n
+
+
+def _check_sub_count(need: float, h: float, why: str) -> int:
+    """``ceil(need)`` sub-intervals, or ValueError naming the step ``h`` when over the cap."""
+    if not need <= MAX_SUB_INTERVALS + 1e-9:  # also NaN and inf
+        raise ValueError(
+            f"a step of h={h:g} s needs {need:.3g} guard sub-intervals ({why}), more than "
+            f"MAX_SUB_INTERVALS={MAX_SUB_INTERVALS}: use a shorter step (dt / control_dt) or "
+            "parameters with slower dynamics (the fastest mode is set by k_wp, k_sc, c_wp, c_m, "
+            "M_cp, J_m, J_w)"
+        )
+    return math.ceil(need - 1e-9)
+
+
+def taylor_order(nu: float) -> int:
+    """Highest Taylor order kept for a local flow of norm ``nu`` (terms ``nu^k / k!``): the
+    first whose term falls below 1e-18, at most :data:`TAYLOR_MAX_ORDER`."""
+    order, term = 1, nu
+    while order < TAYLOR_MAX_ORDER and term > 1e-18:
+        order += 1
+        term *= nu / order
+    return order
 
 
 # Pade(13) coefficients and the norm bound of Higham (2005) for the scaling and squaring expm
@@ -91,14 +114,25 @@ _PADE13 = (
 _THETA13 = 5.371920351148152
 
 
-def _expm_pade(A: np.ndarray) -> np.ndarray:
-    """``expm(A)`` of a small (balanced) matrix: scaling and squaring with Pade(13), numpy only
-    (no threaded BLAS calls: ``scipy.linalg.expm`` can take milliseconds on a busy machine)."""
-    nrm = float(np.abs(A).sum(axis=0).max())
-    s = max(0, math.ceil(math.log2(nrm / _THETA13))) if nrm > _THETA13 else 0
-    A = A / 2.0**s
+def expm_pade(A: np.ndarray) -> np.ndarray:
+    """``expm(A)`` of a small matrix, or of each of a stack ``(..., m, m)``: scaling and squaring
+    with Pade(13), numpy only (no threaded BLAS calls: ``scipy.linalg.expm`` can take
+    milliseconds on a busy machine). The one matrix exponential of the package: the
+    :class:`Discretisation` (on balanced matrices) and the batched kernels of the vector env."""
+    if A.ndim == 2:
+        nrm = float(np.abs(A).sum(axis=0).max())
+        s = max(0, math.ceil(math.log2(nrm / _THETA13))) if nrm > _THETA13 else 0
+        A = A / 2.0**s
+        s_each = None
+    else:
+        nrm = np.abs(A).sum(axis=-2).max(axis=-1)
+        over = nrm > _THETA13
+        s_each = np.zeros(nrm.shape, dtype=np.int64)
+        s_each[over] = np.ceil(np.log2(nrm[over] / _THETA13)).astype(np.int64)
+        s = int(s_each.max(initial=0))
+        A = A / (2.0**s_each)[..., None, None]
     b = _PADE13
-    ident = np.eye(A.shape[0])
+    ident = np.eye(A.shape[-1])
     A2 = A @ A
     A4 = A2 @ A2
     A6 = A4 @ A2
@@ -107,8 +141,12 @@ def _expm_pade(A: np.ndarray) -> np.ndarray:
     V = A6 @ (b[12] * A6 + b[10] * A4 + b[8] * A2) + b[6] * A6 + b[4] * A4 + b[2] * A2
     V = V + b[0] * ident
     E = np.linalg.solve(V - U, V + U)
-    for _ in range(s):
-        E = E @ E
+    if s_each is None:
+        for _ in range(s):
+            E = E @ E
+        return E
+    for i in range(s):
+        E = np.where((s_each > i)[..., None, None], E @ E, E)
     return E
 
 
@@ -133,7 +171,8 @@ class _Kernel:
             blocks = [self.powers[j][:6]]
             blocks += [self.rows @ self.powers[k] for k in range(j + 1)]
             T = np.vstack(blocks)
-            self.tails[j] = T
+            if self.n_sub <= MAX_CACHED_SUB or j == self.n_sub:
+                self.tails[j] = T
         return T
 
     def screen(self, j: int) -> np.ndarray:
@@ -147,7 +186,8 @@ class _Kernel:
             up = np.vstack([(g + c * d) @ P for P in self.powers[: j + 1]])
             down = np.vstack([(g - c * d) @ P for P in self.powers[: j + 1]])
             S = np.vstack([self.powers[j][:6], up, down])
-            self.screens[j] = S
+            if self.n_sub <= MAX_CACHED_SUB or j == self.n_sub:
+                self.screens[j] = S
         return S
 
 
@@ -176,8 +216,15 @@ class Discretisation:
     _cache: dict = field(init=False, repr=False, default_factory=dict)
 
     def __post_init__(self) -> None:
+        from scipy.linalg import matrix_balance  # lazy: scipy.linalg is slow to import
+
         self.modes = build_modes(self.params)
         self._aug = tuple(m.augmented for m in self.modes)
+        if not all(np.isfinite(M).all() for M in self._aug):
+            raise ValueError(
+                f"the parameters give non-finite mode matrices (an overflow: check the "
+                f"inertias, masses and stiffnesses): {self.params}"
+            )
         rows, bal, taylor = [], [], []
         for m, M in zip(self.modes, self._aug, strict=True):
             g = np.zeros((N_GUARDS, 8))
@@ -207,12 +254,13 @@ class Discretisation:
     def n_sub(self, h: float) -> int:
         """Guard sub-intervals used by :func:`advance` for a step of ``h`` seconds: those of
         :func:`n_samples`, and short enough for the local Taylor series."""
-        return max(n_samples(h, self._rate), math.ceil(h * self._norm / TAYLOR_RADIUS - 1e-9))
+        taylor = _check_sub_count(h * self._norm / TAYLOR_RADIUS, h, "the local Taylor series")
+        return max(n_samples(h, self._rate), taylor)
 
     def flow(self, mode: int, h: float) -> np.ndarray:
         """8x8 transition matrix ``expm(M h)`` of ``z = [x, I, 1]``."""
         Mb, sc = self._bal[mode]
-        E = _expm_pade(Mb * h) * sc[:, None] / sc[None, :]
+        E = expm_pade(Mb * h) * sc[:, None] / sc[None, :]
         held = self._held[mode]
         E[held] = np.eye(8)[held]  # coordinates without dynamics stay exactly where they are
         return E
@@ -234,11 +282,7 @@ class Discretisation:
                 powers.append(E @ powers[-1])
             if n_sub > 1:
                 powers.append(self.flow(mode, h))  # the end state from one accurate expm
-            nu = self._norm * delta  # <= TAYLOR_RADIUS: terms nu^k / k!
-            order, term = 1, nu
-            while order < TAYLOR_MAX_ORDER and term > 1e-18:
-                order += 1
-                term *= nu / order
+            order = taylor_order(self._norm * delta)  # nu <= TAYLOR_RADIUS
             kern = _Kernel(
                 n_sub,
                 delta,
@@ -262,159 +306,6 @@ class Discretisation:
         return np.stack([self.stacked(m, h) for m in range(len(self.modes))])
 
 
-def output_force(modes: tuple[AffineMode, ...], mode: int, x: np.ndarray) -> float:
-    """Clamp force ``F_n`` [N] (clipped at 0 against rounding) in ``mode`` at state ``x``."""
-    if not IN_CONTACT[mode]:
-        return 0.0
-    m = modes[mode]
-    return max(float(m.F @ x + m.f0), 0.0)
-
-
-def output_force_raw(modes: tuple[AffineMode, ...], mode: int, x: np.ndarray) -> float:
-    """``F x + f0`` [N] of ``mode`` without clipping (negative: the contact cannot hold)."""
-    m = modes[mode]
-    return float(m.F @ x + m.f0)
-
-
-def output_torque(modes: tuple[AffineMode, ...], mode: int, x: np.ndarray) -> float:
-    """Friction torque ``T_f`` [N m] on the wedge in ``mode`` at state ``x``."""
-    m = modes[mode]
-    return float(m.T @ x + m.t0)
-
-
-# ------------------------------------------------------------------------ mode transitions
-def _project_contact(p: WedgeClutchParams, x: np.ndarray) -> None:
-    """Put the plate on the wedge: ``S_cp = R t theta_wb - S_wb0``, ``v_cp = R t omega_wb``."""
-    rt = p.R_cp * p.tan_alpha
-    x[S_CP] = rt * x[TH_WB] - p.S_wb0
-    x[V_CP] = rt * x[OM_WB]
-
-
-def _impact(p: WedgeClutchParams, x: np.ndarray, s: int) -> np.ndarray:
-    """Plastic, momentum-consistent impact of the plate on the wedge for slip sign ``s``."""
-    t, R = p.tan_alpha, p.R_cp
-    e = t - s * p.mu_c
-    y = x.copy()
-    y[OM_WB] = (p.J_w * x[OM_WB] + e * R * p.M_cp * x[V_CP]) / (p.J_w + e * t * R**2 * p.M_cp)
-    _project_contact(p, y)
-    return y
-
-
-def impact(
-    p: WedgeClutchParams, modes: tuple[AffineMode, ...], x: np.ndarray
-) -> tuple[int, np.ndarray]:
-    """Contact mode and post-impact state when the plate meets the wedge at state ``x``.
-
-    Plastic impact with a Coulomb friction impulse: the plate takes the wedge's axial speed,
-    the friction impulse is ``s mu_c R`` times the normal impulse while sliding continues in
-    the pre-impact direction ``s`` (MODEL.md's law). If that impulse would reverse the
-    relative speed, the contact sticks when the needed impulse lies inside the static cone
-    ``mu_s R`` (then the stick/slip choice of :func:`stick_or_slip`), else it slides the other
-    way with that sign's law.
-    """
-    ss, w = p.slip_speed, x[OM_WB]
-    s0 = 1 if ss > w else (-1 if ss < w else 0)
-    if s0 != 0:
-        y = _impact(p, x, s0)
-        rel = ss - y[OM_WB]
-        if rel * s0 > 0:
-            return (SLIP_POS if s0 > 0 else SLIP_NEG), y
-        if rel == 0.0:
-            return stick_or_slip(p, modes, y)
-    rt, R = p.R_cp * p.tan_alpha, p.R_cp
-    p_n = p.M_cp * (rt * ss - x[V_CP])  # normal impulse [N s] if the wedge sticks
-    p_f = p.J_w * (ss - w) + rt * p_n  # friction impulse [N m s] needed to stick
-    if p_n >= 0.0 and abs(p_f) <= p.mu_s * R * p_n:
-        return stick_or_slip(p, modes, x)
-    s1 = -s0 if s0 != 0 else (1 if p_f > 0 else -1)
-    return (SLIP_POS if s1 > 0 else SLIP_NEG), _impact(p, x, s1)
-
-
-def _enter_contact_mode(
-    p: WedgeClutchParams, modes: tuple[AffineMode, ...], x: np.ndarray, via_impact: bool
-) -> tuple[int, np.ndarray, str]:
-    """Choose slip (either sign), stick or open when the plate meets (or is placed on) the wedge.
-
-    ``via_impact``: apply :func:`impact` (a contact event); else the plate is placed on the
-    wedge at the wedge's speed (initial states). Returns ``(mode, x, kind)``: kind
-    ``"contact"``, or ``"separate"`` when the contact force would be negative (the plate
-    touches and leaves at once; the mode is then ``open`` with the post-impact speeds).
-    """
-    if via_impact:
-        mode, y = impact(p, modes, x)
-    else:
-        rel = p.slip_speed - x[OM_WB]
-        if abs(rel) <= 1e-12 * max(1.0, abs(p.slip_speed)):
-            mode, y = stick_or_slip(p, modes, x)
-        else:
-            y = x.copy()
-            _project_contact(p, y)
-            mode = SLIP_POS if rel > 0 else SLIP_NEG
-    if output_force_raw(modes, mode, y) < 0.0:
-        return OPEN, (y if via_impact else x.copy()), "separate"
-    return mode, y, "contact"
-
-
-def stick_or_slip(
-    p: WedgeClutchParams, modes: tuple[AffineMode, ...], x: np.ndarray
-) -> tuple[int, np.ndarray]:
-    """At zero relative speed: stick if the needed torque is within static friction, else slip.
-
-    Returns the mode and the state with ``omega_wb = slip_speed`` and the plate on the wedge.
-    """
-    y = x.copy()
-    y[OM_WB] = p.slip_speed
-    _project_contact(p, y)
-    st = modes[STICK]
-    T_c = float(st.T @ y + st.t0)
-    lim = p.mu_s * p.R_cp * float(st.F @ y + st.f0)
-    if T_c > lim:
-        return SLIP_POS, y
-    if T_c < -lim:
-        return SLIP_NEG, y
-    return STICK, y
-
-
-_stick_or_slip = stick_or_slip  # old private name
-
-
-def _transition(
-    p: WedgeClutchParams, modes: tuple[AffineMode, ...], mode: int, kind: int, x: np.ndarray
-) -> tuple[int, np.ndarray, list[str]]:
-    """New mode, state and event names when guard ``kind`` of ``mode`` fires at state ``x``."""
-    if kind == G_RELEASE:
-        return OPEN, x.copy(), ["release"]
-    if kind == G_HOME:
-        y = x.copy()
-        y[TH_WB], y[OM_WB] = 0.0, 0.0  # plastic stop
-        G, g0 = modes[HOME].G[0], modes[HOME].g0[0]
-        net = float(G @ y + g0)  # net torque on the wedge [N m]
-        noise = GRAZE_ROUNDING * float(np.abs(G) @ np.abs(y) + abs(g0))
-        return (OPEN if net > noise else HOME), y, ["home"]
-    if kind == G_CONTACT:
-        new, y, name = _enter_contact_mode(p, modes, x, via_impact=True)
-        return new, y, [name]
-    if kind == G_SEPARATE:
-        y = x.copy()
-        _project_contact(p, y)  # drop rounding drift of the plate copy: the gap starts at 0
-        return OPEN, y, ["separate"]
-    if kind == G_RELSPEED:
-        new, y = stick_or_slip(p, modes, x)
-        if new == mode:
-            # Rising through zero relative speed in slip s means the needed torque is inside
-            # the dynamic cone on that side; only rounding on the cone boundary lands here.
-            new = STICK
-        names = ["stick" if new == STICK else "slip"]
-    elif kind in (G_SLIP_POS, G_SLIP_NEG):
-        new, y, names = (SLIP_POS if kind == G_SLIP_POS else SLIP_NEG), x.copy(), ["slip"]
-        _project_contact(p, y)
-    else:
-        raise AssertionError(f"unknown guard kind {kind}")
-    if output_force_raw(modes, new, y) < 0.0:  # the new contact mode cannot push: it separates
-        return OPEN, y, [*names, "separate"]
-    return new, y, names
-
-
 # ------------------------------------------------------------------------ root location
 def _peval(c: list[float], tau: float) -> tuple[float, float]:
     """Value and derivative of ``sum_k c[k] tau^k`` (Horner)."""
@@ -425,7 +316,7 @@ def _peval(c: list[float], tau: float) -> tuple[float, float]:
     return p, dp
 
 
-def _poly_root(c: list[float], ta: float, tb: float, ga: float, gb: float) -> float:
+def poly_root(c: list[float], ta: float, tb: float, ga: float, gb: float) -> float:
     """Root of the polynomial ``c`` in ``[ta, tb]`` with ``ga <= 0 < gb`` (its values there).
 
     Newton safeguarded by bisection (the bracket always keeps ``g(ta) <= 0 < g(tb)``). A left
@@ -480,7 +371,7 @@ def _root_in(
     """Earliest time in ``[0, length]`` where the guard ``row`` rises through zero on the local
     flow ``loc``; ``None`` if it does not. ``ga, gb, da, db`` (sampled values and rates at both
     ends) only screen: the answer comes from the series."""
-    if gb <= 0.0 and not (da > 0.0 > db and min(ga + 2 * length * da, gb - 2 * length * db) > 0):
+    if not may_cross(length, ga, gb, da, db):
         return None  # no sign change, and the rates keep any maximum in between below zero
     c = loc.poly(row)
     absrow = np.abs(row)
@@ -497,26 +388,30 @@ def _root_in(
     gb, db = _peval(c, length)
     if gb > 0.0:
         if da <= 0.0 < db:  # falling first: the crossing comes after the minimum
-            t_min = _poly_root(dc, 0.0, length, da, db)
+            t_min = poly_root(dc, 0.0, length, da, db)
             g_min = _peval(c, t_min)[0]
             if g_min <= 0.0:
-                return _poly_root(c, t_min, length, g_min, gb)
-            return _poly_root(c, 0.0, t_min, ga, g_min)
-        return _poly_root(c, 0.0, length, ga, gb)
+                return poly_root(c, t_min, length, g_min, gb)
+            return poly_root(c, 0.0, t_min, ga, g_min)
+        return poly_root(c, 0.0, length, ga, gb)
     if not da > 0.0 > db:
         return None
     # a local maximum between two non-positive ends: locate it, then its height
-    t_max = _poly_root([-v for v in dc], 0.0, length, -da, -db)
+    t_max = poly_root([-v for v in dc], 0.0, length, -da, -db)
     g_max = _peval(c, t_max)[0]
     if g_max <= tol0:
         return None
-    return _poly_root(c, 0.0, t_max, ga, g_max)
+    return poly_root(c, 0.0, t_max, ga, g_max)
 
 
-def _screen(length: float, ga: float, gb: float, da: float, db: float) -> bool:
-    """Whether a guard with end values ``ga, gb`` and rates ``da, db`` over ``length`` may rise
-    through zero in between: a positive end, or a maximum that the rates let reach zero."""
-    return gb > 0.0 or (da > 0.0 > db and min(ga + 2 * length * da, gb - 2 * length * db) > 0)
+def may_cross(length, ga, gb, da, db):
+    """The guard screen: whether a guard with end values ``ga, gb`` and rates ``da, db`` over a
+    sub-interval of ``length`` [s] may rise through zero inside it: a positive right end, or
+    ``da > 0 > db`` with ``min(ga + 2 length da, gb - 2 length db) > 0`` (a maximum that the
+    rates let reach zero). Floats or numpy arrays (elementwise): the one test by which the
+    scalar engine and the batched locator dismiss a sub-interval."""
+    two = 2.0 * length
+    return (gb > 0.0) | ((da > 0.0) & (db < 0.0) & (ga + two * da > 0.0) & (gb - two * db > 0.0))
 
 
 def _earliest(
@@ -537,7 +432,7 @@ def _earliest(
     cands = [
         j
         for j in range(N_GUARDS)
-        if kinds[j] != G_NONE and _screen(length, g_a[j], g_b[j], d_a[j], d_b[j])
+        if kinds[j] != G_NONE and may_cross(length, g_a[j], g_b[j], d_a[j], d_b[j])
     ]
     if not cands:
         return None
@@ -623,7 +518,7 @@ def advance(
         z = loc.state(tau)
         # ---- switch(es), then the rest of this sub-interval in the new mode(s)
         while True:
-            mode, xn, names = _transition(p, modes, mode, modes[mode].guard_kinds[jg], z[:6])
+            mode, xn, names = transition(p, modes, mode, modes[mode].guard_kinds[jg], z[:6])
             n_events += 1
             if n_events > MAX_EVENTS_PER_STEP:
                 raise ZenoError(
@@ -654,16 +549,21 @@ def advance(
             return z[:6].copy(), mode
 
 
-def initial_state(p: WedgeClutchParams, start: str) -> tuple[np.ndarray, int]:
-    """Initial state and mode: ``"home"`` (all zero, wedge on its stop) or ``"contact"``
-    (wedge at the contact angle, motor unloaded, at rest, plate at rest at 0)."""
-    x = np.zeros(6)
-    if start == "home":
-        return x, HOME
-    if start == "contact":
-        x[TH_WB] = p.theta_contact
-        x[TH_M] = p.n * x[TH_WB]
-        modes = build_modes(p)
-        mode, y, _ = _enter_contact_mode(p, modes, x, via_impact=False)
-        return y, mode
-    raise ValueError(f"start must be 'home' or 'contact', got {start!r}")
+__all__ = [
+    "MAX_SUB_INTERVALS",
+    "Discretisation",
+    "ZenoError",
+    "advance",
+    "expm_pade",
+    "first_crossing",
+    "may_cross",
+    "n_samples",
+    "taylor_order",
+    # the switch laws live in wedge_env.modes (re-exported for old import paths)
+    "impact",
+    "initial_state",
+    "output_force",
+    "output_force_raw",
+    "stick_or_slip",
+    "transition",
+]

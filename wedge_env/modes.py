@@ -1,9 +1,15 @@
-"""The five affine modes of the hybrid wedge clutch, built from the parameters in ONE place.
+"""The hybrid automaton of the wedge clutch: its five affine modes, their guards and every
+switch law, built from the parameters in ONE place.
 
 State ``x = [theta_m, omega_m, theta_wb, omega_wb, S_cp, v_cp]`` (rad, rad/s, rad, rad/s, m, m/s),
 input the motor current ``I`` [A]. In every mode ``x' = A x + B I + c``. Outputs (clamp force
 ``F_n`` [N], friction torque ``T_f`` [N m]) and switching guards are affine in ``x`` and never
 depend on ``I``. The simulator, the vectorised env and the MPC all use :func:`build_modes`.
+
+Switch laws (what happens when a guard rises through zero): :func:`transition` dispatches on
+the guard kind to :func:`home_stop`, :func:`impact` (via :func:`enter_contact`),
+:func:`stick_or_slip` and :func:`project_contact` (separation, slip). :func:`initial_state`
+gives the initial states. The stepping engine is :mod:`wedge_env.integrator`.
 """
 
 from __future__ import annotations
@@ -175,3 +181,179 @@ def slip_model_4state(
     full = build_modes(p)[SLIP_POS if s == 1 else SLIP_NEG]
     idx = [OM_M, TH_M, OM_WB, TH_WB]
     return full.A[np.ix_(idx, idx)].copy(), full.B[idx].copy(), full.c[idx].copy()
+
+
+# ----------------------------------------------------------------------------- switch laws
+# What happens when a guard of a mode rises through zero (MODEL.md): release from the home
+# stop, contact (plastic impact with a Coulomb friction impulse), separation, stick/slip and
+# the home stop. The stepping engine (:mod:`wedge_env.integrator`) locates the switches and
+# calls :func:`transition`; the batched locator of the vector env calls the same function.
+
+#: a guard maximum between samples counts as a crossing only above this many roundings
+GRAZE_ROUNDING = 64.0 * np.finfo(float).eps
+
+
+def output_force(modes: tuple[AffineMode, ...], mode: int, x: np.ndarray) -> float:
+    """Clamp force ``F_n`` [N] (clipped at 0 against rounding) in ``mode`` at state ``x``."""
+    if not IN_CONTACT[mode]:
+        return 0.0
+    m = modes[mode]
+    return max(float(m.F @ x + m.f0), 0.0)
+
+
+def output_force_raw(modes: tuple[AffineMode, ...], mode: int, x: np.ndarray) -> float:
+    """``F x + f0`` [N] of ``mode`` without clipping (negative: the contact cannot hold)."""
+    m = modes[mode]
+    return float(m.F @ x + m.f0)
+
+
+# ------------------------------------------------------------------------ mode transitions
+def project_contact(p: WedgeClutchParams, x: np.ndarray) -> None:
+    """Put the plate on the wedge: ``S_cp = R t theta_wb - S_wb0``, ``v_cp = R t omega_wb``."""
+    rt = p.R_cp * p.tan_alpha
+    x[S_CP] = rt * x[TH_WB] - p.S_wb0
+    x[V_CP] = rt * x[OM_WB]
+
+
+def impact_state(p: WedgeClutchParams, x: np.ndarray, s: int) -> np.ndarray:
+    """Plastic, momentum-consistent impact of the plate on the wedge for slip sign ``s``."""
+    t, R = p.tan_alpha, p.R_cp
+    e = t - s * p.mu_c
+    y = x.copy()
+    y[OM_WB] = (p.J_w * x[OM_WB] + e * R * p.M_cp * x[V_CP]) / (p.J_w + e * t * R**2 * p.M_cp)
+    project_contact(p, y)
+    return y
+
+
+def impact(
+    p: WedgeClutchParams, modes: tuple[AffineMode, ...], x: np.ndarray
+) -> tuple[int, np.ndarray]:
+    """Contact mode and post-impact state when the plate meets the wedge at state ``x``.
+
+    Plastic impact with a Coulomb friction impulse: the plate takes the wedge's axial speed,
+    the friction impulse is ``s mu_c R`` times the normal impulse while sliding continues in
+    the pre-impact direction ``s`` (MODEL.md's law). If that impulse would reverse the
+    relative speed, the contact sticks when the needed impulse lies inside the static cone
+    ``mu_s R`` (then the stick/slip choice of :func:`stick_or_slip`), else it slides the other
+    way with that sign's law.
+    """
+    ss, w = p.slip_speed, x[OM_WB]
+    s0 = 1 if ss > w else (-1 if ss < w else 0)
+    if s0 != 0:
+        y = impact_state(p, x, s0)
+        rel = ss - y[OM_WB]
+        if rel * s0 > 0:
+            return (SLIP_POS if s0 > 0 else SLIP_NEG), y
+        if rel == 0.0:
+            return stick_or_slip(p, modes, y)
+    rt, R = p.R_cp * p.tan_alpha, p.R_cp
+    p_n = p.M_cp * (rt * ss - x[V_CP])  # normal impulse [N s] if the wedge sticks
+    p_f = p.J_w * (ss - w) + rt * p_n  # friction impulse [N m s] needed to stick
+    if p_n >= 0.0 and abs(p_f) <= p.mu_s * R * p_n:
+        return stick_or_slip(p, modes, x)
+    s1 = -s0 if s0 != 0 else (1 if p_f > 0 else -1)
+    return (SLIP_POS if s1 > 0 else SLIP_NEG), impact_state(p, x, s1)
+
+
+def enter_contact(
+    p: WedgeClutchParams, modes: tuple[AffineMode, ...], x: np.ndarray, via_impact: bool
+) -> tuple[int, np.ndarray, str]:
+    """Choose slip (either sign), stick or open when the plate meets (or is placed on) the wedge.
+
+    ``via_impact``: apply :func:`impact` (a contact event); else the plate is placed on the
+    wedge at the wedge's speed (initial states). Returns ``(mode, x, kind)``: kind
+    ``"contact"``, or ``"separate"`` when the contact force would be negative (the plate
+    touches and leaves at once; the mode is then ``open`` with the post-impact speeds).
+    """
+    if via_impact:
+        mode, y = impact(p, modes, x)
+    else:
+        rel = p.slip_speed - x[OM_WB]
+        if abs(rel) <= 1e-12 * max(1.0, abs(p.slip_speed)):
+            mode, y = stick_or_slip(p, modes, x)
+        else:
+            y = x.copy()
+            project_contact(p, y)
+            mode = SLIP_POS if rel > 0 else SLIP_NEG
+    if output_force_raw(modes, mode, y) < 0.0:
+        return OPEN, (y if via_impact else x.copy()), "separate"
+    return mode, y, "contact"
+
+
+def stick_or_slip(
+    p: WedgeClutchParams, modes: tuple[AffineMode, ...], x: np.ndarray
+) -> tuple[int, np.ndarray]:
+    """At zero relative speed: stick if the needed torque is within static friction, else slip.
+
+    Returns the mode and the state with ``omega_wb = slip_speed`` and the plate on the wedge.
+    """
+    y = x.copy()
+    y[OM_WB] = p.slip_speed
+    project_contact(p, y)
+    st = modes[STICK]
+    T_c = float(st.T @ y + st.t0)
+    lim = p.mu_s * p.R_cp * float(st.F @ y + st.f0)
+    if T_c > lim:
+        return SLIP_POS, y
+    if T_c < -lim:
+        return SLIP_NEG, y
+    return STICK, y
+
+
+def home_stop(modes: tuple[AffineMode, ...], x: np.ndarray) -> tuple[int, np.ndarray]:
+    """The wedge reaches its home stop (``theta_wb`` falls to 0): a plastic stop. The wedge
+    stays there (``home``) unless the net torque already pushes it off again (``open``)."""
+    y = x.copy()
+    y[TH_WB], y[OM_WB] = 0.0, 0.0
+    G, g0 = modes[HOME].G[0], modes[HOME].g0[0]
+    net = float(G @ y + g0)  # net torque on the wedge [N m]
+    noise = GRAZE_ROUNDING * float(np.abs(G) @ np.abs(y) + abs(g0))
+    return (OPEN if net > noise else HOME), y
+
+
+def transition(
+    p: WedgeClutchParams, modes: tuple[AffineMode, ...], mode: int, kind: int, x: np.ndarray
+) -> tuple[int, np.ndarray, list[str]]:
+    """New mode, state and event names when guard ``kind`` of ``mode`` fires at state ``x``."""
+    if kind == G_RELEASE:
+        return OPEN, x.copy(), ["release"]
+    if kind == G_HOME:
+        new, y = home_stop(modes, x)
+        return new, y, ["home"]
+    if kind == G_CONTACT:
+        new, y, name = enter_contact(p, modes, x, via_impact=True)
+        return new, y, [name]
+    if kind == G_SEPARATE:
+        y = x.copy()
+        project_contact(p, y)  # drop rounding drift of the plate copy: the gap starts at 0
+        return OPEN, y, ["separate"]
+    if kind == G_RELSPEED:
+        new, y = stick_or_slip(p, modes, x)
+        if new == mode:
+            # Rising through zero relative speed in slip s means the needed torque is inside
+            # the dynamic cone on that side; only rounding on the cone boundary lands here.
+            new = STICK
+        names = ["stick" if new == STICK else "slip"]
+    elif kind in (G_SLIP_POS, G_SLIP_NEG):
+        new, y, names = (SLIP_POS if kind == G_SLIP_POS else SLIP_NEG), x.copy(), ["slip"]
+        project_contact(p, y)
+    else:
+        raise AssertionError(f"unknown guard kind {kind}")
+    if output_force_raw(modes, new, y) < 0.0:  # the new contact mode cannot push: it separates
+        return OPEN, y, [*names, "separate"]
+    return new, y, names
+
+
+def initial_state(p: WedgeClutchParams, start: str) -> tuple[np.ndarray, int]:
+    """Initial state and mode: ``"home"`` (all zero, wedge on its stop) or ``"contact"``
+    (wedge at the contact angle, motor unloaded, at rest, plate at rest at 0)."""
+    x = np.zeros(6)
+    if start == "home":
+        return x, HOME
+    if start == "contact":
+        x[TH_WB] = p.theta_contact
+        x[TH_M] = p.n * x[TH_WB]
+        modes = build_modes(p)
+        mode, y, _ = enter_contact(p, modes, x, via_impact=False)
+        return y, mode
+    raise ValueError(f"start must be 'home' or 'contact', got {start!r}")

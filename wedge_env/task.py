@@ -1,18 +1,24 @@
-"""The clamp-force tracking task, as small functions shared by the single and the vector env.
+"""The clamp-force tracking task: ONE functional core shared by the single and the vector env.
 
-Split like gymnasium's functional envs: a configuration dataclass (:class:`TaskConfig`, built
-from the env kwargs by :func:`make_config`), the episode draw (:func:`new_episode`: parameters,
-reference, initial state), the observation (:func:`observe_sensors`, :func:`observe_state`), the
-reward (:func:`step_reward`, :func:`termination_penalty`) and the termination
-(:func:`overloaded`, :func:`termination_kind`). The transition is the exact hybrid integrator
-(:mod:`wedge_env.batch` on top of :mod:`wedge_env.integrator`). The observation and reward
-functions take Python floats (single env) or numpy arrays over envs (vector env) alike.
+Split like gymnasium's functional envs. :class:`TaskConfig` (built from the env kwargs by
+:func:`make_config`) holds everything but the random draws; then
+
+* :func:`initial`: an episode's draws (parameters, reference, initial state, sensor noise);
+* :func:`transition`: the exact hybrid step of one clutch or of ``N`` (the stepping engine
+  :class:`wedge_env.batch.BatchKernel`: one kernel product, located switches);
+* :func:`observation`, :func:`reward`, :func:`terminal`, :func:`info`: what the agent sees and
+  gets after a step.
+
+Every function takes Python floats (one env) or numpy arrays over envs (the vector env) alike;
+the envs only keep their state (scalars, or columns over envs) and call these. New observation
+terms, reward terms and kwargs go here (and into :data:`_TASK_KWARGS` / :class:`TaskConfig`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -20,8 +26,8 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from .integrator import _enter_contact_mode, initial_state
-from .modes import MODE_KEYS, build_modes
+from .integrator import ZenoError
+from .modes import MODE_KEYS, build_modes, enter_contact, initial_state, output_force
 from .params import WedgeClutchParams
 from .reference import (
     ENGAGEMENT_RANGES,
@@ -42,6 +48,18 @@ STATE_SCALE = (20.0, 200.0, 0.2, 2.0, 5e-4, 0.05)
 PREVIEW_S = (0.005, 0.010, 0.020, 0.050)
 #: number of future reference values in ``info["reference_preview"]``
 INFO_PREVIEW_STEPS = 50
+#: keys of ``info`` after reset and every step (see :func:`info`)
+INFO_KEYS = (
+    "t",
+    "state",
+    "mode",
+    "F_n",
+    "reference",
+    "reference_preview",
+    "current",
+    "params",
+    "termination",
+)
 #: every observation entry is clipped to [-OBS_BOUND, OBS_BOUND] (the Box bounds)
 OBS_BOUND = 100.0
 #: observation layouts, by name
@@ -88,6 +106,7 @@ _TASK_KWARGS = (
     "termination_penalty",
     "sensor_noise",
     "on_zeno",
+    "encoder_counts",
 )
 #: what the envs do when the integrator raises ZenoError (too many switches in one step)
 ON_ZENO = ("raise", "truncate")
@@ -125,6 +144,9 @@ class TaskConfig:
     weights: RewardWeights
     sensor_noise: float
     on_zeno: str = "raise"
+    #: counts per motor revolution of the incremental encoder of the sensor observation
+    #: (None: the exact angle and speed)
+    encoder_counts: int | None = None
 
     @property
     def n_steps(self) -> int:
@@ -146,8 +168,13 @@ class TaskConfig:
         return len(OBSERVATIONS[self.observation])
 
 
+def _real(value: Any) -> bool:
+    """A real number (numpy scalars included), not a bool."""
+    return not isinstance(value, bool | np.bool_) and isinstance(value, numbers.Real)
+
+
 def _positive(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+    if not _real(value) or not math.isfinite(value):
         raise ValueError(f"{name} must be a finite number, got {value!r}")
     if value <= 0:
         raise ValueError(f"{name} must be > 0, got {value!r}")
@@ -155,11 +182,21 @@ def _positive(name: str, value: Any) -> float:
 
 
 def _nonnegative(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+    if not _real(value) or not math.isfinite(value):
         raise ValueError(f"{name} must be a finite number, got {value!r}")
     if value < 0:
         raise ValueError(f"{name} must be >= 0, got {value!r}")
     return float(value)
+
+
+def _counts(name: str, value: Any) -> int | None:
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise ValueError(f"{name} must be a positive int or None, got {value!r}")
+    if not 1 <= value <= 2**31:
+        raise ValueError(f"{name} must be in [1, 2**31], got {value!r}")
+    return int(value)
 
 
 def _choice(name: str, value: Any, options: tuple[str, ...]) -> str:
@@ -210,7 +247,10 @@ def make_config(**kwargs: Any) -> TaskConfig:
         base = WedgeClutchParams()
     elif not isinstance(base, WedgeClutchParams):
         raise ValueError(f"params must be a WedgeClutchParams, got {type(base).__name__}")
-    overrides = {k: v for k, v in kwargs.items() if k in fields}
+    # numpy scalars (np.float32(...), np.int64(...)) as the Python numbers they stand for
+    overrides = {
+        k: (v.item() if isinstance(v, np.generic) else v) for k, v in kwargs.items() if k in fields
+    }
     params = base.replace(**overrides) if overrides else base
 
     reference = kwargs.get("reference", "engagement")
@@ -261,6 +301,7 @@ def make_config(**kwargs: Any) -> TaskConfig:
         weights=weights,
         sensor_noise=_nonnegative("sensor_noise", kwargs.get("sensor_noise", 0.0)),
         on_zeno=_choice("on_zeno", kwargs.get("on_zeno", "raise"), ON_ZENO),
+        encoder_counts=_counts("encoder_counts", kwargs.get("encoder_counts")),
     )
 
 
@@ -359,7 +400,7 @@ def initial_condition(
     if opts.get("initial_force") is not None:
         force = _positive("reset option initial_force", opts["initial_force"])
         x, _ = params.equilibrium_state(force, params.slip_sign)
-        mode, y, _ = _enter_contact_mode(params, build_modes(params), np.array(x), False)
+        mode, y, _ = enter_contact(params, build_modes(params), np.array(x), False)
         return y, mode
     start = opts.get("start", start)
     if start not in STARTS:
@@ -367,7 +408,7 @@ def initial_condition(
     return initial_state(params, start)
 
 
-def new_episode(
+def initial(
     config: TaskConfig,
     rng: np.random.Generator,
     options: Mapping[str, Any] | None = None,
@@ -396,7 +437,59 @@ def new_episode(
     )
 
 
+# ----------------------------------------------------------------------------- transition
+def transition(engine, z: np.ndarray, mode, t0: float = 0.0, on_zeno: str = "raise", **batch):
+    """Advance the plant by one control step at the current held in ``z[6]``.
+
+    One clutch: ``z = [x, I, 1]`` (8,) and an int ``mode``: returns ``(x, mode, F_n, zeno)``
+    with ``zeno`` True if the engine raised ``ZenoError`` and ``on_zeno="truncate"`` (the
+    state is then held). ``N`` clutches: ``z`` (8, N) columns and ``mode`` (N,) (updated in
+    place); ``batch`` goes to :meth:`~wedge_env.batch.BatchKernel.step` (``uniform``,
+    ``skip``); returns ``(Z, mode, F_n, zeno_envs)``. ``engine`` is the
+    :class:`~wedge_env.batch.BatchKernel` of the episode's parameters and step."""
+    if z.ndim == 2:
+        Z, F = engine.step(z, mode, **batch)
+        return Z, mode, F, engine.last_zeno
+    try:
+        x, mode, force = engine.step_one(z, mode, t0)
+    except ZenoError:
+        if on_zeno == "raise":
+            raise
+        x = z[:6].copy()  # hold the state of the step's start; the episode ends (truncated)
+        return x, mode, output_force(engine.modes(0), mode, x), True
+    return x, mode, force, False
+
+
 # ----------------------------------------------------------------------------- observation
+def observation(config: TaskConfig, out: np.ndarray, force, x, u, ref_obs, encoder=None):
+    """Fill ``out`` (``(d,)`` or ``(N, d)`` float32) with the configured observation.
+
+    ``force`` [N] (as measured: noise added), ``x`` the state ((6,) or (N, 6)), ``u`` the
+    last action, ``ref_obs`` the reference part (:func:`ref_obs_values`). ``encoder``:
+    ``(theta_m, omega_m)`` as the encoder measures them (:func:`encoder_reading`) when
+    ``config.encoder_counts`` is set."""
+    if config.observation == "sensors":
+        xt = x.T  # (6,) or (6, N): state i is xt[i]
+        th, om = (xt[0], xt[1]) if encoder is None else encoder
+        return observe_sensors(out, force, th, om, u, ref_obs)
+    return observe_state(out, x, u, ref_obs)
+
+
+def encoder_angle(config: TaskConfig, theta_m):
+    """The motor angle [rad] an incremental encoder of ``config.encoder_counts`` counts per
+    revolution reports: ``theta_m`` floored to the count grid (floats or arrays)."""
+    pitch = 2.0 * math.pi / config.encoder_counts
+    return np.floor(theta_m / pitch) * pitch
+
+
+def encoder_reading(config: TaskConfig, theta_m, theta_prev):
+    """``(angle, speed)`` from the encoder: the quantised angle [rad] and the speed [rad/s]
+    from the quantised angle difference to ``theta_prev`` (the last reading) over the control
+    step."""
+    q = encoder_angle(config, theta_m)
+    return q, (q - theta_prev) / config.control_dt
+
+
 def observe_sensors(out: np.ndarray, force, theta_m, omega_m, u, ref_obs) -> np.ndarray:
     """Fill ``out`` (``(..., 9)`` float32) with the sensor observation :data:`SENSOR_OBS`:
     ``F_n / 5 kN``, ``theta_m / 20 rad``, ``omega_m / 200 rad/s``, ``I / max_current`` (the
@@ -428,6 +521,15 @@ def _clip_obs(out: np.ndarray) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- reward, end
+def reward(config: TaskConfig, force, f_ref, inv_scale, u, u_prev, terminated, steps_left):
+    """Reward of a step: :func:`step_reward`, less :func:`termination_penalty` where the step
+    ``terminated`` (``steps_left``: control steps left in the episode). Floats or arrays."""
+    r = step_reward(force, f_ref, inv_scale, u, u_prev, config.weights)
+    if terminated is True or (terminated is not False and terminated.any()):
+        r = r - termination_penalty(steps_left, config.weights) * terminated
+    return r
+
+
 def step_reward(force, f_ref, inv_scale, u, u_prev, w: RewardWeights):
     """Per-step reward in ``[-w.clip, 0]`` (see :class:`RewardWeights`); floats or arrays."""
     e = (force - f_ref) * inv_scale
@@ -446,14 +548,33 @@ def termination_penalty(steps_left, w: RewardWeights):
     return w.clip * steps_left
 
 
-def overloaded(force, force_limit: float):
-    """Whether the clamp force [N] exceeds the limit (the episode terminates)."""
-    return force > force_limit
+def terminal(config: TaskConfig, force):
+    """Whether the episode terminates: the clamp force [N] exceeds ``force_limit``."""
+    return force > config.force_limit
 
 
 def termination_kind(params: WedgeClutchParams) -> str:
     """``"self_lock"`` if the episode's slip model is unstable, else ``"overload"``."""
     return "overload" if params.slip_stable else "self_lock"
+
+
+def info(t, x, mode, force, reference, preview, current, params, termination) -> dict[str, Any]:
+    """The ``info`` dict (:data:`INFO_KEYS`) of one env, or of ``N`` as arrays: time [s] after
+    the step, state (6,) [SI], mode key, ``F_n`` [N], ``F_ref(t)`` [N], the reference preview
+    ``F_ref(t + k control_dt)``, ``k = 1..INFO_PREVIEW_STEPS`` [N], the current over the last
+    step [A], the episode's parameters and the termination (``""``, ``"overload"`` or
+    ``"self_lock"``)."""
+    return {
+        "t": t,
+        "state": x,
+        "mode": mode,
+        "F_n": force,
+        "reference": reference,
+        "reference_preview": preview,
+        "current": current,
+        "params": params,
+        "termination": termination,
+    }
 
 
 def config_dict(config: TaskConfig) -> dict[str, Any]:
@@ -464,6 +585,7 @@ def config_dict(config: TaskConfig) -> dict[str, Any]:
 __all__ = [
     "ENGAGEMENT_RANGES",
     "FORCE_SCALE",
+    "INFO_KEYS",
     "INFO_PREVIEW_STEPS",
     "OBSERVATIONS",
     "PREVIEW_S",
@@ -473,13 +595,19 @@ __all__ = [
     "Episode",
     "RewardWeights",
     "TaskConfig",
+    "encoder_angle",
+    "encoder_reading",
+    "info",
+    "initial",
     "make_config",
-    "new_episode",
+    "observation",
     "observation_space",
     "observe_sensors",
     "observe_state",
-    "overloaded",
+    "reward",
     "step_reward",
+    "terminal",
     "termination_kind",
     "termination_penalty",
+    "transition",
 ]

@@ -25,7 +25,7 @@ reset one and ``info["final_obs"]`` / ``info["final_info"]`` (with masks ``"_fin
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -34,35 +34,16 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from . import task
 from .batch import BatchKernel
-from .integrator import Discretisation, output_force
-from .modes import MODE_KEYS
-from .task import (
-    INFO_PREVIEW_STEPS,
-    make_config,
-    new_episode,
-    observation_space,
-    observe_sensors,
-    observe_state,
-    ref_obs_values,
-    step_reward,
-    termination_penalty,
-)
+from .env import REAL_KINDS
+from .integrator import Discretisation
+from .modes import MODE_KEYS, output_force
+from .task import INFO_KEYS, INFO_PREVIEW_STEPS, make_config, observation_space, ref_obs_values
 from .threads import limit_blas_threads
 
 _MODE_ARR = np.array(MODE_KEYS, dtype=object)
 _TERM_ARR = np.array(["", "overload", "self_lock"], dtype=object)
-INFO_KEYS = (
-    "t",
-    "state",
-    "mode",
-    "F_n",
-    "reference",
-    "reference_preview",
-    "current",
-    "params",
-    "termination",
-)
 
 
 class WedgeClutchVectorEnv(VectorEnv):
@@ -124,9 +105,7 @@ class WedgeClutchVectorEnv(VectorEnv):
             steps = min(steps, int(max_episode_steps))
         self.max_episode_steps = steps
         self._n_ref = cfg.n_steps  # last episode index of the reference grid
-        self._sensors = cfg.observation == "sensors"
         self._obs_dim = self.single_observation_space.shape[0]
-        self._weights = cfg.weights
         self._offsets = np.array((0, *cfg.preview_steps))
         self._randomized = bool(cfg.randomize)
         shared = None if self._randomized else Discretisation(cfg.params)
@@ -151,6 +130,8 @@ class WedgeClutchVectorEnv(VectorEnv):
         self.params = np.full(n, cfg.params, dtype=object)
         self.references: list[Any] = [None] * n
         self._done = np.zeros(n, dtype=bool)
+        self._enc = np.zeros(n)  # last encoder readings [rad] (encoder_counts set)
+        self._enc_speed = np.zeros(n)  # speeds from them [rad/s]
         self._started = False
 
     # ------------------------------------------------------------------ episodes
@@ -171,7 +152,7 @@ class WedgeClutchVectorEnv(VectorEnv):
     def _reset_envs(self, idx: np.ndarray, options: dict[str, Any] | None = None) -> None:
         """Start new episodes in envs ``idx`` (drawn from their own generators)."""
         cfg = self.config
-        eps = [new_episode(cfg, self._rngs[i], options, False) for i in idx.tolist()]
+        eps = [task.initial(cfg, self._rngs[i], options, False) for i in idx.tolist()]
         if not eps:
             return
         if self._randomized:
@@ -191,6 +172,9 @@ class WedgeClutchVectorEnv(VectorEnv):
             self.references[i] = ep.reference
             self._F[i] = output_force(self.kernel.modes(i), ep.mode0, ep.x0)
         self._Zt[6, idx] = 0.0
+        if cfg.encoder_counts is not None:
+            self._enc[idx] = task.encoder_angle(cfg, self._Zt[0, idx])
+            self._enc_speed[idx] = 0.0  # no earlier reading
         self._k[idx] = 0
         self._u[idx] = 0.0
         self._done[idx] = False
@@ -209,6 +193,8 @@ class WedgeClutchVectorEnv(VectorEnv):
         self._seed(seed)
         own = int(seed) if isinstance(seed, int | np.integer) else None
         super().reset(seed=own)  # the vector env's own np_random (unused by the episodes)
+        if options is not None and not isinstance(options, Mapping):
+            raise ValueError(f"options must be a dict or None, got {options!r}")
         opts = dict(options or {})
         mask = opts.pop("reset_mask", None)
         if mask is None:
@@ -231,10 +217,13 @@ class WedgeClutchVectorEnv(VectorEnv):
 
     # ------------------------------------------------------------------ step
     def _actions(self, actions: Any) -> np.ndarray:
-        a = np.asarray(actions, dtype=float)
-        if a.size != self.num_envs:
-            raise ValueError(f"actions must have shape ({self.num_envs}, 1), got {a.shape}")
-        a = a.reshape(self.num_envs)
+        n = self.num_envs
+        a = np.asarray(actions)
+        if a.dtype.kind not in REAL_KINDS:
+            raise ValueError(f"actions must be real numbers, got dtype {a.dtype}")
+        if a.shape not in ((n, 1), (n,)):
+            raise ValueError(f"actions must have shape ({n}, 1), got {a.shape}")
+        a = a.astype(float, copy=False).reshape(n)
         if not np.isfinite(a.sum()) and not np.isfinite(a).all():
             bad = np.flatnonzero(~np.isfinite(a))[:8].tolist()
             raise ValueError(f"actions must be finite; non-finite action in env(s) {bad}")
@@ -253,7 +242,9 @@ class WedgeClutchVectorEnv(VectorEnv):
         Zt = self._Zt
         Zt[6] = a * self.max_current
         skip = self._done if self.autoreset_mode == AutoresetMode.NEXT_STEP else None
-        self._Zt, F = self.kernel.step(Zt, self._mode, self._uniform, skip)
+        self._Zt, _, F, zeno = task.transition(
+            self.kernel, Zt, self._mode, uniform=self._uniform, skip=skip
+        )
         if len(self.kernel.last_slow):
             self._uniform = bool((self._mode == self._mode[0]).all())
         self._F = F
@@ -263,18 +254,19 @@ class WedgeClutchVectorEnv(VectorEnv):
             truncated = np.full(self.num_envs, self._sync >= self.max_episode_steps)
         else:
             truncated = self._k >= self.max_episode_steps
-        zeno = self.kernel.last_zeno
         if zeno:
             truncated[zeno] = True  # on_zeno="truncate": the episode ends there
         f_ref = self._refs()
-        reward = step_reward(F, f_ref, self._inv_scale, a, self._u, self._weights)
+        cfg = self.config
+        terminated = task.terminal(cfg, F)
+        left = np.maximum(self._n_ref - self._k, 0)
+        reward = task.reward(cfg, F, f_ref, self._inv_scale, a, self._u, terminated, left)
         self._u = a
-        terminated = F > self.force_limit
+        if cfg.encoder_counts is not None:
+            q, self._enc_speed = task.encoder_reading(cfg, self._Zt[0], self._enc)
+            self._enc = q
         term_code = None
         if terminated.any():
-            left = np.maximum(self._n_ref - self._k, 0)
-            penalty = termination_penalty(left, self._weights)
-            reward = np.where(terminated, reward - penalty, reward)
             term_code = terminated * (1 + self._self_lock)
         ended = terminated | truncated
         current = self._Zt[6].copy()
@@ -333,16 +325,14 @@ class WedgeClutchVectorEnv(VectorEnv):
             kr = np.minimum(self._k, self._n_ref)
             refo = ref_obs_values(self._grid_t[kr[None, :] + self._offsets[:, None], self._arange])
         out = np.empty((self._obs_dim, self.num_envs), np.float32).T
-        Zt = self._Zt
-        if self._sensors:
-            F = self._F
-            if self._noise_t is not None:
-                if self._sync is not None:
-                    F = F + self._noise_t[min(self._sync, self._n_ref)]
-                else:
-                    F = F + self._noise_t[np.minimum(self._k, self._n_ref), self._arange]
-            return observe_sensors(out, F, Zt[0], Zt[1], self._u, refo.T)
-        return observe_state(out, Zt[:6].T, self._u, refo.T)
+        F = self._F
+        if self._noise_t is not None:
+            if self._sync is not None:
+                F = F + self._noise_t[min(self._sync, self._n_ref)]
+            else:
+                F = F + self._noise_t[np.minimum(self._k, self._n_ref), self._arange]
+        encoder = None if self.config.encoder_counts is None else (self._enc, self._enc_speed)
+        return task.observation(self.config, out, F, self._Zt[:6].T, self._u, refo.T, encoder)
 
     def _info(self, current: np.ndarray, term_code: np.ndarray | None, f_ref: np.ndarray):
         n = self.num_envs
@@ -358,16 +348,17 @@ class WedgeClutchVectorEnv(VectorEnv):
             cols = kr[:, None] + np.arange(1, INFO_PREVIEW_STEPS + 1)
             preview = self._grid[self._arange[:, None], cols]
         info.update(
-            {
-                "t": self._k * self.control_dt,
-                "state": self._Zt[:6].T.copy(),
-                "mode": _MODE_ARR[self._mode],
-                "F_n": self._F.copy(),
-                "reference": np.array(f_ref, dtype=float),
-                "reference_preview": preview,
-                "current": np.array(current, dtype=float),
-                "params": self.params.copy(),
-            }
+            task.info(
+                self._k * self.control_dt,
+                self._Zt[:6].T.copy(),
+                _MODE_ARR[self._mode],
+                self._F.copy(),
+                np.array(f_ref, dtype=float),
+                preview,
+                np.array(current, dtype=float),
+                self.params.copy(),
+                term,
+            )
         )
         for key in INFO_KEYS:
             if key != "termination":
