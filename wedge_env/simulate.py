@@ -8,8 +8,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .integrator import Discretisation, advance, initial_state
-from .modes import IN_CONTACT, MODE_NAMES
+from .integrator import Discretisation, advance
+from .modes import IN_CONTACT, MODE_NAMES, initial_state
 from .params import WedgeClutchParams
 
 CurrentSpec = Sequence[tuple[float, float]] | Callable[[float], float]
@@ -73,6 +73,73 @@ def _step_schedule(spec: Sequence[tuple[float, float]]) -> tuple[np.ndarray, np.
     return times, amps
 
 
+#: largest output/step grid of :func:`simulate` [s] (as the envs' ``control_dt``)
+MAX_DT = 0.1
+#: most steps of one :func:`simulate` run
+MAX_STEPS = 50_000_000
+
+
+class _Plan:
+    """The current of a run as pieces ``(t_start [s], duration [s], amps [A])`` per grid step:
+    a callable sampled at the step start (zero-order hold), or a step list, exact at every
+    breakpoint (a step with a breakpoint strictly inside is split there)."""
+
+    def __init__(self, current: CurrentSpec, ts: np.ndarray, dt: float) -> None:
+        self.ts, self.dt, n = ts, dt, len(ts) - 1
+        if callable(current):
+            self.func = current
+            return
+        self.func = None
+        times, levels = self.times, self.levels = _step_schedule(current)
+        # level in force at every step start, and the steps with a breakpoint strictly inside
+        self.start_idx = (np.searchsorted(times, ts + 1e-15, side="right") - 1).tolist()
+        cell = np.floor(times / dt).astype(np.int64)
+        self.split = {
+            int(c)
+            for c, b in zip(cell, times, strict=True)
+            if 0 <= c < n and ts[c] + 1e-15 < b < ts[c + 1] - 1e-15
+        }
+        self.level_list = levels.tolist()
+
+    def pieces(self, i: int) -> list[tuple[float, float, float]]:
+        """The pieces of grid step ``i`` (from ``ts[i]`` to ``ts[i + 1]``)."""
+        t0, dt = self.ts[i], self.dt
+        if self.func is not None:
+            return [(t0, dt, _check_amps(self.func(t0), f"I({t0:g})"))]
+        if i not in self.split:
+            k = self.start_idx[i]
+            return [(t0, dt, self.level_list[k] if k >= 0 else 0.0)]
+        times, levels = self.times, self.levels
+        out = []
+        t_a, t1 = t0, self.ts[i + 1]
+        while t_a < t1 - 1e-15:
+            idx = int(np.searchsorted(times, t_a + 1e-15, side="right")) - 1
+            amps = levels[idx] if idx >= 0 else 0.0
+            nxt = times[idx + 1] if idx + 1 < len(times) else math.inf
+            t_b = min(t1, nxt) if nxt > t_a + 1e-15 else t1
+            dur = t_b - t_a
+            if abs(dur - dt) <= 1e-9 * dt:
+                dur = dt  # keep the cached nominal discretisation
+            out.append((t_a, dur, amps))
+            t_a = t_b
+        return out
+
+
+def _grid_steps(t_end: float, dt: float) -> int:
+    """Number of grid steps of a run; ValueError naming ``t_end``/``dt`` when out of range."""
+    for name, val in (("t_end", t_end), ("dt", dt)):
+        if not (isinstance(val, int | float) and math.isfinite(val) and val > 0):
+            raise ValueError(f"{name} must be a finite number > 0, got {val!r}")
+    if dt > MAX_DT:
+        raise ValueError(f"dt must be <= {MAX_DT} s (the grid of a run), got {dt!r}")
+    n = int(round(t_end / dt))
+    if n < 1:
+        raise ValueError(f"t_end ({t_end}) must be at least one step dt ({dt})")
+    if n > MAX_STEPS:
+        raise ValueError(f"t_end/dt = {n} steps is too many (at most {MAX_STEPS})")
+    return n
+
+
 def simulate(
     params: WedgeClutchParams,
     current: CurrentSpec,
@@ -90,7 +157,7 @@ def simulate(
             any switching time; or a callable ``I(t)`` sampled at the start of each ``dt`` step
             and held over it (zero-order hold).
         t_end: simulated time [s], > 0.
-        dt: output/step grid [s], > 0.
+        dt: output/step grid [s], in ``(0, MAX_DT]``.
         start: ``"home"`` or ``"contact"`` (MODEL.md initial states).
         stop_force: optional clamp force [N]; the run stops (event ``overload``) once ``F_n``
             exceeds it at a grid point.
@@ -99,44 +166,22 @@ def simulate(
     """
     if not isinstance(params, WedgeClutchParams):
         raise TypeError(f"params must be a WedgeClutchParams, got {type(params).__name__}")
-    for name, val in (("t_end", t_end), ("dt", dt)):
-        if not (isinstance(val, int | float) and math.isfinite(val) and val > 0):
-            raise ValueError(f"{name} must be a finite number > 0, got {val!r}")
-    n = int(round(t_end / dt))
-    if n < 1:
-        raise ValueError(f"t_end ({t_end}) must be at least one step dt ({dt})")
-    if n > 50_000_000:
-        raise ValueError(f"t_end/dt = {n} steps is too many")
-    if callable(current):
-        func = current
-        sched = None
-    else:
-        sched = _step_schedule(current)
-
+    n = _grid_steps(t_end, dt)
+    ts = np.arange(n + 1) * dt
+    plan = _Plan(current, ts, dt)
     if disc is None:
         disc = Discretisation(params)
     elif disc.params != params:
         raise ValueError("disc was built for other parameters than params")
+    disc.n_sub(dt)  # a step too long for the fastest mode fails here, before the run
     x, mode = initial_state(params, start)
     events: list[tuple[float, str]] = []
-    ts = np.arange(n + 1) * dt
     states = np.empty((n + 1, 6))
     forces = np.empty(n + 1)
     torques = np.empty(n + 1)
     amps = np.zeros(n + 1)
     mode_ids = np.empty(n + 1, dtype=np.int8)
     last = n
-    if sched is not None:
-        times, levels = sched
-        # level in force at every step start, and the steps with a breakpoint strictly inside
-        start_idx = (np.searchsorted(times, ts + 1e-15, side="right") - 1).tolist()
-        cell = np.floor(times / dt).astype(np.int64)
-        split = {
-            int(c)
-            for c, b in zip(cell, times, strict=True)
-            if 0 <= c < n and ts[c] + 1e-15 < b < ts[c + 1] - 1e-15
-        }
-        level_list = levels.tolist()
     # F_n and T_f of every mode in one product: rows (F, T) and offsets (f0, t0)
     out_rows = [np.vstack([m.F, m.T]) for m in disc.modes]
     out_offs = [(m.f0, m.t0) for m in disc.modes]
@@ -156,35 +201,10 @@ def simulate(
             break
         if i == n:
             break
-        t0 = ts[i]
-        if sched is None:
-            I = _check_amps(func(t0), f"I({t0:g})")
-            amps[i] = I
-            x, mode = advance(disc, x, mode, I, dt, t0, events)
-            continue
-        if i not in split:
-            k = start_idx[i]
-            I = level_list[k] if k >= 0 else 0.0
-            amps[i] = I
-            x, mode = advance(disc, x, mode, I, dt, t0, events)
-            continue
-        # split the step at every schedule breakpoint inside it
-        t_a = t0
-        t1 = ts[i + 1]
-        first = True
-        while t_a < t1 - 1e-15:
-            idx = int(np.searchsorted(times, t_a + 1e-15, side="right")) - 1
-            I = levels[idx] if idx >= 0 else 0.0
-            nxt = times[idx + 1] if idx + 1 < len(times) else math.inf
-            t_b = min(t1, nxt) if nxt > t_a + 1e-15 else t1
-            if first:
-                amps[i] = I
-                first = False
-            dur = t_b - t_a
-            if abs(dur - dt) <= 1e-9 * dt:
-                dur = dt  # keep the cached nominal discretisation
+        pieces = plan.pieces(i)
+        amps[i] = pieces[0][2]
+        for t_a, dur, I in pieces:
             x, mode = advance(disc, x, mode, I, dur, t_a, events)
-            t_a = t_b
     if last > 0:
         amps[last] = amps[last - 1]  # nothing is applied from the last sample: repeat the level
     sl = slice(0, last + 1)
