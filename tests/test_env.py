@@ -321,3 +321,128 @@ def test_feedforward_controller_runs_and_fill_variants():
     assert braked.current[k] == pytest.approx(p.equilibrium_current(braked.reference[k]), rel=1e-6)
     with pytest.raises(ValueError, match="fill"):
         FeedforwardController(fill="slow")
+
+
+# ----------------------------------------------------------------------------- input edges
+@pytest.mark.parametrize("bad", ["0.5", True, np.array([1 + 1j]), np.array([object()])])
+def test_non_real_actions_raise_value_error(bad):
+    env = gym.make("WedgeClutch-v0").unwrapped
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="action"):
+        env.step(bad)
+
+
+def test_numpy_scalar_kwargs_are_accepted():
+    env = gym.make("WedgeClutch-v0", alpha_deg=np.float32(8.0), max_current=np.float64(4.0))
+    _, info = env.reset(seed=0)
+    assert info["params"].alpha_deg == pytest.approx(8.0) and env.unwrapped.max_current == 4.0
+    assert type(info["params"].alpha_deg) is float
+
+
+def test_step_after_termination_raises_until_reset():
+    env = gym.make("WedgeClutch-v0", force_limit=200.0).unwrapped
+    env.reset(seed=0)
+    term = False
+    for _ in range(1500):
+        *_, term, _, _ = env.step(1.0)
+        if term:
+            break
+    assert term
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(0.0)
+    env.reset(seed=1)
+    env.step(0.0)
+
+
+def test_reset_options_must_be_a_dict():
+    env = gym.make("WedgeClutch-v0")
+    with pytest.raises(ValueError, match="options"):
+        env.reset(options="abc")
+
+
+@pytest.mark.parametrize(
+    ("ranges", "key"),
+    [
+        ({"F_2": (-100.0, 50.0)}, "F_2"),
+        ({"F_1": (-1.0, 5.0)}, "F_1"),
+        ({"F_2": (1e300, 1e300)}, "F_2"),
+        ({"F_2": (0.0, 0.0)}, "F_2"),
+        ({"rate": (0.0, 0.0)}, "rate"),
+        ({"t_fill": (1.0, 2.0)}, "t_fill"),
+        ({"t_2": (0.5, 1.6)}, "t_2"),
+        ({"F_3": (1.0, 2.0)}, "F_3"),
+        ({"rate": (2.0, 1.0)}, "rate"),
+    ],
+)
+def test_impossible_reference_ranges_are_refused_at_make(ranges, key):
+    with pytest.raises(ValueError, match=key):
+        gym.make("WedgeClutch-v0", reference_ranges=ranges)
+
+
+def test_random_reference_in_a_short_episode():
+    env = gym.make("WedgeClutch-v0", reference="random", episode_seconds=0.3)
+    env.reset(seed=0)
+    assert env.unwrapped.reference.F_final > 0
+
+
+def test_a_step_too_long_for_the_fastest_mode_is_refused_at_make():
+    """The sub-interval count of a step is capped: no accepted input hangs (issue 12.1)."""
+    with pytest.raises(ValueError, match="J_m"):
+        gym.make("WedgeClutch-v0", J_m=1e-300)
+    with pytest.raises(ValueError, match="k_wp"):
+        gym.make("WedgeClutch-v0", k_wp=1e13)
+    with pytest.raises(ValueError, match="max_current"):
+        gym.make("WedgeClutch-v0", max_current=1e300)
+
+
+def test_registered_specs_round_trip_through_json():
+    from gymnasium.envs.registration import EnvSpec
+
+    for env_id in IDS:
+        spec = gym.spec(env_id)
+        assert EnvSpec.from_json(spec.to_json()) == spec
+
+
+# ----------------------------------------------------------------------------- encoder
+def test_encoder_counts_quantise_the_sensor_angle_and_speed():
+    counts = 500
+    pitch = 2 * np.pi / counts
+    exact = gym.make("WedgeClutch-v0").unwrapped
+    enc = gym.make("WedgeClutch-v0", encoder_counts=counts).unwrapped
+    o1, _ = exact.reset(seed=3)
+    o2, _ = enc.reset(seed=3)
+    assert o2[2] == 0.0
+    prev = 0.0
+    quantised = 0
+    for k in range(400):
+        a = np.array([0.6 if k < 200 else -0.3], np.float32)
+        o1, r1, *_, i1 = exact.step(a)
+        o2, r2, *_, i2 = enc.step(a)
+        assert r1 == r2 and np.array_equal(i1["state"], i2["state"])
+        theta = i1["state"][0]
+        q = np.floor(theta / pitch) * pitch
+        assert o2[1] == np.float32(q / 20.0)
+        assert o2[2] == np.float32((q - prev) / 1e-3 / 200.0)
+        assert q <= theta < q + pitch
+        quantised += o1[1] != o2[1]
+        prev = q
+        np.testing.assert_array_equal(np.delete(o1, [1, 2]), np.delete(o2, [1, 2]))
+    assert quantised > 300  # the exact angle is almost never on the grid
+    for bad in (0, -3, 1.5, True, "100"):
+        with pytest.raises(ValueError, match="encoder_counts"):
+            gym.make("WedgeClutch-v0", encoder_counts=bad)
+
+
+def test_encoder_counts_vector_env_equals_single_envs():
+    n = 3
+    vec = gym.make_vec("WedgeClutch-v0", num_envs=n, encoder_counts=256)
+    singles = [gym.make("WedgeClutch-v0", encoder_counts=256) for _ in range(n)]
+    ov, _ = vec.reset(seed=10)
+    os_ = [e.reset(seed=10 + i)[0] for i, e in enumerate(singles)]
+    np.testing.assert_array_equal(ov, np.array(os_))
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        a = rng.uniform(-0.2, 1.0, (n, 1)).astype(np.float32)
+        ov, *_ = vec.step(a)
+        os_ = [e.step(a[i])[0] for i, e in enumerate(singles)]
+        np.testing.assert_allclose(ov, np.array(os_), atol=1e-6)

@@ -182,6 +182,7 @@ def test_start_contact_and_bad_start():
         ({"t_end": -1.0}, "t_end"),
         ({"t_end": math.inf}, "t_end"),
         ({"t_end": 1e-4}, "t_end"),
+        ({"t_end": 100.0, "dt": 100.0}, "dt"),  # was 110 s and 5.5 GB (issue 12.1)
     ],
 )
 def test_bad_input_raises_clear_value_errors(kwargs, match):
@@ -200,6 +201,38 @@ def test_bad_params_and_advance_input():
         ig.advance(disc, np.zeros(6), HOME, math.nan, 1e-3)
     with pytest.raises(ValueError, match="step"):
         ig.advance(disc, np.zeros(6), HOME, 1.0, -1e-3)
+
+
+def test_the_work_of_one_step_is_bounded():
+    """Sub-intervals per step are capped (no hang, no memory blow-up): a step too long for the
+    fastest mode is refused with a ValueError naming the step, before any work."""
+    disc = ig.Discretisation(P)
+    assert disc.n_sub(1e-3) <= ig.MAX_SUB_INTERVALS
+    with pytest.raises(ValueError, match="h=5 s.*MAX_SUB_INTERVALS"):
+        disc.n_sub(5.0)
+    with pytest.raises(ValueError, match="MAX_SUB_INTERVALS"):
+        ig.advance(disc, np.zeros(6), HOME, 1.0, 5.0)
+    stiff = ig.Discretisation(P.replace(k_wp=1e13))  # building it is cheap
+    with pytest.raises(ValueError, match="k_wp"):
+        stiff.n_sub(1e-3)
+    with pytest.raises(ValueError, match="MAX_SUB_INTERVALS"):
+        simulate(P.replace(k_wp=1e13), [(0.0, 1.0)], 0.01)
+    traj = simulate(P, [(0.0, 3.0)], 2.0, dt=0.1)  # the largest grid: 800 sub-intervals
+    assert np.isfinite(traj.normal_force).all() and traj.normal_force[-1] > 0
+
+
+def test_batched_flows_equal_the_discretisation():
+    """The vector env's batched expm (balanced Pade-13) is the Discretisation's, bit for bit."""
+    from wedge_env.batch import _flows
+
+    ps = [P.replace(alpha_deg=a, mu_c=m) for a, m in [(6.2, 0.13), (9.5, 0.10), (10.0, 0.12)]]
+    discs = [ig.Discretisation(p) for p in ps]
+    aug = np.stack([[m.augmented for m in d.modes] for d in discs])
+    for h in (1e-3, 1e-3 / 8):
+        E = _flows(aug, h)
+        for i, d in enumerate(discs):
+            for m in range(5):
+                np.testing.assert_array_equal(E[i, m], d.flow(m, h))
 
 
 # ------------------------------------------------------------------ integrator internals

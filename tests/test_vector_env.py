@@ -262,3 +262,17 @@ def test_zeno_error_raises_or_truncates(monkeypatch):
     assert not trunc.any() and (rew == 0).all() and "zeno" not in info
     with pytest.raises(ValueError, match="on_zeno"):
         gym.make("WedgeClutch-v0", on_zeno="ignore")
+
+
+def test_actions_of_the_wrong_shape_or_kind_are_refused():
+    env = gym.make_vec("WedgeClutch-v0", num_envs=4)
+    env.reset(seed=0)
+    for bad in (np.zeros((2, 2)), np.zeros((4, 2)), np.zeros((1, 4))):
+        with pytest.raises(ValueError, match="shape"):
+            env.step(bad)
+    for bad in (np.zeros((4, 1), complex), np.full((4, 1), "0.5"), np.zeros((4, 1), bool)):
+        with pytest.raises(ValueError, match="real"):
+            env.step(bad)
+    with pytest.raises(ValueError, match="options"):
+        env.reset(options="abc")
+    env.step(np.zeros(4))  # shape (N,) is fine

@@ -57,8 +57,8 @@ class WedgeClutchEnv(gym.Env):
     ## Action Space
 
     ``Box(-1, 1, (1,), float32)``: the motor current over the next step is
-    ``action * max_current`` (default 5 A). Out-of-range actions are clipped; non-finite
-    actions raise ``ValueError``.
+    ``action * max_current`` (default 5 A). Out-of-range actions are clipped; non-finite,
+    non-real (bool, complex, string, object) or misshaped actions raise ``ValueError``.
 
     ## Observation Space
 
@@ -75,6 +75,11 @@ class WedgeClutchEnv(gym.Env):
     | 3 | last current / ``max_current`` | 1 |
     | 4 | reference ``F_ref(t)`` | 5 kN |
     | 5-8 | reference at ``t + 5, 10, 20, 50 ms`` | 5 kN |
+
+    With ``encoder_counts=N`` the motor angle (entry 1) is what an incremental encoder of ``N``
+    counts per revolution reports, ``floor(theta_m / p) p`` with ``p = 2 pi / N`` [rad], and
+    the motor speed (entry 2) is the difference of two readings over ``control_dt`` (0 at
+    reset); None (default) gives the exact angle and speed.
 
     ``observation="state"`` (d = 12, for oracle controllers): ``theta_m`` (20 rad), ``omega_m``
     (200 rad/s), ``theta_wb`` (0.2 rad), ``omega_wb`` (2 rad/s), ``S_cp`` (0.5 mm), ``v_cp``
@@ -110,8 +115,9 @@ class WedgeClutchEnv(gym.Env):
 
     Terminated when ``F_n > force_limit`` (default 25 kN); ``info["termination"]`` is
     ``"self_lock"`` if the episode's slip model is unstable (``params.slip_stable`` False), else
-    ``"overload"``. Truncated after ``episode_seconds`` (1.5 s = 1500 steps; the registered ids
-    also have ``max_episode_steps=1500``).
+    ``"overload"``; ``step()`` then raises ``RuntimeError`` until ``reset()``. Truncated after
+    ``episode_seconds`` (1.5 s = 1500 steps; the registered ids also have
+    ``max_episode_steps=1500``).
 
     ## Arguments
 
@@ -122,16 +128,21 @@ class WedgeClutchEnv(gym.Env):
     ``force_limit`` [N] (25e3), ``start`` ("home"), ``randomize`` (dict field -> (lo, hi) drawn
     uniformly per episode, or None), ``w_track``, ``w_current``, ``w_rate``, ``reward_clip``,
     ``termination_penalty``, ``sensor_noise`` (std of the force sensor noise [N], 0 = off),
+    ``encoder_counts`` (int counts per motor revolution of the angle sensor, None = exact),
     ``on_zeno`` ("raise" | "truncate": if the integrator raises ``ZenoError``, too many switches
     in one step, hold the state and truncate the episode with ``info["zeno"] = True``),
     ``render_mode`` (None | "rgb_array": a plot of force vs reference, current and mode),
     ``blas_threads`` (numpy's and scipy's OpenBLAS threads, set at construction, default 1, see
     :mod:`wedge_env.threads`; None leaves them alone).
-    Invalid values raise ``ValueError`` naming the argument.
+    Invalid values raise ``ValueError`` naming the argument (``max_current`` <= 1 kA,
+    ``force_limit`` <= 10 MN, ``control_dt`` <= 0.1 s, ``episode_seconds`` <= 1 h;
+    ``reference_ranges`` forces in ``[0, force_limit)``, rates in ``(0, 2e6]`` N/s, times inside
+    the episode; a step too long for the parameters' fastest mode, more than
+    ``MAX_SUB_INTERVALS`` guard sub-intervals, is refused when the env is made).
 
     ## Version History
 
-    * v0: initial version.
+    * v0: initial version (``encoder_counts`` added later, default off: results unchanged).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}

@@ -234,8 +234,9 @@ class Discretisation:
             Mb, (sc, _) = matrix_balance(M, permute=False, separate=True)
             bal.append((Mb, sc))
             P = [np.eye(8)]
-            for k in range(1, TAYLOR_MAX_ORDER + 1):
-                P.append(P[-1] @ Mb / k)
+            with np.errstate(over="ignore", invalid="ignore"):  # too fast: n_sub refuses it
+                for k in range(1, TAYLOR_MAX_ORDER + 1):
+                    P.append(P[-1] @ Mb / k)
             # back to the original coordinates: exact, the scaling is by powers of two
             taylor.append(np.array(P) * sc[None, :, None] / sc[None, None, :])
         self._guard_rows = tuple(rows)

@@ -150,6 +150,55 @@ def _uniform(rng: np.random.Generator, ranges: Mapping, key: str) -> float:
     return float(rng.uniform(lo, hi))
 
 
+#: largest ramp rate of a reference [N/s] (100 x the fastest default ramp)
+MAX_RATE = 2e6
+
+
+def check_engagement_ranges(
+    ranges: Mapping[str, tuple[float, float]], episode_seconds: float, force_limit: float
+) -> dict[str, tuple[float, float]]:
+    """Validate user draw ranges of the engagement profile (the names of
+    :data:`ENGAGEMENT_RANGES`, each a finite pair ``lo <= hi``) against the episode: forces in
+    ``[0, force_limit)`` with ``F_2 > 0`` (the holding force normalises the errors), ``rate``
+    in ``(0, MAX_RATE]`` N/s, ``t_fill`` and ``t_2`` in ``[0, episode_seconds)`` s. Returns the
+    ranges as float pairs; ValueError naming the key otherwise."""
+    if not isinstance(ranges, Mapping):
+        raise ValueError("reference_ranges must be a dict name -> (lo, hi)")
+    out = {}
+    for key, val in ranges.items():
+        if key not in ENGAGEMENT_RANGES:
+            raise ValueError(
+                f"reference_ranges: unknown key {key!r}; known: {sorted(ENGAGEMENT_RANGES)}"
+            )
+        try:
+            lo, hi = (float(v) for v in val)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(
+                f"reference_ranges[{key!r}] must be a pair (lo, hi), got {val!r}"
+            ) from exc
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
+            raise ValueError(f"reference_ranges[{key!r}] must be finite with lo <= hi, got {val!r}")
+        if key in ("F_1", "F_2"):
+            low_ok = lo > 0.0 if key == "F_2" else lo >= 0.0
+            if not low_ok or hi >= force_limit:
+                raise ValueError(
+                    f"reference_ranges[{key!r}] = {val!r} must lie in "
+                    f"{'(0' if key == 'F_2' else '[0'}, force_limit={force_limit:g}) N"
+                )
+        elif key == "rate":
+            if not (lo > 0.0 and hi <= MAX_RATE):
+                raise ValueError(
+                    f"reference_ranges['rate'] = {val!r} must lie in (0, {MAX_RATE:g}] N/s"
+                )
+        elif not (lo >= 0.0 and hi < episode_seconds):
+            raise ValueError(
+                f"reference_ranges[{key!r}] = {val!r} must lie in [0, episode_seconds="
+                f"{episode_seconds:g}) s"
+            )
+        out[key] = (lo, hi)
+    return out
+
+
 def draw_engagement(
     rng: np.random.Generator, ranges: Mapping[str, tuple[float, float]] | None = None
 ) -> EngagementReference:
@@ -186,7 +235,7 @@ def draw_random(rng: np.random.Generator, t_end: float) -> PiecewiseReference:
     t = _uniform(rng, ENGAGEMENT_RANGES, "t_fill")
     t_fill = t
     times, forces = [], []
-    while t < t_end - 0.1:
+    while not times or t < t_end - 0.1:  # at least one level, also in short episodes
         times.append(t)
         forces.append(float(rng.uniform(*SENSOR_RANGE)))
         t += float(rng.uniform(0.15, 0.4))

@@ -11,14 +11,15 @@ VECTOR_ENTRY_POINT = "wedge_env.vector_env:WedgeClutchVectorEnv"
 #: control steps per episode (1.5 s at 1 ms)
 MAX_EPISODE_STEPS = 1500
 
-#: registered ids and their kwargs
+#: registered ids and their kwargs (JSON-native: lists, not tuples, so that
+#: ``EnvSpec.from_json(spec.to_json()) == spec``)
 SCENARIOS: dict[str, dict[str, Any]] = {
     "WedgeClutch-v0": {"alpha_deg": 10.0},
     "WedgeClutchNearCritical-v0": {"alpha_deg": 7.0},
     "WedgeClutchUnstable-v0": {"alpha_deg": 6.5},
     "WedgeClutchRandom-v0": {
         "alpha_deg": 10.0,
-        "randomize": {"alpha_deg": (6.0, 10.0), "mu_c": (0.10, 0.14)},
+        "randomize": {"alpha_deg": [6.0, 10.0], "mu_c": [0.10, 0.14]},
     },
 }
 

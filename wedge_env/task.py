@@ -32,6 +32,7 @@ from .params import WedgeClutchParams
 from .reference import (
     ENGAGEMENT_RANGES,
     CallableReference,
+    check_engagement_ranges,
     draw_engagement,
     draw_random,
     draw_step,
@@ -80,6 +81,10 @@ OBSERVATIONS = {"sensors": SENSOR_OBS, "state": STATE_OBS}
 #: reference kinds drawn per episode
 REFERENCES = ("engagement", "step", "random")
 STARTS = ("home", "contact")
+#: upper bounds of the task kwargs [A, N, s] (physical ranges: far beyond the prototype)
+MAX_CURRENT = 1e3
+MAX_FORCE_LIMIT = 1e7
+MAX_EPISODE_SECONDS = 3600.0
 #: smallest force used to normalise the tracking error [N]
 MIN_FORCE_SCALE = 500.0
 
@@ -259,12 +264,6 @@ def make_config(**kwargs: Any) -> TaskConfig:
             raise ValueError(f"reference must be one of {REFERENCES} or a callable t -> F [N]")
     elif not callable(reference):
         raise ValueError(f"reference must be one of {REFERENCES} or a callable, got {reference!r}")
-    ranges = kwargs.get("reference_ranges")
-    if ranges is not None:
-        if not isinstance(ranges, Mapping):
-            raise ValueError("reference_ranges must be a dict name -> (lo, hi)")
-        draw_engagement(np.random.default_rng(0), ranges)  # validates names and values
-        ranges = {k: (float(a), float(b)) for k, (a, b) in ranges.items()}
     observation = kwargs.get("observation", "sensors")
     if observation not in OBSERVATIONS:
         raise ValueError(f"observation must be one of {tuple(OBSERVATIONS)}, got {observation!r}")
@@ -277,6 +276,19 @@ def make_config(**kwargs: Any) -> TaskConfig:
         raise ValueError(f"episode_seconds ({episode_seconds}) < control_dt ({control_dt})")
     if control_dt > 0.1:
         raise ValueError(f"control_dt must be <= 0.1 s, got {control_dt}")
+    force_limit = _positive("force_limit", kwargs.get("force_limit", 25e3))
+    if force_limit > MAX_FORCE_LIMIT:
+        raise ValueError(f"force_limit must be <= {MAX_FORCE_LIMIT:g} N, got {force_limit!r}")
+    max_current = _positive("max_current", kwargs.get("max_current", 5.0))
+    if max_current > MAX_CURRENT:
+        raise ValueError(f"max_current must be <= {MAX_CURRENT:g} A, got {max_current!r}")
+    if episode_seconds > MAX_EPISODE_SECONDS:
+        raise ValueError(
+            f"episode_seconds must be <= {MAX_EPISODE_SECONDS:g} s, got {episode_seconds!r}"
+        )
+    ranges = kwargs.get("reference_ranges")
+    if ranges is not None:
+        ranges = check_engagement_ranges(ranges, episode_seconds, force_limit)
     penalty = kwargs.get("termination_penalty")
     weights = RewardWeights(
         track=_nonnegative("w_track", kwargs.get("w_track", RewardWeights.track)),
@@ -292,10 +304,10 @@ def make_config(**kwargs: Any) -> TaskConfig:
         reference=reference,
         reference_ranges=ranges,
         observation=observation,
-        max_current=_positive("max_current", kwargs.get("max_current", 5.0)),
+        max_current=max_current,
         control_dt=control_dt,
         episode_seconds=episode_seconds,
-        force_limit=_positive("force_limit", kwargs.get("force_limit", 25e3)),
+        force_limit=force_limit,
         start=start,
         randomize=_randomize(params, kwargs.get("randomize")),
         weights=weights,
@@ -384,6 +396,8 @@ def initial_condition(
     equilibrium holding that force, see ``WedgeClutchParams.equilibrium_state``), or
     ``"initial_state"`` (6,) with ``"initial_mode"`` (a :data:`MODE_KEYS` name).
     """
+    if options is not None and not isinstance(options, Mapping):
+        raise ValueError(f"reset options must be a dict or None, got {options!r}")
     opts = dict(options or {})
     opts.pop("reset_mask", None)  # a vector env's option, passed on by SyncVectorEnv
     unknown = set(opts) - {"start", "initial_force", "initial_state", "initial_mode"}
