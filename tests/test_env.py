@@ -13,22 +13,12 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import wedge_env
-from wedge_env import WedgeClutchParams, simulate
+from wedge_env import WedgeClutchParams, simulate, task
 from wedge_env.modes import MODE_KEYS
 from wedge_env.task import INFO_PREVIEW_STEPS
 
 IDS = list(wedge_env.SCENARIOS)
-INFO_KEYS = {
-    "t",
-    "state",
-    "mode",
-    "F_n",
-    "reference",
-    "reference_preview",
-    "current",
-    "params",
-    "termination",
-}
+INFO_KEYS = set(task.INFO_KEYS)
 
 
 @pytest.mark.parametrize("env_id", IDS)

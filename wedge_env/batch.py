@@ -471,7 +471,7 @@ def _pows(t: np.ndarray, K: int) -> np.ndarray:
 
 
 def _candidates(g: np.ndarray, d: np.ndarray, length, active: np.ndarray) -> np.ndarray:
-    """The integrator's screen of a guard on a sub-interval (``integrator._screen``: a
+    """The integrator's screen of a guard on a sub-interval (``integrator.may_cross``: a
     positive right end, or a maximum the rates let reach zero) from the guards ``g`` and rates
     ``d`` (``(n, n_samp, N_GUARDS)``) at the samples: ``(n, n_samp - 1, N_GUARDS)``.
     ``length``: the sub-interval length [s] (a float or ``(n, 1, 1)``); ``active``: ``(n, 1,
@@ -486,7 +486,7 @@ def _poly_roots(
     gb: np.ndarray,
     max_iter: int = 4,
 ) -> np.ndarray:
-    """``integrator._poly_root(c, 0, length, ga, gb)`` for the polynomials ``c`` (rows of
+    """``integrator.poly_root(c, 0, length, ga, gb)`` for the polynomials ``c`` (rows of
     ``C``, ``ga <= 0 < gb`` their end values) at once: the same safeguarded Newton iteration,
     element by element, to ``EVENT_TOL`` (the polynomials evaluated as power sums, not by
     Horner: the same root to ``EVENT_TOL``). One difference: a Newton step below the tolerance
@@ -538,7 +538,7 @@ class EventLocator:
     samples, rates and local Taylor flows): the first sub-interval where a guard passes the
     integrator's screen, the root of that guard on the local flow by the same safeguarded
     Newton iteration (batched; the same root to ``EVENT_TOL``), the transition law
-    (``integrator._transition``, per env: cheap), then the integrator's screens of the rest of
+    (``modes.transition``, per env: cheap), then the integrator's screens of the rest of
     that sub-interval and of the remaining ones in the new mode. Envs for which ``advance``
     would do anything else (several candidate guards in the sub-interval, a guard falling
     first or grazing, a second switch, a switch within ``EVENT_TOL`` of the sub-interval's

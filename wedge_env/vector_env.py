@@ -18,6 +18,9 @@ reset one and ``info["final_obs"]`` / ``info["final_info"]`` (with masks ``"_fin
 ``"_final_info"``) hold the last observation and info, as ``SyncVectorEnv`` does.
 ``DISABLED``: no autoreset; call ``reset(options={"reset_mask": mask})``.
 
+Observation, reward, termination and info come from the same functions of :mod:`wedge_env.task`
+as in the single env (``encoder_counts`` and every other single-env kwarg included).
+
 ``info`` holds every key of the single env's info as arrays over envs (``"mode"``,
 ``"termination"`` and ``"params"`` as object arrays), each with its ``"_key"`` mask.
 ``full_info=False`` keeps only ``"termination"`` (for fast training loops).
@@ -259,14 +262,15 @@ class WedgeClutchVectorEnv(VectorEnv):
         f_ref = self._refs()
         cfg = self.config
         terminated = task.terminal(cfg, F)
-        left = np.maximum(self._n_ref - self._k, 0)
+        ended_any = bool(terminated.any())
+        left = np.maximum(self._n_ref - self._k, 0) if ended_any else 0
         reward = task.reward(cfg, F, f_ref, self._inv_scale, a, self._u, terminated, left)
         self._u = a
         if cfg.encoder_counts is not None:
             q, self._enc_speed = task.encoder_reading(cfg, self._Zt[0], self._enc)
             self._enc = q
         term_code = None
-        if terminated.any():
+        if ended_any:
             term_code = terminated * (1 + self._self_lock)
         ended = terminated | truncated
         current = self._Zt[6].copy()
