@@ -8,7 +8,14 @@ import numpy as np
 import pytest
 
 from wedge_env import WedgeClutchParams
-from wedge_env.modes import OM_WB, SLIP_NEG, SLIP_POS, build_modes
+from wedge_env.modes import OM_WB, SLIP_NEG, SLIP_POS, TH_WB, build_modes
+from wedge_env.params import (
+    CURRENT_LIMIT,
+    RANGES,
+    check_current,
+    self_reinforcement_ratio,
+    slip_stable,
+)
 
 P = WedgeClutchParams()
 
@@ -149,3 +156,108 @@ def test_slip_sign_follows_slip_speed():
     assert P.slip_sign == 1
     assert P.replace(slip_speed=0.0).slip_sign == 1
     assert P.replace(slip_speed=-3.0).slip_sign == -1
+
+
+# ---------------------------------------------------------------- ranges (issue 12.1)
+@pytest.mark.parametrize("name", WedgeClutchParams.field_names())
+def test_every_field_has_a_finite_range_naming_field_and_range(name):
+    lo, hi = RANGES[name]
+    assert math.isfinite(lo) and math.isfinite(hi) and lo < hi
+    default = getattr(P, name)
+    assert lo <= default <= hi
+    for bad in (hi * 10.0 + 1.0, hi + abs(hi) * 1e-6 + 1e-12, 1e300, -1e300):
+        if name == "mu_s" and bad < P.mu_c:
+            continue
+        with pytest.raises(ValueError, match=rf"{name} must lie in \[") as exc:
+            WedgeClutchParams(**{name: bad})
+        assert f"{hi:g}" in str(exc.value)
+    # both ends are accepted (mu_s needs mu_c below it; alpha's ends keep the slip inertia)
+    kw = {"mu_c": 0.0} if name == "mu_s" else {}
+    for ok in (lo, hi):
+        if name == "mu_c" and ok > P.mu_s:
+            kw = {"mu_s": ok}
+        try:
+            WedgeClutchParams(**{name: ok, **kw})
+        except ValueError as exc:  # only the slip-inertia consistency check may object
+            assert "slip inertia" in str(exc), (name, ok, exc)
+
+
+def test_huge_values_that_used_to_overflow_or_hang_are_refused():
+    # n = 1e300 and R_cp = 1e300 raised OverflowError; J_m = 1e-300 and k_wp = 1e12 hung reset
+    for kw in ({"n": 1e300}, {"R_cp": 1e300}, {"J_m": 1e-300}, {"k_wp": 1e12}, {"M_cp": 1e-6}):
+        (name,) = kw
+        with pytest.raises(ValueError, match=name):
+            WedgeClutchParams(**kw)
+
+
+def test_numpy_and_other_real_scalars_are_accepted_as_floats():
+    from fractions import Fraction
+
+    q = WedgeClutchParams(J_m=np.float32(4e-4), n=np.int64(164), alpha_deg=Fraction(21, 2))
+    assert q.n == 164.0 and q.alpha_deg == 10.5 and q.J_m == pytest.approx(4e-4, rel=1e-7)
+    assert all(type(v) is float for v in q.to_dict().values())
+    for bad in (np.bool_(True), np.array([1.0, 2.0]), 1 + 2j):
+        with pytest.raises(ValueError, match="J_m"):
+            WedgeClutchParams(J_m=bad)
+
+
+def test_slip_inertia_must_not_vanish():
+    # a heavy plate on a large radius with high friction cancels the wedge inertia for s = +1
+    with pytest.raises(ValueError, match="slip inertia"):
+        WedgeClutchParams(M_cp=100.0, R_cp=1.0, mu_c=1.0, mu_s=1.0, alpha_deg=10.0)
+
+
+def test_check_current():
+    assert check_current(5, "max_current") == 5.0
+    assert check_current(np.float32(2.5), "max_current") == 2.5
+    for bad in (1e300, 0.0, -1.0, math.nan, math.inf, "5", True, CURRENT_LIMIT * 1.01):
+        with pytest.raises(ValueError, match="max_current"):
+            check_current(bad, "max_current")
+    with pytest.raises(ValueError, match="i_fill"):
+        check_current(-2.0, "i_fill")
+
+
+# ---------------------------------------------------------------- derived quantities (issue 9.3)
+def test_slip_coefficients_are_those_of_the_slip_mode():
+    for alpha in (6.5, 10.0):
+        q = P.replace(alpha_deg=alpha)
+        for s, mid in ((1, SLIP_POS), (-1, SLIP_NEG)):
+            A = build_modes(q)[mid].A
+            J = q.slip_inertia(s)
+            assert A[OM_WB, OM_WB] == pytest.approx(-q.slip_damping(s) / J, rel=1e-14)
+            assert A[OM_WB, TH_WB] == pytest.approx(-q.slip_stiffness(s) / J, rel=1e-14)
+            t, R = q.tan_alpha, q.R_cp
+            assert J == pytest.approx(q.J_w + (t - s * q.mu_c) * t * R**2 * q.M_cp, rel=1e-15)
+
+
+def test_force_per_motor_radian_and_wedge_angle_at_force():
+    # TASK.md: about 1.5 kN of clamp force per motor radian at 10 deg
+    assert P.force_per_motor_rad == pytest.approx(1467.6, rel=1e-4)
+    assert P.force_per_motor_rad * P.n == pytest.approx(P.force_per_wedge_rad, rel=1e-15)
+    theta = P.wedge_angle_at_force(3000.0)
+    x, _ = P.equilibrium_state(3000.0)
+    assert theta == pytest.approx(x[2], rel=1e-12)
+    assert P.wedge_angle_at_force(0.0) == P.theta_contact
+
+
+def test_release_margin_is_the_home_guard():
+    home = build_modes(P)[0]
+    x = np.array([3.0, 0.0, 0.001, 0.0, 0.0, 0.0])
+    guard = float(home.G[0] @ x + home.g0[0])
+    assert P.release_margin(x[0], x[2]) == pytest.approx(guard, rel=1e-14)
+    assert P.release_margin(0.0, 0.0) == -P.release_torque < 0
+
+
+def test_vectorised_ratio_and_stability_line_match_the_methods():
+    alpha = np.array([6.5, 7.3, 10.0])
+    mu = np.array([0.12, 0.10, 0.14])
+    for s in (1, -1):
+        r = self_reinforcement_ratio(alpha, mu, s)
+        for a, m, v in zip(alpha, mu, r, strict=True):
+            q = P.replace(alpha_deg=float(a), mu_c=float(m))
+            assert v == pytest.approx(q.self_reinforcement_ratio(s), rel=1e-13)
+    stable = slip_stable(alpha, mu)
+    assert stable.tolist() == [
+        P.replace(alpha_deg=float(a), mu_c=float(m)).slip_stable
+        for a, m in zip(alpha, mu, strict=True)
+    ]

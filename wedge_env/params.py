@@ -1,15 +1,100 @@
 """Physical parameters of the wedge clutch (MODEL.md, Table 2 of the paper) and derived quantities.
 
 ``WedgeClutchParams`` is the single source of truth: the simulator, the Gymnasium envs, the
-vectorised env and the CasADi MPC all build their equations from one instance of it.
+vectorised env and the CasADi MPC all build their equations from one instance of it. Every
+quantity derived from the parameters (wedge-side inertia and damping, contact angle, static
+balance, equilibrium, self-reinforcement ratio, critical angle, slip-model coefficients, force
+per motor radian, home release guard) is a method or property here, written once.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass
 from typing import Any
+
+import numpy as np
+
+#: Accepted range ``(low, high)`` of every field, both ends included, SI units. Generous (about
+#: two to four decades around the defaults) but finite, so that no accepted parameter set
+#: overflows a derived quantity or makes a mode arbitrarily stiff. See the table in
+#: :class:`WedgeClutchParams`.
+RANGES: dict[str, tuple[float, float]] = {
+    "J_m": (1e-5, 1e-1),
+    "J_wg": (1e-4, 1.0),
+    "J_wb": (1e-4, 1.0),
+    "M_wb": (1e-2, 100.0),
+    "M_cp": (1e-2, 100.0),
+    "K_t": (1e-3, 10.0),
+    "c_m": (0.0, 1.0),
+    "c_wg": (0.0, 1e3),
+    "c_wb": (0.0, 1e3),
+    "c_swb": (0.0, 1e4),
+    "c_wp": (0.0, 1e4),
+    "k_sc": (1e-1, 1e3),
+    "k_wp": (1e4, 1e9),
+    "n": (1.0, 1e3),
+    "R_cp": (1e-2, 1.0),
+    "S_wb0": (0.0, 5e-2),
+    "F_rs": (0.0, 1e4),
+    "alpha_deg": (0.05, 89.0),
+    "mu_c": (0.0, 1.0),
+    "mu_s": (0.0, 1.0),
+    "slip_speed": (-1e4, 1e4),
+}
+
+#: smallest accepted slip inertia ``J_w + e t R^2 M_cp`` as a share of ``J_w`` (both slip signs)
+MIN_SLIP_INERTIA = 0.1
+
+#: largest current magnitude [A] that :func:`check_current` accepts (the motors here run at 5 A)
+CURRENT_LIMIT = 1e3
+
+
+def _real(value: Any, name: str) -> float:
+    """``value`` as a finite float, or ``ValueError`` naming ``name`` (bools and strings are
+    refused; numpy scalars such as ``np.float32`` and other real numbers are accepted)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{name} must be a real number, got {value!r}")
+    try:
+        out = float(value)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ValueError(f"{name} must be a real number, got {value!r}") from exc
+    if not math.isfinite(out):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return out
+
+
+def check_current(value: Any, name: str = "max_current", limit: float = CURRENT_LIMIT) -> float:
+    """A current limit [A] as a float in ``(0, limit]``, or ``ValueError`` naming ``name``.
+
+    For user-facing current limits such as the envs' ``max_current``: a huge value such as 1e300
+    would otherwise overflow the scaled actions and flip signs silently.
+    """
+    out = _real(value, name)
+    if not 0.0 < out <= limit:
+        raise ValueError(f"{name} must lie in (0, {limit:g}] A, got {value!r}")
+    return out
+
+
+def _ratio(tan_alpha: Any, mu_c: Any, s: int) -> Any:
+    return s * mu_c / (tan_alpha - s * mu_c)
+
+
+def self_reinforcement_ratio(alpha_deg: Any, mu_c: Any, s: int = 1) -> Any:
+    """Ratio of friction to actuation force ``s mu_c / (tan(alpha) - s mu_c)`` [-], eq. (3) for
+    ``s = +1``, eq. (4) for ``s = -1``; elementwise over numpy arrays of ``alpha_deg`` [deg] and
+    ``mu_c`` (a pole at ``alpha*``). :meth:`WedgeClutchParams.self_reinforcement_ratio` is the
+    same formula for one parameter set."""
+    return _ratio(np.tan(np.radians(alpha_deg)), mu_c, s)
+
+
+def slip_stable(alpha_deg: Any, mu_c: Any) -> Any:
+    """Whether the reinforcing slip model (s = +1) is stable, ``tan(alpha) > mu_c``,
+    elementwise over numpy arrays (the line of the paper's Fig. 4);
+    :attr:`WedgeClutchParams.slip_stable` for one parameter set."""
+    return np.tan(np.radians(alpha_deg)) > mu_c
 
 
 @dataclass(frozen=True)
@@ -17,7 +102,38 @@ class WedgeClutchParams:
     """Parameters of the wedge clutch actuator, SI units (angles in rad except ``alpha_deg``).
 
     Field names are fixed by MODEL.md. Construction validates every value and raises a
-    ``ValueError`` naming the offending field.
+    ``ValueError`` naming the offending field and its range; any real number is accepted
+    (``int``, ``np.float32``, ...) and stored as a ``float``. Accepted ranges (:data:`RANGES`,
+    both ends included):
+
+    ============  =========  ===============  ===================================
+    field         default    range            unit
+    ============  =========  ===============  ===================================
+    J_m           4e-4       [1e-5, 0.1]      kg m^2
+    J_wg          3.6e-3     [1e-4, 1]        kg m^2
+    J_wb          8.2e-3     [1e-4, 1]        kg m^2
+    M_wb          0.87       [1e-2, 100]      kg
+    M_cp          0.75       [1e-2, 100]      kg
+    K_t           0.105      [1e-3, 10]       N m/A
+    c_m           8e-5       [0, 1]           N m s/rad
+    c_wg          9.5        [0, 1e3]         N m s/rad
+    c_wb          10         [0, 1e3]         N m s/rad
+    c_swb         120        [0, 1e4]         N s/m
+    c_wp          100        [0, 1e4]         N s/m
+    k_sc          20         [0.1, 1e3]       N m/rad
+    k_wp          1.3e7      [1e4, 1e9]       N/m
+    n             164        [1, 1e3]         -
+    R_cp          0.105      [1e-2, 1]        m
+    S_wb0         2e-3       [0, 0.05]        m
+    F_rs          200        [0, 1e4]         N
+    alpha_deg     10         [0.05, 89]       deg
+    mu_c          0.12       [0, 1]           -
+    mu_s          0.15       [0, 1], >= mu_c  -
+    slip_speed    100        [-1e4, 1e4]      rad/s
+    ============  =========  ===============  ===================================
+
+    Beyond the fields, the slip inertia :meth:`slip_inertia` must stay at least
+    :data:`MIN_SLIP_INERTIA` times ``J_w`` for both slip signs.
     """
 
     J_m: float = 4e-4  #: motor rotor inertia [kg m^2]
@@ -42,36 +158,27 @@ class WedgeClutchParams:
     mu_s: float = 0.15  #: static friction coefficient [-]
     slip_speed: float = 100.0  #: friction plate speed relative to the housing [rad/s]
 
-    _POSITIVE = ("J_m", "J_wg", "J_wb", "M_wb", "M_cp", "K_t", "k_sc", "k_wp", "n", "R_cp")
-    _NONNEGATIVE = ("c_m", "c_wg", "c_wb", "c_swb", "c_wp", "S_wb0", "F_rs", "mu_c", "mu_s")
-
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise ValueError(f"WedgeClutchParams.{f.name} must be a real number, got {value!r}")
-            if not math.isfinite(value):
-                raise ValueError(f"WedgeClutchParams.{f.name} must be finite, got {value!r}")
-            object.__setattr__(self, f.name, float(value))
-        for name in self._POSITIVE:
-            if getattr(self, name) <= 0.0:
-                raise ValueError(
-                    f"WedgeClutchParams.{name} must be > 0, got {getattr(self, name)!r}"
-                )
-        for name in self._NONNEGATIVE:
-            if getattr(self, name) < 0.0:
-                raise ValueError(
-                    f"WedgeClutchParams.{name} must be >= 0, got {getattr(self, name)!r}"
-                )
-        if not 0.0 < self.alpha_deg < 90.0:
-            raise ValueError(
-                f"WedgeClutchParams.alpha_deg must lie in (0, 90) deg, got {self.alpha_deg!r}"
-            )
+            name = f"WedgeClutchParams.{f.name}"
+            value = _real(getattr(self, f.name), name)
+            lo, hi = RANGES[f.name]
+            if not lo <= value <= hi:
+                raise ValueError(f"{name} must lie in [{lo:g}, {hi:g}], got {value!r}")
+            object.__setattr__(self, f.name, value)
         if self.mu_s < self.mu_c:
             raise ValueError(
                 f"WedgeClutchParams.mu_s ({self.mu_s}) must be >= mu_c ({self.mu_c}): "
                 "static friction cannot be below dynamic friction"
             )
+        for s in (1, -1):
+            if not self.slip_inertia(s) >= MIN_SLIP_INERTIA * self.J_w:
+                raise ValueError(
+                    f"WedgeClutchParams: the slip inertia J_w + e t R^2 M_cp (s={s:+d}) is "
+                    f"{self.slip_inertia(s):.3g} kg m^2, below {MIN_SLIP_INERTIA:g} J_w: M_cp, "
+                    "R_cp, mu_c and alpha_deg make the plate's reflected mass cancel the wedge's "
+                    "inertia (the contact problem becomes ill-posed)"
+                )
 
     # ----------------------------------------------------------------- construction helpers
     def replace(self, **changes: Any) -> WedgeClutchParams:
@@ -132,12 +239,52 @@ class WedgeClutchParams:
 
     def self_reinforcement_ratio(self, s: int = 1) -> float:
         """Ratio of friction to actuation force, eq. (3) for ``s=+1``, eq. (4) for ``s=-1`` [-]."""
-        return s * self.mu_c / (self.tan_alpha - s * self.mu_c)
+        return _ratio(self.tan_alpha, self.mu_c, s)
 
     @property
     def slip_stable(self) -> bool:
         """Whether the reinforcing slip model (s=+1) is stable: ``tan(alpha) > mu_c``."""
         return self.tan_alpha > self.mu_c
+
+    def slip_inertia(self, s: int = 1) -> float:
+        """Inertia ``J = J_w + e t R^2 M_cp`` of the slip model with the plate eliminated
+        (MODEL.md; the paper's (26) with (14) corrected) [kg m^2]."""
+        return self.J_w + self.e(s) * self.tan_alpha * self.R_cp**2 * self.M_cp
+
+    def slip_damping(self, s: int = 1) -> float:
+        """Damping ``c_w + e t R^2 c_wp`` of the slip model [N m s/rad]."""
+        return self.c_w + self.e(s) * self.tan_alpha * self.R_cp**2 * self.c_wp
+
+    def slip_stiffness(self, s: int = 1) -> float:
+        """Stiffness ``n^2 k_sc + e t R^2 k_wp`` of the slip model [N m/rad]."""
+        return self.n**2 * self.k_sc + self.e(s) * self.tan_alpha * self.R_cp**2 * self.k_wp
+
+    @property
+    def force_per_wedge_rad(self) -> float:
+        """Clamp force per wedge radian in contact, plate quasi-static: ``k_wp R t`` [N/rad]."""
+        return self.k_wp * self.R_cp * self.tan_alpha
+
+    @property
+    def force_per_motor_rad(self) -> float:
+        """Clamp force per motor radian near contact ``dF/dtheta_m = k_wp R t / n`` [N/rad]
+        (TASK.md: about 1.5 kN/rad at 10 deg; the shaft twist is neglected)."""
+        return self.force_per_wedge_rad / self.n
+
+    def wedge_angle_at_force(self, force: float) -> float:
+        """Wedge angle [rad] at which the quasi-static plate holds ``force`` [N]:
+        ``theta_contact + F / (k_wp R t)``."""
+        return self.theta_contact + force / self.force_per_wedge_rad
+
+    @property
+    def release_torque(self) -> float:
+        """Return-spring torque ``R t F_rs`` [N m] that the shaft must exceed to lift the wedge
+        off its home stop."""
+        return self.R_cp * self.tan_alpha * self.F_rs
+
+    def release_margin(self, theta_m: float, theta_wb: float) -> float:
+        """Net wedge torque at home ``n k_sc (theta_m - n theta_wb) - R t F_rs`` [N m]: the
+        home mode's release guard (the wedge leaves its stop when it rises through 0)."""
+        return self.n * self.k_sc * (theta_m - self.n * theta_wb) - self.release_torque
 
     @property
     def slip_sign(self) -> int:
