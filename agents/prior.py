@@ -29,6 +29,8 @@ from typing import Any
 
 import numpy as np
 
+from wedge_env.params import WedgeClutchParams, check_current
+
 #: clamp force [N] above which contact is assumed
 CONTACT_FORCE = 1.0
 #: preload [N] the fill aims at beyond the contact angle
@@ -53,7 +55,28 @@ PRIOR_OPTIONS = (
 )
 
 
-def ramp_feedforward(p, s: int | None = None) -> tuple[float, float]:
+def nominal_params(
+    env_id: str, env_kwargs: dict[str, Any] | None = None
+) -> tuple[WedgeClutchParams, float]:
+    """Nominal parameters (``randomize`` ranges at their centre) and current limit [A] of a
+    registered wedge-clutch id with ``env_kwargs``, from its registered kwargs (no env built)."""
+    import gymnasium as gym
+
+    import wedge_env  # noqa: F401  (registers the ids)
+    from wedge_env.task import make_config
+
+    kwargs = {**gym.spec(env_id).kwargs, **(env_kwargs or {})}
+    for key in ("render_mode", "blas_threads"):  # env options that are not task settings
+        kwargs.pop(key, None)
+    config = make_config(**kwargs)
+    p = config.params
+    centre = {name: 0.5 * (lo + hi) for name, lo, hi in config.randomize}
+    if centre:
+        p = p.replace(**centre)
+    return p, float(config.max_current)
+
+
+def ramp_feedforward(p: WedgeClutchParams, s: int | None = None) -> tuple[float, float]:
     """Steady ramp response of the 4-state slip model: ``(dI/dF, dI/d(dF/dt))``.
 
     For ``F = F_0 + r t`` the particular solution needs ``I = I_0 + k_F F + k_r r`` with
@@ -120,13 +143,14 @@ class PriorSpec:
         return spec
 
     @classmethod
-    def for_env(
+    def from_params(
         cls,
-        env_id: str,
-        env_kwargs: dict[str, Any] | None = None,
+        params: WedgeClutchParams,
+        max_current: float = 5.0,
         options: dict[str, Any] | None = None,
     ) -> PriorSpec:
-        """The prior of a scenario from its nominal parameters (``randomize`` ranges: centre).
+        """The prior for the nominal parameters ``params`` and the env's current limit
+        ``max_current`` [A].
 
         ``options`` (the ``prior`` mapping of ppo.yml; all optional, defaults = the original
         prior): ``brake_fraction`` (share of the maximum motor deceleration in the fill, 0.5),
@@ -136,23 +160,16 @@ class PriorSpec:
         ``"zero"``: only the zero-force current), ``rate_feedforward`` (bool: the ramp term of
         the slip model), ``k_p`` [A/N] and ``k_d`` [A/(N/s)] (PD feedback on the force error).
         """
-        import gymnasium as gym
-
-        import wedge_env  # noqa: F401
         from wedge_env.task import FORCE_SCALE, STATE_SCALE
 
+        if not isinstance(params, WedgeClutchParams):
+            raise ValueError(f"params must be a WedgeClutchParams, got {type(params).__name__}")
+        p = params
+        max_current = check_current(max_current, "max_current")
         opt = dict(options or {})
         unknown = set(opt) - set(PRIOR_OPTIONS)
         if unknown:
             raise ValueError(f"unknown prior option(s) {sorted(unknown)}; known: {PRIOR_OPTIONS}")
-        env = gym.make(env_id, **(env_kwargs or {}))
-        base = env.unwrapped
-        p = base.config.params
-        centre = {name: 0.5 * (lo + hi) for name, lo, hi in base.config.randomize}
-        if centre:
-            p = p.replace(**centre)
-        max_current = float(base.max_current)
-        env.close()
         s = p.slip_sign
         i0 = p.equilibrium_current(0.0, s)
         k_force = (p.equilibrium_current(1000.0, s) - i0) / 1000.0
@@ -163,7 +180,7 @@ class PriorSpec:
             k_force = 0.0
         k_rate = ramp_feedforward(p)[1] if opt.get("rate_feedforward", False) else 0.0
         pf = p.replace(alpha_deg=float(opt["fill_alpha_deg"])) if "fill_alpha_deg" in opt else p
-        target = pf.n * (pf.theta_contact + FILL_PRELOAD / (pf.k_wp * pf.R_cp * pf.tan_alpha))
+        target = pf.n * pf.wedge_angle_at_force(FILL_PRELOAD)
         brake = float(opt.get("brake_fraction", BRAKE_FRACTION))
         if not 0.0 < brake <= 1.0:
             raise ValueError(f"brake_fraction must be in (0, 1], got {brake}")
@@ -180,9 +197,21 @@ class PriorSpec:
             k_rate=float(k_rate),
             k_p=float(opt.get("k_p", 0.0)),
             k_d=float(opt.get("k_d", 0.0)),
-            force_per_rad=float(p.k_wp * p.R_cp * p.tan_alpha / p.n),
+            force_per_rad=float(p.force_per_motor_rad),
             creep_speed=float(opt.get("creep_speed", 0.0)),
         )
+
+    @classmethod
+    def for_env(
+        cls,
+        env_id: str,
+        env_kwargs: dict[str, Any] | None = None,
+        options: dict[str, Any] | None = None,
+    ) -> PriorSpec:
+        """:meth:`from_params` for a registered scenario: its nominal parameters
+        (:func:`nominal_params`) and current limit."""
+        params, max_current = nominal_params(env_id, env_kwargs)
+        return cls.from_params(params, max_current, options)
 
     def action(self, obs: np.ndarray) -> np.ndarray:
         """Prior action in ``[-1, 1]`` of raw sensor observations ``(..., 9)`` -> ``(..., 1)``."""

@@ -27,6 +27,7 @@ import numpy as np
 
 from wedge_env import WedgeClutchParams, simulate
 from wedge_env import stability as st
+from wedge_env.params import self_reinforcement_ratio, slip_stable
 from wedge_env.simulate import Trajectory
 
 P = WedgeClutchParams()
@@ -52,10 +53,11 @@ def fig2(out: Path, plt: Any) -> dict[str, float]:
     for ax, ylim in zip(axes, ((-40.0, 40.0), (-1.5, 5.0)), strict=True):
         for mu, ls in ((0.10, ":"), (0.12, "-"), (0.14, "--")):
             t = np.tan(np.radians(alpha))
-            r3 = mu / (t - mu)
+            r3 = self_reinforcement_ratio(alpha, mu, 1)
             r3[np.abs(t - mu) < 2e-3] = np.nan  # break the line at the pole
             ax.plot(alpha, r3, "C0", ls=ls, label=f"eq. (3), mu_c = {mu}")
-            ax.plot(alpha, -mu / (t + mu), "C1", ls=ls, label=f"eq. (4), mu_c = {mu}")
+            r4 = self_reinforcement_ratio(alpha, mu, -1)
+            ax.plot(alpha, r4, "C1", ls=ls, label=f"eq. (4), mu_c = {mu}")
         ax.axvline(P.critical_angle_deg, color="k", lw=0.8)
         ax.set_ylim(*ylim)
         ax.axhline(0.0, color="0.6", lw=0.6)
@@ -98,8 +100,11 @@ def fig4(out: Path, plt: Any, quick: bool) -> dict[str, float]:
     fig.tight_layout()
     fig.savefig(out / "fig4_stability_region.png", dpi=110)
     plt.close(fig)
-    mismatch = int(np.sum(grid != (np.tan(np.radians(alpha))[None, :] > mu[:, None])))
-    err = max(abs(v - math.degrees(math.atan(k))) for k, v in crossings.items())
+    mismatch = int(np.sum(grid != slip_stable(alpha[None, :], mu[:, None])))
+    err = max(
+        abs(v - P.replace(mu_c=k, mu_s=max(P.mu_s, k)).critical_angle_deg)
+        for k, v in crossings.items()
+    )
     return {"fig4_grid_mismatch": mismatch, "crossing_max_error_deg": err}
 
 
@@ -120,7 +125,13 @@ def fig6(out: Path, plt: Any) -> dict[str, float]:
     axes[2].plot(traj.t, traj.state[:, 0], "C0")
     axes[2].set_ylabel("motor angle [rad]")
     axes[3].plot(traj.t, traj.normal_force / 1e3, "C2", label="ours (MODEL.md)")
-    axes[3].axhline(P.static_force(3.0) / 1e3, color="C2", ls="--", lw=0.8, label="static 8,109 N")
+    axes[3].axhline(
+        P.static_force(3.0) / 1e3,
+        color="C2",
+        ls="--",
+        lw=0.8,
+        label=f"static {_fmt(P.static_force(3.0))} N",
+    )
     axes[3].plot(0.45, PAPER["case_I_force"] / 1e3, "kx", ms=9, label="paper: 1,834 N at 0.45 s")
     axes[3].set_ylabel("F_n [kN]")
     axes[3].set_xlabel("time [s]")
@@ -280,8 +291,8 @@ def stability_numbers() -> dict[str, float]:
     lam10 = st.slip_eigenvalues(P)
     r10 = st.routh_array(P)
     t = P.tan_alpha
+    # the paper's printed (14)-(16) and (26), kept to show the errors
     J_paper = P.J_wg + (1 + t**2) * P.J_wb - (P.mu_c - t) * t * P.R_cp**2 * P.M_cp
-    J_ours = P.J_w + P.e(1) * t * P.R_cp**2 * P.M_cp
     return {
         "alpha_star_numeric": st.critical_angle(),
         "alpha_star_closed": P.critical_angle_deg,
@@ -293,16 +304,15 @@ def stability_numbers() -> dict[str, float]:
         "a31_corrected_10": r10.a31,
         "a31_paper_10": r10.a31_paper,
         "J_paper": J_paper,
-        "J_ours": J_ours,
+        "J_ours": P.slip_inertia(1),
         "c_paper": P.c_wg + P.c_wb + t * P.R_cp * P.c_swb,
-        "c_ours": P.c_w + P.e(1) * t * P.R_cp**2 * P.c_wp,
+        "c_ours": P.slip_damping(1),
     }
 
 
-def table(num: dict[str, float], quick: bool) -> str:
-    q = " (quick run)" if quick else ""
-    n = num
-    rows = [
+def _model_rows(n: dict[str, float]) -> list[tuple[str, str, str, str]]:
+    """Rows of the closed-form and linear-model quantities."""
+    return [
         (
             "Critical angle alpha* (mu_c 0.12)",
             "arctan(mu_c) (Fig. 4 line, Sec. 4)",
@@ -341,16 +351,23 @@ def table(num: dict[str, float], quick: bool) -> str:
             f"one real +{n['lam6p5']:.5f} 1/s",
             "MODEL.md acceptance values.",
         ),
+    ]
+
+
+def _case_i_rows(n: dict[str, float]) -> list[tuple[str, str, str, str]]:
+    """Rows of Case I (Fig. 6): the 3 A step at 10 deg."""
+    return [
         (
             "Case I (Fig. 6): F_n at 0.45 s after a 3 A step, 10 deg",
             "1,834 N",
             f"{_fmt(n['case_I_F_0p45'])} N (peak {_fmt(n['case_I_peak'])} N); "
             f"static balance at 3 A: {_fmt(n['case_I_static'])} N",
             "The published value contradicts the paper's own static balance "
-            "n K_t I = R t F_rs + (t - mu_c) R F_n, which gives 8,109 N at 3 A for any k_wp; "
+            "n K_t I = R t F_rs + (t - mu_c) R F_n, which gives "
+            f"{_fmt(n['case_I_static'])} N at 3 A for any k_wp; "
             f"1,834 N would need {n['current_for_1834N']:.3f} A. Our run overshoots the "
-            "balance (motor inertia behind the soft shaft, slow mode -1.0 +- 11.4i) and "
-            "settles to it.",
+            "balance (motor inertia behind the soft shaft, slow mode "
+            f"{n['lam10_slow_re']:.1f} +- {n['lam10_slow_im']:.1f}i) and settles to it.",
         ),
         (
             "Case I events",
@@ -360,14 +377,22 @@ def table(num: dict[str, float], quick: bool) -> str:
             f"{n['case_I_recontact_s']:.4f} s; F_n(0.3 s) = {_fmt(n['case_I_F_0p3'])} N",
             "Home mode and separation are not in the paper (MODEL.md modes).",
         ),
+    ]
+
+
+def _stable_region_rows(n: dict[str, float], q: str) -> list[tuple[str, str, str, str]]:
+    """Rows of Fig. 9 and 10 (stable angles); ``q`` marks a quick run."""
+    return [
         (
             "Fig. 9: plateau at 7.3 deg, 3 A",
             "about 20,000 N",
             f"{_fmt(n['sweep_F_3p4_7p3'])} N at 3.4 s{q}; static "
             f"{_fmt(n['sweep_static_7p3'])} N; after 0 A: {_fmt(n['sweep_F_end_7p3'])} N at "
             f"7 s (one brief re-contact, at most {_fmt(n['sweep_F_max_after_off_7p3'])} N)",
-            "Same contradiction as Case I: the static balance gives 57,557 N at 3 A "
-            "(the ratio to the paper's about 20 kN, 2.9, is not the 4.4 of Case I, so no "
+            "Same contradiction as Case I: the static balance gives "
+            f"{_fmt(n['sweep_static_7p3'])} N at 3 A (the ratio to the paper's about 20 kN, "
+            f"{n['sweep_static_7p3'] / PAPER['fig9_force']:.1f}, is not the "
+            f"{n['case_I_static'] / PAPER['case_I_force']:.1f} of Case I, so no "
             "single unit slip explains both). Back at 0 A the clutch releases: stable. The "
             "brief re-contact comes from the nearly undamped motor rotor (c_m) swinging on "
             "the shaft connector after the current is cut.",
@@ -384,6 +409,12 @@ def table(num: dict[str, float], quick: bool) -> str:
             f"static balance (dashed), e.g. 7 deg: {_fmt(n['sweep_static_7p0'])} N, and "
             "releases at 0 A.",
         ),
+    ]
+
+
+def _self_lock_rows(n: dict[str, float], q: str) -> list[tuple[str, str, str, str]]:
+    """Rows of Fig. 11 and 12 (below the critical angle)."""
+    return [
         (
             "Fig. 11: self-lock 6 to 6.8 deg, 3 A",
             "F_n grows without bound, also after the current returns to 0 at 3.5 s",
@@ -420,6 +451,12 @@ def table(num: dict[str, float], quick: bool) -> str:
             "of Fig. 12 needs k_wp = 1.3e7 (MODEL.md). A more negative current (more pull) "
             "drops the force, a less negative one runs away.",
         ),
+    ]
+
+
+def _units_rows() -> list[tuple[str, str, str, str]]:
+    """Rows of the paper's unit and notation errors."""
+    return [
         (
             "Units in Table 2",
             "F_rs = 200 Nm; k_wp = 1.3 x 10e6 N/m",
@@ -428,6 +465,19 @@ def table(num: dict[str, float], quick: bool) -> str:
             "S_cp = S_wb contradicts (18)/(26): S_cp = S_wb - S_wb0.",
         ),
     ]
+
+
+def table(num: dict[str, float], quick: bool) -> str:
+    """The markdown comparison table of the numbers from :func:`main`."""
+    q = " (quick run)" if quick else ""
+    n = num
+    rows = (
+        _model_rows(n)
+        + _case_i_rows(n)
+        + _stable_region_rows(n, q)
+        + _self_lock_rows(n, q)
+        + _units_rows()
+    )
     head = "| quantity | paper | ours | why they differ |\n|---|---|---|---|\n"
     body = "".join(f"| {a} | {b} | {c} | {d} |\n" for a, b, c, d in rows)
     intro = (

@@ -32,7 +32,7 @@ def contact_shift(models: PredictionModels, theta_wb: float, force: float) -> fl
     gives the model's coordinates.
     """
     p = models.params
-    met = theta_wb - max(force, 0.0) / (p.k_wp * p.R_cp * p.tan_alpha)
+    met = theta_wb - max(force, 0.0) / p.force_per_wedge_rad
     return float(p.theta_contact - met)
 
 
@@ -115,9 +115,7 @@ class ModeAwareKalmanFilter:
         self.force_first = max(self.force_on, 1.0 + 5.0 * float(r_std[0]))
         self.estimate_disturbance = bool(estimate_disturbance)
         self.adapt_contact = bool(adapt_contact)
-        p = models.params
-        self._theta_c = p.theta_contact
-        self._release = (p.n * p.k_sc, p.R_cp * p.tan_alpha * p.F_rs)
+        self._theta_c = models.params.theta_contact
         self.reset()
 
     def reset(self, x0: np.ndarray | None = None) -> None:
@@ -149,8 +147,7 @@ class ModeAwareKalmanFilter:
                 return SLIP_POS
         elif force_meas > self.force_on or x[_I_THWB] >= self._theta_c:
             return SLIP_POS
-        k, t0 = self._release
-        net = k * (x[_I_THM] - self.models.params.n * x[_I_THWB]) - t0
+        net = self.models.params.release_margin(x[_I_THM], x[_I_THWB])
         if x[_I_THWB] <= self.shift and net <= 0.0:
             return HOME
         return OPEN

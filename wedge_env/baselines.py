@@ -86,7 +86,7 @@ class FeedforwardController:
         if self.fill == "full":
             return self.max_current if info["F_n"] <= CONTACT_FORCE else self._hold(p)
         x = info["state"]
-        target = p.n * (p.theta_contact + FILL_PRELOAD / (p.k_wp * p.R_cp * p.tan_alpha))
+        target = p.n * p.wedge_angle_at_force(FILL_PRELOAD)
         dist = target - x[TH_M]
         decel = self.brake_fraction * p.K_t * self.max_current / p.J_m  # [rad/s^2]
         speed = math.copysign(math.sqrt(2.0 * decel * abs(dist)), dist)
@@ -110,7 +110,7 @@ class PIController(FeedforwardController):
     ``I = I_ff(F_ref) + kp e + ki integral(e) - kd (omega_m - omega_ref)`` with
     ``e = F_ref - F_n`` [N]. The speed term damps the lightly damped slip mode (motor inertia on
     the plate stiffness, about 11 rad/s at 10 deg); ``omega_ref`` is the motor speed that the
-    reference's slope needs (``n dF_ref/dt / (k_wp R_cp tan(alpha))``). The integrator stops
+    reference's slope needs (``dF_ref/dt`` over :attr:`~wedge_env.params.WedgeClutchParams.force_per_motor_rad`). The integrator stops
     while the current saturates in the direction of the error (conditional integration).
 
     Args:
@@ -150,7 +150,7 @@ class PIController(FeedforwardController):
         ff = p.equilibrium_current(f_next, p.slip_sign)
         # motor speed that the reference's slope needs (plate stiffness through wedge and worm)
         slope = (float(info["reference_preview"][1]) - f_next) / self.dt
-        speed_ref = p.n * slope / (p.k_wp * p.R_cp * p.tan_alpha)
+        speed_ref = p.n * slope / p.force_per_wedge_rad
         current = ff + self.kp * err + self.ki * self.integral
         current -= self.kd * (info["state"][OM_M] - speed_ref)
         saturated = abs(current) >= self.max_current and (current > 0) == (err > 0)

@@ -90,13 +90,11 @@ def characteristic_polynomial(p: WedgeClutchParams, s: int = 1) -> np.ndarray:
 
 def _paper_entries(p: WedgeClutchParams, s: int) -> dict[str, float]:
     """``J``, ``A33``, ``A34``, ``c_m/J_m``, ``k_sc/J_m`` of (26) with MODEL.md's corrections."""
-    t, R = p.tan_alpha, p.R_cp
-    e = p.e(_check_sign(s))
-    J = p.J_w + e * t * R**2 * p.M_cp
+    J = p.slip_inertia(_check_sign(s))
     return {
         "J": J,
-        "A33": -(p.c_w + e * t * R**2 * p.c_wp) / J,
-        "A34": -(p.n**2 * p.k_sc + e * t * R**2 * p.k_wp) / J,
+        "A33": -p.slip_damping(s) / J,
+        "A34": -p.slip_stiffness(s) / J,
         "a": p.c_m / p.J_m,
         "b": p.k_sc / p.J_m,
     }
@@ -167,7 +165,7 @@ def routh_array(p: WedgeClutchParams, s: int = 1) -> RouthArray:
     q = _paper_entries(p, s)
     a, b, A33, A34 = q["a"], q["b"], q["A33"], q["A34"]
     a21_c = A33 / (a - A33) * A34 + a / (a - A33) * b - A33 * a
-    a4_c = p.e(s) * p.k_wp * p.k_sc * p.R_cp**2 * p.tan_alpha / (q["J"] * p.J_m)
+    a4_c = float(characteristic_polynomial_closed_form(p, s)[4])
     a31_c = -A34 * a - A33 * b - a4_c * (a - A33) / a21_c
     a31_p = -A34 * a - A33 * b + a4_c * (a - A33) / a21_c
     return RouthArray((a0, a1, a2, a3, a4), a21, a22, a31, a41, a21_c, a31_c, a31_p)
