@@ -110,8 +110,9 @@ class PIController(FeedforwardController):
     ``I = I_ff(F_ref) + kp e + ki integral(e) - kd (omega_m - omega_ref)`` with
     ``e = F_ref - F_n`` [N]. The speed term damps the lightly damped slip mode (motor inertia on
     the plate stiffness, about 11 rad/s at 10 deg); ``omega_ref`` is the motor speed that the
-    reference's slope needs (``dF_ref/dt`` over :attr:`~wedge_env.params.WedgeClutchParams.force_per_motor_rad`). The integrator stops
-    while the current saturates in the direction of the error (conditional integration).
+    reference's slope needs (``dF_ref/dt / force_per_motor_rad``, see
+    :class:`~wedge_env.params.WedgeClutchParams`). The integrator stops while the current
+    saturates in the direction of the error (conditional integration).
 
     Args:
         kp: proportional gain [A/N]. ki: integral gain [A/(N s)]. kd: speed gain [A/(rad/s)].
