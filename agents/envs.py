@@ -100,9 +100,9 @@ class VecResidual(VecEnvWrapper):
 
 
 def native_available() -> bool:
-    """Whether the env package ships its native vector env and SB3 adapter."""
+    """Whether the env package ships its native vector env (the SB3 adapter is
+    :mod:`agents.sb3_vec`)."""
     try:
-        import wedge_env.sb3_vec  # noqa: F401
         import wedge_env.vector_env  # noqa: F401
     except ImportError:
         return False
@@ -120,7 +120,7 @@ def make_base_vec(
     """``n_envs`` copies of ``env_id`` as an SB3 ``VecEnv`` (VecMonitor on top), seeded ``seed+i``.
 
     ``backend``: ``"native"`` (the batched ``gymnasium.make_vec`` env through
-    ``wedge_env.sb3_vec``), ``"sync"`` (gymnasium ``SyncVectorEnv`` of the single env through
+    :mod:`agents.sb3_vec`), ``"sync"`` (gymnasium ``SyncVectorEnv`` of the single env through
     the same adapter), ``"dummy"`` (SB3 ``DummyVecEnv`` of single envs) or ``"auto"`` (native if
     available, else dummy). ``prior``: a :class:`agents.prior.PriorSpec` for residual actions.
     """
@@ -137,8 +137,8 @@ def make_base_vec(
         )
     else:
         if not native_available():
-            raise ValueError(f"backend {backend!r} needs wedge_env.vector_env and sb3_vec")
-        from wedge_env.sb3_vec import SB3VecEnv
+            raise ValueError(f"backend {backend!r} needs wedge_env.vector_env")
+        from .sb3_vec import SB3VecEnv  # the bare adapter: the one VecMonitor is added below
 
         if backend == "native":
             gvec = gym.make_vec(

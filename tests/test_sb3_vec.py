@@ -14,7 +14,7 @@ pytest.importorskip("stable_baselines3")
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv  # noqa: E402
 
 import wedge_env  # noqa: E402
-from wedge_env.sb3_vec import SB3VecEnv, make_sb3_vec  # noqa: E402
+from agents.sb3_vec import SB3VecEnv, make_sb3_vec  # noqa: E402
 
 
 def _run(venv, steps, seed=3):
@@ -96,3 +96,46 @@ def test_import_wedge_env_does_not_import_sb3():
 def test_adapter_rejects_non_vector_env():
     with pytest.raises(ValueError, match="VectorEnv"):
         SB3VecEnv(gym.make("WedgeClutch-v0"))
+
+
+def test_make_sb3_vec_adds_one_vec_monitor_that_reports_episodes():
+    """SB3 fills ``model.ep_info_buffer`` from the ``episode`` info that VecMonitor adds."""
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    bare = make_sb3_vec("WedgeClutch-v0", 2, seed=0, monitor=False, episode_seconds=0.02)
+    assert isinstance(bare, SB3VecEnv)
+    venv = make_sb3_vec("WedgeClutch-v0", 2, seed=0, episode_seconds=0.02)
+    assert isinstance(venv, VecMonitor) and isinstance(venv.venv, SB3VecEnv)
+    venv.reset()
+    for _ in range(20):  # 20-step episodes
+        _, _, done, infos = venv.step(np.full((2, 1), 0.5, np.float32))
+    assert done.all()
+    assert [info["episode"]["l"] for info in infos] == [20, 20]
+    bare.reset()
+    for _ in range(20):
+        _, _, done, infos = bare.step(np.full((2, 1), 0.5, np.float32))
+    assert done.all() and "episode" not in infos[0]
+
+
+def test_training_stack_has_exactly_one_vec_monitor():
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from agents.envs import make_base_vec
+
+    for backend in ("native", "sync", "dummy"):
+        venv, layers = make_base_vec("WedgeClutch-v0", 2, 0, backend=backend), []
+        env = venv
+        while env is not None:
+            layers.append(type(env))
+            env = getattr(env, "venv", None)
+        assert layers.count(VecMonitor) == 1, (backend, layers)
+        venv.close()
+
+
+def test_the_core_package_has_no_sb3_adapter_and_never_imports_sb3():
+    import pathlib
+
+    core = pathlib.Path(wedge_env.__file__).parent
+    assert not (core / "sb3_vec.py").exists()
+    for path in core.glob("*.py"):
+        assert "stable_baselines3" not in path.read_text(), path.name

@@ -13,7 +13,12 @@ step only ``info_keys`` (default ``("termination",)``) are copied into the per-e
 plus every key of the final info for the envs that ended; for the native env the full info is
 switched off unless asked for, which keeps the adapter cheap at thousands of envs.
 
-This module imports stable_baselines3; ``import wedge_env`` never imports it.
+:func:`make_sb3_vec` puts SB3's ``VecMonitor`` on top by default (``monitor=True``), so that
+``model.ep_info_buffer`` fills and SB3 logs episode returns and lengths; pass ``monitor=False``
+for the bare adapter (e.g. to add your own ``VecMonitor`` further out: never wrap two).
+
+This module lives in ``agents`` because it imports stable_baselines3; ``import wedge_env`` never
+imports it.
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode
+from stable_baselines3.common.vec_env import VecMonitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 __all__ = ["SB3VecEnv", "make_sb3_vec"]
@@ -185,9 +191,16 @@ class SB3VecEnv(VecEnv):
         return [env_util.is_wrapped(envs[i], wrapper_class) for i in idx]
 
 
-def make_sb3_vec(env_id: str, num_envs: int, seed: int | None = None, **kwargs: Any) -> SB3VecEnv:
+def make_sb3_vec(
+    env_id: str,
+    num_envs: int,
+    seed: int | None = None,
+    monitor: bool = True,
+    **kwargs: Any,
+) -> VecEnv:
     """``SB3VecEnv`` over ``gymnasium.make_vec(env_id, num_envs, **kwargs)`` (the native env of
-    the registered ids), seeded for its first reset."""
+    the registered ids), seeded for its first reset, inside a ``VecMonitor`` unless
+    ``monitor=False`` (then the bare :class:`SB3VecEnv`)."""
     venv = SB3VecEnv(gym.make_vec(env_id, num_envs=num_envs, **kwargs))
     venv.seed(seed)
-    return venv
+    return VecMonitor(venv) if monitor else venv
