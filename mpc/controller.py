@@ -39,26 +39,32 @@ solvable in a fraction of a millisecond; the mode changes only at the contact):
   from ``info`` (measurements decoded from the observation by :mod:`mpc.measure`) except
   ``info["params"]`` when ``MPCConfig.params`` is None (then the model is the episode's true
   parameter set: pass ``params`` to model a nominal clutch).
-* **Fallback**: when the solver still fails, the rest of the last successful plan of the same
-  phase is used, else the phase's LQR law (clipped); ``last_stats["fallback"]`` is set.
+* **Fallback**: when the solver still fails (or raises), the rest of the last successful plan
+  of the same phase is used, else the phase's LQR law (clipped); ``last_stats["fallback"]`` is
+  set. No exception of the solver leaves ``act``.
+* **Bad samples**: a non-finite (NaN/inf) measurement, oracle state or reference preview is
+  rejected at the input: the last good sample is held (the estimators skip the update), and
+  ``last_stats["rejected"]`` names what was rejected (empty tuple otherwise).
 """
 
 from __future__ import annotations
 
+import math
+import numbers
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from wedge_env.modes import HOME, MODE_KEYS, OM_WB, OPEN, SLIP_POS, TH_M, TH_WB
-from wedge_env.params import WedgeClutchParams
+from wedge_env.params import WedgeClutchParams, check_current
 
 from .estimator import DisturbanceObserver, ModeAwareKalmanFilter, contact_shift
 from .model import NX, REDUCED, PredictionModels, lqr, reduce_state, steady_state_map
 from .nmpc import SmoothedContactNLP
-from .qp import NLP_SOLVERS, QP_SOLVERS, CondensedQP, QPWeights
+from .qp import NLP_SOLVERS, QP_SOLVERS, CondensedQP, QPWeights, SolveResult
 
 #: every ``MPCConfig.solver``: the QP path, IPOPT on the same QP, and the smoothed-contact NLP
 SOLVERS = QP_SOLVERS + NLP_SOLVERS + ("ipopt-nlp",)
@@ -67,6 +73,19 @@ INFORMATION = ("oracle", "sensors")
 _I_THWB = REDUCED.index(TH_WB)
 _I_OMWB = REDUCED.index(OM_WB)
 _I_THM = REDUCED.index(TH_M)
+
+
+def _oracle_sample(info: dict[str, Any]) -> tuple[np.ndarray, int, float] | None:
+    """``(xr, model mode, F_n)`` from the oracle's ``info``, or None if any is not finite."""
+    try:
+        x = reduce_state(np.asarray(info["state"], dtype=float))
+        force = float(info["F_n"])
+        mode = MODE_KEYS.index(info["mode"])
+    except (TypeError, ValueError, IndexError, KeyError):
+        return None
+    if not (np.all(np.isfinite(x)) and math.isfinite(force)):
+        return None
+    return x, (OPEN if mode == OPEN else (HOME if mode == HOME else SLIP_POS)), force
 
 
 def _default_con_steps(N: int) -> tuple[int, ...]:
@@ -120,13 +139,82 @@ class MPCConfig:
             raise ValueError(f"information must be one of {INFORMATION}, got {self.information!r}")
         if self.solver not in SOLVERS:
             raise ValueError(f"solver must be one of {SOLVERS}, got {self.solver!r}")
-        if not self.contact_smoothing > 0:
-            raise ValueError(f"contact_smoothing must be > 0 N, got {self.contact_smoothing!r}")
-        if not 1 <= self.horizon <= 50:
-            raise ValueError(f"horizon must lie in 1..50 (the preview), got {self.horizon}")
-        for name in ("control_dt", "max_current", "force_limit", "fill_dt", "force_scale"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"MPCConfig.{name} must be > 0, got {getattr(self, name)!r}")
+        if self.params is not None and not isinstance(self.params, WedgeClutchParams):
+            raise ValueError("MPCConfig.params must be a WedgeClutchParams or None")
+        _check_int("horizon", self.horizon, 1, 50)
+        _check_int("fill_horizon", self.fill_horizon, 1, 1000)
+        if self.max_iter is not None:
+            _check_int("max_iter", self.max_iter, 1, 10**9)
+        if self.con_steps is not None:
+            if not isinstance(self.con_steps, tuple | list) or not self.con_steps:
+                raise ValueError(
+                    f"MPCConfig.con_steps must be a non-empty tuple or None, got {self.con_steps!r}"
+                )
+            for k in self.con_steps:
+                _check_int("con_steps", k, 1, self.horizon)
+        check_current(self.max_current, "MPCConfig.max_current")
+        for name, lo, hi, closed in _REAL_FIELDS:
+            _check_real(name, getattr(self, name), lo, hi, closed)
+        for name, size in (("q_state", NX), ("q_fill_state", NX), ("kf_q_std", NX + 2)):
+            _check_vector(name, getattr(self, name), size, positive=False)
+        _check_vector("kf_r_std", self.kf_r_std, 3, positive=True)
+        if not self.preload < self.force_margin * self.force_limit:
+            raise ValueError(
+                f"MPCConfig.preload ({self.preload} N) must be below force_margin * force_limit"
+            )
+        for name in ("adapt_contact",):
+            if not isinstance(getattr(self, name), bool | np.bool_):
+                raise ValueError(f"MPCConfig.{name} must be a bool, got {getattr(self, name)!r}")
+
+
+#: real fields of MPCConfig: (name, low, high, closed at low); high is always included
+_REAL_FIELDS = (
+    ("control_dt", 0.0, 0.1, False),
+    ("fill_dt", 0.0, 1.0, False),
+    ("force_limit", 0.0, 1e7, False),
+    ("force_margin", 0.0, 1.0, False),
+    ("preload", 0.0, 1e7, True),
+    ("force_scale", 0.0, 1e7, False),
+    ("q_force", 0.0, 1e12, False),
+    ("r_current", 0.0, 1e12, False),
+    ("r_rate", 0.0, 1e12, True),
+    ("slack_weight", 0.0, 1e12, False),
+    ("fill_overtravel", 0.0, 1e3, True),
+    ("q_fill", 0.0, 1e12, False),
+    ("r_fill", 0.0, 1e12, False),
+    ("disturbance_gain", 0.0, 1.0, True),
+    ("contact_smoothing", 0.0, 1e6, False),
+    ("fill_creep_speed", 0.0, 1e4, True),
+)
+
+
+def _check_real(name: str, value: Any, lo: float, hi: float, closed: bool) -> None:
+    ok = isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
+    ok = ok and math.isfinite(value) and (lo <= value if closed else lo < value) and value <= hi
+    if not ok:
+        left = "[" if closed else "("
+        raise ValueError(
+            f"MPCConfig.{name} must be a finite number in {left}{lo:g}, {hi:g}], got {value!r}"
+        )
+
+
+def _check_int(name: str, value: Any, lo: int, hi: int) -> None:
+    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Integral):
+        raise ValueError(f"MPCConfig.{name} must be an integer in {lo}..{hi}, got {value!r}")
+    if not lo <= value <= hi:
+        raise ValueError(f"MPCConfig.{name} must lie in {lo}..{hi}, got {value!r}")
+
+
+def _check_vector(name: str, value: Any, size: int, positive: bool) -> None:
+    try:
+        v = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"MPCConfig.{name} must be {size} numbers, got {value!r}") from exc
+    bad = v.shape != (size,) or not np.all(np.isfinite(v))
+    bad = bad or (np.any(v <= 0) if positive else np.any(v < 0))
+    if bad:
+        sign = "> 0" if positive else ">= 0"
+        raise ValueError(f"MPCConfig.{name} must be {size} finite numbers {sign}, got {value!r}")
 
 
 @dataclass
@@ -164,33 +252,30 @@ def _build(cfg: MPCConfig, p: WedgeClutchParams) -> _Machinery:
     qp_solver = "ipopt" if nonlinear else cfg.solver
     if nonlinear:
         track = SmoothedContactNLP(
-            models.open_dt,
-            m,
-            N,
-            Fs,
-            tmap,
-            weights,
-            cfg.force_margin * cfg.force_limit,
-            cfg.max_current,
-            cfg.contact_smoothing,
-            cfg.max_iter,
+            open_model=models.open_dt,
+            slip_model=m,
+            N=N,
+            force_scale=Fs,
+            target_map=tmap,
+            weights=weights,
+            force_hi=cfg.force_margin * cfg.force_limit,
+            i_max=cfg.max_current,
+            eps=cfg.contact_smoothing,
+            max_iter=cfg.max_iter,
         )
     else:
         track = CondensedQP(
-            m,
-            N,
-            row,
-            off,
-            tmap,
-            weights,
-            row,
-            off,
-            0.0,
-            cfg.force_margin * cfg.force_limit / Fs,
-            cfg.max_current,
-            qp_solver,
-            cfg.max_iter,
-            steps,
+            model=m,
+            N=N,
+            out_row=row,
+            out_off=off,
+            target_map=tmap,
+            weights=weights,
+            i_max=cfg.max_current,
+            bounds=(0.0, cfg.force_margin * cfg.force_limit / Fs),
+            solver=qp_solver,
+            max_iter=cfg.max_iter,
+            con_steps=steps,
         )
     # fill: open model at the coarse step, wedge angle in units of theta_contact
     mf = models.open_fill
@@ -203,20 +288,19 @@ def _build(cfg: MPCConfig, p: WedgeClutchParams) -> _Machinery:
     fmap = steady_state_map(mf, frow, 0.0)
     target = 1.0 + cfg.fill_overtravel / (p.n * theta_c)
     fill = CondensedQP(
-        mf,
-        cfg.fill_horizon,
-        frow,
-        0.0,
-        fmap,
-        QPWeights(cfg.q_fill, qfx, cfg.r_fill, 0.0, Pf, cfg.slack_weight, cfg.slack_weight / 100),
-        frow,
-        0.0,
-        -np.inf,
-        target,
-        cfg.max_current,
-        qp_solver,
-        cfg.max_iter,
-        None,  # the braking bound is needed at every step
+        model=mf,
+        N=cfg.fill_horizon,
+        out_row=frow,
+        out_off=0.0,
+        target_map=fmap,
+        weights=QPWeights(
+            cfg.q_fill, qfx, cfg.r_fill, 0.0, Pf, cfg.slack_weight, cfg.slack_weight / 100
+        ),
+        i_max=cfg.max_current,
+        bounds=(-np.inf, target),
+        solver=qp_solver,
+        max_iter=cfg.max_iter,
+        con_steps=None,  # the braking bound is needed at every step
         shift_warm=False,
     )
     return _Machinery(models, track, fill, tmap, fmap, K, Kf, target, theta_c, nonlinear)
@@ -230,7 +314,9 @@ class MPCController:
     (1,). ``last_stats`` after each call: ``status``, ``iterations``, ``wall_s`` (solver wall
     time [s]), ``cpu_s`` (its CPU time [s], not counting time the OS gave to other
     processes), ``act_s`` (whole call [s]), ``fallback`` (bool), ``phase`` ("fill"/"track"),
-    ``mode`` (model used), ``current`` [A], ``solver``.
+    ``mode`` (model used), ``current`` [A], ``solver``, ``rejected`` (names of the inputs
+    rejected as non-finite at this call: ``"state"``, ``"observation"``,
+    ``"reference_preview"``).
 
     In the sensors setting ``measure(observation, info) -> [F_n, theta_m, omega_m]`` extracts
     the measurements (default: :func:`mpc.measure.from_observation`).
@@ -254,9 +340,6 @@ class MPCController:
         measure = options.pop("measure", None)
         return cls(MPCConfig(**options), measure)
 
-    def with_options(self, **options: Any) -> MPCController:
-        return MPCController(replace(self.config, **options), self.measure)
-
     # ------------------------------------------------------------------ protocol
     def reset(self, seed: int | None = None) -> None:
         """Clear estimator, warm starts and the plan (the controller is deterministic)."""
@@ -274,6 +357,8 @@ class MPCController:
             self._mach.track.reset()
             self._mach.fill.reset()
         self._mach_for_episode: _Machinery | None = None
+        self._held: tuple[np.ndarray, int, float] | None = None  # last good oracle sample
+        self._held_preview: np.ndarray | None = None
         self.last_stats = {}
 
     def prepare(self, params: WedgeClutchParams | None = None) -> None:
@@ -293,7 +378,9 @@ class MPCController:
         t_start = time.perf_counter()
         cfg = self.config
         mach = self._machinery(info)
-        x, mode, w, d_F = self._estimate(mach, observation, info)
+        rejected: list[str] = []
+        x, mode, w, d_F = self._estimate(mach, observation, info, rejected)
+        preview = self._preview(info, rejected)
         phase = "track" if mode == SLIP_POS or self._approach else "fill"
         wall, cpu, iters = 0.0, 0.0, 0
         for _ in range(2):  # a second pass only when the NLP variant takes over the approach
@@ -303,18 +390,23 @@ class MPCController:
                 self._phase = phase
             if phase == "track":
                 qp = mach.track
-                preview = np.asarray(info["reference_preview"], dtype=float)[: qp.N]
                 f_hi = cfg.force_margin * cfg.force_limit  # never ask for more than the bound
-                ref = (np.clip(preview, cfg.preload, f_hi) - d_F) / cfg.force_scale
+                ref = (np.clip(preview[: qp.N], cfg.preload, f_hi) - d_F) / cfg.force_scale
                 p = qp.parameters(x, w, self._u_prev, ref)
             else:
                 qp = mach.fill
                 target, ramp = self._fill_target(mach, x)
                 p = qp.parameters(x, np.zeros(NX), self._u_prev, target + ramp)
-            if phase == "track":
-                res = qp.solve(p)
-            else:
-                res = qp.solve(p, self._fill_extra + ramp[np.asarray(qp.con_steps) - 1])
+            try:
+                if phase == "track":
+                    res = qp.solve(p)
+                else:
+                    res = qp.solve(p, self._fill_extra + ramp[np.asarray(qp.con_steps) - 1])
+            except Exception as exc:  # any solver error goes to the fallback, never out of act
+                res = SolveResult(
+                    np.zeros(qp.N), np.zeros(2), f"error: {exc!r}"[:200], -1, 0.0, False
+                )
+                qp.reset()
             wall += res.wall_s
             cpu += res.cpu_s
             iters += max(res.iterations, 0)
@@ -333,6 +425,8 @@ class MPCController:
             self._plan = (phase, res.plan.copy(), 0)
         else:
             u = self._fallback(mach, phase, x, w, p)
+            if not math.isfinite(u):  # a corrupted estimate: hold the last current
+                u = self._u_prev
         u = float(np.clip(u, -cfg.max_current, cfg.max_current))
         self._u_prev = u
         if self._observer is not None:
@@ -350,6 +444,7 @@ class MPCController:
             "mode": MODE_KEYS[mode],
             "current": u,
             "solver": cfg.solver,
+            "rejected": tuple(rejected),
         }
         return np.array([u / cfg.max_current], dtype=np.float32)
 
@@ -376,29 +471,56 @@ class MPCController:
             )
         return mach
 
-    def _estimate(self, mach: _Machinery, observation, info) -> tuple:
+    def _estimate(self, mach: _Machinery, observation, info, rejected: list[str]) -> tuple:
         """``(xr, mode, w, d_F)``: reduced state, model mode, additive disturbance, force
-        offset [N]."""
+        offset [N]. A non-finite sample (or an unknown mode) is rejected: its name is appended
+        to ``rejected``, the last good sample is held and the estimators are not updated."""
         if self.config.information == "oracle":
-            x = reduce_state(info["state"])
-            mode = MODE_KEYS.index(info["mode"])
-            mode = OPEN if mode == OPEN else (HOME if mode == HOME else SLIP_POS)
+            sample = _oracle_sample(info)
+            if sample is None:
+                rejected.append("state")
+                self._observer.skip()
+                if self._held is None:  # nothing good seen yet: at rest at home
+                    return np.zeros(NX), HOME, self._observer.w, self._observer.d_F
+                x, mode, _ = self._held
+                return x.copy(), mode, self._observer.w, self._observer.d_F
+            x, mode, force = sample
             if mode == SLIP_POS and not self._anchored:
                 self._anchored = True
                 if self.config.adapt_contact:
-                    self._shift = contact_shift(mach.models, x[_I_THWB], float(info["F_n"]))
+                    self._shift = contact_shift(mach.models, x[_I_THWB], force)
             if self._shift:
                 x[_I_THWB] += self._shift
                 x[_I_THM] += mach.models.params.n * self._shift
-            w, d_F = self._observer.update(x, mode, float(info["F_n"]))
+            self._held = (x.copy(), mode, force)
+            w, d_F = self._observer.update(x, mode, force)
             return x, mode, w, d_F
         from .measure import from_observation
 
         measure = self.measure or from_observation
         y = np.asarray(measure(observation, info), dtype=float)
-        mode = self._kf.update(y)
+        if y.shape == (3,) and np.all(np.isfinite(y)):
+            mode = self._kf.update(y)
+        else:  # hold: the filter keeps its prediction from the last good sample
+            rejected.append("observation")
+            mode = self._kf.mode
         w = mach.models.slip.B * self._kf.d_u
         return self._kf.x, mode, w, self._kf.d_F
+
+    def _preview(self, info: dict[str, Any], rejected: list[str]) -> np.ndarray:
+        """The reference preview [N]; a non-finite one is rejected (the last good one held)."""
+        try:
+            preview = np.asarray(info["reference_preview"], dtype=float).ravel()
+            good = preview.size > 0 and bool(np.all(np.isfinite(preview)))
+        except (TypeError, ValueError):
+            good = False
+        if good:
+            self._held_preview = preview
+            return preview
+        rejected.append("reference_preview")
+        if self._held_preview is None:
+            return np.full(self.config.horizon, self.config.preload)
+        return self._held_preview
 
     def _fill_target(self, mach: _Machinery, x: np.ndarray) -> tuple[float, np.ndarray]:
         """The fill target [units of theta_contact] and its ramp over the fill horizon.

@@ -72,6 +72,10 @@ class DisturbanceObserver:
         self._prev = (np.array(x, dtype=float), mode, 0.0)
         return self.w, self.d_F
 
+    def skip(self) -> None:
+        """A sample was rejected: the next residual must not span the gap."""
+        self._prev = None
+
     def applied(self, current: float) -> None:
         """Record the current [A] applied from the last measured state on."""
         if self._prev is not None:

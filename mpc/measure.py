@@ -24,9 +24,3 @@ def from_observation(observation: np.ndarray, info: dict[str, Any]) -> np.ndarra
     return np.array(
         [obs[_I_F] * FORCE_SCALE, obs[_I_TH] * STATE_SCALE[0], obs[_I_OM] * STATE_SCALE[1]]
     )
-
-
-def from_info(observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
-    """Noise-free measurements from ``info`` (force and the motor encoder's angle and speed)."""
-    x = info["state"]
-    return np.array([info["F_n"], x[0], x[1]], dtype=float)

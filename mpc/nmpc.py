@@ -30,10 +30,12 @@ class SmoothedContactNLP:
     Parameters ``p = [xr_0 (4), w (4), I_prev, r_1 .. r_N]`` as in
     :class:`~mpc.qp.CondensedQP` (``r`` in units of ``force_scale``); ``w`` enters the slip map.
     ``target_map`` is the slip model's equilibrium map (force in units of ``force_scale``).
+    Keyword arguments only.
     """
 
     def __init__(
         self,
+        *,
         open_model: DiscreteModel,
         slip_model: DiscreteModel,
         N: int,

@@ -89,7 +89,7 @@ def _prediction(model: DiscreteModel, N: int):
 
 
 class CondensedQP:
-    """The parametric QP of one linear MPC (see the module docstring).
+    """The parametric QP of one linear MPC (see the module docstring). Keyword arguments only.
 
     Args:
         model: prediction model (step ``model.h``).
@@ -98,8 +98,9 @@ class CondensedQP:
         target_map: ``(S (5, 5), s0 (5,))`` with ``[xr_ss; I_ss] = S [r, w] + s0`` (``r`` in the
             units of ``y``).
         weights: :class:`QPWeights`.
-        con_row, con_off, con_lo, con_hi: soft output bounds (``None`` = no output constraint).
         i_max: current limit [A].
+        bounds: ``(con_lo, con_hi)``: soft bounds on the tracked output ``y`` (either may be
+            infinite); ``None`` = no output constraint.
         solver: one of :data:`QP_SOLVERS` or :data:`NLP_SOLVERS`.
         max_iter: iteration limit handed to the solver (small values force failures in tests).
         con_steps: horizon steps (1..N) at which the output bounds are imposed (default all;
@@ -110,17 +111,15 @@ class CondensedQP:
 
     def __init__(
         self,
+        *,
         model: DiscreteModel,
         N: int,
         out_row: np.ndarray,
         out_off: float,
         target_map: tuple[np.ndarray, np.ndarray],
         weights: QPWeights,
-        con_row: np.ndarray | None,
-        con_off: float,
-        con_lo: float,
-        con_hi: float,
         i_max: float,
+        bounds: tuple[float, float] | None = None,
         solver: str = "daqp",
         max_iter: int | None = None,
         con_steps: tuple[int, ...] | None = None,
@@ -141,7 +140,10 @@ class CondensedQP:
         if not steps or steps[0] < 1 or steps[-1] > N:
             raise ValueError(f"con_steps must lie in 1..{N}, got {con_steps!r}")
         self.con_steps = steps
-        self._build_constraints(con_row, con_off, con_lo, con_hi)
+        if bounds is None:
+            self._build_constraints(None, 0.0, -np.inf, np.inf)
+        else:
+            self._build_constraints(np.asarray(out_row, float), float(out_off), *map(float, bounds))
         self._build_solver(max_iter)
         self.reset()
 

@@ -1,6 +1,7 @@
 """Unit tests of the MPC building blocks: models from the simulator's matrices, equilibrium
 targets, QP = LQR without active constraints, estimator, configuration errors."""
 
+import math
 import subprocess
 import sys
 
@@ -89,18 +90,15 @@ def _track_qp(p, solver, N=30, con=True):
     P, K = lqr(m, Q, 0.01)
     tmap = steady_state_map(m, row, off)
     qp = CondensedQP(
-        m,
-        N,
-        row,
-        off,
-        tmap,
-        QPWeights(100.0, qx, 0.01, 0.0, P),
-        row if con else None,
-        off,
-        0.0,
-        22.5,
-        5.0,
-        solver,
+        model=m,
+        N=N,
+        out_row=row,
+        out_off=off,
+        target_map=tmap,
+        weights=QPWeights(100.0, qx, 0.01, 0.0, P),
+        i_max=5.0,
+        bounds=(0.0, 22.5) if con else None,
+        solver=solver,
     )
     return m, qp, K, tmap
 
@@ -194,12 +192,40 @@ def test_contact_shift_maps_the_plants_contact_angle_onto_the_models():
 
 
 @pytest.mark.parametrize(
-    "kwargs",
-    [{"solver": "cplex"}, {"horizon": 60}, {"information": "psychic"}, {"max_current": 0.0}],
+    ("kwargs", "field"),
+    [
+        ({"solver": "cplex"}, "solver"),
+        ({"horizon": 60}, "horizon"),
+        ({"information": "psychic"}, "information"),
+        ({"max_current": 0.0}, "max_current"),
+        # accepted before (issue 12.3)
+        ({"force_margin": math.nan}, "force_margin"),
+        ({"preload": math.nan}, "preload"),
+        ({"q_force": math.nan}, "q_force"),
+        ({"r_current": -0.01}, "r_current"),
+        ({"horizon": 30.5}, "horizon"),
+        ({"horizon": True}, "horizon"),
+        ({"max_current": math.inf}, "max_current"),
+        ({"max_current": 1e300}, "max_current"),
+        ({"control_dt": math.inf}, "control_dt"),
+        ({"disturbance_gain": 2.0}, "disturbance_gain"),
+        ({"kf_r_std": (2.0, 0.0, 1e-2)}, "kf_r_std"),
+        ({"q_state": (0.0, math.nan, 0.0, 0.0)}, "q_state"),
+        ({"con_steps": (0, 3)}, "con_steps"),
+        ({"fill_horizon": 0}, "fill_horizon"),
+        ({"max_iter": 2.5}, "max_iter"),
+        ({"preload": 3e4}, "preload"),
+        ({"params": {"alpha_deg": 7.0}}, "params"),
+    ],
 )
-def test_bad_config_raises(kwargs):
-    with pytest.raises(ValueError):
+def test_bad_config_raises_naming_the_field(kwargs, field):
+    with pytest.raises(ValueError, match=field):
         MPCConfig(**kwargs)
+
+
+def test_config_accepts_numpy_scalars():
+    cfg = MPCConfig(horizon=np.int64(20), max_current=np.float32(4.0), preload=np.float64(10.0))
+    assert cfg.horizon == 20
 
 
 def test_act_returns_a_bounded_float32_action_and_stats():
@@ -231,14 +257,14 @@ def test_smoothed_contact_nlp_equals_the_qp_deep_in_contact():
     m, qp, _, tmap = _track_qp(p, "daqp")
     P = lqr(m, 100.0 * np.outer(m.C / 1e3, m.C / 1e3) + np.diag([0, 1e-6, 0, 0]), 0.01)[0]
     nlp = SmoothedContactNLP(
-        models.open_dt,
-        m,
-        qp.N,
-        1e3,
-        tmap,
-        QPWeights(100.0, np.array([0.0, 1e-6, 0.0, 0.0]), 0.01, 0.0, P),
-        22.5e3,
-        5.0,
+        open_model=models.open_dt,
+        slip_model=m,
+        N=qp.N,
+        force_scale=1e3,
+        target_map=tmap,
+        weights=QPWeights(100.0, np.array([0.0, 1e-6, 0.0, 0.0]), 0.01, 0.0, P),
+        force_hi=22.5e3,
+        i_max=5.0,
     )
     x_eq, _ = steady_state(m, 3000.0)
     x0 = x_eq + np.array([0.02, 0.5, 1e-5, 2e-3])
@@ -258,7 +284,16 @@ def test_smoothed_contact_nlp_plans_through_the_contact():
     m, qp, _, tmap = _track_qp(p, "daqp", N=50)
     P = lqr(m, 100.0 * np.outer(m.C / 1e3, m.C / 1e3) + np.diag([0, 1e-6, 0, 0]), 0.01)[0]
     w = QPWeights(100.0, np.array([0.0, 1e-6, 0.0, 0.0]), 0.01, 0.0, P)
-    nlp = SmoothedContactNLP(models.open_dt, m, 50, 1e3, tmap, w, 22.5e3, 5.0)
+    nlp = SmoothedContactNLP(
+        open_model=models.open_dt,
+        slip_model=m,
+        N=50,
+        force_scale=1e3,
+        target_map=tmap,
+        weights=w,
+        force_hi=22.5e3,
+        i_max=5.0,
+    )
     x0 = np.zeros(4)
     x0[2] = p.theta_contact * (1 - 2e-4)  # 0.4 um of clearance left
     x0[0] = p.n * x0[2] + 0.01  # shaft slightly wound up

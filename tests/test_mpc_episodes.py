@@ -216,3 +216,65 @@ def test_sweep_many_seeds(alpha, information):
         rec = _episode("WedgeClutch-v0", ctrl, seed, alpha_deg=alpha)
         assert rec.termination == ""
         assert rec.metrics.rmse_pct < RMSE_PCT
+
+
+def _perturbed_run(information, bad_steps, corrupt, solver_error_at=(), steps=700):
+    """Run an episode, corrupting the inputs at ``bad_steps`` with ``corrupt(k, obs, info)``."""
+    env = gym.make("WedgeClutch-v0", observation="sensors")
+    ctrl = MPCController(MPCConfig(information=information))
+    obs, info = env.reset(seed=0)
+    ctrl.reset(0)
+    stats = []
+    for k in range(steps):
+        o, i = obs, info
+        if k in bad_steps:
+            o, i = corrupt(k, obs.copy(), dict(info))
+        if k in solver_error_at:
+            mach = ctrl._mach
+
+            def boom(*args, **kwargs):
+                raise RuntimeError("Error in Function::call for 'mpc_qp' [Conic]")
+
+            mach.track.solve, restore = boom, mach.track.solve
+        action = ctrl.act(o, i)
+        if k in solver_error_at:
+            mach.track.solve = restore
+        stats.append(ctrl.last_stats)
+        obs, _, term, trunc, info = env.step(action)
+        assert not term and np.all(np.isfinite(action))
+    return stats, info
+
+
+def _nan_everywhere(k, obs, info):
+    info["state"] = np.full(6, np.nan)
+    info["F_n"] = np.inf if k % 2 else np.nan
+    obs[:] = np.nan
+    preview = np.array(info["reference_preview"], dtype=float)
+    preview[k % preview.size] = np.nan if k % 3 else np.inf
+    info["reference_preview"] = preview
+    return obs, info
+
+
+@pytest.mark.parametrize("information", ["oracle", "sensors"])
+def test_nan_inputs_are_rejected_held_and_flagged_and_the_loop_recovers(information):
+    """Issue 12.3: one NaN used to break every later solve. Bad samples in the tracking phase
+    (and one at the very first step) are held, flagged, and the episode goes on unharmed."""
+    bad = {0, 450, 451, 452, 500}
+    stats, info = _perturbed_run(information, bad, _nan_everywhere)
+    clean, info_clean = _perturbed_run(information, set(), _nan_everywhere)
+    source = "state" if information == "oracle" else "observation"
+    for k, st in enumerate(stats):
+        if k in bad:
+            assert set(st["rejected"]) == {source, "reference_preview"}, (k, st)
+        else:
+            assert st["rejected"] == (), (k, st)
+    assert not any(st["fallback"] for st in stats[453:])
+    assert info["F_n"] == pytest.approx(info_clean["F_n"], rel=0.01)
+
+
+def test_a_solver_exception_goes_to_the_fallback():
+    stats, info = _perturbed_run("oracle", set(), _nan_everywhere, solver_error_at={450, 451})
+    for k in (450, 451):
+        assert stats[k]["fallback"] and "error" in stats[k]["status"], stats[k]
+    assert not any(st["fallback"] for st in stats[452:])
+    assert abs(info["F_n"] - info["reference"]) < 0.05 * info["reference"]
