@@ -25,12 +25,25 @@ STATE_SCALE = np.array([100.0, 1e3, 1.0, 10.0, 1e-3, 0.1])
 
 
 class _Model:
-    """Right-hand sides, outputs and guards of every mode, from the MODEL.md equations."""
+    """Right-hand sides, outputs and guards of every mode, from the MODEL.md equations.
+
+    Only the fields of the parameter object are read: the derived quantities (``tan(alpha)``,
+    ``J_w``, ``c_w``, the contact angle) are written here again from MODEL.md, so that an error
+    in :class:`~wedge_env.params.WedgeClutchParams`' derived properties shows up as a
+    disagreement with this reference.
+    """
 
     def __init__(self, p: WedgeClutchParams) -> None:
         self.p = p
-        self.t = p.tan_alpha
-        self.rt = p.R_cp * self.t
+        t = math.tan(p.alpha_deg * math.pi / 180.0)
+        R = p.R_cp
+        self.t = t
+        self.rt = R * t
+        #: MODEL.md: J_w = J_wg + J_wb + M_wb R^2 t^2, c_w = c_wg + c_wb + c_swb R^2 t^2
+        self.J_w = p.J_wg + p.J_wb + p.M_wb * (R * t) ** 2
+        self.c_w = p.c_wg + p.c_wb + p.c_swb * (R * t) ** 2
+        #: contact: the wedge closes the clearance, R t theta_wb = S_wb0
+        self.theta_contact = p.S_wb0 / (R * t)
 
     def drive(self, x: np.ndarray) -> float:
         """Shaft torque on the wedge ``n k_sc (theta_m - n theta_wb)`` [N m]."""
@@ -46,20 +59,20 @@ class _Model:
         p, rt = self.p, self.rt
         e = self.t - s * p.mu_c
         # J_w w' + e R F_n = r1 (wedge), -M_cp R t w' + F_n = r2 (plate, v' = R t w')
-        r1 = self.drive(x) - p.c_w * x[3] - rt * p.F_rs
+        r1 = self.drive(x) - self.c_w * x[3] - rt * p.F_rs
         r2 = p.c_wp * rt * x[3] + p.k_wp * (rt * x[2] - p.S_wb0)
         a12 = e * p.R_cp
         a21 = -p.M_cp * rt
-        det = p.J_w - a12 * a21
+        det = self.J_w - a12 * a21
         acc = (r1 - a12 * r2) / det
-        force = (p.J_w * r2 - a21 * r1) / det
+        force = (self.J_w * r2 - a21 * r1) / det
         return float(acc), float(force)
 
     def stick_force_torque(self, x: np.ndarray) -> tuple[float, float]:
         """``(F_n, T_c)`` in stick (wedge at ``slip_speed``, no acceleration)."""
         p, rt = self.p, self.rt
         force = p.c_wp * rt * p.slip_speed + p.k_wp * (rt * x[2] - p.S_wb0)
-        torque = rt * (force + p.F_rs) + p.c_w * p.slip_speed - self.drive(x)
+        torque = rt * (force + p.F_rs) + self.c_w * p.slip_speed - self.drive(x)
         return force, torque
 
     def rhs(self, mode: str, current: float) -> Callable[[float, np.ndarray], np.ndarray]:
@@ -74,7 +87,7 @@ class _Model:
                 dx[5] = (-p.k_wp * x[4] - p.c_wp * x[5]) / p.M_cp
             if mode == "open":
                 dx[2] = x[3]
-                dx[3] = (self.drive(x) - p.c_w * x[3] - rt * p.F_rs) / p.J_w
+                dx[3] = (self.drive(x) - self.c_w * x[3] - rt * p.F_rs) / self.J_w
             elif mode in ("slip+", "slip-"):
                 acc, _ = self.slip_solve(x, 1 if mode == "slip+" else -1)
                 dx[2], dx[3] = x[3], acc
@@ -153,7 +166,7 @@ class _Model:
 
         def slide(s: int) -> float:
             e = self.t - s * p.mu_c
-            return (p.J_w * w + e * R * p.M_cp * v) / (p.J_w + e * self.t * R**2 * p.M_cp)
+            return (self.J_w * w + e * R * p.M_cp * v) / (self.J_w + e * self.t * R**2 * p.M_cp)
 
         s0 = int(np.sign(ss - w))
         if s0 != 0:
@@ -167,7 +180,7 @@ class _Model:
                 return self.settle_at_zero_speed(x)
         # sliding would reverse the relative speed: stick if the impulse is inside the cone
         p_n = p.M_cp * (rt * ss - v)
-        p_f = p.J_w * (ss - w) + rt * p_n
+        p_f = self.J_w * (ss - w) + rt * p_n
         if p_n >= 0 and abs(p_f) <= p.mu_s * R * p_n:
             return self.settle_at_zero_speed(x)
         s1 = -s0 if s0 != 0 else (1 if p_f > 0 else -1)
@@ -225,7 +238,7 @@ def _initial(model: _Model, start: str) -> tuple[str, np.ndarray]:
     x = np.zeros(6)
     if start == "home":
         return "home", x
-    x[2] = p.theta_contact
+    x[2] = model.theta_contact
     x[0] = p.n * x[2]
     if p.slip_speed == 0.0:
         mode, y = model.settle_at_zero_speed(x)
@@ -369,3 +382,78 @@ def match_events(
     if not ours:
         return True, 0.0
     return True, max(abs(a - b) for (a, _), (b, _) in zip(ours, ref, strict=True))
+
+
+# ------------------------------------------------------------------ stored reference arrays
+#: the test cases of tests/test_scipy_reference.py: name -> (param changes, current, t_end, start)
+REFERENCE_CASES: dict[str, tuple[dict[str, float], list[tuple[float, float]], float, str]] = {
+    # the 3 A step at 10 deg: release, contact, separation and re-contact
+    "step_3A_10deg": ({}, [(0.0, 3.0)], 0.85, "home"),
+    # bench, no plate rotation: stick-slip chatter (about 140 switches), then a step down
+    "bench_stick_slip": (
+        {"slip_speed": 0.0},
+        [(0.0, 3.0), (0.35, 1.5), (0.5, 3.5), (0.65, 0.8), (0.8, 2.5)],
+        0.42,
+        "home",
+    ),
+    # unstable slip at 6.5 deg near the knife-edge current of Fig. 12
+    "unstable_6p5deg": ({"alpha_deg": 6.5}, [(0.0, 1.0), (0.3, -0.660419)], 0.6, "contact"),
+}
+#: tolerance of the stored reference runs
+REFERENCE_RTOL = 1e-10
+
+
+def case_params(name: str) -> WedgeClutchParams:
+    """The parameters of :data:`REFERENCE_CASES` entry ``name``."""
+    return WedgeClutchParams(**REFERENCE_CASES[name][0])
+
+
+def reference_arrays(name: str, dt: float = 1e-3, rtol: float = REFERENCE_RTOL) -> dict:
+    """The Radau run of case ``name`` sampled on the ``dt`` grid: ``t`` [s], ``state`` (n, 6),
+    ``force`` [N], ``mode`` (names, slip signs kept), ``event_t`` [s], ``event_kind`` and the
+    ``params`` (field values, in :meth:`WedgeClutchParams.field_names` order)."""
+    changes, current, t_end, start = REFERENCE_CASES[name]
+    p = case_params(name)
+    run = reference_simulate(p, current, t_end, dt=dt, start=start, rtol=rtol)
+    t = np.arange(int(round(t_end / dt)) + 1) * dt
+    return {
+        "t": t,
+        "state": run.state_at(t),
+        "force": run.force_at(t),
+        "mode": np.array(run.mode_at(t)),
+        "event_t": np.array([e[0] for e in run.events], dtype=float),
+        "event_kind": np.array([e[1] for e in run.events]),
+        "params": np.array([getattr(p, f) for f in p.field_names()]),
+    }
+
+
+def write_reference_data(path: str) -> None:
+    """Write :func:`reference_arrays` of every case to one ``.npz`` (keys ``<case>/<array>``)."""
+    data = {f"{name}/{k}": v for name in REFERENCE_CASES for k, v in reference_arrays(name).items()}
+    np.savez_compressed(path, **data)
+
+
+def load_reference_data(path: str) -> dict[str, dict[str, np.ndarray]]:
+    """The arrays written by :func:`write_reference_data`, by case."""
+    out: dict[str, dict[str, np.ndarray]] = {}
+    with np.load(path, allow_pickle=False) as npz:
+        for key in npz.files:
+            case, name = key.split("/", 1)
+            out.setdefault(case, {})[name] = npz[key]
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m experiments.radau_reference [--out tests/data/radau_reference.npz]``."""
+    import argparse
+
+    ap = argparse.ArgumentParser(description="Write the stored Radau reference runs")
+    ap.add_argument("--out", default="tests/data/radau_reference.npz")
+    args = ap.parse_args(argv)
+    write_reference_data(args.out)
+    print(f"wrote {len(REFERENCE_CASES)} reference runs to {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
