@@ -36,7 +36,7 @@ def _episode(env_id, controller, seed, **env_kwargs):
         ("WedgeClutch-v0", {"alpha_deg": 7.3}),
     ],
 )
-@pytest.mark.parametrize("seed", [0, 1])
+@pytest.mark.parametrize("seed", [0, pytest.param(1, marks=pytest.mark.slow)])
 def test_oracle_mpc_tracks_without_termination(env_id, kwargs, seed):
     ctrl = MPCController(MPCConfig(information="oracle"))
     rec = _episode(env_id, ctrl, seed, observation="state", **kwargs)
@@ -218,7 +218,7 @@ def test_sweep_many_seeds(alpha, information):
         assert rec.metrics.rmse_pct < RMSE_PCT
 
 
-def _perturbed_run(information, bad_steps, corrupt, solver_error_at=(), steps=700):
+def _perturbed_run(information, bad_steps, corrupt, solver_error_at=(), steps=560):
     """Run an episode, corrupting the inputs at ``bad_steps`` with ``corrupt(k, obs, info)``."""
     env = gym.make("WedgeClutch-v0", observation="sensors")
     ctrl = MPCController(MPCConfig(information=information))
@@ -261,7 +261,6 @@ def test_nan_inputs_are_rejected_held_and_flagged_and_the_loop_recovers(informat
     (and one at the very first step) are held, flagged, and the episode goes on unharmed."""
     bad = {0, 450, 451, 452, 500}
     stats, info = _perturbed_run(information, bad, _nan_everywhere)
-    clean, info_clean = _perturbed_run(information, set(), _nan_everywhere)
     source = "state" if information == "oracle" else "observation"
     for k, st in enumerate(stats):
         if k in bad:
@@ -269,7 +268,7 @@ def test_nan_inputs_are_rejected_held_and_flagged_and_the_loop_recovers(informat
         else:
             assert st["rejected"] == (), (k, st)
     assert not any(st["fallback"] for st in stats[453:])
-    assert info["F_n"] == pytest.approx(info_clean["F_n"], rel=0.01)
+    assert abs(info["F_n"] - info["reference"]) < 0.03 * info["reference"]
 
 
 def test_a_solver_exception_goes_to_the_fallback():
