@@ -3,7 +3,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-slow lint format clean
+.PHONY: demo test test-slow lint format clean reference-data
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -23,6 +23,10 @@ test: $(STAMP)
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -q -m slow
+
+# the stored Radau runs of tests/test_scipy_reference.py (about a minute of CPU)
+reference-data: $(STAMP)
+	$(BIN)/python -m experiments.radau_reference --out tests/data/radau_reference.npz
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -104,7 +104,7 @@ def main(argv: list[str] | None = None) -> str:
     ap.add_argument(
         "--run", nargs="*", default=[], metavar="ENV_ID=RUN_DIR", help="training runs (SB3 timing)"
     )
-    ap.add_argument("--out", default=str(ROOT / "results" / "bench_agents.md"))
+    ap.add_argument("--out", default="results/bench_agents.md", help="report file (markdown)")
     args = ap.parse_args(argv)
 
     lines = ["# PPO agents: speed", ""]

@@ -71,57 +71,61 @@ def _us(x: np.ndarray, q: float | str) -> float:
     return float(np.percentile(x, q) * 1e6)
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, default=2, help="episodes per case")
-    ap.add_argument("--solvers", nargs="+", default=["daqp", "qrqp", "osqp", "ipopt", "ipopt-nlp"])
-    ap.add_argument("--out", default=str(ROOT / "results" / "bench_mpc.md"))
-    args = ap.parse_args(argv)
+def summarise(solver: str, rs: list[dict]) -> dict:
+    """One table row: the per-step times [us] and outcomes of ``solver``'s episodes ``rs``."""
+    solve = np.concatenate([r["solve"] for r in rs])
+    cpu = np.concatenate([r["cpu"] for r in rs])
+    act = np.concatenate([r["act"] for r in rs])
+    phase = np.concatenate([r["phase"] for r in rs])
+    iters = np.concatenate([r["iters"] for r in rs])
+    return {
+        "solver": solver,
+        "steps": solve.size,
+        "med": _us(solve, 50),
+        "p99": _us(solve, 99),
+        "max": _us(solve, "max"),
+        "cpu_med": _us(cpu, 50),
+        "cpu_p99": _us(cpu, 99),
+        "act_med": _us(act, 50),
+        "act_p99": _us(act, 99),
+        "fill_med": _us(solve[phase == "fill"], 50),
+        "fill_p99": _us(solve[phase == "fill"], 99),
+        "track_med": _us(solve[phase == "track"], 50),
+        "track_p99": _us(solve[phase == "track"], 99),
+        "iters": float(np.mean(iters)) if np.all(iters >= 0) else float("nan"),
+        "rmse": [r["rmse_pct"] for r in rs],
+        "fallbacks": sum(r["fallbacks"] for r in rs),
+        "terminations": sum(bool(r["termination"]) for r in rs),
+        "build_ms": 1e3 * float(np.median([r["build_s"] for r in rs])),
+    }
 
-    load0 = os.getloadavg()
-    t_start = time.perf_counter()
-    runs: dict[str, list[dict]] = {s: [] for s in args.solvers}
-    for env_id, _alpha in CASES:
-        for seed in range(args.seeds):
-            for solver in args.solvers:  # interleaved: the same background load for all
-                runs[solver].append(run_case(env_id, solver, seed))
-                print(f"  {env_id} seed {seed} {solver}: done", file=sys.stderr)
-    load1 = os.getloadavg()
 
-    rows = []
-    for solver, rs in runs.items():
-        solve = np.concatenate([r["solve"] for r in rs])
-        cpu = np.concatenate([r["cpu"] for r in rs])
-        act = np.concatenate([r["act"] for r in rs])
-        phase = np.concatenate([r["phase"] for r in rs])
-        iters = np.concatenate([r["iters"] for r in rs])
-        rows.append(
-            {
-                "solver": solver,
-                "steps": solve.size,
-                "med": _us(solve, 50),
-                "p99": _us(solve, 99),
-                "max": _us(solve, "max"),
-                "cpu_med": _us(cpu, 50),
-                "cpu_p99": _us(cpu, 99),
-                "act_med": _us(act, 50),
-                "act_p99": _us(act, 99),
-                "fill_med": _us(solve[phase == "fill"], 50),
-                "fill_p99": _us(solve[phase == "fill"], 99),
-                "track_med": _us(solve[phase == "track"], 50),
-                "track_p99": _us(solve[phase == "track"], 99),
-                "iters": float(np.mean(iters)) if np.all(iters >= 0) else float("nan"),
-                "rmse": [r["rmse_pct"] for r in rs],
-                "fallbacks": sum(r["fallbacks"] for r in rs),
-                "terminations": sum(bool(r["termination"]) for r in rs),
-                "build_ms": 1e3 * float(np.median([r["build_s"] for r in rs])),
-            }
+def _table_row(r: dict, ref: dict | None) -> str:
+    if ref is not None and r is not ref:
+        speed = (
+            f"{ref['med'] / r['med']:.1f} / {ref['p99'] / r['p99']:.1f}; "
+            f"{ref['cpu_p99'] / r['cpu_p99']:.1f}"
         )
+    else:
+        speed = "-"
+    iters = "n/a" if np.isnan(r["iters"]) else f"{r['iters']:.1f}"
+    return (
+        f"| {r['solver']} | {r['steps']} | {r['med']:.0f} | {r['p99']:.0f} | {r['max']:.0f} "
+        f"| {r['cpu_med']:.0f} / {r['cpu_p99']:.0f} | {r['act_med']:.0f} "
+        f"| {r['act_p99']:.0f} | {r['fill_med']:.0f} / "
+        f"{r['fill_p99']:.0f} | {r['track_med']:.0f} / {r['track_p99']:.0f} | {iters} | "
+        f"{speed} | {' '.join(f'{x:.2f}' for x in r['rmse'])} | {r['fallbacks']} | "
+        f"{r['terminations']} | {r['build_ms']:.0f} |"
+    )
+
+
+def report(rows: list[dict], seeds: int, load: tuple[float, float], wall: float) -> str:
+    """The markdown report of the rows of :func:`summarise` (speed-ups against ipopt)."""
     ref = next((r for r in rows if r["solver"] == "ipopt"), None)
     lines = [
         "# MPC solve time per control step: QP path vs IPOPT",
         "",
-        f"Episodes: {', '.join(f'{e} ({a:g} deg)' for e, a in CASES)}, seeds 0..{args.seeds - 1},"
+        f"Episodes: {', '.join(f'{e} ({a:g} deg)' for e, a in CASES)}, seeds 0..{seeds - 1},"
         " oracle state, 1500 steps each; daqp, qrqp, osqp and ipopt solve the same condensed "
         "QP (ipopt via nlpsol), ipopt-nlp is the smoothed-contact NLP. Times in microseconds "
         "per control step; speed-ups are relative to ipopt on the same QP.",
@@ -131,29 +135,12 @@ def main(argv: list[str] | None = None) -> int:
         " / p99; CPU p99) | RMSE % per episode | fallbacks | terminations | build ms |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for r in rows:
-        if ref is not None and r is not ref:
-            speed = (
-                f"{ref['med'] / r['med']:.1f} / {ref['p99'] / r['p99']:.1f}; "
-                f"{ref['cpu_p99'] / r['cpu_p99']:.1f}"
-            )
-        else:
-            speed = "-"
-        iters = "n/a" if np.isnan(r["iters"]) else f"{r['iters']:.1f}"
-        lines.append(
-            f"| {r['solver']} | {r['steps']} | {r['med']:.0f} | {r['p99']:.0f} | {r['max']:.0f} "
-            f"| {r['cpu_med']:.0f} / {r['cpu_p99']:.0f} | {r['act_med']:.0f} "
-            f"| {r['act_p99']:.0f} | {r['fill_med']:.0f} / "
-            f"{r['fill_p99']:.0f} | {r['track_med']:.0f} / {r['track_p99']:.0f} | {iters} | "
-            f"{speed} | {' '.join(f'{x:.2f}' for x in r['rmse'])} | {r['fallbacks']} | "
-            f"{r['terminations']} | {r['build_ms']:.0f} |"
-        )
-    wall = time.perf_counter() - t_start
+    lines += [_table_row(r, ref) for r in rows]
     lines += [
         "",
         f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python "
-        f"{platform.python_version()}; load average {load0[0]:.2f} at the start and "
-        f"{load1[0]:.2f} at the end (other processes share the cores, so absolute times "
+        f"{platform.python_version()}; load average {load[0]:.2f} at the start and "
+        f"{load[1]:.2f} at the end (other processes share the cores, so absolute times "
         f"are upper bounds; the solvers ran interleaved, so the ratios are fair). "
         f"Wall time of the benchmark: {wall:.0f} s.",
         "",
@@ -165,7 +152,27 @@ def main(argv: list[str] | None = None) -> int:
         "alike); `act` is the whole controller call (wall). daqp does not report iterations "
         "through CasADi.",
     ]
-    text = "\n".join(lines) + "\n"
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=2, help="episodes per case")
+    ap.add_argument("--solvers", nargs="+", default=["daqp", "qrqp", "osqp", "ipopt", "ipopt-nlp"])
+    ap.add_argument("--out", default="results/bench_mpc.md", help="report file (markdown)")
+    args = ap.parse_args(argv)
+
+    load0 = os.getloadavg()
+    t_start = time.perf_counter()
+    runs: dict[str, list[dict]] = {s: [] for s in args.solvers}
+    for env_id, _alpha in CASES:
+        for seed in range(args.seeds):
+            for solver in args.solvers:  # interleaved: the same background load for all
+                runs[solver].append(run_case(env_id, solver, seed))
+                print(f"  {env_id} seed {seed} {solver}: done", file=sys.stderr)
+    load1 = os.getloadavg()
+    rows = [summarise(solver, rs) for solver, rs in runs.items()]
+    text = report(rows, args.seeds, (load0[0], load1[0]), time.perf_counter() - t_start)
     print(text)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
