@@ -85,3 +85,23 @@ def test_random_prior_creeps_into_contact_at_6_deg():
             if info["F_n"] > 1.0:
                 t_contact = info["t"]
         assert t_contact is not None and t_contact < 0.42, (alpha, t_contact)
+
+
+def test_prior_is_built_from_a_parameter_object_without_making_an_env(monkeypatch):
+    from wedge_env import WedgeClutchParams
+
+    def no_make(*args, **kwargs):
+        raise AssertionError("PriorSpec must not build an env")
+
+    monkeypatch.setattr(gym, "make", no_make)
+    spec = PriorSpec.for_env("WedgeClutchRandom-v0", {"max_current": 4.0})
+    # the Random id's nominal parameters: the centre of its randomize ranges
+    nominal = WedgeClutchParams(alpha_deg=0.5 * (6.0 + 10.0), mu_c=0.5 * (0.10 + 0.14))
+    assert spec == PriorSpec.from_params(nominal, 4.0)
+    assert spec.max_current == 4.0
+    assert spec.force_per_rad == pytest.approx(nominal.force_per_motor_rad, rel=1e-15)
+    assert spec.theta_target == pytest.approx(nominal.n * nominal.wedge_angle_at_force(50.0))
+    with pytest.raises(ValueError, match="params"):
+        PriorSpec.from_params({"alpha_deg": 8.0})
+    with pytest.raises(ValueError, match="max_current"):
+        PriorSpec.from_params(nominal, 1e300)
