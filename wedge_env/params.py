@@ -12,38 +12,43 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
+from collections.abc import Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 
-#: Accepted range ``(low, high)`` of every field, both ends included, SI units. Generous (about
-#: two to four decades around the defaults) but finite, so that no accepted parameter set
-#: overflows a derived quantity or makes a mode arbitrarily stiff. See the table in
-#: :class:`WedgeClutchParams`.
-RANGES: dict[str, tuple[float, float]] = {
-    "J_m": (1e-5, 1e-1),
-    "J_wg": (1e-4, 1.0),
-    "J_wb": (1e-4, 1.0),
-    "M_wb": (1e-2, 100.0),
-    "M_cp": (1e-2, 100.0),
-    "K_t": (1e-3, 10.0),
-    "c_m": (0.0, 1.0),
-    "c_wg": (0.0, 1e3),
-    "c_wb": (0.0, 1e3),
-    "c_swb": (0.0, 1e4),
-    "c_wp": (0.0, 1e4),
-    "k_sc": (1e-1, 1e3),
-    "k_wp": (1e4, 1e9),
-    "n": (1.0, 1e3),
-    "R_cp": (1e-2, 1.0),
-    "S_wb0": (0.0, 5e-2),
-    "F_rs": (0.0, 1e4),
-    "alpha_deg": (0.05, 89.0),
-    "mu_c": (0.0, 1.0),
-    "mu_s": (0.0, 1.0),
-    "slip_speed": (-1e4, 1e4),
-}
+#: Accepted range ``(low, high)`` of every field, both ends included, SI units (read-only).
+#: Generous (about two to four decades around the defaults) but finite, so that no accepted
+#: parameter set overflows a derived quantity and every mode's rates stay finite. They do not
+#: make every corner cheap to simulate: the stiffest corners of this box have modes near 2e6
+#: 1/s (the integrator bounds its own work per step). See the table in :class:`WedgeClutchParams`.
+RANGES: Mapping[str, tuple[float, float]] = MappingProxyType(
+    {
+        "J_m": (1e-5, 1e-1),
+        "J_wg": (1e-4, 1.0),
+        "J_wb": (1e-4, 1.0),
+        "M_wb": (1e-2, 100.0),
+        "M_cp": (1e-2, 100.0),
+        "K_t": (1e-3, 10.0),
+        "c_m": (0.0, 1.0),
+        "c_wg": (0.0, 1e3),
+        "c_wb": (0.0, 1e3),
+        "c_swb": (0.0, 1e4),
+        "c_wp": (0.0, 1e4),
+        "k_sc": (1e-1, 1e3),
+        "k_wp": (1e4, 1e9),
+        "n": (1.0, 1e3),
+        "R_cp": (1e-2, 1.0),
+        "S_wb0": (0.0, 5e-2),
+        "F_rs": (0.0, 1e4),
+        "alpha_deg": (0.05, 89.0),
+        "mu_c": (0.0, 1.0),
+        "mu_s": (0.0, 1.0),
+        "slip_speed": (-1e4, 1e4),
+    }
+)
 
 #: smallest accepted slip inertia ``J_w + e t R^2 M_cp`` as a share of ``J_w`` (both slip signs)
 MIN_SLIP_INERTIA = 0.1
