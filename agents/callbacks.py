@@ -1,8 +1,13 @@
-"""Training callbacks: VecNormalize statistics beside the best model, tracking-RMSE log."""
+"""Training callbacks: checkpoints of the best models, the tracking-RMSE log.
+
+Both work for on- and off-policy algorithms (they run inside ``EvalCallback``, which counts env
+steps, not rollouts) and for recurrent policies (the LSTM state is carried per episode).
+"""
 
 from __future__ import annotations
 
 import csv
+import io
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -11,35 +16,61 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
+from .atomic import write_text
+from .checkpoint import save_checkpoint
 from .envs import find_vec_normalize
 from .evaluate import rollout_batch, summarize
 
-VECNORM_NAME = "vecnormalize.pkl"
 
+class SaveCheckpointCallback(BaseCallback):
+    """Saves the model and its ``VecNormalize`` statistics as one checkpoint directory.
 
-class SaveVecNormalizeCallback(BaseCallback):
-    """Saves the training ``VecNormalize`` statistics to ``save_dir/vecnormalize.pkl``.
-
-    Use as ``EvalCallback(callback_on_new_best=...)``: it runs right after EvalCallback wrote
-    ``best_model.zip``, so the model and its statistics always belong together.
+    Use as ``EvalCallback(callback_on_new_best=...)`` (with ``best_model_save_path=None``): the
+    weights and the statistics are written together, atomically (:mod:`agents.checkpoint`).
     """
 
-    def __init__(self, save_dir: str | Path, verbose: int = 0) -> None:
+    def __init__(self, save_dir: str | Path, algo: str = "ppo", verbose: int = 0) -> None:
         super().__init__(verbose)
         self.save_dir = Path(save_dir)
+        self.algo = algo
 
     def _on_step(self) -> bool:
-        self.save_dir.mkdir(parents=True, exist_ok=True)
-        find_vec_normalize(self.model.get_env()).save(str(self.save_dir / VECNORM_NAME))
+        vn = find_vec_normalize(self.model.get_env())
+        save_checkpoint(self.model, vn, self.save_dir, self.algo)
         return True
+
+
+def batch_policy(model, n_episodes: int):
+    """``policy(obs, idx)`` for :func:`agents.evaluate.rollout_batch`: the model's deterministic
+    action; for a recurrent policy with the LSTM state of episode ``idx[j]`` carried along."""
+    if not hasattr(model.policy, "lstm_actor"):
+        return lambda x, idx: model.predict(x.astype(np.float32), deterministic=True)[0]
+    state: list[Any] = [None]
+    started = np.zeros(n_episodes, dtype=bool)
+
+    def recurrent(x: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        idx = np.asarray(idx)
+        sub = None if state[0] is None else tuple(s[:, idx] for s in state[0])
+        action, new = model.predict(
+            x.astype(np.float32), state=sub, episode_start=~started[idx], deterministic=True
+        )
+        if state[0] is None:
+            state[0] = tuple(np.zeros((s.shape[0], n_episodes, *s.shape[2:])) for s in new)
+        for full, part in zip(state[0], new, strict=True):
+            full[:, idx] = part
+        started[idx] = True
+        return action
+
+    return recurrent
 
 
 class TrackingEvalCallback(BaseCallback):
     """Scores the deterministic policy on fixed held-out seeds with the TASK.md metrics.
 
-    Use as ``EvalCallback(callback_after_eval=...)``. Appends a row (timesteps, wall time since
-    training start, rmse_pct mean/max, terminations) to ``log_path`` (CSV) and keeps the model
-    with the lowest mean rmse_pct among those without terminations in ``best_dir``.
+    Use as ``EvalCallback(callback_after_eval=...)``. Adds a row (timesteps, wall time since
+    training start, rmse_pct mean/max, terminations) to ``log_path`` (CSV, rewritten atomically)
+    and keeps the checkpoint with the lowest mean rmse_pct among those without terminations in
+    ``best_dir``.
     """
 
     FIELDS = (
@@ -63,6 +94,7 @@ class TrackingEvalCallback(BaseCallback):
         t_start: float | None = None,
         verbose: int = 1,
         prior=None,
+        algo: str = "ppo",
     ) -> None:
         super().__init__(verbose)
         self.env_id = env_id
@@ -74,19 +106,16 @@ class TrackingEvalCallback(BaseCallback):
         self.t_start = time.perf_counter() if t_start is None else t_start
         self.best = np.inf
         self.prior = prior
+        self.algo = algo
         self.history: list[dict[str, Any]] = []
 
     def _on_step(self) -> bool:
         vn = find_vec_normalize(self.model.get_env())
         model = self.model
-
-        def policy(x: np.ndarray) -> np.ndarray:
-            return model.predict(x.astype(np.float32), deterministic=True)[0]
-
         metrics = rollout_batch(
             self.env_id,
             self.seeds,
-            policy,
+            batch_policy(model, len(self.seeds)),
             vn.normalize_obs,
             self.frame_stack,
             self.env_kwargs,
@@ -96,21 +125,14 @@ class TrackingEvalCallback(BaseCallback):
         row = {"timesteps": self.num_timesteps, "wall_s": time.perf_counter() - self.t_start}
         row.update({k: s[k] for k in self.FIELDS[2:]})
         self.history.append(row)
-        new = not self.log_path.exists()
-        with open(self.log_path, "a", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=self.FIELDS)
-            if new:
-                w.writeheader()
-            w.writerow(row)
+        self._write_log()
         for k in self.FIELDS[2:]:
             self.logger.record(f"tracking/{k}", row[k])
         terminated = s["self_lock"] + s["overload"]
         score = s["rmse_pct_mean"] + 1000.0 * terminated
         if score < self.best:
             self.best = score
-            self.best_dir.mkdir(parents=True, exist_ok=True)
-            model.save(str(self.best_dir / "model.zip"))
-            vn.save(str(self.best_dir / VECNORM_NAME))
+            save_checkpoint(model, vn, self.best_dir, self.algo)
         if self.verbose:
             print(
                 f"[tracking] t={row['wall_s']:.0f}s steps={self.num_timesteps} "
@@ -119,3 +141,11 @@ class TrackingEvalCallback(BaseCallback):
                 flush=True,
             )
         return True
+
+    def _write_log(self) -> None:
+        """The whole history as CSV, replaced atomically (never half a row)."""
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, fieldnames=self.FIELDS, lineterminator="\n")
+        w.writeheader()
+        w.writerows(self.history)
+        write_text(self.log_path, buf.getvalue())

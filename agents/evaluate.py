@@ -48,7 +48,7 @@ def evaluate_controller(
 def rollout_batch(
     env_id: str,
     seeds: Sequence[int],
-    policy: Callable[[np.ndarray], np.ndarray],
+    policy: Callable[[np.ndarray, np.ndarray], np.ndarray],
     normalize: Callable[[np.ndarray], np.ndarray],
     frame_stack: int = 1,
     env_kwargs: dict[str, Any] | None = None,
@@ -57,7 +57,8 @@ def rollout_batch(
     """Episodes on ``seeds`` in lock-step, the policy called once per step on the whole batch.
 
     ``normalize`` maps raw observations ``(k, d)`` to normalised ones; ``policy`` maps the
-    stacked normalised observations ``(k, frame_stack*d)`` to actions ``(k, 1)``. The same
+    stacked normalised observations ``(k, frame_stack*d)`` of the episodes ``idx`` (indices into
+    ``seeds``, ``policy(obs, idx)``) to actions ``(k, 1)``. The same
     samples as ``run_episode`` are recorded, so the metrics are the same. With a ``prior``
     (:class:`agents.prior.PriorSpec`) the policy's action is a residual on top of it.
     """
@@ -74,7 +75,8 @@ def rollout_batch(
     alive = list(range(k))
     obs = np.zeros((k, d), np.float32)
     while alive:
-        actions = np.clip(np.asarray(policy(stack[alive]), dtype=np.float32), -1.0, 1.0)
+        actions = np.asarray(policy(stack[alive], np.asarray(alive)), dtype=np.float32)
+        actions = np.clip(actions, -1.0, 1.0)
         if prior is not None:
             actions = residual_action(prior, raw[alive], actions)
         still = []

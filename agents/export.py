@@ -2,9 +2,12 @@
 
 ``python -m agents.export RUN_DIR --out agents/policies/WedgeClutch-v0 [--which best_rmse]``
 
-Reads the checkpoint of a training run (:mod:`agents.train` output). SB3 ``.zip`` and
-``vecnormalize.pkl`` files unpickle Python objects: only load runs you produced yourself. The
-exported ``policy.json`` + ``policy.npz`` are safe to load anywhere (:mod:`agents.policy`).
+Reads a checkpoint of a complete PPO training run (:mod:`agents.train` output) from its safe
+files (:mod:`agents.checkpoint`: ``policy.pt`` read with ``torch.load(weights_only=True)``,
+``vecnormalize.json``); SB3's pickle files (``model.zip``, ``vecnormalize.pkl``, which can run
+code when read) only with ``--trust-pickle``. The exported ``policy.json`` + ``policy.npz`` are
+written atomically and are safe to load anywhere (:mod:`agents.policy`). Bad arguments exit 2
+with one line naming the problem.
 """
 
 from __future__ import annotations
@@ -12,49 +15,21 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .atomic import atomic_path, write_text
+from .checkpoint import CHECKPOINTS, is_complete, load_run
 from .policy import FORMAT_VERSION, JSON_NAME, NPZ_NAME, load_policy
 
-#: checkpoints of a run directory: which -> (model file, VecNormalize file)
-CHECKPOINTS = {
-    "best_rmse": ("best_rmse/model.zip", "best_rmse/vecnormalize.pkl"),
-    "best": ("best/best_model.zip", "best/vecnormalize.pkl"),
-    "final": ("final_model.zip", "final_vecnormalize.pkl"),
-}
+__all__ = ["CHECKPOINTS", "export_policy", "export_run", "load_run"]
 #: evaluation episodes stored with a shipped policy
 N_TEST_EPISODES = 20
 _ACT_NAMES = {"Tanh": "tanh", "ReLU": "relu", "ELU": "elu", "LeakyReLU": "leaky_relu"}
-
-
-def load_run(run_dir: str | Path, which: str = "best_rmse"):
-    """(model, VecNormalize, run record) of a training run of your own (unpickles!)."""
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    from .envs import make_base_vec
-
-    run_dir = Path(run_dir)
-    if which not in CHECKPOINTS:
-        raise ValueError(f"which must be one of {tuple(CHECKPOINTS)}, got {which!r}")
-    rec_path = run_dir / "run.json"
-    if not rec_path.is_file():
-        raise FileNotFoundError(f"not a training run (no run.json): {run_dir}")
-    record = json.loads(rec_path.read_text())
-    mfile, vfile = (run_dir / f for f in CHECKPOINTS[which])
-    for f in (mfile, vfile):
-        if not f.is_file():
-            raise FileNotFoundError(f"checkpoint file not found: {f}")
-    model = PPO.load(str(mfile), device="cpu")
-    venv = make_base_vec(record["env_id"], 1, 0, record.get("env_kwargs"), "dummy")
-    vn = VecNormalize.load(str(vfile), venv)
-    vn.training = False
-    vn.norm_reward = False
-    return model, vn, record
 
 
 def actor_arrays(model) -> tuple[list[np.ndarray], list[np.ndarray], str]:
@@ -96,7 +71,8 @@ def export_policy(
     arrays.update({f"b{i}": b for i, b in enumerate(bs)})
     arrays["obs_mean"] = np.asarray(rms.mean, dtype=np.float64)
     arrays["obs_var"] = np.asarray(rms.var, dtype=np.float64)
-    np.savez_compressed(out / NPZ_NAME, **arrays)
+    with atomic_path(out / NPZ_NAME) as tmp, open(tmp, "wb") as fh:
+        np.savez_compressed(fh, **arrays)
     full = {
         "format_version": FORMAT_VERSION,
         **meta,
@@ -125,7 +101,7 @@ def export_policy(
             "applied action = clip(u_prior(raw obs) + clip(mean, -1, 1), -1, 1); "
             "current = max_current * applied action"
         )
-    (out / JSON_NAME).write_text(json.dumps(full, indent=2, default=str) + "\n")
+    write_text(out / JSON_NAME, json.dumps(full, indent=2, default=str) + "\n")
     return out
 
 
@@ -151,7 +127,7 @@ def evaluate_prior_alone(ctrl, seeds) -> dict[str, Any]:
     metrics = rollout_batch(
         ctrl.env_id,
         seeds,
-        lambda x: np.zeros((len(x), 1)),
+        lambda x, idx: np.zeros((len(x), 1)),
         lambda o: o,
         1,
         ctrl.spec.env_kwargs,
@@ -178,7 +154,7 @@ def evaluate_export(out_dir: str | Path, n_episodes: int = N_TEST_EPISODES) -> d
     meta["evaluation"] = summary
     if ctrl.spec.prior is not None:
         meta["prior_alone_evaluation"] = evaluate_prior_alone(ctrl, seeds)
-    path.write_text(json.dumps(meta, indent=2, default=str) + "\n")
+    write_text(path, json.dumps(meta, indent=2, default=str) + "\n")
     return summary
 
 
@@ -188,12 +164,24 @@ def export_run(
     which: str = "best_rmse",
     evaluate: bool = True,
     notes: str = "",
+    trust_pickle: bool = False,
 ) -> dict[str, Any]:
-    """Export a run's checkpoint and (optionally) evaluate it; returns the metadata written."""
+    """Export a complete PPO run's checkpoint and (optionally) evaluate it; returns the metadata
+    written. ``ValueError`` for an unfinished run, another algorithm or unsafe files."""
     import stable_baselines3
     import torch
 
-    model, vn, rec = load_run(run_dir, which)
+    from .checkpoint import read_record
+
+    record = read_record(run_dir)
+    if not is_complete(record):
+        raise ValueError(
+            f"{run_dir}: run status {record.get('status')!r}, not 'complete' (an interrupted "
+            "or running training): nothing exported"
+        )
+    if record.get("algo", "ppo") != "ppo":
+        raise ValueError(f"{run_dir}: only PPO runs can be exported, got {record['algo']!r}")
+    model, vn, rec = load_run(run_dir, which, trust_pickle=trust_pickle)
     meta = {
         "env_id": rec["env_id"],
         "env_kwargs": rec.get("env_kwargs") or {},
@@ -221,20 +209,33 @@ def export_run(
     return meta
 
 
-def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
-    ap = argparse.ArgumentParser(prog="agents.export", description=__doc__.split("\n")[0])
+def main(argv: Sequence[str] | None = None, prog: str = "agents.export") -> int:
+    """Command-line entry: 0 after an export, 2 with one line on stderr for a bad argument."""
+    ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n")[0])
     ap.add_argument("run_dir")
     ap.add_argument("--out", required=True)
     ap.add_argument("--which", default="best_rmse", choices=tuple(CHECKPOINTS))
     ap.add_argument("--no-eval", action="store_true")
     ap.add_argument("--notes", default="", help="free text stored in policy.json")
+    ap.add_argument(
+        "--trust-pickle",
+        action="store_true",
+        help="read SB3 pickle files (model.zip, vecnormalize.pkl), which can run code: only for "
+        "runs of your own",
+    )
     args = ap.parse_args(argv)
-    meta = export_run(args.run_dir, args.out, args.which, not args.no_eval, args.notes)
+    try:
+        meta = export_run(
+            args.run_dir, args.out, args.which, not args.no_eval, args.notes, args.trust_pickle
+        )
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"{prog}: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
     ev = meta.get("evaluation")
     if ev:
         print(json.dumps({k: v for k, v in ev.items() if k != "rmse_pct_per_episode"}, indent=1))
-    return meta
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

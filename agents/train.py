@@ -1,13 +1,22 @@
-"""Train PPO on a wedge-clutch scenario.
+"""Train an agent on a wedge-clutch scenario: PPO, or SAC / TQC / RecurrentPPO by ``--algo``.
 
 ``python -m agents.train --env WedgeClutchUnstable-v0 --timesteps 1000000 --seed 0 --out runs/u``
 
-Writes into ``--out``: ``final_model.zip`` + ``final_vecnormalize.pkl``; ``best/`` (EvalCallback's
-best mean reward: ``best_model.zip`` + ``vecnormalize.pkl``); ``best_rmse/`` (lowest tracking
-rmse_pct without terminations: ``model.zip`` + ``vecnormalize.pkl``); ``eval_log.csv`` (rmse_pct
-over timesteps and wall time); ``run.json`` (hyperparameters, command, seeds, wall time).
-``--variant plain`` reads the yml entry ``<env>-plain`` (plain PPO, no physics prior).
+``--out`` must be new or empty (``--overwrite`` replaces an earlier training run there). It gets,
+in this order: ``run.json`` (command, seeds, hyperparameters; ``"status": "running"``); the
+checkpoints ``best/`` (EvalCallback's best mean reward), ``best_rmse/`` (lowest tracking rmse_pct
+without terminations) and ``final/``, each written atomically (:mod:`agents.checkpoint`:
+``policy.pt`` + ``vecnormalize.json``, plus SB3's ``model.zip`` + ``vecnormalize.pkl``);
+``eval_log.csv`` (rmse_pct over timesteps and wall time, rewritten atomically); at the end
+``run.json`` again with ``"status": "complete"`` and the results (``"interrupted"`` if the run
+raised, e.g. Ctrl-C). ``--variant plain`` reads the yml entry ``<env>-plain`` (no physics prior).
 ``--export DIR`` then writes the numpy policy (:mod:`agents.export`) of ``best_rmse`` there.
+``--init-from RUN_DIR`` reads only the safe checkpoint files unless ``--trust-pickle`` is given.
+Invalid arguments exit with code 2 and one line naming the argument.
+
+From Python: ``train(env="WedgeClutch-v0", out="runs/x", timesteps=10_000, algo="sac",
+hyperparams={"n_envs": 2}, no_progress=True)`` (keywords = the command-line options) or
+``train(build_parser().parse_args([...]))``; both return a :class:`TrainingRun`.
 """
 
 from __future__ import annotations
@@ -16,6 +25,7 @@ import argparse
 import importlib.util
 import json
 import shlex
+import shutil
 import sys
 import time
 from collections.abc import Sequence
@@ -23,18 +33,38 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .hyperparams import load_hyperparams, parse_overrides
-
 #: rollout steps between evaluations (per env: divided by n_envs)
 DEFAULT_EVAL_FREQ = 100_000
+#: modules of the ``rl`` extra that training needs
+RL_MODULES = ("yaml", "torch", "stable_baselines3")
+RL_HINT = 'pip install "wedge-env[rl]"'
 
 
-def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="agents.train", description=__doc__.split("\n")[0])
+class _Parser(argparse.ArgumentParser):
+    """Errors as one line ``prog: error: message`` (exit 2), or ``ValueError`` if asked."""
+
+    def __init__(self, *args, raise_errors: bool = False, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.raise_errors = raise_errors
+
+    def error(self, message: str):
+        if self.raise_errors:
+            raise ValueError(message)
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def build_parser(prog: str = "agents.train", raise_errors: bool = False) -> argparse.ArgumentParser:
+    from .algos import ALGOS
+
+    ap = _Parser(prog=prog, description=__doc__.split("\n")[0], raise_errors=raise_errors)
     ap.add_argument("--env", required=True, help="registered env id, e.g. WedgeClutch-v0")
+    ap.add_argument("--algo", default="ppo", choices=tuple(ALGOS), help="default: ppo")
     ap.add_argument("--timesteps", type=int, default=None, help="default: n_timesteps of the yml")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", required=True, help="output directory")
+    ap.add_argument("--out", required=True, help="output directory (new or empty)")
+    ap.add_argument(
+        "--overwrite", action="store_true", help="replace an earlier training run in --out"
+    )
     ap.add_argument("--hyperparams", nargs="*", default=[], metavar="KEY=VALUE")
     ap.add_argument("--hyperparams-file", default=None, help="default: agents/hyperparams/ppo.yml")
     ap.add_argument(
@@ -54,9 +84,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--init-from",
         default=None,
         metavar="RUN_DIR[:which]",
-        help="warm start: actor-critic weights and VecNormalize statistics of a run of your own "
-        "(which: best_rmse|best|final; same architecture and frame stack); log_std is reset to "
-        "log_std_init",
+        help="warm start: weights and VecNormalize statistics of a run of your own (which: "
+        "best_rmse|best|final; same algorithm, architecture and frame stack); log_std is reset "
+        "to log_std_init",
+    )
+    ap.add_argument(
+        "--trust-pickle",
+        action="store_true",
+        help="let --init-from read SB3 pickle files (model.zip, vecnormalize.pkl), which can run "
+        "code: only for runs of your own",
     )
     ap.add_argument("--verbose", type=int, default=0)
     return ap
@@ -77,145 +113,355 @@ class TrainingRun:
     out: Path
 
 
-def train(args: argparse.Namespace) -> TrainingRun:
-    """Run one training as configured by the parsed command line (:func:`build_parser`)."""
-    import torch
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import CallbackList, EvalCallback
+@dataclass
+class RunConfig:
+    """The settings of one training, resolved from the arguments and the yml entry."""
 
-    from .callbacks import VECNORM_NAME, SaveVecNormalizeCallback, TrackingEvalCallback
-    from .envs import MAX_TRAIN_SEED, SEED_BLOCKS, find_vec_normalize, make_base_vec, wrap
-    from .hyperparams import ppo_kwargs
+    algo: Any  # agents.algos.Algo
+    hp_key: str
+    hp: dict[str, Any]
+    algo_kwargs: dict[str, Any]  # constructor arguments from --hyperparams beyond the yml
+    n_envs: int
+    timesteps: int
+    frame_stack: int
+    env_kwargs: dict[str, Any]
+    gamma: float
+    prior: Any
+    eval_seed: int
+    track_seeds: list[int]
 
-    torch.set_num_threads(1)
+
+# --------------------------------------------------------------------------- checks
+def check_requirements() -> None:
+    """ValueError naming ``pip install "wedge-env[rl]"`` if a module of the extra is missing."""
+    missing = [m for m in RL_MODULES if importlib.util.find_spec(m) is None]
+    if missing:
+        raise ValueError(f"training needs the rl extra (missing: {', '.join(missing)}): {RL_HINT}")
+
+
+def _split_init_from(spec: str) -> tuple[Path, str]:
+    run_dir, _, which = spec.partition(":")
+    return Path(run_dir), which or "best_rmse"
+
+
+def check_args(args: argparse.Namespace) -> None:
+    """Validate the arguments without touching any file (ValueError naming the argument)."""
+    import gymnasium as gym
+
+    import wedge_env  # noqa: F401
+
+    from .algos import get_algo
+    from .checkpoint import CHECKPOINTS, LEGACY_PICKLES, SB3_MODEL, WEIGHTS
+    from .envs import MAX_TRAIN_SEED
+
+    get_algo(args.algo)
+    if args.env not in gym.registry or not args.env.startswith("WedgeClutch"):
+        ids = sorted(k for k in gym.registry if k.startswith("WedgeClutch"))
+        raise ValueError(f"--env: unknown env id {args.env!r}; registered: {', '.join(ids)}")
     if not 0 <= args.seed < MAX_TRAIN_SEED:
         raise ValueError(f"--seed must be in [0, {MAX_TRAIN_SEED}), got {args.seed}")
-    hp_key = hyperparams_key(args.env, args.variant)
-    hp = load_hyperparams(hp_key, parse_overrides(args.hyperparams), args.hyperparams_file)
-    n_envs = int(hp["n_envs"])
-    timesteps = int(args.timesteps if args.timesteps is not None else float(hp["n_timesteps"]))
-    frame_stack = int(hp["frame_stack"])
-    env_kwargs = dict(hp["env_kwargs"])
-    kw = ppo_kwargs(hp)
-    gamma = float(kw.get("gamma", 0.99))
+    if args.timesteps is not None and args.timesteps < 1:
+        raise ValueError(f"--timesteps must be >= 1, got {args.timesteps}")
+    for name in ("eval_freq", "eval_episodes", "track_episodes"):
+        if getattr(args, name) < 1:
+            raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
+    if args.hyperparams_file is not None and not Path(args.hyperparams_file).is_file():
+        raise ValueError(f"--hyperparams-file: no such file {args.hyperparams_file!r}")
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out}: exists and is not a directory")
+    if out.is_dir() and any(out.iterdir()):
+        if not args.overwrite:
+            raise ValueError(f"--out {out}: not empty; pass --overwrite to replace the run there")
+        if not (out / "run.json").is_file():
+            raise ValueError(f"--out {out}: not empty and not a training run; refusing to delete")
+    parent = next(p for p in (out, *out.parents) if p.exists())
+    if not parent.is_dir() or not _writable(parent):
+        raise ValueError(f"--out {out}: cannot write into {parent}")
+    if args.init_from:
+        run_dir, which = _split_init_from(args.init_from)
+        if which not in CHECKPOINTS:
+            raise ValueError(f"--init-from: checkpoint must be one of {tuple(CHECKPOINTS)}")
+        if not (run_dir / "run.json").is_file():
+            raise ValueError(f"--init-from {args.init_from}: not a training run (no run.json)")
+        sub = run_dir / CHECKPOINTS[which]
+        safe = (sub / WEIGHTS).is_file()
+        pickled = (sub / SB3_MODEL).is_file() or (run_dir / LEGACY_PICKLES[which][0]).is_file()
+        if not safe and not (pickled and args.trust_pickle):
+            hint = " (its pickle files need --trust-pickle)" if pickled else ""
+            raise ValueError(f"--init-from {args.init_from}: no checkpoint {which!r}{hint}")
+        if args.overwrite and run_dir.resolve() == out.resolve():
+            raise ValueError("--init-from and --out are the same directory")
+
+
+def _writable(directory: Path) -> bool:
+    import os
+
+    return os.access(directory, os.W_OK | os.X_OK)
+
+
+def _int_setting(hp: dict[str, Any], key: str, lo: int, hi: int) -> int:
+    v = hp.get(key)
+    if isinstance(v, float) and v.is_integer():
+        v = int(v)
+    if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+        raise ValueError(f"hyperparameter {key} must be an integer in [{lo}, {hi}], got {v!r}")
+    return v
+
+
+# --------------------------------------------------------------------------- pieces
+def load_config(args: argparse.Namespace) -> RunConfig:
+    """Hyperparameters (yml entry + overrides), seeds and the prior of a training."""
+    from .algos import get_algo, split_overrides
+    from .envs import SEED_BLOCKS
+    from .hyperparams import load_hyperparams, parse_overrides
+
+    algo = get_algo(args.algo)
+    hp_key = hyperparams_key(args.env, args.variant)
+    own, extra = split_overrides(algo, list(args.hyperparams))
+    hp = load_hyperparams(hp_key, parse_overrides(own), args.hyperparams_file)
+    n_envs = _int_setting(hp, "n_envs", 1, 4096)
+    frame_stack = _int_setting(hp, "frame_stack", 1, 64)
+    if args.timesteps is not None:
+        timesteps = args.timesteps
+    else:
+        try:
+            timesteps = int(float(hp["n_timesteps"]))
+        except (KeyError, TypeError, ValueError):
+            msg = f"--timesteps not given and no valid n_timesteps for {hp_key}"
+            raise ValueError(msg) from None
+        if timesteps < 1:
+            raise ValueError(f"n_timesteps of {hp_key} must be >= 1, got {timesteps}")
+    env_kwargs = dict(hp["env_kwargs"])
     prior = None
     if hp["residual"]:
         from .prior import PriorSpec
 
         prior = PriorSpec.for_env(args.env, env_kwargs, hp["prior"])
-
-    venv = wrap(
-        make_base_vec(args.env, n_envs, args.seed, env_kwargs, args.backend, prior),
-        hp["normalize"],
-        frame_stack,
-        gamma,
-        training=True,
-    )
     eval_seed = SEED_BLOCKS["eval_callback"] + 1000 * args.seed
-    eval_env = wrap(
-        make_base_vec(args.env, args.eval_episodes, eval_seed, env_kwargs, args.backend, prior),
-        hp["normalize"],
-        frame_stack,
-        gamma,
-        training=False,
+    track0 = SEED_BLOCKS["tracking"] + 1000 * args.seed
+    return RunConfig(
+        algo=algo,
+        hp_key=hp_key,
+        hp=hp,
+        algo_kwargs=extra,
+        n_envs=n_envs,
+        timesteps=timesteps,
+        frame_stack=frame_stack,
+        env_kwargs=env_kwargs,
+        gamma=float(hp.get("gamma", 0.99)),
+        prior=prior,
+        eval_seed=eval_seed,
+        track_seeds=[track0 + i for i in range(args.track_episodes)],
     )
+
+
+def make_envs(cfg: RunConfig, args: argparse.Namespace):
+    """(training env, EvalCallback env), both wrapped as :func:`agents.envs.wrap` does."""
+    from .envs import make_base_vec, wrap
+
+    def stack(n: int, seed: int, training: bool):
+        base = make_base_vec(args.env, n, seed, cfg.env_kwargs, args.backend, cfg.prior)
+        return wrap(base, cfg.hp["normalize"], cfg.frame_stack, cfg.gamma, training=training)
+
+    return stack(cfg.n_envs, args.seed, True), stack(args.eval_episodes, cfg.eval_seed, False)
+
+
+def make_model(cfg: RunConfig, args: argparse.Namespace, venv):
+    """The algorithm's model on ``venv`` (warm-started from ``--init-from`` if given)."""
+    from .algos import algo_kwargs, policy_name
+
     tb = None
     if args.tensorboard:
         if importlib.util.find_spec("tensorboard") is None:
             print("tensorboard not installed: --tensorboard ignored", file=sys.stderr)
         else:
             tb = args.tensorboard
-    model = PPO(
-        hp["policy"],
-        venv,
-        seed=args.seed,
-        verbose=args.verbose,
-        tensorboard_log=tb,
-        device="cpu",
-        **kw,
-    )
+    kw = algo_kwargs(cfg.algo, cfg.hp, cfg.algo_kwargs)
+    try:
+        model = cfg.algo.load()(
+            policy_name(cfg.algo, cfg.hp),
+            venv,
+            seed=args.seed,
+            verbose=args.verbose,
+            tensorboard_log=tb,
+            device="cpu",
+            **kw,
+        )
+    except (TypeError, AssertionError) as exc:
+        raise ValueError(f"--hyperparams rejected by {cfg.algo.cls}: {exc}") from None
     if args.init_from:
-        _warm_start(model, venv, args.init_from, kw.get("policy_kwargs", {}))
-    t0 = time.perf_counter()
-    track_seeds = [
-        SEED_BLOCKS["tracking"] + 1000 * args.seed + i for i in range(args.track_episodes)
-    ]
+        _warm_start(model, venv, args.init_from, kw.get("policy_kwargs", {}), args.trust_pickle)
+    return model
+
+
+def make_callbacks(cfg: RunConfig, args: argparse.Namespace, out: Path, eval_env, t0: float):
+    """(EvalCallback with the best-reward checkpoint, the tracking-RMSE callback inside it)."""
+    from stable_baselines3.common.callbacks import EvalCallback
+
+    from .callbacks import SaveCheckpointCallback, TrackingEvalCallback
+
     tracking = TrackingEvalCallback(
         args.env,
-        track_seeds,
-        frame_stack,
+        cfg.track_seeds,
+        cfg.frame_stack,
         out / "eval_log.csv",
         out / "best_rmse",
-        env_kwargs,
+        cfg.env_kwargs,
         t_start=t0,
-        prior=prior,
+        prior=cfg.prior,
+        algo=cfg.algo.name,
     )
-    (out / "eval_log.csv").unlink(missing_ok=True)
     eval_cb = EvalCallback(
         eval_env,
         n_eval_episodes=args.eval_episodes,
-        eval_freq=max(args.eval_freq // n_envs, 1),
-        best_model_save_path=str(out / "best"),
+        eval_freq=max(args.eval_freq // cfg.n_envs, 1),
+        best_model_save_path=None,
         log_path=str(out / "best"),
         deterministic=True,
-        callback_on_new_best=SaveVecNormalizeCallback(out / "best"),
+        callback_on_new_best=SaveCheckpointCallback(out / "best", cfg.algo.name),
         callback_after_eval=tracking,
         verbose=0,
     )
-    model.learn(
-        total_timesteps=timesteps,
-        callback=CallbackList([eval_cb]),
-        progress_bar=not args.no_progress,
-    )
-    wall = time.perf_counter() - t0
-    model.save(str(out / "final_model.zip"))
-    find_vec_normalize(venv).save(str(out / f"final_{VECNORM_NAME}"))
-    record = {
+    return eval_cb, tracking
+
+
+def prepare_out(args: argparse.Namespace) -> Path:
+    """Create ``--out`` (emptied if ``--overwrite`` replaces an earlier run: checked before)."""
+    out = Path(args.out)
+    if out.is_dir() and any(out.iterdir()):
+        shutil.rmtree(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(f"--out {out}: cannot create ({exc.strerror or exc})") from None
+    return out
+
+
+def start_record(args: argparse.Namespace, cfg: RunConfig) -> dict[str, Any]:
+    """The run's metadata, known before training starts."""
+    return {
+        "status": "running",
         "env_id": args.env,
+        "algo": cfg.algo.name,
         "command": "python -m agents.train " + shlex.join(args.argv),
         "seed": args.seed,
-        "hyperparams_key": hp_key,
+        "hyperparams_key": cfg.hp_key,
         "variant": args.variant,
         "init_from": args.init_from,
-        "train_seeds": [args.seed, args.seed + n_envs - 1],
-        "eval_callback_seeds": [eval_seed, eval_seed + args.eval_episodes - 1],
-        "tracking_seeds": [track_seeds[0], track_seeds[-1]],
-        "timesteps": int(model.num_timesteps),
-        "wall_s": wall,
-        "steps_per_s": model.num_timesteps / wall,
+        "train_seeds": [args.seed, args.seed + cfg.n_envs - 1],
+        "eval_callback_seeds": [cfg.eval_seed, cfg.eval_seed + args.eval_episodes - 1],
+        "tracking_seeds": [cfg.track_seeds[0], cfg.track_seeds[-1]],
+        "timesteps_planned": cfg.timesteps,
         "backend": args.backend,
-        "vec_env": type(venv.unwrapped).__name__,
-        "hyperparams": hp,
-        "frame_stack": frame_stack,
-        "env_kwargs": env_kwargs,
-        "prior": None if prior is None else prior.as_dict(),
-        "tracking_history": tracking.history,
-        "best_tracking_score": tracking.best,
+        "hyperparams": cfg.hp,
+        "algo_kwargs": cfg.algo_kwargs,
+        "frame_stack": cfg.frame_stack,
+        "env_kwargs": cfg.env_kwargs,
+        "prior": None if cfg.prior is None else cfg.prior.as_dict(),
     }
-    (out / "run.json").write_text(json.dumps(record, indent=2, default=str))
-    venv.close()
-    eval_env.close()
+
+
+def write_record(out: Path, record: dict[str, Any]) -> None:
+    from .atomic import write_text
+
+    write_text(out / "run.json", json.dumps(record, indent=2, default=str))
+
+
+# --------------------------------------------------------------------------- training
+def make_argv(**options: Any) -> list[str]:
+    """The command line of keyword options (``timesteps=1000`` -> ``--timesteps 1000``;
+    ``hyperparams`` a mapping or ``key=value`` strings; flags ``True``/``False``)."""
+    actions = {a.dest: a for a in build_parser()._actions if a.dest != "help"}
+    argv: list[str] = []
+    for key, value in options.items():
+        if key not in actions:
+            raise TypeError(f"train() got an unknown option {key!r}")
+        flag = actions[key].option_strings[0]
+        if actions[key].nargs == 0:
+            argv += [flag] if value else []
+        elif key == "hyperparams":
+            items = value.items() if isinstance(value, dict) else None
+            text = [f"{k}={v if isinstance(v, str) else json.dumps(v)}" for k, v in items or ()]
+            argv += [flag, *(text if items is not None else map(str, value))]
+        elif value is not None:
+            argv += [flag, str(value)]
+    return argv
+
+
+def train(args: argparse.Namespace | None = None, **options: Any) -> TrainingRun:
+    """Run one training: ``args`` parsed by :func:`build_parser`, or the options as keywords."""
+    if args is None:
+        argv = make_argv(**options)
+        args = build_parser(raise_errors=True).parse_args(argv)
+        args.argv = argv
+    elif options:
+        raise TypeError("train() takes parsed args or keyword options, not both")
+    if not hasattr(args, "argv"):
+        args.argv = []
+    check_requirements()
+    check_args(args)
+    import torch
+
+    from .checkpoint import save_checkpoint
+    from .envs import find_vec_normalize
+
+    torch.set_num_threads(1)
+    cfg = load_config(args)
+    venv, eval_env = make_envs(cfg, args)
+    try:
+        model = make_model(cfg, args, venv)
+        out = prepare_out(args)
+        record = start_record(args, cfg)
+        write_record(out, record)
+        try:
+            t0 = time.perf_counter()
+            eval_cb, tracking = make_callbacks(cfg, args, out, eval_env, t0)
+            model.learn(cfg.timesteps, callback=eval_cb, progress_bar=not args.no_progress)
+            wall = time.perf_counter() - t0
+            vn = find_vec_normalize(venv)
+            save_checkpoint(model, vn, out / "final", cfg.algo.name)
+        except BaseException as exc:
+            write_record(out, {**record, "status": "interrupted", "error": repr(exc)[:500]})
+            raise
+        record.update(
+            status="complete",
+            timesteps=int(model.num_timesteps),
+            wall_s=wall,
+            steps_per_s=model.num_timesteps / wall,
+            vec_env=type(venv.unwrapped).__name__,
+            tracking_history=tracking.history,
+            best_tracking_score=tracking.best,
+        )
+        write_record(out, record)
+    finally:
+        venv.close()
+        eval_env.close()
     if args.export:
         from .export import export_run
 
         export_run(out, args.export, which="best_rmse")
-    return TrainingRun(model, find_vec_normalize(venv), record, out)
+    return TrainingRun(model, vn, record, out)
 
 
-def _warm_start(model, venv, spec: str, policy_kwargs: dict[str, Any]) -> None:
+def _warm_start(model, venv, spec: str, policy_kwargs: dict[str, Any], trust_pickle: bool):
     """Load weights and normalisation statistics of another run into ``model`` / ``venv``."""
     import torch
 
+    from .checkpoint import load_run
     from .envs import find_vec_normalize
-    from .export import load_run
 
-    run_dir, _, which = spec.partition(":")
-    old, old_vn, _ = load_run(run_dir, which or "best_rmse")
+    run_dir, which = _split_init_from(spec)
+    try:
+        old, old_vn, _ = load_run(run_dir, which, trust_pickle=trust_pickle)
+    except (ValueError, FileNotFoundError) as exc:
+        raise ValueError(f"--init-from {spec}: {exc}") from None
     new_sd = model.policy.state_dict()
+    old_sd = old.policy.state_dict()
+    if set(old_sd) != set(new_sd):
+        raise ValueError(f"--init-from {spec}: a different policy architecture or algorithm")
     sd = {}
-    for key, w in old.policy.state_dict().items():
+    for key, w in old_sd.items():
         target = new_sd[key]
         if w.shape != target.shape:
             # a longer observation history: the old first layer reads the newest frame,
@@ -237,23 +483,29 @@ def _warm_start(model, venv, spec: str, policy_kwargs: dict[str, Any]) -> None:
     vn.ret_rms = old_vn.ret_rms.copy()
 
 
-def run(argv: Sequence[str]) -> TrainingRun:
+def run(argv: Sequence[str], prog: str = "agents.train") -> TrainingRun:
     """Parse ``argv`` (the command line without the program name) and train."""
     argv = list(argv)
-    args = build_parser().parse_args(argv)
+    args = build_parser(prog).parse_args(argv)
     args.argv = argv
     return train(args)
 
 
-def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
-    result = run(sys.argv[1:] if argv is None else argv)
+def main(argv: Sequence[str] | None = None, prog: str = "agents.train") -> int:
+    """Command-line entry: 0 after a training, 2 with one line on stderr for a bad argument."""
+    argv = sys.argv[1:] if argv is None else argv
+    try:
+        result = run(argv, prog)
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"{prog}: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
     rec = result.record
     print(
-        f"trained {rec['env_id']} seed {rec['seed']}: {rec['timesteps']} steps in "
-        f"{rec['wall_s']:.0f} s ({rec['steps_per_s']:.0f} steps/s) -> {result.out}"
+        f"trained {rec['env_id']} ({rec['algo']}) seed {rec['seed']}: {rec['timesteps']} steps "
+        f"in {rec['wall_s']:.0f} s ({rec['steps_per_s']:.0f} steps/s) -> {result.out}"
     )
-    return rec
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -92,12 +92,15 @@ def test_training_saves_and_loads_bit_identically(tiny_run):
     out = tiny_run.out
     rec = json.loads((out / "run.json").read_text())
     assert rec["timesteps"] >= 2048 and rec["seed"] == 3
-    for f in ("final_model.zip", "final_vecnormalize.pkl", "eval_log.csv"):
-        assert (out / f).is_file()
-    # EvalCallback's best model comes with its VecNormalize statistics
-    assert (out / "best" / "best_model.zip").is_file()
-    assert (out / "best" / "vecnormalize.pkl").is_file()
-    assert (out / "best_rmse" / "model.zip").is_file()
+    assert rec["status"] == "complete" and rec["algo"] == "ppo"
+    assert (out / "eval_log.csv").is_file()
+    # every checkpoint (EvalCallback's best, best by rmse, final) holds weights and statistics
+    for which in ("best", "best_rmse", "final"):
+        for f in ("policy.pt", "vecnormalize.json", "model.zip", "vecnormalize.pkl"):
+            assert (out / which / f).is_file(), (which, f)
+        info = json.loads((out / which / "checkpoint.json").read_text())
+        assert info["algo"] == "ppo" and 0 < info["timesteps"] <= rec["timesteps"]
+    assert not [p.name for p in out.iterdir() if p.name.startswith(".")]  # no temporaries
 
     model, vn, _ = load_run(out, "final")
     sd0, sd1 = tiny_run.model.policy.state_dict(), model.policy.state_dict()
