@@ -209,6 +209,40 @@ def _int_setting(hp: dict[str, Any], key: str, lo: int, hi: int) -> int:
     return v
 
 
+#: hyperparameters that must be numbers (None allowed for the optional ones), integers, or
+#: numbers / "lin_<number>" schedules
+FLOAT_KEYS = ("gamma", "gae_lambda", "ent_coef", "vf_coef", "max_grad_norm")
+OPTIONAL_FLOAT_KEYS = ("target_kl", "clip_range_vf")
+INT_KEYS = ("n_steps", "batch_size", "n_epochs", "sde_sample_freq")
+SCHEDULE_KEYS = ("learning_rate", "clip_range")
+
+
+def check_numbers(hp: dict[str, Any]) -> None:
+    """ValueError naming the first hyperparameter whose value has the wrong type."""
+    import math
+
+    def number(v: Any) -> bool:
+        return not isinstance(v, bool) and isinstance(v, int | float) and math.isfinite(v)
+
+    for key, given in hp.items():
+        value = given
+        if key in SCHEDULE_KEYS and isinstance(value, str) and value.startswith("lin_"):
+            value = _float_or_none(value[4:])
+        if key in INT_KEYS and not (number(value) and float(value).is_integer()):
+            raise ValueError(f"hyperparameter {key} must be an integer, got {given!r}")
+        if key in FLOAT_KEYS + SCHEDULE_KEYS and not number(value):
+            raise ValueError(f"hyperparameter {key} must be a number, got {given!r}")
+        if key in OPTIONAL_FLOAT_KEYS and not (value is None or number(value)):
+            raise ValueError(f"hyperparameter {key} must be a number or null, got {given!r}")
+
+
+def _float_or_none(text: str) -> float | None:
+    try:
+        return float(text)
+    except ValueError:
+        return None
+
+
 # --------------------------------------------------------------------------- pieces
 def load_config(args: argparse.Namespace) -> RunConfig:
     """Hyperparameters (yml entry + overrides), seeds and the prior of a training."""
@@ -220,6 +254,7 @@ def load_config(args: argparse.Namespace) -> RunConfig:
     hp_key = hyperparams_key(args.env, args.variant)
     own, extra = split_overrides(algo, list(args.hyperparams))
     hp = load_hyperparams(hp_key, parse_overrides(own), args.hyperparams_file)
+    check_numbers(hp)
     n_envs = _int_setting(hp, "n_envs", 1, 4096)
     frame_stack = _int_setting(hp, "frame_stack", 1, 64)
     if args.timesteps is not None:

@@ -29,6 +29,13 @@ DELEGATED: dict[str, tuple[str, str]] = {
 
 
 # --------------------------------------------------------------------------- helpers
+class _Parser(argparse.ArgumentParser):
+    """Argument errors as one line ``prog: error: message (see --help)``, exit code 2."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see --help)\n")
+
+
 def _key_value(text: str) -> tuple[str, str]:
     if "=" not in text:
         raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
@@ -116,6 +123,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from wedge_env.simulate import simulate
 
     p = _params(args)
+    if args.plot:
+        _check_output_file("--plot", args.plot, PLOT_SUFFIXES)
     traj = simulate(p, _current_spec(args.current), args.t_end, args.dt, args.start)
     print(
         f"alpha {p.alpha_deg:g} deg, mu_c {p.mu_c:g} (critical angle "
@@ -134,6 +143,26 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         _plot_trajectory(traj, args.plot)
         print(f"plot written to {args.plot}")
     return 0
+
+
+#: file types ``--plot`` writes (matplotlib picks the format from the suffix)
+PLOT_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg")
+
+
+def _check_output_file(option: str, path: str, suffixes: Sequence[str] | None = None) -> None:
+    """ValueError naming ``option`` unless ``path`` is a file name that can be written."""
+    import os
+
+    p = Path(path)
+    if p.is_dir():
+        raise ValueError(f"{option} {path}: is a directory; give a file name")
+    if suffixes is not None and p.suffix.lower() not in suffixes:
+        raise ValueError(f"{option} {path}: the file name must end in {', '.join(suffixes)}")
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        raise ValueError(f"{option} {path}: directory {parent} does not exist")
+    if not os.access(parent, os.W_OK) or (p.exists() and not os.access(p, os.W_OK)):
+        raise ValueError(f"{option} {path}: not writable")
 
 
 def _plot_trajectory(traj, path: str) -> None:
@@ -210,9 +239,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
     from . import benchmark as bm
 
-    if args.env not in gym.registry:
+    entry = gym.registry[args.env].entry_point if args.env in gym.registry else None
+    if not (isinstance(entry, str) and entry.startswith("wedge_env")):
         ids = [k for k in gym.registry if k.startswith("WedgeClutch")]
-        raise ValueError(f"--env: unknown env id {args.env!r}; registered: {ids}")
+        raise ValueError(f"--env: {args.env!r} is not a wedge-clutch env id; registered: {ids}")
     if args.controller not in bm.CONTROLLERS:
         raise ValueError(
             f"--controller: unknown controller {args.controller!r}; choose from "
@@ -220,6 +250,17 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         )
     if args.seeds < 1:
         raise ValueError(f"--seeds must be >= 1, got {args.seeds}")
+    if args.seed0 < 0:
+        raise ValueError(f"--seed0 must be >= 0, got {args.seed0}")
+    if args.csv:
+        _check_output_file("--csv", args.csv)
+    if args.policy is not None:
+        from agents.policy import load_policy_spec
+
+        try:
+            load_policy_spec(args.policy)
+        except (ValueError, FileNotFoundError) as exc:
+            raise ValueError(f"--policy: {exc}") from None
     env_kwargs = {k: _value(v) for k, v in args.env_kwarg}
     model = {k: _number(f"--model {k}", v) for k, v in args.model} or None
     if model is not None:
@@ -272,7 +313,7 @@ def _cell(v: Any) -> str:
 
 # --------------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
+    ap = _Parser(
         prog=PROG,
         description="Self-reinforcing wedge clutch: exact simulation, stability, Gymnasium "
         "envs, MPC and PPO.",
@@ -354,10 +395,11 @@ def _delegate(name: str, argv: Sequence[str]) -> int:
     try:
         mod = importlib.import_module(module)
     except ImportError as exc:
-        print(f"{PROG} {name}: {module} is not available ({exc})", file=sys.stderr)
-        return 1
+        hint = ': pip install "wedge-env[rl]"' if name == "train" else ""
+        print(f"{PROG} {name}: {module} is not available ({exc}){hint}", file=sys.stderr)
+        return 2 if hint else 1
     func: Callable = mod.main
-    kwargs = {"prog": f"{PROG} {name}"} if name == "benchmark" else {}
+    kwargs = {"prog": f"{PROG} {name}"} if name in ("benchmark", "train") else {}
     try:
         ret = func(list(argv), **kwargs)
     except SystemExit as exc:  # argparse inside the delegate
@@ -379,6 +421,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         return args.func(args)
     except ValueError as exc:
         sub.choices[args.command].error(str(exc))
+    except OverflowError as exc:  # a finite but absurd parameter (e.g. --param n=1e300)
+        given = " ".join(
+            [f"--param {k}={v}" for k, v in getattr(args, "param", [])]
+            + [
+                f"--{k.replace('_', '-')} {getattr(args, k)}"
+                for k in ("alpha", "mu_c")
+                if getattr(args, k, None) is not None
+            ]
+        )
+        sub.choices[args.command].error(f"numerical overflow ({exc}) with {given or 'defaults'}")
     return 2
 
 
