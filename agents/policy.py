@@ -8,9 +8,11 @@ A policy directory holds two files:
 - ``policy.npz``: the actor's weights as plain float arrays (``W0, b0, W1, b1, ...``; the last
   pair is the action head) and the normalisation arrays ``obs_mean``, ``obs_var``.
 
-What the loader trusts: nothing but JSON text and ``.npz`` arrays read with
-``np.load(allow_pickle=False)``; no pickle, no code. Shapes, dtypes and values are checked, and a
-missing or malformed file raises ``FileNotFoundError`` / ``ValueError`` naming the file. SB3
+What the loader trusts: nothing but JSON text and the expected ``.npz`` members read with
+``allow_pickle=False``; no pickle, no code. File and array sizes are bounded before anything is
+decompressed, every field's type and range and every array's shape, dtype and values are checked,
+and a missing or malformed file raises ``FileNotFoundError`` / ``ValueError`` naming the file and
+the field. SB3
 ``.zip`` checkpoints (which unpickle) are only read by :mod:`agents.export` from a training run
 of the user's own.
 """
@@ -18,7 +20,10 @@ of the user's own.
 from __future__ import annotations
 
 import json
+import math
+import re
 import zipfile
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -176,9 +181,20 @@ def shipped_policies(variant: str | None = None) -> list[str]:
     return sorted(d.name for d in root.iterdir() if (d / JSON_NAME).is_file())
 
 
+#: size bounds checked before anything is decompressed or parsed (shipped files: < 50 kB)
+MAX_JSON_BYTES = 4 << 20
+MAX_NPZ_BYTES = 64 << 20
+MAX_ARRAY_BYTES = 16 << 20
+MAX_LAYERS = 64
+MAX_FRAME_STACK = 64
+_ENV_ID = re.compile(r"^[A-Za-z0-9_.:/-]+-v[0-9]+$")
+
+
 def _read_json(path: Path) -> dict[str, Any]:
     if not path.is_file():
         raise FileNotFoundError(f"policy metadata file not found: {path}")
+    if path.stat().st_size > MAX_JSON_BYTES:
+        raise ValueError(f"{path}: larger than {MAX_JSON_BYTES} bytes")
     try:
         meta = json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
@@ -188,17 +204,30 @@ def _read_json(path: Path) -> dict[str, Any]:
     return meta
 
 
-def _read_npz(path: Path) -> dict[str, np.ndarray]:
+def _read_npz(path: Path, names: Sequence[str]) -> dict[str, np.ndarray]:
+    """The arrays ``names`` of ``path`` (other members are not read), each size-checked in the
+    zip directory before it is decompressed; plain numeric arrays only (no pickle)."""
     if not path.is_file():
         raise FileNotFoundError(f"policy weights file not found: {path}")
+    if path.stat().st_size > MAX_NPZ_BYTES:
+        raise ValueError(f"corrupt policy weights file {path}: larger than {MAX_NPZ_BYTES} bytes")
+    arrays = {}
     try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {k: np.array(data[k]) for k in data.files}
+        with zipfile.ZipFile(path) as zf:
+            members = {info.filename: info for info in zf.infolist()}
+            for name in names:
+                info = members.get(f"{name}.npy")
+                if info is None:
+                    raise ValueError(f"missing array {name!r}")
+                if info.file_size > MAX_ARRAY_BYTES:
+                    raise ValueError(f"array {name!r} of {info.file_size} bytes is too large")
+                with zf.open(info) as fh:
+                    arrays[name] = np.lib.format.read_array(fh, allow_pickle=False)
     except (ValueError, OSError, EOFError, zipfile.BadZipFile, KeyError) as exc:
         raise ValueError(f"corrupt policy weights file {path}: {exc}") from exc
     for k, a in arrays.items():
-        if a.dtype.kind not in "fiu" or not np.all(np.isfinite(a)):
-            raise ValueError(f"corrupt policy weights file {path}: array {k!r} not finite numbers")
+        if a.dtype.kind != "f" or not np.all(np.isfinite(a)):
+            raise ValueError(f"corrupt policy weights file {path}: array {k!r} not finite floats")
     return arrays
 
 
@@ -208,22 +237,58 @@ def _need(meta: dict[str, Any], key: str, path: Path) -> Any:
     return meta[key]
 
 
+def _int_field(meta: dict[str, Any], key: str, path: Path, hi: int) -> int:
+    v = _need(meta, key, path)
+    if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= hi:
+        raise ValueError(f"{path}: field {key!r} must be an integer in [1, {hi}], got {v!r}")
+    return v
+
+
+def _positive_field(norm: dict[str, Any], key: str, default: float, path: Path) -> float:
+    v = norm.get(key, default)
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
+        raise ValueError(
+            f"{path}: field 'obs_normalization.{key}' must be a finite number > 0, got {v!r}"
+        )
+    return float(v)
+
+
+def _check_meta(meta: dict[str, Any], jpath: Path) -> tuple[int, int, str, str]:
+    """(frame_stack, n_layers, activation, action mode) after checking every field's type."""
+    version = _need(meta, "format_version", jpath)
+    if isinstance(version, bool) or version != FORMAT_VERSION:
+        raise ValueError(f"{jpath}: unsupported format_version {version!r}")
+    env_id = _need(meta, "env_id", jpath)
+    if not isinstance(env_id, str) or not _ENV_ID.match(env_id):
+        raise ValueError(f"{jpath}: field 'env_id' must be an env id string, got {env_id!r}")
+    kwargs = meta.get("env_kwargs")
+    if kwargs is not None and (
+        not isinstance(kwargs, dict) or not all(isinstance(k, str) for k in kwargs)
+    ):
+        raise ValueError(f"{jpath}: field 'env_kwargs' must be an object or null")
+    activation = _need(meta, "activation", jpath)
+    if not isinstance(activation, str) or activation not in ACTIVATION_FUNCS:
+        raise ValueError(f"{jpath}: unknown activation {activation!r}")
+    mode = meta.get("action_mode", "direct")
+    if not isinstance(mode, str) or mode not in ACTION_MODES:
+        raise ValueError(f"{jpath}: unknown action_mode {mode!r}")
+    frame_stack = _int_field(meta, "frame_stack", jpath, MAX_FRAME_STACK)
+    n_layers = _int_field(meta, "n_layers", jpath, MAX_LAYERS)
+    return frame_stack, n_layers, activation, mode
+
+
 def load_policy_spec(path_or_env_id: str | Path, variant: str | None = None) -> PolicySpec:
     """Read and check a policy directory (see the module docstring for what is trusted);
     ``variant`` as in :func:`resolve_policy_dir`."""
     d = resolve_policy_dir(path_or_env_id, variant)
     jpath, npath = d / JSON_NAME, d / NPZ_NAME
     meta = _read_json(jpath)
-    arrays = _read_npz(npath)
-    if _need(meta, "format_version", jpath) != FORMAT_VERSION:
-        raise ValueError(f"{jpath}: unsupported format_version {meta['format_version']!r}")
-    _need(meta, "env_id", jpath)
-    activation = _need(meta, "activation", jpath)
-    if activation not in ACTIVATION_FUNCS:
-        raise ValueError(f"{jpath}: unknown activation {activation!r}")
-    mode = meta.get("action_mode", "direct")
-    if mode not in ACTION_MODES:
-        raise ValueError(f"{jpath}: unknown action_mode {mode!r}")
+    frame_stack, n_layers, activation, mode = _check_meta(meta, jpath)
+    norm = _need(meta, "obs_normalization", jpath)
+    if not isinstance(norm, dict):
+        raise ValueError(f"{jpath}: field 'obs_normalization' must be an object")
+    clip_obs = _positive_field(norm, "clip_obs", 10.0, jpath)
+    epsilon = _positive_field(norm, "epsilon", 1e-8, jpath)
     prior = None
     if mode == "residual_prior":
         from .prior import PriorSpec
@@ -232,21 +297,14 @@ def load_policy_spec(path_or_env_id: str | Path, variant: str | None = None) -> 
             raise ValueError(f"{jpath}: action_mode residual_prior needs a 'prior' object")
         try:
             prior = PriorSpec.from_dict(meta["prior"])
-        except ValueError as exc:
-            raise ValueError(f"{jpath}: {exc}") from exc
-    norm = _need(meta, "obs_normalization", jpath)
-    frame_stack = int(_need(meta, "frame_stack", jpath))
-    n_layers = int(_need(meta, "n_layers", jpath))
-    if frame_stack < 1 or n_layers < 1:
-        raise ValueError(f"{jpath}: frame_stack and n_layers must be >= 1")
-    try:
-        weights = [arrays[f"W{i}"].astype(np.float64) for i in range(n_layers)]
-        biases = [arrays[f"b{i}"].astype(np.float64) for i in range(n_layers)]
-        mean = arrays["obs_mean"].astype(np.float64)
-        var = arrays["obs_var"].astype(np.float64)
-    except KeyError as exc:
-        raise ValueError(f"corrupt policy weights file {npath}: missing array {exc}") from exc
-    if mean.ndim != 1 or var.shape != mean.shape or np.any(var < 0):
+        except (ValueError, TypeError) as exc:
+            raise ValueError(f"{jpath}: field 'prior': {exc}") from exc
+    names = [f"{p}{i}" for i in range(n_layers) for p in ("W", "b")] + ["obs_mean", "obs_var"]
+    arrays = {k: a.astype(np.float64) for k, a in _read_npz(npath, names).items()}
+    weights = [arrays[f"W{i}"] for i in range(n_layers)]
+    biases = [arrays[f"b{i}"] for i in range(n_layers)]
+    mean, var = arrays["obs_mean"], arrays["obs_var"]
+    if mean.ndim != 1 or mean.shape[0] < 1 or var.shape != mean.shape or np.any(var < 0):
         raise ValueError(f"corrupt policy weights file {npath}: bad obs_mean/obs_var")
     width = frame_stack * mean.shape[0]
     for i, (w, b) in enumerate(zip(weights, biases, strict=True)):
@@ -261,8 +319,8 @@ def load_policy_spec(path_or_env_id: str | Path, variant: str | None = None) -> 
         biases=biases,
         obs_mean=mean,
         obs_var=var,
-        clip_obs=float(norm.get("clip_obs", 10.0)),
-        epsilon=float(norm.get("epsilon", 1e-8)),
+        clip_obs=clip_obs,
+        epsilon=epsilon,
         frame_stack=frame_stack,
         activation=activation,
         prior=prior,

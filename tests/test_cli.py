@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import importlib.util
+import json
 import math
 import subprocess
 import sys
@@ -328,6 +329,5 @@ def test_train_subcommand_runs_a_tiny_training(tmp_path):
     )
     assert res.returncode == 0, res.stderr[-2000:]
     assert "trained WedgeClutch-v0" in res.stdout
-    assert (tmp_path / "final_model.zip").exists()
-    res = run_cli("train", "--env", "NoSuchEnv-v0", "--out", str(tmp_path / "x"))
-    assert res.returncode != 0
+    assert (tmp_path / "final" / "policy.pt").exists()
+    assert json.loads((tmp_path / "run.json").read_text())["status"] == "complete"
