@@ -7,7 +7,8 @@ in this order: ``run.json`` (command, seeds, hyperparameters; ``"status": "runni
 checkpoints ``best/`` (EvalCallback's best mean reward), ``best_rmse/`` (lowest tracking rmse_pct
 without terminations) and ``final/``, each written atomically (:mod:`agents.checkpoint`:
 ``policy.pt`` + ``vecnormalize.json``, plus SB3's ``model.zip`` + ``vecnormalize.pkl``);
-``eval_log.csv`` (rmse_pct over timesteps and wall time, rewritten atomically); at the end
+``eval_log.csv`` (rmse_pct over timesteps and wall time, rewritten atomically) and
+``evaluations.npz`` (EvalCallback's rewards); at the end
 ``run.json`` again with ``"status": "complete"`` and the results (``"interrupted"`` if the run
 raised, e.g. Ctrl-C). ``--variant plain`` reads the yml entry ``<env>-plain`` (no physics prior).
 ``--export DIR`` then writes the numpy policy (:mod:`agents.export`) of ``best_rmse`` there.
@@ -352,7 +353,7 @@ def make_callbacks(cfg: RunConfig, args: argparse.Namespace, out: Path, eval_env
         n_eval_episodes=args.eval_episodes,
         eval_freq=max(args.eval_freq // cfg.n_envs, 1),
         best_model_save_path=None,
-        log_path=str(out / "best"),
+        log_path=str(out),  # evaluations.npz (best/ is replaced whole at each new best)
         deterministic=True,
         callback_on_new_best=SaveCheckpointCallback(out / "best", cfg.algo.name),
         callback_after_eval=tracking,

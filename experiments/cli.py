@@ -23,7 +23,7 @@ PROG = "wedge-env"
 #: subcommands handed to another module's ``main(argv)``: name -> (module, summary)
 DELEGATED: dict[str, tuple[str, str]] = {
     "benchmark": ("experiments.benchmark", "benchmark the controllers (tables, plots)"),
-    "train": ("agents.train", "train a PPO agent (stable-baselines3) on an env id"),
+    "train": ("agents.train", "train an agent (PPO, SAC, TQC, RecurrentPPO) on an env id"),
     "reproduce": ("experiments.reproduce_paper", "reproduce the paper's figures and table"),
 }
 

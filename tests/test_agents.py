@@ -93,7 +93,7 @@ def test_training_saves_and_loads_bit_identically(tiny_run):
     rec = json.loads((out / "run.json").read_text())
     assert rec["timesteps"] >= 2048 and rec["seed"] == 3
     assert rec["status"] == "complete" and rec["algo"] == "ppo"
-    assert (out / "eval_log.csv").is_file()
+    assert (out / "eval_log.csv").is_file() and (out / "evaluations.npz").is_file()
     # every checkpoint (EvalCallback's best, best by rmse, final) holds weights and statistics
     for which in ("best", "best_rmse", "final"):
         for f in ("policy.pt", "vecnormalize.json", "model.zip", "vecnormalize.pkl"):
