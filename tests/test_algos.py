@@ -110,3 +110,37 @@ def test_tiny_training_of_each_algorithm(algo, hyperparams, tmp_path):
         assert torch.equal(w, model.policy.state_dict()[k]), k
     with pytest.raises(ValueError, match="only PPO"):
         export_run(out, tmp_path / "exported", which="final", evaluate=False)
+
+
+def test_train_keyword_options_are_the_command_line(tmp_path):
+    """``train(**options)`` (the API other modules call) records the equivalent command line and
+    reports bad options as ValueError / TypeError, not SystemExit."""
+    from agents.train import build_parser, make_argv, train
+
+    argv = make_argv(
+        env="WedgeClutch-v0",
+        out="runs/x",
+        algo="sac",
+        timesteps=1000,
+        no_progress=True,
+        overwrite=False,
+        hyperparams={
+            "n_envs": 2,
+            "policy_kwargs": {"net_arch": [8, 8]},
+            "learning_rate": "lin_1e-3",
+        },
+    )
+    assert argv == [
+        "--env", "WedgeClutch-v0", "--out", "runs/x", "--algo", "sac", "--timesteps", "1000",
+        "--no-progress", "--hyperparams", "n_envs=2", 'policy_kwargs={"net_arch": [8, 8]}',
+        "learning_rate=lin_1e-3",
+    ]  # fmt: skip
+    args = build_parser().parse_args(argv)
+    assert args.algo == "sac" and args.timesteps == 1000 and args.no_progress
+    with pytest.raises(TypeError, match="frobnicate"):
+        train(env="WedgeClutch-v0", out=str(tmp_path), frobnicate=1)
+    with pytest.raises(ValueError, match="--algo"):
+        train(env="WedgeClutch-v0", out=str(tmp_path / "r"), algo="dqn")
+    with pytest.raises(ValueError, match="--timesteps"):
+        train(env="WedgeClutch-v0", out=str(tmp_path / "r"), timesteps=-1)
+    assert not (tmp_path / "r").exists()
