@@ -176,9 +176,12 @@ def check_args(args: argparse.Namespace) -> None:
             raise ValueError(f"--out {out}: not empty; pass --overwrite to replace the run there")
         if not (out / "run.json").is_file():
             raise ValueError(f"--out {out}: not empty and not a training run; refusing to delete")
-    parent = next(p for p in (out, *out.parents) if p.exists())
-    if not parent.is_dir() or not _writable(parent):
-        raise ValueError(f"--out {out}: cannot write into {parent}")
+    for option, path in (("--out", out), ("--export", args.export)):
+        if path is None:
+            continue
+        parent = next(p for p in (Path(path), *Path(path).parents) if p.exists())
+        if not parent.is_dir() or not _writable(parent):
+            raise ValueError(f"{option} {path}: cannot write into {parent}")
     if args.init_from:
         run_dir, which = _split_init_from(args.init_from)
         if which not in CHECKPOINTS:

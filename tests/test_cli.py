@@ -194,6 +194,7 @@ BAD_TRAIN_ARGUMENTS = [
     (["--init-from", "{tmp}/no_run"], "--init-from"),
     (["--init-from", "{tmp}/no_run:worst"], "--init-from"),
     (["--out", "{tmp}/file.txt/run"], "--out"),
+    (["--export", "{tmp}/file.txt/policy"], "--export"),
     (["--out", "{tmp}/full"], "--overwrite"),
     (["--out", "{tmp}/full", "--overwrite"], "not a training run"),
 ]
