@@ -1,4 +1,12 @@
-"""PPO hyperparameters in the rl-zoo style: one YAML entry per env id, overridable by ``key=value``.
+"""Hyperparameters per env id in the rl-zoo3 format, plus the project's own variants.
+
+``agents/hyperparams/<algo>.yml`` (``ppo.yml``) is an rl-zoo3 hyperparameter file exactly: one
+entry per registered env id, the algorithm's keys only (PPO from scratch), so that
+``python -m rl_zoo3.train --algo ppo --env ID --gym-packages wedge_env -conf
+agents/hyperparams/ppo.yml`` runs it. ``agents/hyperparams/project.yml`` holds what rl-zoo3 must
+not read: per algorithm a ``default_variant`` and ``variants`` (full entries with the project
+keys ``residual`` and ``prior``). An entry key is ``<env id>`` (the default variant) or
+``<env id>-<variant>``; the variant ``plain`` is the ``<algo>.yml`` entry itself.
 
 Values that name Python objects are parsed by a small whitelist (:func:`parse_python_literal`),
 never ``eval``: ``policy_kwargs`` may be a YAML mapping or a string such as
@@ -9,17 +17,24 @@ never ``eval``: ``policy_kwargs`` may be a YAML mapping or a string such as
 from __future__ import annotations
 
 import ast
+import re
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-#: the shipped hyperparameter file
-DEFAULT_FILE = Path(__file__).with_name("hyperparams") / "ppo.yml"
+#: folder of the shipped hyperparameter files
+HYPERPARAMS_DIR = Path(__file__).with_name("hyperparams")
+#: the shipped PPO file (rl-zoo3 format)
+DEFAULT_FILE = HYPERPARAMS_DIR / "ppo.yml"
+#: name of the project-only settings file, looked up beside the algorithm file
+PROJECT_NAME = "project.yml"
+#: the variant that is the algorithm file's entry itself (from scratch, no prior)
+PLAIN = "plain"
 #: activation names accepted in policy_kwargs (``nn.Tanh``, ``"tanh"``, ...)
 ACTIVATIONS = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU", "leaky_relu": "LeakyReLU"}
-#: keys that are ours (not PPO arguments)
+#: keys that are ours or rl-zoo3's (not PPO arguments)
 OWN_KEYS = (
     "n_envs",
     "n_timesteps",
@@ -30,6 +45,8 @@ OWN_KEYS = (
     "residual",
     "prior",
 )
+#: keys only project.yml may set (rl-zoo3 would pass them to the algorithm and fail)
+PROJECT_KEYS = ("residual", "prior")
 #: PPO constructor arguments settable from the file
 PPO_KEYS = (
     "n_steps",
@@ -49,6 +66,7 @@ PPO_KEYS = (
     "normalize_advantage",
     "policy_kwargs",
 )
+_KEY = re.compile(r"^(?P<env>.+?-v\d+)(?:-(?P<variant>[A-Za-z0-9_]+))?$")
 
 
 def parse_python_literal(text: str) -> Any:
@@ -121,16 +139,73 @@ def parse_overrides(items: Sequence[str] | None) -> dict[str, Any]:
     return out
 
 
+def split_key(key: str) -> tuple[str, str | None]:
+    """``"WedgeClutch-v0-plain"`` -> ``("WedgeClutch-v0", "plain")``, a bare id -> variant None."""
+    m = _KEY.match(key)
+    if m is None:
+        return key, None
+    return m["env"], m["variant"]
+
+
+def _read_yaml(path: Path, what: str) -> Any:
+    try:
+        with open(path) as fh:
+            return yaml.safe_load(fh)
+    except FileNotFoundError as exc:
+        raise ValueError(f"{what} not found: {path}") from exc
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{what} {path} is not valid YAML: {exc}") from exc
+
+
+def project_settings(path: str | Path | None = None) -> dict[str, Any]:
+    """The ``project.yml`` section of the algorithm file ``path`` (``{}`` if there is none)."""
+    path = Path(path) if path is not None else DEFAULT_FILE
+    project = path.with_name(PROJECT_NAME)
+    if path.name == PROJECT_NAME or not project.is_file():
+        return {}
+    table = _read_yaml(project, "project hyperparameter file") or {}
+    section = table.get(path.stem, {}) if isinstance(table, dict) else None
+    if not isinstance(section, dict):
+        raise ValueError(f"{project}: section {path.stem!r} must be a mapping")
+    return section
+
+
+def _entry(key: str, path: Path) -> tuple[dict[str, Any], bool]:
+    """The raw entry of ``key`` and whether it comes from project.yml."""
+    table = _read_yaml(path, "hyperparameter file")
+    if not isinstance(table, dict):
+        raise ValueError(f"hyperparameter file {path} must map env ids to entries")
+    section = project_settings(path)
+    env_id, variant = split_key(key)
+    if section:
+        variant = variant or section.get("default_variant") or PLAIN
+        if variant == PLAIN and env_id in table:
+            return dict(table[env_id]), False
+        entry = (section.get("variants") or {}).get(variant, {}).get(env_id)
+        if entry is not None:
+            return dict(entry), True
+    if key in table:  # a file of one's own, without project.yml beside it
+        return dict(table[key]), True
+    raise ValueError(f"no hyperparameters for {key!r} in {path}")
+
+
 def load_hyperparams(
     env_id: str, overrides: dict[str, Any] | None = None, path: str | Path | None = None
 ) -> dict[str, Any]:
-    """The entry of ``env_id`` in the YAML file, with ``overrides`` applied and normalised."""
+    """The entry of ``env_id`` (``<id>`` or ``<id>-<variant>``), ``overrides`` applied, normalised.
+
+    ``path`` is the algorithm file (default ``agents/hyperparams/ppo.yml``); the variants come
+    from ``project.yml`` beside it (module docstring).
+    """
     path = Path(path) if path is not None else DEFAULT_FILE
-    with open(path) as fh:
-        table = yaml.safe_load(fh)
-    if not isinstance(table, dict) or env_id not in table:
-        raise ValueError(f"no hyperparameters for {env_id!r} in {path}")
-    hp = dict(table[env_id])
+    hp, from_project = _entry(env_id, path)
+    if not from_project:
+        own = sorted(set(hp) & set(PROJECT_KEYS))
+        if own:
+            raise ValueError(
+                f"{path}: {env_id!r} sets project-only key(s) {own}, which rl-zoo3 would pass to "
+                f"the algorithm; put them in {PROJECT_NAME}"
+            )
     hp.update(overrides or {})
     unknown = set(hp) - set(OWN_KEYS + PPO_KEYS)
     if unknown:
@@ -140,6 +215,8 @@ def load_hyperparams(
             hp[key] = parse_python_literal(hp[key])
     if hp.get("normalize") is True:
         hp["normalize"] = {}
+    if "n_timesteps" in hp:
+        hp["n_timesteps"] = _number("n_timesteps", hp["n_timesteps"], env_id)
     hp.setdefault("policy", "MlpPolicy")
     hp.setdefault("n_envs", 8)
     hp.setdefault("frame_stack", 1)
@@ -149,7 +226,17 @@ def load_hyperparams(
     hp.setdefault("prior", {})
     if not isinstance(hp["prior"], dict):
         raise ValueError(f"prior must be a mapping of prior options, got {hp['prior']!r}")
+    for key in ("env_kwargs", "normalize"):
+        if not isinstance(hp[key], dict):
+            raise ValueError(f"{key} must be a mapping for {env_id!r}, got {hp[key]!r}")
     return hp
+
+
+def _number(key: str, value: Any, env_id: str) -> float:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{key} must be a number for {env_id!r}, got {value!r}") from None
 
 
 def schedule(value: Any):

@@ -1,0 +1,101 @@
+# Project-only hyperparameter settings, read by agents/hyperparams.py, never by rl-zoo3.
+# One section per algorithm file beside this one (ppo -> ppo.yml):
+#   default_variant: the variant `python -m agents.train --env ID` trains without --variant;
+#   variants: <name>: <env id>: a full entry (the algorithm's keys as in <algo>.yml, plus the
+#     project keys `residual` and `prior`). The variant `plain` is <algo>.yml's entry itself
+#     (PPO from scratch); `agents.train --variant NAME` reads variants[NAME].
+ppo:
+  default_variant: residual
+  variants:
+    # residual: the action is added to the physics prior of agents/prior.py (PD force feedback
+    #   with static and ramp feedforward from the training scenario's nominal parameters); the
+    #   shipped agents/policies/<env-id>/ policies. Settings tuned for a residual: a small
+    #   initial action noise (log_std_init -3) around the prior's action.
+    # Horizon: one step is 1 ms and an episode 1500 steps; gamma 0.99 weighs ~100 ms ahead,
+    # about the time a 2.5 kN force change takes at the current limit (docs/task.md).
+    residual:
+      WedgeClutch-v0:
+        n_envs: 32
+        n_timesteps: !!float 1e6
+        policy: MlpPolicy
+        n_steps: 256
+        batch_size: 2048
+        gamma: 0.99
+        gae_lambda: 0.95
+        learning_rate: !!float 1e-4
+        ent_coef: 0.0
+        vf_coef: 0.5
+        clip_range: 0.1
+        target_kl: 0.03
+        n_epochs: 10
+        max_grad_norm: 0.5
+        normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, clip_reward: 1000.0}
+        policy_kwargs: "dict(log_std_init=-3.0, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh, ortho_init=True)"
+        residual: true
+        # PD force feedback + static and ramp feedforward; the fill brakes at 0.9 of the
+        # maximum deceleration (as at 6.5 deg): alone 0.14 % rmse (20 training-range seeds)
+        prior: {k_p: !!float 1e-2, k_d: !!float 5e-4, brake_fraction: 0.9, rate_feedforward: true}
+
+      WedgeClutchNearCritical-v0:
+        n_envs: 16
+        n_timesteps: !!float 1.5e6
+        policy: MlpPolicy
+        n_steps: 256
+        batch_size: 1024
+        gamma: 0.99
+        gae_lambda: 0.95
+        learning_rate: lin_3e-4
+        ent_coef: 0.0
+        vf_coef: 0.5
+        clip_range: 0.2
+        n_epochs: 10
+        max_grad_norm: 0.5
+        normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, clip_reward: 1000.0}
+        policy_kwargs: "dict(log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh, ortho_init=True)"
+        residual: true
+
+      WedgeClutchUnstable-v0:
+        n_envs: 32
+        n_timesteps: !!float 1e6
+        policy: MlpPolicy
+        n_steps: 256
+        batch_size: 2048
+        gamma: 0.99
+        gae_lambda: 0.95
+        learning_rate: !!float 1e-4
+        ent_coef: 0.0
+        vf_coef: 0.5
+        clip_range: 0.1
+        target_kl: 0.03
+        n_epochs: 10
+        max_grad_norm: 0.5
+        normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, clip_reward: 1000.0}
+        policy_kwargs: "dict(log_std_init=-3.0, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh, ortho_init=True)"
+        residual: true
+        # the fill brakes at 0.9 of the maximum deceleration (at 0.5 it reached contact at
+        # 6.5 deg only after t_fill): alone 0.8 % rmse
+        prior: {k_p: !!float 1e-2, k_d: !!float 5e-4, brake_fraction: 0.9, rate_feedforward: true}
+
+      WedgeClutchRandom-v0:
+        n_envs: 32
+        n_timesteps: !!float 1e6
+        policy: MlpPolicy
+        n_steps: 256
+        batch_size: 2048
+        gamma: 0.99
+        gae_lambda: 0.95
+        learning_rate: !!float 3e-4
+        ent_coef: 0.0
+        vf_coef: 0.5
+        clip_range: 0.1
+        target_kl: 0.05
+        n_epochs: 10
+        max_grad_norm: 0.5
+        normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, clip_reward: 1000.0}
+        policy_kwargs: "dict(log_std_init=-2.5, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh, ortho_init=True)"
+        frame_stack: 8
+        residual: true
+        # the angle is unknown: fill to the 9 deg contact angle, then creep at >= 60 rad/s until
+        # the force sensor shows contact; PD feedback dominates the centre-of-range feedforward
+        # (k_F of 8 deg, 0.12 is 1.25e-4 A/N; over the ranges the true one is -2.1e-4 .. 4.7e-4)
+        prior: {k_p: !!float 2e-2, k_d: !!float 5e-4, brake_fraction: 0.9, fill_alpha_deg: 9.0, creep_speed: 60.0}
