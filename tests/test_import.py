@@ -62,3 +62,9 @@ def test_the_probe_sees_what_is_loaded():
 )
 def test_import_wedge_env_does_not_load_scipy_linalg():
     assert _loaded("import wedge_env", ("scipy.linalg",)) == []
+
+
+def test_agents_and_mpc_do_not_import_each_other():
+    """``agents`` and ``mpc`` build on ``wedge_env``, never on each other."""
+    assert _loaded("import agents", ("mpc", "casadi")) == []
+    assert _loaded("import mpc", ("agents", "torch", "stable_baselines3")) == []

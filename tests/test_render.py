@@ -134,3 +134,25 @@ def test_renderer_pickles_and_copies_without_its_figure(episode):
     renderer.close()
     assert renderer.figure is None
     assert np.array_equal(renderer(_prefix(hist, 400), params, t_end), first)
+
+
+@pytest.mark.xfail(
+    strict=False,
+    reason="env.py still calls the one-shot render_episode; the lead applies the 3-line change "
+    "(keep an EpisodeRenderer in self._renderer) at merge and flips this to a plain test",
+)
+def test_env_render_reuses_one_renderer():
+    env = gym.make("WedgeClutch-v0", render_mode="rgb_array")
+    env.reset(seed=2)
+    env.step(np.array([0.8], np.float32))
+    first = env.render()
+    renderer = env.unwrapped._renderer
+    assert isinstance(renderer, EpisodeRenderer)
+    fig = renderer.figure
+    env.step(np.array([0.8], np.float32))
+    second = env.render()
+    env.reset(seed=3)
+    env.render()
+    assert env.unwrapped._renderer is renderer and renderer.figure is fig
+    assert renderer.full_draws == 2  # once per episode
+    assert first.shape == second.shape == (HEIGHT, WIDTH, 3)
