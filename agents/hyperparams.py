@@ -66,7 +66,7 @@ PPO_KEYS = (
     "normalize_advantage",
     "policy_kwargs",
 )
-_KEY = re.compile(r"^(?P<env>.+?-v\d+)(?:-(?P<variant>[A-Za-z0-9_]+))?$")
+_KEY = re.compile(r"^(?P<env>.+?-v\d+)(?:-(?P<variant>[A-Za-z0-9_-]+))?$")
 
 
 def parse_python_literal(text: str) -> Any:
@@ -171,20 +171,27 @@ def project_settings(path: str | Path | None = None) -> dict[str, Any]:
 
 
 def _entry(key: str, path: Path) -> tuple[dict[str, Any], bool]:
-    """The raw entry of ``key`` and whether it comes from project.yml."""
+    """The raw entry of ``key`` and whether project keys are allowed in it.
+
+    With a project section: an explicit variant must exist (``plain`` is the algorithm file's
+    entry); a bare id takes the default variant if it has an entry for the id, else the
+    algorithm file's entry. Without one (a file of one's own): the key itself.
+    """
     table = _read_yaml(path, "hyperparameter file")
     if not isinstance(table, dict):
         raise ValueError(f"hyperparameter file {path} must map env ids to entries")
     section = project_settings(path)
     env_id, variant = split_key(key)
     if section:
-        variant = variant or section.get("default_variant") or PLAIN
-        if variant == PLAIN and env_id in table:
+        chosen = variant or section.get("default_variant") or PLAIN
+        if chosen != PLAIN:
+            variants = section.get("variants") or {}
+            entry = (variants.get(chosen) or {}).get(env_id)
+            if entry is not None:
+                return dict(entry), True
+        if (variant is None or variant == PLAIN) and env_id in table:
             return dict(table[env_id]), False
-        entry = (section.get("variants") or {}).get(variant, {}).get(env_id)
-        if entry is not None:
-            return dict(entry), True
-    if key in table:  # a file of one's own, without project.yml beside it
+    elif key in table:
         return dict(table[key]), True
     raise ValueError(f"no hyperparameters for {key!r} in {path}")
 

@@ -94,6 +94,17 @@ def test_loader_errors_name_the_culprit(tmp_path):
         load_hyperparams("WedgeClutch-v0", path=bad)
     with pytest.raises(ValueError, match="not found"):
         load_hyperparams("WedgeClutch-v0", path=tmp_path / "missing.yml")
+    # an id with no entry of the default variant trains the algorithm file's entry
+    (tmp_path / "project.yml").write_text(
+        "ppo:\n  default_variant: residual\n  variants:\n    residual:\n"
+        "      WedgeClutch-v0: {gamma: 0.9, residual: true}\n"
+    )
+    bad.write_text("WedgeClutch-v0: {gamma: 0.99}\nWedgeClutch-v1: {gamma: 0.98}\n")
+    assert load_hyperparams("WedgeClutch-v0", path=bad)["residual"] is True
+    assert load_hyperparams("WedgeClutch-v0-plain", path=bad)["gamma"] == 0.99
+    assert load_hyperparams("WedgeClutch-v1", path=bad)["gamma"] == 0.98
+    with pytest.raises(ValueError, match="no hyperparameters for 'WedgeClutch-v1-residual'"):
+        load_hyperparams("WedgeClutch-v1-residual", path=bad)
     own = tmp_path / "own" / "mine.yml"  # a file of one's own, no project.yml beside it
     own.parent.mkdir()
     own.write_text("WedgeClutch-v0-x:\n  gamma: 0.9\n  residual: true\n")
