@@ -40,10 +40,10 @@ def _prefix(hist: dict, n: int) -> dict:
     return {k: v[:n] for k, v in hist.items()}
 
 
-def _grown(renderer, hist: dict, params, t_end, stops, every: int = 3) -> list[np.ndarray]:
-    """Frames at the step counts ``stops`` of one growing history (as the env hands it over),
-    drawn every step for the first 100 steps and then every ``every`` steps."""
-    live = {k: [] for k in hist}
+def _grown(renderer, hist: dict, params, t_end, stops, every: int = 3, live=None):
+    """Frames at the step counts ``stops`` of one growing history ``live`` (as the env hands it
+    over), drawn every step for the first 100 steps and then every ``every`` steps."""
+    live = {k: [] for k in hist} if live is None else live
     frames = []
     for n in range(1, max(stops) + 1):
         for k in hist:
@@ -76,14 +76,21 @@ def test_frames_change_with_the_state_and_reuse_one_figure(episode):
     assert not np.shares_memory(f1, f2)  # a new array per frame (RecordVideo keeps them)
     assert (f1 != f2).any(axis=2).mean() > 1e-3 and (f2 != f3).any(axis=2).mean() > 1e-3
     assert renderer.full_draws == 1  # one background for the whole episode
-    # a new episode: same figure, one more background
+    # a new episode (a new history, as the env makes at reset): same figure, one more background
     other = dict(hist, F=[2.0 * f for f in hist["F"]])
-    f4 = _grown(renderer, other, params, t_end, (601,))[0]
+    live = {k: [] for k in hist}
+    f4 = _grown(renderer, other, params, t_end, (601,), live=live)[0]
     assert renderer.figure is fig and renderer.full_draws == 2
     assert (f4 != f3).any(axis=2).mean() > 1e-3
     # the same history again: identical frame, nothing redrawn
-    again = renderer(other, params, t_end)
+    again = renderer(live, params, t_end)
     assert np.array_equal(again, f4) and renderer.full_draws == 2
+    # a new history that happens to match the old one's time at the last drawn point: redrawn
+    # from scratch (no stale curve of the old episode left on the canvas)
+    renderer(_prefix(hist, 100), params, t_end)
+    redrawn = renderer(_prefix(other, 300), params, t_end)
+    assert renderer.full_draws == 4
+    assert np.array_equal(redrawn, render_episode(_prefix(other, 300), params, t_end))
 
 
 def test_incremental_frames_match_a_one_shot_drawing(episode):

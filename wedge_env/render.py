@@ -60,12 +60,14 @@ class EpisodeRenderer:
     def __init__(self) -> None:
         self._fig: Any = None
         self._key: tuple | None = None
-        self._n = 0  # history points drawn on the canvas
+        self._times: Any = None  # the history's time list drawn last
+        self._n = 0  # its points drawn on the canvas
         self._t_last: float | None = None
         self.full_draws = 0  #: number of background redraws (for tests and benchmarks)
 
     def __getstate__(self) -> dict[str, Any]:
-        return {"_fig": None, "_key": None, "_n": 0, "_t_last": None, "full_draws": 0}
+        state = {"_fig": None, "_key": None, "_times": None, "_n": 0, "_t_last": None}
+        return {**state, "full_draws": 0}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
@@ -119,26 +121,32 @@ class EpisodeRenderer:
             f"wedge clutch, alpha = {params.alpha_deg:.2f} deg, mu_c = {params.mu_c:.3f} "
             f"(slip {stable})"
         )
-        # the same episode, grown since the last frame: draw only the new segments
+        # the same history (the same list object, grown since the last frame, its last drawn
+        # point unchanged): draw only the new segments
         same = (
             self._key is not None
             and self._key[:2] == (title, float(t_end))
-            and self._n <= n
-            and self._n > 0
+            and times is self._times
+            and 0 < self._n <= n
             and times[self._n - 1] == self._t_last
         )
-        start = self._n - 1 if same else 0
-        data = self._columns(history, start)
-        f_lim = _grow(*ax_f.get_ylim(), np.concatenate(data[1:3]))
-        i_lim = _grow(*ax_i.get_ylim(), data[3])
+        if same:
+            data = self._columns(history, self._n - 1)
+            f_lim = _grow(*ax_f.get_ylim(), np.concatenate(data[1:3]))
+            i_lim = _grow(*ax_i.get_ylim(), data[3])
+        else:  # a new history: the initial ranges, grown to fit it
+            data = self._columns(history, 0)
+            f_lim = _grow(*FORCE_RANGE_KN, np.concatenate(data[1:3]))
+            i_lim = _grow(*CURRENT_RANGE_A, data[3])
         key = (title, float(t_end), f_lim, i_lim)
-        if not same or key != self._key:  # a new episode or a wider range: redraw everything
+        if not same or key != self._key:  # redraw the background, then every point
             if same:
                 data = self._columns(history, 0)
             self._redraw(key)
         for line, y in zip(self._lines, data[1:], strict=True):
             line.set_data(data[0], y)
             line.axes.draw_artist(line)
+        self._times = times
         self._n = n
         self._t_last = times[-1] if n else None
         return _rgb(np.asarray(self._canvas.buffer_rgba()))
