@@ -6,7 +6,9 @@ entry per registered env id, the algorithm's keys only (PPO from scratch), so th
 agents/hyperparams/ppo.yml`` runs it. ``agents/hyperparams/project.yml`` holds what rl-zoo3 must
 not read: per algorithm a ``default_variant`` and ``variants`` (full entries with the project
 keys ``residual`` and ``prior``). An entry key is ``<env id>`` (the default variant) or
-``<env id>-<variant>``; the variant ``plain`` is the ``<algo>.yml`` entry itself.
+``<env id>-<variant>``; the variant ``plain`` is the ``<algo>.yml`` entry itself. The file's
+stem names the algorithm (:data:`ALGO_KEYS`: ``ppo``, ``recurrentppo``, ``sac``, ``tqc``),
+whose constructor keys are the valid ones besides rl-zoo3's own (:data:`OWN_KEYS`).
 
 Values that name Python objects are parsed by a small whitelist (:func:`parse_python_literal`),
 never ``eval``: ``policy_kwargs`` may be a YAML mapping or a string such as
@@ -66,6 +68,34 @@ PPO_KEYS = (
     "normalize_advantage",
     "policy_kwargs",
 )
+#: SAC constructor arguments settable from the file (TQC adds its own below)
+SAC_KEYS = (
+    "learning_rate",
+    "buffer_size",
+    "learning_starts",
+    "batch_size",
+    "tau",
+    "gamma",
+    "train_freq",
+    "gradient_steps",
+    "optimize_memory_usage",
+    "ent_coef",
+    "target_update_interval",
+    "target_entropy",
+    "use_sde",
+    "sde_sample_freq",
+    "use_sde_at_warmup",
+    "policy_kwargs",
+)
+#: constructor arguments per algorithm (= the stem of its ``<algo>.yml``); RecurrentPPO takes
+#: PPO's (its LSTM settings go in ``policy_kwargs``)
+ALGO_KEYS = {
+    "ppo": PPO_KEYS,
+    "recurrentppo": PPO_KEYS,
+    "sac": SAC_KEYS,
+    "tqc": (*SAC_KEYS, "top_quantiles_to_drop_per_net"),
+}
+_ALL_ALGO_KEYS = tuple(dict.fromkeys(k for keys in ALGO_KEYS.values() for k in keys))
 _KEY = re.compile(r"^(?P<env>.+?-v\d+)(?:-(?P<variant>[A-Za-z0-9_-]+))?$")
 
 
@@ -133,8 +163,8 @@ def parse_overrides(items: Sequence[str] | None) -> dict[str, Any]:
         if not sep or not key.strip():
             raise ValueError(f"hyperparameter override must be key=value, got {item!r}")
         key = key.strip()
-        if key not in OWN_KEYS + PPO_KEYS:
-            raise ValueError(f"unknown hyperparameter {key!r}; known: {OWN_KEYS + PPO_KEYS}")
+        if key not in OWN_KEYS + _ALL_ALGO_KEYS:
+            raise ValueError(f"unknown hyperparameter {key!r}; known: {OWN_KEYS + _ALL_ALGO_KEYS}")
         out[key] = parse_value(value)
     return out
 
@@ -196,15 +226,28 @@ def _entry(key: str, path: Path) -> tuple[dict[str, Any], bool]:
     raise ValueError(f"no hyperparameters for {key!r} in {path}")
 
 
+def algo_file(algo: str) -> Path:
+    """The shipped hyperparameter file of ``algo`` (``agents/hyperparams/<algo>.yml``)."""
+    return HYPERPARAMS_DIR / f"{algo}.yml"
+
+
 def load_hyperparams(
-    env_id: str, overrides: dict[str, Any] | None = None, path: str | Path | None = None
+    env_id: str,
+    overrides: dict[str, Any] | None = None,
+    path: str | Path | None = None,
+    algo: str | None = None,
 ) -> dict[str, Any]:
     """The entry of ``env_id`` (``<id>`` or ``<id>-<variant>``), ``overrides`` applied, normalised.
 
     ``path`` is the algorithm file (default ``agents/hyperparams/ppo.yml``); the variants come
-    from ``project.yml`` beside it (module docstring).
+    from ``project.yml`` beside it (module docstring). ``algo`` (default: the file's stem if it
+    names one of :data:`ALGO_KEYS`, else ``"ppo"``) decides which constructor keys are valid.
     """
     path = Path(path) if path is not None else DEFAULT_FILE
+    if algo is None:
+        algo = path.stem if path.stem in ALGO_KEYS else "ppo"
+    if algo not in ALGO_KEYS:
+        raise ValueError(f"algo must be one of {sorted(ALGO_KEYS)}, got {algo!r}")
     hp, from_project = _entry(env_id, path)
     if not from_project:
         own = sorted(set(hp) & set(PROJECT_KEYS))
@@ -214,7 +257,7 @@ def load_hyperparams(
                 f"the algorithm; put them in {PROJECT_NAME}"
             )
     hp.update(overrides or {})
-    unknown = set(hp) - set(OWN_KEYS + PPO_KEYS)
+    unknown = set(hp) - set(OWN_KEYS + ALGO_KEYS[algo])
     if unknown:
         raise ValueError(f"unknown hyperparameter(s) {sorted(unknown)} for {env_id!r} in {path}")
     for key in ("policy_kwargs", "normalize", "env_kwargs", "prior"):
@@ -260,9 +303,19 @@ def schedule(value: Any):
 
 def ppo_kwargs(hp: dict[str, Any]) -> dict[str, Any]:
     """The PPO constructor arguments of ``hp`` (schedules built, activations as torch classes)."""
+    return algo_kwargs(hp, "ppo")
+
+
+def algo_kwargs(hp: dict[str, Any], algo: str = "ppo") -> dict[str, Any]:
+    """The constructor arguments of ``algo`` in ``hp`` (schedules built, activations as torch
+    classes, ``train_freq`` lists as tuples)."""
     from torch import nn
 
-    kw = {k: hp[k] for k in PPO_KEYS if k in hp}
+    if algo not in ALGO_KEYS:
+        raise ValueError(f"algo must be one of {sorted(ALGO_KEYS)}, got {algo!r}")
+    kw = {k: hp[k] for k in ALGO_KEYS[algo] if k in hp}
+    if isinstance(kw.get("train_freq"), list):
+        kw["train_freq"] = tuple(kw["train_freq"])
     for key in ("learning_rate", "clip_range"):
         if key in kw:
             kw[key] = schedule(kw[key])

@@ -139,3 +139,24 @@ def test_rl_zoo3_trains_and_enjoys_with_the_shipped_file(tmp_path):
     lengths = [int(n) for n in re.findall(r"Episode Length (\d+)", enjoy.stdout)]
     assert lengths and all(0 < n <= 1500 for n in lengths), enjoy.stdout[-2000:]
     assert "Loading running average" in enjoy.stdout  # VecNormalize statistics were used
+
+
+def test_the_algorithm_file_decides_the_valid_keys(tmp_path):
+    """``<algo>.yml`` takes that algorithm's constructor keys (rl-zoo3 passes them on)."""
+    from agents.hyperparams import algo_kwargs
+
+    sac = tmp_path / "sac.yml"
+    sac.write_text(
+        "WedgeClutch-v0:\n  n_timesteps: !!float 1e5\n  learning_starts: 1000\n"
+        "  train_freq: [1, step]\n  learning_rate: lin_7e-4\n"
+    )
+    hp = load_hyperparams("WedgeClutch-v0", path=sac)
+    kw = algo_kwargs(hp, "sac")
+    assert kw["learning_starts"] == 1000 and kw["train_freq"] == (1, "step")
+    assert kw["learning_rate"](0.5) == pytest.approx(3.5e-4)
+    sac.write_text("WedgeClutch-v0:\n  n_epochs: 10\n")  # a PPO key
+    with pytest.raises(ValueError, match="unknown hyperparameter.*n_epochs"):
+        load_hyperparams("WedgeClutch-v0", path=sac)
+    assert load_hyperparams("WedgeClutch-v0", path=sac, algo="ppo")["n_epochs"] == 10
+    with pytest.raises(ValueError, match="algo must be one of"):
+        load_hyperparams("WedgeClutch-v0", path=sac, algo="dqn")
