@@ -21,7 +21,7 @@ import json
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -83,6 +83,9 @@ class PolicyController:
 
     spec: PolicySpec
     _stack: np.ndarray = field(init=False, repr=False)
+    #: information contract (:mod:`wedge_env.rollout`): the observation and nominal knowledge
+    observes: ClassVar[str] = "sensors"
+    knows: ClassVar[str] = "nominal"
     _fresh: bool = field(init=False, default=True, repr=False)
 
     def __post_init__(self) -> None:

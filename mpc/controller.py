@@ -248,6 +248,16 @@ class MPCController:
             self.prepare()
         self.reset()
 
+    @property
+    def observes(self) -> str:
+        """Information contract (:mod:`wedge_env.rollout`): "state" for the oracle setting."""
+        return "state" if self.config.information == "oracle" else "sensors"
+
+    @property
+    def knows(self) -> str:
+        """Information contract: "true" (info["params"]) when ``MPCConfig.params`` is None."""
+        return "true" if self.config.params is None else "nominal"
+
     @classmethod
     def make(cls, **options: Any) -> MPCController:
         """``MPCController.make(solver="osqp", information="sensors", ...)``."""

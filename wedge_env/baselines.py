@@ -1,11 +1,15 @@
 """Classical baseline controllers (the :class:`wedge_env.rollout.Controller` protocol).
 
 Both have a fill phase and then follow the reference one step ahead
-(``info["reference_preview"][0]``, the reference at the end of the coming step). They read the
-measured clamp force ``info["F_n"]``, the motor angle and speed (``info["state"]``, which the
-sensors observe too; the env's optional sensor noise does not reach them), the reference, and
-for their model ``info["params"]`` unless a fixed model ``params`` is given (e.g. to study a
-friction mismatch: the model then sets the feedforward and the fill's contact angle).
+(``info["reference_preview"][0]``, the reference at the end of the coming step).
+
+Information (the contract of :mod:`wedge_env.rollout`): with ``information="sensors"``
+(default, ``observes = "sensors"``) they read the clamp force, motor angle and motor speed from
+the ``"sensors"`` observation (so the env's force-sensor noise reaches them) and nothing but the
+reference from ``info``; with ``information="oracle"`` (``observes = "state"``) the noise-free
+``info["F_n"]`` and the true ``info["state"]``. Their model is ``params`` (``knows =
+"nominal"``, e.g. to study a friction mismatch: the model sets the feedforward and the fill's
+contact angle), or the episode's ``info["params"]`` when ``params`` is None (``knows = "true"``).
 
 Fill phase (``fill="brake"``, default): a time-optimal-like approach of the motor angle to the
 contact angle of the model plus a 50 N preload, accelerating and braking at most at
@@ -23,9 +27,18 @@ import numpy as np
 
 from .modes import OM_M, TH_M
 from .params import WedgeClutchParams
+from .task import FORCE_SCALE, SENSOR_OBS, STATE_SCALE
 
-#: clamp force [N] above which the force sensor reports contact
+#: clamp force [N] above which the noise-free force reports contact (oracle information)
 CONTACT_FORCE = 1.0
+#: contact threshold [N] of the measured force (sensors information), below the fill preload;
+#: contact needs :data:`SENSOR_CONTACT_SAMPLES` samples in a row above it (a 20 N noise alone
+#: passes 30 N with 7 % chance per sample, three in a row with 0.03 %)
+SENSOR_CONTACT_FORCE = 30.0
+SENSOR_CONTACT_SAMPLES = 3
+#: ``information`` values: what the baselines read (module docstring)
+INFORMATION = ("sensors", "oracle")
+_I_F, _I_TH, _I_OM = (SENSOR_OBS.index(k) for k in ("F_n", "theta_m", "omega_m"))
 #: preload [N] that the braked fill aims at beyond the contact angle
 FILL_PRELOAD = 50.0
 FILLS = ("brake", "full")
@@ -40,6 +53,9 @@ class FeedforwardController:
         fill: ``"brake"`` or ``"full"`` (see the module docstring).
         brake_fraction: share of the maximum motor deceleration the braked fill plans with.
         speed_gain: speed-loop gain of the braked fill [A/(rad/s)].
+        information: ``"sensors"`` (the observation) or ``"oracle"`` (true state and force).
+        contact_force: force [N] above which contact is seen; default 1 N (oracle) or
+            :data:`SENSOR_CONTACT_FORCE` (sensors, for :data:`SENSOR_CONTACT_SAMPLES` samples).
     """
 
     def __init__(
@@ -49,7 +65,13 @@ class FeedforwardController:
         fill: str = "brake",
         brake_fraction: float = 0.8,
         speed_gain: float = 1.0,
+        information: str = "sensors",
+        contact_force: float | None = None,
     ) -> None:
+        if information not in INFORMATION:
+            raise ValueError(f"information must be one of {INFORMATION}, got {information!r}")
+        if params is not None and not isinstance(params, WedgeClutchParams):
+            raise ValueError(f"params must be a WedgeClutchParams or None, got {params!r}")
         if fill not in FILLS:
             raise ValueError(f"fill must be one of {FILLS}, got {fill!r}")
         if not 0.0 < brake_fraction <= 1.0:
@@ -61,43 +83,75 @@ class FeedforwardController:
         self.fill = fill
         self.brake_fraction = float(brake_fraction)
         self.speed_gain = float(speed_gain)
+        self.information = information
+        #: the information contract (see :mod:`wedge_env.rollout`)
+        self.observes = "sensors" if information == "sensors" else "state"
+        self.knows = "true" if params is None else "nominal"
+        if contact_force is None:
+            contact_force = SENSOR_CONTACT_FORCE if information == "sensors" else CONTACT_FORCE
+        if not (math.isfinite(contact_force) and contact_force > 0):
+            raise ValueError(f"contact_force must be > 0 N, got {contact_force!r}")
+        self.contact_force = float(contact_force)
+        self.contact_samples = SENSOR_CONTACT_SAMPLES if information == "sensors" else 1
+        self._above = 0
         self.filling = True
         self.last_stats: dict[str, Any] = {"status": "fill", "wall_s": 0.0}
 
     def reset(self, seed: int | None = None) -> None:
         self.filling = True
+        self._above = 0
 
     def _model(self, info: dict[str, Any]) -> WedgeClutchParams:
         return self.params if self.params is not None else info["params"]
+
+    def _measure(self, observation: np.ndarray, info: dict[str, Any]) -> tuple[float, ...]:
+        """``(F_n [N], theta_m [rad], omega_m [rad/s])`` as the contract allows."""
+        if self.observes == "state":
+            x = info["state"]
+            return float(info["F_n"]), float(x[TH_M]), float(x[OM_M])
+        obs = np.asarray(observation, dtype=float).reshape(-1)
+        if obs.size != len(SENSOR_OBS):
+            raise ValueError(
+                f"observation must be the {len(SENSOR_OBS)}-entry 'sensors' observation, got "
+                f"{obs.size} entries (make the env with observation='sensors')"
+            )
+        return (
+            obs[_I_F] * FORCE_SCALE,
+            obs[_I_TH] * STATE_SCALE[0],
+            obs[_I_OM] * STATE_SCALE[1],
+        )
 
     def _action(self, current: float) -> np.ndarray:
         u = min(max(current / self.max_current, -1.0), 1.0)
         return np.array([u], dtype=np.float32)
 
-    def _fill_current(self, p: WedgeClutchParams, info: dict[str, Any]) -> float | None:
-        """The fill phase's current [A], or None once it is over."""
+    def _fill_current(
+        self, p: WedgeClutchParams, info: dict[str, Any], y: tuple[float, ...]
+    ) -> float | None:
+        """The fill phase's current [A], or None once it is over (``y`` from ``_measure``)."""
+        force, theta_m, omega_m = y
         if self.filling:
-            contact = info["F_n"] > CONTACT_FORCE
+            self._above = self._above + 1 if force > self.contact_force else 0
+            contact = self._above >= self.contact_samples
             if contact and info["reference_preview"][0] > 0.0:
                 self.filling = False
         self.last_stats = {"status": "fill" if self.filling else "track", "wall_s": 0.0}
         if not self.filling:
             return None
         if self.fill == "full":
-            return self.max_current if info["F_n"] <= CONTACT_FORCE else self._hold(p)
-        x = info["state"]
+            return self.max_current if force <= self.contact_force else self._hold(p)
         target = p.n * (p.theta_contact + FILL_PRELOAD / (p.k_wp * p.R_cp * p.tan_alpha))
-        dist = target - x[TH_M]
+        dist = target - theta_m
         decel = self.brake_fraction * p.K_t * self.max_current / p.J_m  # [rad/s^2]
         speed = math.copysign(math.sqrt(2.0 * decel * abs(dist)), dist)
-        return self._hold(p) + self.speed_gain * (speed - x[OM_M])
+        return self._hold(p) + self.speed_gain * (speed - omega_m)
 
     def _hold(self, p: WedgeClutchParams) -> float:
         return p.equilibrium_current(0.0, p.slip_sign)
 
     def act(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         p = self._model(info)
-        fill = self._fill_current(p, info)
+        fill = self._fill_current(p, info, self._measure(observation, info))
         if fill is not None:
             return self._action(fill)
         f_next = float(info["reference_preview"][0])
@@ -142,17 +196,18 @@ class PIController(FeedforwardController):
 
     def act(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         p = self._model(info)
-        fill = self._fill_current(p, info)
+        y = self._measure(observation, info)
+        fill = self._fill_current(p, info, y)
         if fill is not None:
             return self._action(fill)
         f_next = float(info["reference_preview"][0])
-        err = float(info["reference"]) - float(info["F_n"])
+        err = float(info["reference"]) - y[0]
         ff = p.equilibrium_current(f_next, p.slip_sign)
         # motor speed that the reference's slope needs (plate stiffness through wedge and worm)
         slope = (float(info["reference_preview"][1]) - f_next) / self.dt
         speed_ref = p.n * slope / (p.k_wp * p.R_cp * p.tan_alpha)
         current = ff + self.kp * err + self.ki * self.integral
-        current -= self.kd * (info["state"][OM_M] - speed_ref)
+        current -= self.kd * (y[2] - speed_ref)
         saturated = abs(current) >= self.max_current and (current > 0) == (err > 0)
         if not saturated:
             self.integral += err * self.dt
