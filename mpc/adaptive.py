@@ -1,0 +1,193 @@
+"""``AdaptiveMPC``: the mode-aware MPC from the sensors on a plant whose angle and friction it
+does not know (the benchmark's ``mpc``; contract ``observes="sensors"``, ``knows="nominal"``).
+
+It is :class:`mpc.controller.MPCController` in the sensors setting (mode-aware Kalman filter with
+offset-free disturbance estimates, condensed QP on the exact 1 ms slip model, fill QP) plus the
+CasADi EKF of :mod:`mpc.ekf`, which estimates ``(alpha_deg, mu_c)`` online from the measured
+force and motor angle and speed. The MPC predicts with the estimate: once the estimate is
+confident (std below ``switch_std``) and off the current model's grid cell, the models and QPs
+are switched to the estimate snapped to a grid (``grid`` steps, anchored at the nominal, so a
+plant equal to the nominal keeps the nominal model); built machinery is cached per grid point.
+At a switch the Kalman filter's state is carried over into the new model's coordinates (its
+contact anchor moves with the new contact angle) and its disturbance estimates restart at zero.
+
+Construction needs only the nominal parameters (``AdaptiveMPC(params)``) or an env id
+(:meth:`AdaptiveMPC.for_env`: the id's parameters, centred in its randomisation ranges).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from wedge_env.modes import SLIP_POS, TH_M, TH_WB
+from wedge_env.params import WedgeClutchParams
+
+from .controller import MPCController, _Machinery
+from .ekf import ParameterEKF
+from .estimator import ModeAwareKalmanFilter
+from .model import NX, REDUCED
+
+_I_THWB = REDUCED.index(TH_WB)
+_I_THM = REDUCED.index(TH_M)
+#: force-sensor noise std [N] the filters are tuned for (a load cell at 1 kHz)
+SENSOR_NOISE = 20.0
+
+
+@dataclass
+class AdaptiveMPC(MPCController):
+    """MPC with online estimates of the wedge angle and the friction (module docstring).
+
+    ``AdaptiveMPC(params, grid=..., ...)``; the remaining ``MPCController`` options go in
+    ``config`` (its ``information`` is forced to ``"sensors"``, its ``params`` to ``params``).
+    ``last_stats`` adds ``alpha_hat`` [deg], ``mu_hat`` and ``model`` (the grid point in use).
+    """
+
+    params: WedgeClutchParams = field(default_factory=WedgeClutchParams)
+    #: grid of the MPC's models: (alpha [deg], mu_c [-]) steps
+    grid: tuple[float, float] = (0.1, 0.005)
+    #: the estimate's std (alpha [deg], mu_c) under which the model is switched to it
+    switch_std: tuple[float, float] = (0.05, 0.002)
+    #: before contact: the angle's std [deg] under which the fill's model is switched to it
+    fill_switch_std: float = 0.3
+    #: bounds of the estimates (alpha [deg], mu_c)
+    alpha_range: tuple[float, float] = (5.0, 12.0)
+    mu_range: tuple[float, float] = (0.06, 0.18)
+    #: force-sensor noise std [N] the filters assume
+    sensor_noise: float = SENSOR_NOISE
+    #: measurement noise std of the motor angle [rad] and speed [rad/s] the filters assume
+    motor_std: tuple[float, float] = (1e-4, 1e-2)
+    #: the fill approaches the contact angle of this wedge angle [deg] (the nearest plate
+    #: the controller allows for) and then creeps on until contact; None: the nominal angle
+    fill_alpha_deg: float | None = None
+    ekf_options: dict[str, Any] = field(default_factory=dict)
+
+    observes = "sensors"
+    knows = "nominal"
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.params, WedgeClutchParams):
+            raise ValueError(f"params must be a WedgeClutchParams, got {self.params!r}")
+        if not (self.grid[0] > 0 and self.grid[1] > 0):
+            raise ValueError(f"grid steps must be > 0, got {self.grid!r}")
+        if not self.sensor_noise > 0:
+            raise ValueError(f"sensor_noise must be > 0 N, got {self.sensor_noise!r}")
+        r_std = (float(self.sensor_noise), *map(float, self.motor_std))
+        self.config = replace(
+            self.config, information="sensors", params=self.params, kf_r_std=r_std
+        )
+        self.ekf = ParameterEKF(
+            self.params,
+            self.config.control_dt,
+            self.alpha_range,
+            self.mu_range,
+            r_std=r_std,
+            **self.ekf_options,
+        )
+        super().__post_init__()
+
+    @classmethod
+    def for_env(cls, env_id: str, **options: Any) -> AdaptiveMPC:
+        """The adaptive MPC for a registered env id: its nominal parameters are the id's, with
+        randomised fields at the centre of their ranges; limits from the id's defaults."""
+        from wedge_env.registration import SCENARIOS
+
+        if env_id not in SCENARIOS:
+            raise ValueError(f"unknown env id {env_id!r}; choose from {sorted(SCENARIOS)}")
+        kw = dict(SCENARIOS[env_id])
+        ranges = kw.pop("randomize", None) or {}
+        fields = set(WedgeClutchParams.field_names())
+        base = WedgeClutchParams(**{k: v for k, v in kw.items() if k in fields})
+        centre = {k: 0.5 * (lo + hi) for k, (lo, hi) in ranges.items()}
+        if "mu_c" in centre:
+            centre["mu_s"] = max(base.mu_s, centre["mu_c"])
+        return cls(params=base.replace(**centre) if centre else base, **options)
+
+    # ------------------------------------------------------------------ protocol
+    def reset(self, seed: int | None = None) -> None:
+        super().reset(seed)
+        self.ekf.reset()
+        self._model_key = (0, 0)
+        if self.fill_alpha_deg is not None:  # start the fill target at the nearest plate
+            near = self.params.replace(alpha_deg=self.fill_alpha_deg)
+            self._fill_extra = near.theta_contact / self.params.theta_contact - 1.0
+
+    def act(self, observation: np.ndarray, info: Any) -> np.ndarray:
+        action = super().act(observation, info)
+        from .measure import from_observation
+
+        y = (self.measure or from_observation)(observation, info)
+        contact = self._kf is not None and self._kf.mode == SLIP_POS
+        self.ekf.step(y, contact, float(self._u_prev))
+        self._maybe_switch()
+        self.last_stats["alpha_hat"] = self.ekf.alpha_deg
+        self.last_stats["mu_hat"] = self.ekf.mu_c
+        p = self._mach.models.params
+        self.last_stats["model"] = (p.alpha_deg, p.mu_c)
+        return action
+
+    # ------------------------------------------------------------------ internals
+    def _grid_params(self, key: tuple[int, int]) -> WedgeClutchParams:
+        if key == (0, 0):
+            return self.params
+        a = self.params.alpha_deg + key[0] * self.grid[0]
+        mu = self.params.mu_c + key[1] * self.grid[1]
+        return self.params.replace(alpha_deg=a, mu_c=mu, mu_s=max(self.params.mu_s, mu))
+
+    def _maybe_switch(self) -> None:
+        if self._kf is None:
+            return
+        sa, sm = self.ekf.std
+        ka = self._key_of(self.ekf.alpha_deg, self.params.alpha_deg, self.grid[0], 0)
+        km = self._key_of(self.ekf.mu_c, self.params.mu_c, self.grid[1], 1)
+        if not self._kf._anchored:  # before contact only the angle is observable
+            if sa > self.fill_switch_std:
+                return
+            km = self._model_key[1]
+        elif sa > self.switch_std[0] or sm > self.switch_std[1]:
+            return
+        if (ka, km) == self._model_key:
+            return
+        self._model_key = (ka, km)
+        self._switch(self._grid_params((ka, km)))
+
+    def _key_of(self, value: float, nominal: float, step: float, i: int) -> int:
+        """Grid index of ``value`` with a hysteresis of 0.15 steps around the current one."""
+        cur = self._model_key[i]
+        off = (value - nominal) / step
+        return cur if abs(off - cur) < 0.65 else int(round(off))
+
+    def _switch(self, p: WedgeClutchParams) -> None:
+        """Predict with ``p`` from now on; carry the Kalman filter over."""
+        mach = self._cache.get(p)
+        if mach is None:
+            from .controller import _build
+
+            mach = self._cache[p] = _build(self.config, p)
+        old: ModeAwareKalmanFilter = self._kf
+        old_mach: _Machinery = self._mach
+        mach.track.reset()
+        mach.fill.reset()
+        kf = ModeAwareKalmanFilter(
+            mach.models,
+            np.asarray(self.config.kf_q_std),
+            np.asarray(self.config.kf_r_std),
+            adapt_contact=self.config.adapt_contact,
+        )
+        # once anchored at the contact, the anchor moves with the model's contact angle
+        delta = mach.theta_c - old_mach.theta_c if old._anchored else 0.0
+        kf.xi = old.xi.copy()
+        kf.xi[_I_THWB] += delta
+        kf.xi[_I_THM] += p.n * delta
+        kf.xi[NX:] = 0.0  # disturbances of the old model's error: restart
+        kf.P = old.P.copy()
+        kf.P[NX:, :] = 0.0
+        kf.P[:, NX:] = 0.0
+        kf.P[NX:, NX:] = np.diag([1e-6, 1e2])
+        kf.mode, kf._started, kf._anchored = old.mode, old._started, old._anchored
+        kf.shift = old.shift + delta
+        self._kf = kf
+        self._mach = self._mach_for_episode = mach
+        self._plan = None

@@ -1,0 +1,269 @@
+"""Online estimate of the wedge angle and the friction from the sensors: an EKF in CasADi.
+
+The augmented state is ``z = [theta_m, omega_m, theta_wb, omega_wb, alpha_deg, mu_c]`` (rad,
+rad/s, rad, rad/s, deg, -) in the plant's own coordinates; the measurements are ``y = [F_n,
+theta_m, omega_m]`` (force only in contact). The prediction is the simulator's exact 1 ms
+zero-order-hold model of the estimated mode (from :func:`wedge_env.modes.build_modes`, no second
+copy of the equations), re-linearised at the estimate each step: its matrices and their first
+derivatives in ``(alpha_deg, mu_c)`` (forward differences of the exact models) are cached on a
+fine grid (:data:`GRID`), and the EKF step itself (prediction, Jacobians, Joseph-form update) is
+one compiled CasADi function of them. Modes: ``home``/``open`` before contact (the parameters
+are then frozen), and in contact ``slip+``, ``slip-`` (wedge faster than the plate) and
+``stick`` (wedge speed within :data:`STICK_BAND` of the plate's) from the estimated wedge speed.
+
+Identifiability: in slip at rest the motor equation gives the shaft twist from the current,
+hence ``theta_wb`` from ``theta_m``; the plate spring ``F_n = k_wp (R tan(alpha) theta_wb -
+S_wb0)`` then fixes the angle, and the wedge's torque balance ``n k_sc (theta_m - n theta_wb) =
+R tan(alpha) F_rs + (tan(alpha) - mu_c) R F_n`` the friction.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+
+import casadi as ca
+import numpy as np
+from scipy.linalg import expm
+
+from wedge_env.modes import HOME, IN_CONTACT, OM_WB, OPEN, SLIP_NEG, SLIP_POS, STICK, build_modes
+from wedge_env.params import WedgeClutchParams
+
+from .model import NX, REDUCED
+
+#: grid steps of the cached linearisations: (alpha [deg], mu_c [-])
+GRID = (0.05, 0.002)
+#: finite-difference steps of the parameter derivatives
+DIFF = (0.01, 0.0005)
+#: |omega_wb - slip_speed| [rad/s] under which the estimated contact mode is stick
+STICK_BAND = 0.5
+NZ = NX + 2
+_I_OMWB = REDUCED.index(OM_WB)
+_CACHE_SIZE = 4096
+
+
+def _reduced(p: WedgeClutchParams, h: float, modes_ids=(HOME, OPEN, SLIP_POS, SLIP_NEG, STICK)):
+    """Exact ZOH ``(A, B, c, C, f0)`` of each mode over ``h`` [s], reduced to the 4 states."""
+    modes = build_modes(p)
+    idx = list(REDUCED)
+    out = {}
+    for k in modes_ids:
+        m = modes[k]
+        Phi = expm(m.augmented * h)
+        out[k] = (
+            Phi[np.ix_(idx, idx)],
+            Phi[idx, 6],
+            Phi[idx, 7],
+            np.asarray(m.F)[idx],
+            float(m.f0),
+        )
+    return out
+
+
+def _pack(A, B, c, C, f0) -> np.ndarray:
+    return np.concatenate([A.ravel(), B, c, C, [f0]])
+
+
+_NPACK = NX * NX + 3 * NX + 1
+
+
+def _unpack(v):
+    A = ca.reshape(v[: NX * NX], NX, NX).T  # row-major packing
+    o = NX * NX
+    return A, v[o : o + NX], v[o + NX : o + 2 * NX], v[o + 2 * NX : o + 3 * NX], v[o + 3 * NX]
+
+
+def _ekf_function() -> ca.Function:
+    """``(z, P, u, y, mask, lin, Q, R) -> (z+, P+, innovation)``: measurement update with ``y``
+    (rows where ``mask`` is 1) and then the time update over one step with current ``u``.
+
+    ``lin`` (3, npack) holds the packed model at the linearisation point ``z0`` and its
+    derivatives in alpha_deg and mu_c; the model at ``z`` is their first-order expansion."""
+    z = ca.SX.sym("z", NZ)
+    P = ca.SX.sym("P", NZ, NZ)
+    u = ca.SX.sym("u")
+    y = ca.SX.sym("y", 3)
+    mask = ca.SX.sym("mask", 3)
+    lin = ca.SX.sym("lin", 3 * _NPACK + 2)
+    Qd = ca.SX.sym("Q", NZ)
+    Rd = ca.SX.sym("R", 3)
+    z0 = lin[3 * _NPACK :]
+    da, dm = z[NX] - z0[0], z[NX + 1] - z0[1]
+    v = lin[:_NPACK] + da * lin[_NPACK : 2 * _NPACK] + dm * lin[2 * _NPACK : 3 * _NPACK]
+    A, B, c, C, f0 = _unpack(v)
+    x = z[:NX]
+    # measurement update (masked rows get a huge variance: no information)
+    h = ca.vertcat(ca.dot(C, x) + f0, x[0], x[1])
+    H = ca.jacobian(h, z)
+    Rm = ca.diag(Rd * mask + 1e12 * (1 - mask))
+    S = H @ P @ H.T + Rm
+    K = P @ H.T @ ca.inv(S)
+    innov = (y - h) * mask
+    zu = z + K @ innov
+    Ikh = ca.SX.eye(NZ) - K @ H
+    Pu = Ikh @ P @ Ikh.T + K @ Rm @ K.T
+    # time update at the updated estimate
+    zs = ca.SX.sym("zs", NZ)
+    da, dm = zs[NX] - z0[0], zs[NX + 1] - z0[1]
+    v = lin[:_NPACK] + da * lin[_NPACK : 2 * _NPACK] + dm * lin[2 * _NPACK : 3 * _NPACK]
+    A, B, c, _, _ = _unpack(v)
+    zs_next = ca.vertcat(A @ zs[:NX] + B * u + c, zs[NX:])
+    pred = ca.Function("pred", [zs, u, lin], [zs_next, ca.jacobian(zs_next, zs)])
+    zn, F = pred(zu, u, lin)
+    Pn = F @ Pu @ F.T + ca.diag(Qd)
+    return ca.Function(
+        "ekf_step", [z, P, u, y, mask, lin, Qd, Rd], [zu, Pu, zn, Pn, innov], {"cse": True}
+    )
+
+
+class ParameterEKF:
+    """EKF of ``[xr (4), alpha_deg, mu_c]`` from ``y = [F_n, theta_m, omega_m]`` (module doc).
+
+    Args:
+        nominal: the nominal parameters (every field but alpha_deg and mu_c is taken as known).
+        dt: control step [s].
+        alpha_range, mu_range: bounds [deg], [-] the estimates are projected onto.
+        alpha_std, mu_std: initial standard deviations of the estimates.
+        q_std: process noise std per step of ``[theta_m, omega_m, theta_wb, omega_wb]``.
+        q_param: random-walk std per step of ``(alpha_deg, mu_c)`` (in contact only).
+        r_std: measurement noise std of ``[F_n [N], theta_m [rad], omega_m [rad/s]]``.
+        open_alpha: also estimate the angle before contact (from the return spring's torque
+            seen in the motor's response); else it is frozen until contact.
+    """
+
+    def __init__(
+        self,
+        nominal: WedgeClutchParams,
+        dt: float = 1e-3,
+        alpha_range: tuple[float, float] = (5.0, 12.0),
+        mu_range: tuple[float, float] = (0.06, 0.18),
+        alpha_std: float = 1.5,
+        mu_std: float = 0.015,
+        q_std: tuple[float, ...] = (1e-6, 1e-2, 1e-7, 1e-2),
+        q_param: tuple[float, float] = (1e-4, 2e-6),
+        r_std: tuple[float, float, float] = (20.0, 1e-3, 0.1),
+        open_alpha: bool = True,
+    ) -> None:
+        if not isinstance(nominal, WedgeClutchParams):
+            raise ValueError(f"nominal must be a WedgeClutchParams, got {nominal!r}")
+        for name, (lo, hi) in (("alpha_range", alpha_range), ("mu_range", mu_range)):
+            if not lo < hi:
+                raise ValueError(f"{name} must be (lo, hi) with lo < hi, got {(lo, hi)!r}")
+        if not 0 < alpha_range[0] and alpha_range[1] < 90:
+            raise ValueError(f"alpha_range must lie in (0, 90) deg, got {alpha_range!r}")
+        self.nominal = nominal
+        self.open_alpha = bool(open_alpha)
+        self.dt = float(dt)
+        self.alpha_range = (float(alpha_range[0]), float(alpha_range[1]))
+        self.mu_range = (float(mu_range[0]), float(mu_range[1]))
+        self.P0 = np.diag([1e-4, 1e-2, 1e-8, 1e-4, alpha_std**2, mu_std**2])
+        self.Q = np.concatenate([np.asarray(q_std, float) ** 2, np.asarray(q_param, float) ** 2])
+        self.R = np.asarray(r_std, dtype=float) ** 2
+        self._f = _ekf_function()
+        self._lin: OrderedDict = OrderedDict()
+        self.reset()
+
+    # ------------------------------------------------------------------ public
+    def reset(self) -> None:
+        """At rest at home, parameters at the nominal values."""
+        self.z = np.zeros(NZ)
+        self.z[NX], self.z[NX + 1] = self.nominal.alpha_deg, self.nominal.mu_c
+        self.P = self.P0.copy()
+        self.mode = HOME
+        self.started = False
+        self.innovation = np.zeros(3)
+
+    @property
+    def alpha_deg(self) -> float:
+        return float(self.z[NX])
+
+    @property
+    def mu_c(self) -> float:
+        return float(self.z[NX + 1])
+
+    @property
+    def std(self) -> tuple[float, float]:
+        """Standard deviations of ``(alpha_deg, mu_c)``."""
+        return float(np.sqrt(self.P[NX, NX])), float(np.sqrt(self.P[NX + 1, NX + 1]))
+
+    def params(self) -> WedgeClutchParams:
+        """The nominal parameters with the estimated angle and friction."""
+        mu = self.mu_c
+        return self.nominal.replace(
+            alpha_deg=self.alpha_deg, mu_c=mu, mu_s=max(self.nominal.mu_s, mu)
+        )
+
+    def step(self, y: np.ndarray, contact: bool, current: float) -> None:
+        """Measurement update with ``y = [F_n, theta_m, omega_m]`` (``contact``: the plate is
+        touched, the force row is used and the parameters are free), then the time update with
+        ``current`` [A] held over the next step."""
+        y = np.asarray(y, dtype=float)
+        if not self.started:
+            self.z[0], self.z[1] = y[1], y[2]
+            self.z[2] = max(y[1] / self.nominal.n, 0.0)
+            self.started = True
+        mode = self._mode(contact)
+        lin = self._linearisation(mode)
+        mask = np.array([1.0 if IN_CONTACT[mode] else 0.0, 1.0, 1.0])
+        Q = self.Q.copy()
+        P = self.P
+        # without contact the friction does not act (frozen); the angle acts through the
+        # return spring's torque R tan(alpha) F_rs and the wedge inertia and damping
+        frozen = [NX + 1] if self.open_alpha else [NX, NX + 1]
+        if not IN_CONTACT[mode]:
+            Q[frozen] = 0.0
+            P = P.copy()
+            keep = P[np.ix_(frozen, frozen)].copy()
+            P[frozen, :] = 0.0
+            P[:, frozen] = 0.0
+        zu, Pu, zn, Pn, innov = self._f(self.z, P, current, y, mask, lin, Q, self.R)
+        zn = np.asarray(zn).ravel()
+        Pn = np.asarray(Pn)
+        if not IN_CONTACT[mode]:  # keep the variance of the frozen estimates
+            Pn[frozen, :] = 0.0
+            Pn[:, frozen] = 0.0
+            Pn[np.ix_(frozen, frozen)] = keep
+        if not IN_CONTACT[mode]:
+            zn[2] = max(zn[2], 0.0)  # the wedge's end stop
+        zn[NX] = min(max(zn[NX], self.alpha_range[0]), self.alpha_range[1])
+        lo = self.mu_range[0]
+        hi = min(self.mu_range[1], np.tan(np.radians(zn[NX])) + 0.1)
+        zn[NX + 1] = min(max(zn[NX + 1], lo), hi)
+        if not np.all(np.isfinite(zn)) or not np.all(np.isfinite(Pn)):
+            raise FloatingPointError("ParameterEKF diverged (non-finite estimate)")
+        self.z, self.P = zn, 0.5 * (Pn + Pn.T)
+        self.innovation = np.asarray(innov).ravel()
+        self.mode = mode
+
+    # ------------------------------------------------------------------ internals
+    def _mode(self, contact: bool) -> int:
+        if not contact:
+            return OPEN
+        rel = self.z[_I_OMWB] - self.nominal.slip_speed
+        if abs(rel) < STICK_BAND:
+            return STICK
+        return SLIP_NEG if rel > 0 else SLIP_POS
+
+    def _linearisation(self, mode: int) -> np.ndarray:
+        """Packed model of ``mode`` at the grid point nearest the estimate and its derivatives
+        in ``(alpha_deg, mu_c)``, plus that grid point (cached)."""
+        ga, gm = GRID
+        a0 = round(self.z[NX] / ga) * ga
+        m0 = round(self.z[NX + 1] / gm) * gm
+        key = (mode, round(a0 / ga), round(m0 / gm))
+        hit = self._lin.get(key)
+        if hit is not None:
+            self._lin.move_to_end(key)
+            return hit
+        da, dm = DIFF
+        base = self.nominal
+        pts = [(a0, m0), (a0 + da, m0), (a0, m0 + dm)]
+        packs = []
+        for a, m in pts:
+            p = base.replace(alpha_deg=a, mu_c=m, mu_s=max(base.mu_s, m))
+            packs.append(_pack(*_reduced(p, self.dt, (mode,))[mode]))
+        v0, va, vm = packs
+        lin = np.concatenate([v0, (va - v0) / da, (vm - v0) / dm, [a0, m0]])
+        self._lin[key] = lin
+        if len(self._lin) > _CACHE_SIZE:
+            self._lin.popitem(last=False)
+        return lin
