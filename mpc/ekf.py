@@ -73,45 +73,25 @@ def _unpack(v):
 
 
 def _ekf_function() -> ca.Function:
-    """``(z, P, u, y, mask, lin, Q, R) -> (z+, P+, innovation)``: measurement update with ``y``
-    (rows where ``mask`` is 1) and then the time update over one step with current ``u``.
+    """``(z, u, lin) -> (h, H, f, F)``: the predicted measurement ``h = [F_n, theta_m,
+    omega_m]`` at ``z`` and its Jacobian ``H``, the prediction ``f`` over one step with current
+    ``u`` and its Jacobian ``F`` (both in the full augmented state, parameters included).
 
-    ``lin`` (3, npack) holds the packed model at the linearisation point ``z0`` and its
-    derivatives in alpha_deg and mu_c; the model at ``z`` is their first-order expansion."""
+    ``lin`` holds the packed model at a linearisation point ``(alpha_0, mu_0)`` (its last two
+    entries), then its derivatives in alpha_deg and mu_c; the model at ``z`` is the first-order
+    expansion. The Kalman algebra on these is done in numpy (:meth:`ParameterEKF.step`)."""
     z = ca.SX.sym("z", NZ)
-    P = ca.SX.sym("P", NZ, NZ)
     u = ca.SX.sym("u")
-    y = ca.SX.sym("y", 3)
-    mask = ca.SX.sym("mask", 3)
     lin = ca.SX.sym("lin", 3 * _NPACK + 2)
-    Qd = ca.SX.sym("Q", NZ)
-    Rd = ca.SX.sym("R", 3)
     z0 = lin[3 * _NPACK :]
     da, dm = z[NX] - z0[0], z[NX + 1] - z0[1]
     v = lin[:_NPACK] + da * lin[_NPACK : 2 * _NPACK] + dm * lin[2 * _NPACK : 3 * _NPACK]
     A, B, c, C, f0 = _unpack(v)
     x = z[:NX]
-    # measurement update (masked rows get a huge variance: no information)
     h = ca.vertcat(ca.dot(C, x) + f0, x[0], x[1])
-    H = ca.jacobian(h, z)
-    Rm = ca.diag(Rd * mask + 1e12 * (1 - mask))
-    S = H @ P @ H.T + Rm
-    K = P @ H.T @ ca.inv(S)
-    innov = (y - h) * mask
-    zu = z + K @ innov
-    Ikh = ca.SX.eye(NZ) - K @ H
-    Pu = Ikh @ P @ Ikh.T + K @ Rm @ K.T
-    # time update at the updated estimate
-    zs = ca.SX.sym("zs", NZ)
-    da, dm = zs[NX] - z0[0], zs[NX + 1] - z0[1]
-    v = lin[:_NPACK] + da * lin[_NPACK : 2 * _NPACK] + dm * lin[2 * _NPACK : 3 * _NPACK]
-    A, B, c, _, _ = _unpack(v)
-    zs_next = ca.vertcat(A @ zs[:NX] + B * u + c, zs[NX:])
-    pred = ca.Function("pred", [zs, u, lin], [zs_next, ca.jacobian(zs_next, zs)])
-    zn, F = pred(zu, u, lin)
-    Pn = F @ Pu @ F.T + ca.diag(Qd)
+    zn = ca.vertcat(A @ x + B * u + c, z[NX:])
     return ca.Function(
-        "ekf_step", [z, P, u, y, mask, lin, Qd, Rd], [zu, Pu, zn, Pn, innov], {"cse": True}
+        "ekf_model", [z, u, lin], [h, ca.jacobian(h, z), zn, ca.jacobian(zn, z)], {"cse": True}
     )
 
 
@@ -203,7 +183,6 @@ class ParameterEKF:
             self.started = True
         mode = self._mode(contact)
         lin = self._linearisation(mode)
-        mask = np.array([1.0 if IN_CONTACT[mode] else 0.0, 1.0, 1.0])
         Q = self.Q.copy()
         P = self.P
         # without contact the friction does not act (frozen); the angle acts through the
@@ -215,9 +194,24 @@ class ParameterEKF:
             keep = P[np.ix_(frozen, frozen)].copy()
             P[frozen, :] = 0.0
             P[:, frozen] = 0.0
-        zu, Pu, zn, Pn, innov = self._f(self.z, P, current, y, mask, lin, Q, self.R)
-        zn = np.asarray(zn).ravel()
-        Pn = np.asarray(Pn)
+        z = self.z
+        h, H, fz, F = self._f(z, current, lin)
+        F = np.asarray(F)
+        rows = [0, 1, 2] if IN_CONTACT[mode] else [1, 2]
+        H = np.asarray(H)[rows]
+        S = H @ P @ H.T + np.diag(self.R[rows])
+        K = np.linalg.solve(S, H @ P).T
+        innov = y[rows] - np.asarray(h).ravel()[rows]
+        zu = z + K @ innov
+        Ikh = np.eye(NZ) - K @ H
+        Pu = Ikh @ P @ Ikh.T + (K * self.R[rows]) @ K.T
+        # prediction of the updated state, to first order about the prior (exact but for
+        # the product of the parameter and state corrections): one CasADi call per step
+        zn = np.asarray(fz).ravel() + F @ (zu - z)
+        Pn = F @ Pu @ F.T + np.diag(Q)
+        full = np.zeros(3)
+        full[rows] = innov
+        innov = full
         if not IN_CONTACT[mode]:  # keep the variance of the frozen estimates
             Pn[frozen, :] = 0.0
             Pn[:, frozen] = 0.0
@@ -231,7 +225,7 @@ class ParameterEKF:
         if not np.all(np.isfinite(zn)) or not np.all(np.isfinite(Pn)):
             raise FloatingPointError("ParameterEKF diverged (non-finite estimate)")
         self.z, self.P = zn, 0.5 * (Pn + Pn.T)
-        self.innovation = np.asarray(innov).ravel()
+        self.innovation = innov
         self.mode = mode
 
     # ------------------------------------------------------------------ internals

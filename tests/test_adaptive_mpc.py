@@ -1,0 +1,90 @@
+"""The adaptive MPC (mpc.adaptive) from noisy sensors on a plant of unknown angle and friction."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+pytest.importorskip("casadi")
+
+import wedge_env  # noqa: E402,F401  (registers the ids)
+from mpc.adaptive import AdaptiveMPC  # noqa: E402
+from mpc.ekf import ParameterEKF  # noqa: E402
+from wedge_env.params import WedgeClutchParams  # noqa: E402
+from wedge_env.rollout import contract_of, run_episode  # noqa: E402
+
+#: held-out seeds of the Random target (tuning used seeds 0..7)
+HELD_OUT = tuple(range(3_000_000, 3_000_020))
+#: tolerances of the converged estimates at the end of an episode
+ALPHA_TOL_DEG, MU_TOL = 0.02, 0.001
+
+
+def _random_env():
+    return gym.make("WedgeClutchRandom-v0", sensor_noise=20.0)
+
+
+def _run(env, ctrl, seeds):
+    out = []
+    for s in seeds:
+        rec = run_episode(env, ctrl, s)
+        p = env.unwrapped.params
+        out.append((rec, p))
+    return out
+
+
+def test_contract_and_construction():
+    ctrl = AdaptiveMPC.for_env("WedgeClutchRandom-v0")
+    assert contract_of(ctrl) == ("sensors", "nominal")
+    # the nominal model is the centre of the id's ranges
+    assert ctrl.params.alpha_deg == pytest.approx(8.0) and ctrl.params.mu_c == pytest.approx(0.12)
+    assert ctrl.config.information == "sensors" and ctrl.config.params is ctrl.params
+    with pytest.raises(ValueError, match="env id"):
+        AdaptiveMPC.for_env("NoSuchClutch-v9")
+    with pytest.raises(ValueError, match="params"):
+        AdaptiveMPC(params="10 deg")
+    with pytest.raises(ValueError, match="sensor_noise"):
+        AdaptiveMPC(sensor_noise=-1.0)
+    with pytest.raises(ValueError, match="alpha_range"):
+        ParameterEKF(WedgeClutchParams(), alpha_range=(9.0, 7.0))
+
+
+def test_random_two_seeds_track_and_estimates_converge():
+    """Fast version of the held-out target: 2 held-out seeds, the tracking and the estimates.
+    Measured: rmse 0.22 % and 0.10 %, estimates within 0.001 deg and 0.0001 of the plant."""
+    env = _random_env()
+    ctrl = AdaptiveMPC.for_env("WedgeClutchRandom-v0")
+    for rec, p in _run(env, ctrl, HELD_OUT[:2]):
+        assert rec.termination == ""
+        assert rec.metrics.rmse_pct <= 3.0, (p, rec.metrics.rmse_pct)
+        st = rec.stats[-1]
+        assert abs(st["alpha_hat"] - p.alpha_deg) < ALPHA_TOL_DEG, (p.alpha_deg, st)
+        assert abs(st["mu_hat"] - p.mu_c) < MU_TOL, (p.mu_c, st)
+        # the MPC predicts with the estimate: its model is on the grid point next to the plant
+        a_model, mu_model = st["model"]
+        assert abs(a_model - p.alpha_deg) <= 0.1 and abs(mu_model - p.mu_c) <= 0.005
+
+
+def test_friction_mismatch_is_estimated():
+    """Plant mu_c 0.14 at 7 deg (slip unstable), the controller's model 0.12 (stable)."""
+    env = gym.make("WedgeClutchNearCritical-v0", mu_c=0.14, sensor_noise=20.0)
+    nominal = env.unwrapped.config.params.replace(mu_c=0.12)
+    ctrl = AdaptiveMPC(params=nominal)
+    rec = run_episode(env, ctrl, HELD_OUT[0])
+    assert rec.termination == "" and rec.metrics.rmse_pct <= 2.0, rec.metrics.rmse_pct
+    assert abs(rec.stats[-1]["mu_hat"] - 0.14) < MU_TOL
+
+
+@pytest.mark.slow
+def test_random_target_on_20_held_out_seeds():
+    """Issue 11.3: WedgeClutchRandom-v0 with 20 N force noise, 20 held-out seeds: mean rmse
+    <= 3 %, worst <= 6 %, no termination."""
+    env = _random_env()
+    ctrl = AdaptiveMPC.for_env("WedgeClutchRandom-v0")
+    runs = _run(env, ctrl, HELD_OUT)
+    rmse = np.array([rec.metrics.rmse_pct for rec, _ in runs])
+    assert sum(rec.termination != "" for rec, _ in runs) == 0
+    assert rmse.mean() <= 3.0 and rmse.max() <= 6.0, rmse
+    err_a = [abs(rec.stats[-1]["alpha_hat"] - p.alpha_deg) for rec, p in runs]
+    err_mu = [abs(rec.stats[-1]["mu_hat"] - p.mu_c) for rec, p in runs]
+    assert max(err_a) < ALPHA_TOL_DEG and max(err_mu) < MU_TOL
