@@ -32,6 +32,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 CASES = (("WedgeClutch-v0", 10.0), ("WedgeClutchUnstable-v0", 6.5))
+#: rows of the adaptive MPC (mpc.adaptive, sensors + nominal, force noise ADAPTIVE_NOISE [N]):
+#: its QP with daqp, and the same QP through IPOPT
+ADAPTIVE = {"adaptive": "daqp", "adaptive-ipopt": "ipopt"}
+ADAPTIVE_NOISE = 20.0
 
 
 def run_case(env_id: str, solver: str, seed: int) -> dict:
@@ -42,11 +46,17 @@ def run_case(env_id: str, solver: str, seed: int) -> dict:
     from mpc import MPCConfig, MPCController
     from wedge_env.rollout import run_episode
 
-    env = gym.make(env_id)
-    params = env.unwrapped.params
     t0 = time.perf_counter()
-    ctrl = MPCController(MPCConfig(solver=solver, params=params))  # builds the solvers
-    build_s = time.perf_counter() - t0
+    if solver.startswith("adaptive"):  # the adaptive MPC from 20 N noisy sensors
+        from mpc.adaptive import AdaptiveMPC
+
+        env = gym.make(env_id, sensor_noise=ADAPTIVE_NOISE)
+        qp = ADAPTIVE[solver]
+        ctrl = AdaptiveMPC.for_env(env_id, config=MPCConfig(solver=qp))
+    else:
+        env = gym.make(env_id)
+        ctrl = MPCController(MPCConfig(solver=solver, params=env.unwrapped.params))
+    build_s = time.perf_counter() - t0  # builds the solvers
     rec = run_episode(env, ctrl, seed)
     env.close()
     stats = rec.stats
@@ -74,7 +84,12 @@ def _us(x: np.ndarray, q: float | str) -> float:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=2, help="episodes per case")
-    ap.add_argument("--solvers", nargs="+", default=["daqp", "qrqp", "osqp", "ipopt", "ipopt-nlp"])
+    ap.add_argument(
+        "--solvers",
+        nargs="+",
+        default=["daqp", "qrqp", "osqp", "ipopt", "ipopt-nlp", *ADAPTIVE],
+        help=f"QP/NLP solvers (oracle state) and the adaptive MPC rows {list(ADAPTIVE)}",
+    )
     ap.add_argument("--out", default=str(ROOT / "results" / "bench_mpc.md"))
     args = ap.parse_args(argv)
 
@@ -123,7 +138,9 @@ def main(argv: list[str] | None = None) -> int:
         "",
         f"Episodes: {', '.join(f'{e} ({a:g} deg)' for e, a in CASES)}, seeds 0..{args.seeds - 1},"
         " oracle state, 1500 steps each; daqp, qrqp, osqp and ipopt solve the same condensed "
-        "QP (ipopt via nlpsol), ipopt-nlp is the smoothed-contact NLP. Times in microseconds "
+        "QP (ipopt via nlpsol), ipopt-nlp is the smoothed-contact NLP; adaptive is the adaptive "
+        "MPC of mpc.adaptive from the sensors (force noise 20 N, EKF of angle and friction) "
+        "and adaptive-ipopt its same QP through IPOPT. Times in microseconds "
         "per control step; speed-ups are relative to ipopt on the same QP.",
         "",
         "| solver | steps | solve med | solve p99 | solve max | solve CPU med / p99 | act med | "
@@ -132,10 +149,13 @@ def main(argv: list[str] | None = None) -> int:
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        if ref is not None and r is not ref:
+        base = ref  # the adaptive rows compare with their own QP through IPOPT
+        if r["solver"] in ADAPTIVE:
+            base = next((q for q in rows if q["solver"] == "adaptive-ipopt"), None)
+        if base is not None and r is not base:
             speed = (
-                f"{ref['med'] / r['med']:.1f} / {ref['p99'] / r['p99']:.1f}; "
-                f"{ref['cpu_p99'] / r['cpu_p99']:.1f}"
+                f"{base['med'] / r['med']:.1f} / {base['p99'] / r['p99']:.1f}; "
+                f"{base['cpu_p99'] / r['cpu_p99']:.1f}"
             )
         else:
             speed = "-"

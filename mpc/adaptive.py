@@ -59,6 +59,9 @@ class AdaptiveMPC(MPCController):
     sensor_noise: float = SENSOR_NOISE
     #: measurement noise std of the motor angle [rad] and speed [rad/s] the filters assume
     motor_std: tuple[float, float] = (1e-4, 1e-2)
+    #: the same for the parameter EKF: it leans on the angle, as a speed differenced from an
+    #: encoder's counts (about 1.5 rad/s per count at 4096 counts/rev and 1 ms) misleads it
+    ekf_motor_std: tuple[float, float] = (5e-4, 10.0)
     #: the fill approaches the contact angle of this wedge angle [deg] (the nearest plate
     #: the controller allows for) and then creeps on until contact; None: the nominal angle
     fill_alpha_deg: float | None = None
@@ -83,7 +86,7 @@ class AdaptiveMPC(MPCController):
             self.config.control_dt,
             self.alpha_range,
             self.mu_range,
-            r_std=r_std,
+            r_std=(float(self.sensor_noise), *map(float, self.ekf_motor_std)),
             **self.ekf_options,
         )
         super().__post_init__()
