@@ -6,9 +6,12 @@ theta_m, omega_m]`` (force only in contact). The prediction is the simulator's e
 zero-order-hold model of the estimated mode (from :func:`wedge_env.modes.build_modes`, no second
 copy of the equations), re-linearised at the estimate each step: its matrices and their first
 derivatives in ``(alpha_deg, mu_c)`` (forward differences of the exact models) are cached on a
-fine grid (:data:`GRID`), and the EKF step itself (prediction, Jacobians, Joseph-form update) is
-one compiled CasADi function of them. Modes: ``home``/``open`` before contact (the parameters
-are then frozen), and in contact ``slip+``, ``slip-`` (wedge faster than the plate) and
+fine grid (:data:`GRID`); one CasADi function gives the expanded model's prediction, measurement
+and their Jacobians in the augmented state, and the Kalman algebra (Joseph form) is numpy.
+
+Modes: ``open`` before contact (the friction is frozen; the angle acts, weakly, through the
+return spring's torque ``R tan(alpha) F_rs`` and the wedge inertia and damping seen in the
+motor's response), and in contact ``slip+``, ``slip-`` (wedge faster than the plate) or
 ``stick`` (wedge speed within :data:`STICK_BAND` of the plate's) from the estimated wedge speed.
 
 Identifiability: in slip at rest the motor equation gives the shaft twist from the current,
@@ -128,7 +131,7 @@ class ParameterEKF:
         for name, (lo, hi) in (("alpha_range", alpha_range), ("mu_range", mu_range)):
             if not lo < hi:
                 raise ValueError(f"{name} must be (lo, hi) with lo < hi, got {(lo, hi)!r}")
-        if not 0 < alpha_range[0] and alpha_range[1] < 90:
+        if not (0 < alpha_range[0] and alpha_range[1] < 90):
             raise ValueError(f"alpha_range must lie in (0, 90) deg, got {alpha_range!r}")
         self.nominal = nominal
         self.open_alpha = bool(open_alpha)
@@ -174,10 +177,10 @@ class ParameterEKF:
 
     def step(self, y: np.ndarray, contact: bool, current: float) -> None:
         """Measurement update with ``y = [F_n, theta_m, omega_m]`` (``contact``: the plate is
-        touched, the force row is used and the parameters are free), then the time update with
-        ``current`` [A] held over the next step."""
+        touched, the force row is used and the friction is free; non-finite entries of ``y``
+        are skipped), then the time update with ``current`` [A] held over the next step."""
         y = np.asarray(y, dtype=float)
-        if not self.started:
+        if not self.started and np.all(np.isfinite(y[1:])):
             self.z[0], self.z[1] = y[1], y[2]
             self.z[2] = max(y[1] / self.nominal.n, 0.0)
             self.started = True
@@ -197,7 +200,8 @@ class ParameterEKF:
         z = self.z
         h, H, fz, F = self._f(z, current, lin)
         F = np.asarray(F)
-        rows = [0, 1, 2] if IN_CONTACT[mode] else [1, 2]
+        # rows measured now: the force only in contact; a non-finite sample is skipped
+        rows = [r for r in ((0, 1, 2) if IN_CONTACT[mode] else (1, 2)) if np.isfinite(y[r])]
         H = np.asarray(H)[rows]
         S = H @ P @ H.T + np.diag(self.R[rows])
         K = np.linalg.solve(S, H @ P).T
@@ -219,9 +223,7 @@ class ParameterEKF:
         if not IN_CONTACT[mode]:
             zn[2] = max(zn[2], 0.0)  # the wedge's end stop
         zn[NX] = min(max(zn[NX], self.alpha_range[0]), self.alpha_range[1])
-        lo = self.mu_range[0]
-        hi = min(self.mu_range[1], np.tan(np.radians(zn[NX])) + 0.1)
-        zn[NX + 1] = min(max(zn[NX + 1], lo), hi)
+        zn[NX + 1] = min(max(zn[NX + 1], self.mu_range[0]), self.mu_range[1])
         if not np.all(np.isfinite(zn)) or not np.all(np.isfinite(Pn)):
             raise FloatingPointError("ParameterEKF diverged (non-finite estimate)")
         self.z, self.P = zn, 0.5 * (Pn + Pn.T)
