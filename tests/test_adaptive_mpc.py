@@ -65,6 +65,7 @@ def test_random_two_seeds_track_and_estimates_converge():
         assert abs(a_model - p.alpha_deg) <= 0.1 and abs(mu_model - p.mu_c) <= 0.005
 
 
+@pytest.mark.slow
 def test_friction_mismatch_is_estimated():
     """Plant mu_c 0.14 at 7 deg (slip unstable), the controller's model 0.12 (stable)."""
     env = gym.make("WedgeClutchNearCritical-v0", mu_c=0.14, sensor_noise=20.0)
@@ -88,3 +89,14 @@ def test_random_target_on_20_held_out_seeds():
     err_a = [abs(rec.stats[-1]["alpha_hat"] - p.alpha_deg) for rec, p in runs]
     err_mu = [abs(rec.stats[-1]["mu_hat"] - p.mu_c) for rec, p in runs]
     assert max(err_a) < ALPHA_TOL_DEG and max(err_mu) < MU_TOL
+
+
+def test_ekf_skips_non_finite_samples_and_keeps_bounds():
+    ekf = ParameterEKF(WedgeClutchParams(), alpha_range=(6.0, 10.0), mu_range=(0.1, 0.14))
+    ekf.step(np.array([0.0, 0.0, 0.0]), False, 5.0)
+    for _ in range(20):
+        ekf.step(np.array([np.nan, 0.5, np.inf]), True, 5.0)  # force and speed missing
+    assert np.all(np.isfinite(ekf.z)) and np.all(np.isfinite(ekf.P))
+    assert 6.0 <= ekf.alpha_deg <= 10.0 and 0.1 <= ekf.mu_c <= 0.14
+    p = ekf.params()
+    assert p.alpha_deg == ekf.alpha_deg and p.mu_s >= p.mu_c
