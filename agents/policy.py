@@ -26,7 +26,7 @@ import zipfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -88,6 +88,9 @@ class PolicyController:
 
     spec: PolicySpec
     _stack: np.ndarray = field(init=False, repr=False)
+    #: information contract (:mod:`wedge_env.rollout`): the observation and nominal knowledge
+    observes: ClassVar[str] = "sensors"
+    knows: ClassVar[str] = "nominal"
     _fresh: bool = field(init=False, default=True, repr=False)
 
     def __post_init__(self) -> None:
