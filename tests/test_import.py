@@ -55,11 +55,6 @@ def test_the_probe_sees_what_is_loaded():
     assert _loaded(code, ("matplotlib",)) == ["matplotlib"]
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="scipy.linalg (about 1.7 s) is still imported at module level by the engine; the "
-    "engine and physics helpers make it lazy (issue 13.4): the lead flips this to a plain test",
-)
 def test_import_wedge_env_does_not_load_scipy_linalg():
     assert _loaded("import wedge_env", ("scipy.linalg",)) == []
 

@@ -143,11 +143,6 @@ def test_renderer_pickles_and_copies_without_its_figure(episode):
     assert np.array_equal(renderer(_prefix(hist, 400), params, t_end), first)
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="env.py still calls the one-shot render_episode; the lead applies the 3-line change "
-    "(keep an EpisodeRenderer in self._renderer) at merge and flips this to a plain test",
-)
 def test_env_render_reuses_one_renderer():
     env = gym.make("WedgeClutch-v0", render_mode="rgb_array")
     env.reset(seed=2)

@@ -172,6 +172,7 @@ class WedgeClutchEnv(gym.Env):
         self._z = np.zeros(8)
         self._z[7] = 1.0
         self._history: dict[str, list] = {}
+        self._renderer = None  # wedge_env.render.EpisodeRenderer, made by the first render()
 
     # ------------------------------------------------------------------ discretisation cache
     def _engine_for(self, params: WedgeClutchParams) -> BatchKernel:
@@ -294,9 +295,11 @@ class WedgeClutchEnv(gym.Env):
         if self.render_mode is None:
             gym.logger.warn("render() called without render_mode='rgb_array'")
             return None
-        from .render import render_episode
+        if self._renderer is None:
+            from .render import EpisodeRenderer
 
-        return render_episode(self._history, self.params, self.episode_seconds)
+            self._renderer = EpisodeRenderer()
+        return self._renderer(self._history, self.params, self.episode_seconds)
 
     def close(self) -> None:
         self._history = {}
