@@ -8,8 +8,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[1]
 #: never loaded by ``import wedge_env`` (the extras and plotting)
 EXTRAS = ("torch", "casadi", "stable_baselines3", "sb3_contrib", "ray", "matplotlib", "yaml")
