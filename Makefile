@@ -14,7 +14,7 @@ $(STAMP): $(BIN)/python pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/wedge-env benchmark --quick
+	$(BIN)/wedge-env benchmark --quick --overwrite
 
 test: $(STAMP)
 	$(BIN)/ruff check .

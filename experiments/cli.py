@@ -23,6 +23,7 @@ PROG = "wedge-env"
 #: subcommands handed to another module's ``main(argv)``: name -> (module, summary)
 DELEGATED: dict[str, tuple[str, str]] = {
     "benchmark": ("experiments.benchmark", "benchmark the controllers (tables, plots)"),
+    "sweep": ("experiments.sweep", "PPO over seeds x a hyperparameter grid (serial/process/ray)"),
     "train": ("agents.train", "train a PPO agent (stable-baselines3) on an env id"),
     "reproduce": ("experiments.reproduce_paper", "reproduce the paper's figures and table"),
 }
@@ -314,7 +315,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument(
         "--controller",
         required=True,
-        help="feedforward, pi, gs-pi, mpc-oracle, mpc-sensors, ppo, ppo-prior, ppo-random",
+        help="a benchmark controller (wedge-env benchmark --list): feedforward, pi, gs-pi, mpc, "
+        "ppo, ppo-residual, prior, mpc-oracle, pi-oracle",
     )
     s.add_argument("--env", default="WedgeClutch-v0", help="registered env id")
     s.add_argument("--seeds", type=int, default=5, help="number of episodes (default 5)")
@@ -357,7 +359,7 @@ def _delegate(name: str, argv: Sequence[str]) -> int:
         print(f"{PROG} {name}: {module} is not available ({exc})", file=sys.stderr)
         return 1
     func: Callable = mod.main
-    kwargs = {"prog": f"{PROG} {name}"} if name == "benchmark" else {}
+    kwargs = {"prog": f"{PROG} {name}"} if name in ("benchmark", "sweep") else {}
     try:
         ret = func(list(argv), **kwargs)
     except SystemExit as exc:  # argparse inside the delegate

@@ -14,16 +14,19 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from wedge_env.params import WedgeClutchParams  # noqa: E402
+
 #: a fixed colour per controller so every figure reads the same
 COLOURS = {
     "feedforward": "#8c8c8c",
     "pi": "#d62728",
     "gs-pi": "#ff7f0e",
-    "mpc-oracle": "#1f77b4",
-    "mpc-sensors": "#17becf",
-    "ppo": "#2ca02c",
-    "ppo-prior": "#bcbd22",
-    "ppo-random": "#9467bd",
+    "mpc": "#1f77b4",
+    "ppo": "#9467bd",
+    "ppo-residual": "#2ca02c",
+    "prior": "#bcbd22",
+    "mpc-oracle": "#17becf",
+    "pi-oracle": "#e377c2",
 }
 DPI = 110
 
@@ -138,7 +141,7 @@ def metric_by_angle(
     fig, (ax_r, ax_t) = plt.subplots(
         2, 1, figsize=(7, 5.5), sharex=True, gridspec_kw={"height_ratios": [3, 1.4]}
     )
-    crit = math.degrees(math.atan(0.12))
+    crit = WedgeClutchParams().critical_angle_deg
     n_ctrl = max(len(controllers), 1)
     for k, c in enumerate(controllers):
         pts = sorted(

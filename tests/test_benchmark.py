@@ -13,6 +13,9 @@ import pytest
 
 from experiments import benchmark as bm
 
+#: the tiny run takes about 30 s of CPU; on a loaded shared machine its wall time is longer
+pytestmark = pytest.mark.timeout(1800)
+
 PNGS = (
     "tracking_alpha_10.png",
     "tracking_alpha_6.5.png",
@@ -35,7 +38,7 @@ def _shipped(env_id: str) -> bool:
 def tiny(tmp_path_factory):
     out = tmp_path_factory.mktemp("bench")
     cfg = replace(bm.PRESETS["tiny"], progress=False)
-    res = bm.run_benchmark(cfg, out)
+    res = bm.run_benchmark(cfg, out, executor="process", workers=2)
     with (out / "benchmark.csv").open() as f:
         rows = list(csv.DictReader(f))
     return cfg, res, rows
@@ -57,6 +60,7 @@ def test_tiny_writes_every_output(tiny):
     assert meta["versions"]["numpy"] == np.__version__
     assert "commit" in meta["git"]
     assert meta["config"]["name"] == "tiny"
+    assert meta["complete"] is True
 
 
 def test_csv_has_one_finite_row_per_controller_scenario_seed(tiny):
@@ -121,21 +125,41 @@ def test_mpc_and_ppo_included_when_present(tiny):
     ran = {r["controller"] for r in rows}
     skipped = res.meta["skipped"]
     if importlib.util.find_spec("casadi") is not None:
-        assert {"mpc-oracle", "mpc-sensors"} <= ran, skipped
+        assert {"mpc", "mpc-oracle"} <= ran, skipped
     if _shipped("WedgeClutchRandom-v0"):
-        assert "ppo-random" in ran, skipped
+        assert {"ppo", "ppo-residual", "prior"} <= ran, skipped
     else:
-        assert any(k.startswith("ppo-random") for k in skipped)
+        assert any(k.startswith("ppo-residual") for k in skipped)
+
+
+def test_rows_carry_the_information_contract(tiny):
+    _, res, rows = tiny
+    for r in rows:
+        spec = bm.CONTROLLERS[r["controller"]]
+        assert (r["observes"], r["knows"]) == (spec.observes, spec.knows)
+    oracle = {
+        r["controller"] for r in rows if (r["observes"], r["knows"]) != ("sensors", "nominal")
+    }
+    assert oracle == {"mpc-oracle", "pi-oracle"} & {r["controller"] for r in rows}
+    # main table and upper-bound table are separate, the oracle rows only in the second
+    main, upper = res.summary.split("Upper bound")[:2]
+    assert "| mpc-oracle |" not in main and "| mpc-oracle |" in upper.split("Per controller")[0]
+    assert "| pi |" in main
+    # the scenario-level sensor settings are recorded with the run
+    assert res.meta["sensors"]["sensor_noise"] == 20.0
 
 
 def test_unavailable_controller_is_noted(monkeypatch, capsys, tmp_path):
-    def missing(env, sc):
+    def missing(build):
         raise bm.Unavailable("package xyz not installed")
 
-    monkeypatch.setitem(bm.CONTROLLERS, "ghost", bm.ControllerSpec("ghost", missing, "test"))
+    ghost = bm.ControllerSpec("ghost", missing, "sensors", "nominal", "test")
+    monkeypatch.setitem(bm.CONTROLLERS, "ghost", ghost)
     code = bm.main(
         [
             "--tiny",
+            "--executor",
+            "serial",
             "--controllers",
             "ghost,feedforward",
             "--scenarios",

@@ -1,0 +1,167 @@
+"""The README's generated tables, from the result files committed under ``docs/results/``.
+
+``python -m experiments.readme_tables`` rewrites every block of README.md between
+``<!-- BEGIN generated:NAME -->`` and ``<!-- END generated:NAME -->``; ``--check`` only
+compares and exits 1 naming the stale blocks. Blocks and their sources:
+
+* ``benchmark``: ``docs/results/benchmark/`` (``benchmark.csv``, ``controllers.csv``,
+  ``benchmark_meta.json``: a ``wedge-env benchmark --quick --out docs/results/benchmark`` run);
+* ``speed``: ``docs/results/speed.csv`` (one row per measurement of the ``bench_*`` scripts);
+* ``executors``: ``docs/results/executors.csv`` (wall time of one benchmark configuration per
+  executor, written by :mod:`experiments.executor_speed`).
+
+So the prose cites these tables and never repeats their numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import re
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from .report import benchmark_tables, summary_table  # noqa: F401  (summary_table: docs)
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "docs" / "results"
+README = ROOT / "README.md"
+BLOCK = re.compile(
+    r"(<!-- BEGIN generated:(?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- END generated:(?P=name) -->)",
+    re.S,
+)
+
+
+def _read_csv(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+_SUMMARY = ("rmse_pct", "self_lock", "overload", "success")
+
+
+def _aggregates(rows: Sequence[dict[str, str]]) -> list[dict]:
+    """What the summary tables read, per (controller, scenario), from ``benchmark.csv``."""
+    groups: dict[tuple[str, str], list[dict[str, str]]] = {}
+    for r in rows:
+        groups.setdefault((r["controller"], r["scenario"]), []).append(r)
+    out = []
+    for (ctrl, scen), rs in groups.items():
+        col = {
+            k: np.array([float(r[k]) for r in rs])
+            for k in ("rmse_pct", "self_lock", "overload", "success")
+        }
+        out.append(
+            {
+                "controller": ctrl,
+                "scenario": scen,
+                "n": len(rs),
+                "rmse_pct_mean": float(col["rmse_pct"].mean()),
+                "self_lock_rate": float(col["self_lock"].mean()),
+                "overload_rate": float(col["overload"].mean()),
+                "success_rate": float(col["success"].mean()),
+            }
+        )
+    return out
+
+
+def benchmark_block(folder: Path = RESULTS / "benchmark") -> str:
+    """The main, upper-bound and per-controller tables of the committed benchmark run, with
+    one line saying which run it is."""
+    meta = json.loads((folder / "benchmark_meta.json").read_text())
+    if not meta.get("complete"):
+        raise ValueError(f"{folder}: the run is not complete (benchmark_meta.json)")
+    rows = _read_csv(folder / "benchmark.csv")
+    per_ctrl = _read_csv(folder / "controllers.csv")
+    controllers = [r["controller"] for r in per_ctrl]
+    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
+    sensors = ", ".join(f"`{k}={v}`" for k, v in meta["sensors"].items()) or "exact sensors"
+    seeds = meta["seeds"]
+    git = meta["git"]["commit"] or "unknown"
+    head = (
+        f"*`wedge-env benchmark --{meta['config']['name']}` started {meta['started_utc']} at "
+        f"commit {git[:10]}{' (dirty)' if meta['git']['dirty'] else ''}, executor "
+        f"`{meta['executor']}`: {meta['episodes']} episodes + {meta['map_episodes']} "
+        f"success-map episodes in {meta['wall_s']['total']:.0f} s; seeds {seeds[0]}-{seeds[-1]}"
+        f"; sensors {sensors}. Files: `docs/results/benchmark/`.*"
+    )
+    tables = benchmark_tables(_aggregates(rows), per_ctrl, controllers, scenarios)
+    return head + "\n\n" + tables
+
+
+def csv_table(path: Path, columns: Sequence[str] | None = None) -> str:
+    """A CSV file as a markdown table (all columns, or ``columns``)."""
+    rows = _read_csv(path)
+    cols = list(columns or rows[0].keys())
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    lines += ["| " + " | ".join(r[c] for c in cols) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def speed_block() -> str:
+    return csv_table(RESULTS / "speed.csv", ("what", "ours", "reference", "ratio", "measured"))
+
+
+def executors_block() -> str:
+    return csv_table(RESULTS / "executors.csv")
+
+
+#: generated block name -> its text
+BLOCKS: dict[str, Callable[[], str]] = {
+    "benchmark": benchmark_block,
+    "speed": speed_block,
+    "executors": executors_block,
+}
+
+
+def render(text: str) -> tuple[str, list[str]]:
+    """``text`` with every generated block rewritten, and the names of the blocks changed."""
+    changed: list[str] = []
+
+    def sub(m: re.Match) -> str:
+        name = m.group("name")
+        if name not in BLOCKS:
+            raise ValueError(
+                f"README block generated:{name} has no generator; known: {list(BLOCKS)}"
+            )
+        body = BLOCKS[name]().rstrip("\n") + "\n"
+        if body != m.group("body"):
+            changed.append(name)
+        return m.group(1) + body + m.group(4)
+
+    return BLOCK.sub(sub, text), changed
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="python -m experiments.readme_tables", description=__doc__.split("\n\n")[0]
+    )
+    ap.add_argument("--check", action="store_true", help="only check; exit 1 if a block is stale")
+    ap.add_argument("--readme", type=Path, default=README, help="the README to rewrite")
+    args = ap.parse_args(argv)
+    text = args.readme.read_text()
+    new, changed = render(text)
+    if args.check:
+        if changed:
+            print(
+                f"{args.readme}: generated blocks out of date: {', '.join(changed)} (run python "
+                "-m experiments.readme_tables)",
+                file=sys.stderr,
+            )
+            return 1
+        print(f"{args.readme}: generated blocks up to date")
+        return 0
+    if changed:
+        from .atomic import write_text_atomic
+
+        write_text_atomic(args.readme, new)
+    print(f"{args.readme}: rewrote {', '.join(changed) or 'nothing (up to date)'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,147 @@
+"""A benchmark run's output folder: atomic writes, metadata first, one file per finished task.
+
+Layout: ``benchmark_meta.json`` (written first with ``"complete": false``, rewritten with
+``"complete": true`` at the very end), ``episodes/<task>.json`` + ``.npz`` (each finished task:
+its rows and notes, its compute times and trace; the json is written last, so it marks the task
+done), then ``benchmark.csv`` (rewritten as tasks arrive), the tables and the plots. Every file
+is written to a temporary name and renamed, so an interrupted run never leaves a half-written
+file, and ``resume`` skips the tasks whose files exist. Nothing here is unpickled: the arrays
+are read with ``allow_pickle=False``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .atomic import write_atomic, write_text_atomic
+from .runner import Result, Task, TaskResult, Trace
+
+META = "benchmark_meta.json"
+EPISODES = "episodes"
+#: files a run writes (``--overwrite`` removes these and nothing else)
+OUTPUT_GLOBS = (META, "benchmark.csv", "success_map.csv", "controllers.csv", "benchmark.md")
+OUTPUT_GLOBS += ("tracking_*.png", "metric_by_angle.png", "success_map.png")
+
+
+class FolderInUse(ValueError):
+    """The output folder holds another run (use ``--overwrite`` or ``--resume``)."""
+
+
+def _file_stem(task: Task) -> str:
+    return hashlib.sha1(task.key.encode()).hexdigest()[:20]
+
+
+class RunFolder:
+    """The output folder of one benchmark run (module docstring)."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.episodes = self.path / EPISODES
+
+    # ------------------------------------------------------------------ lifecycle
+    def prepare(self, config: dict[str, Any], overwrite: bool, resume: bool) -> None:
+        """Create the folder, or check it may be used: an existing non-empty folder needs
+        ``overwrite`` (its run's files are removed) or ``resume`` (same configuration)."""
+        if overwrite and resume:
+            raise ValueError("--overwrite and --resume exclude each other")
+        if self.path.exists() and not self.path.is_dir():
+            raise ValueError(f"--out {self.path}: not a directory")
+        busy = self.path.is_dir() and any(self.path.iterdir())
+        if busy and resume:
+            old = self.read_meta()
+            if old is None:
+                raise FolderInUse(f"--resume: {self.path} holds no {META} to resume")
+            if old.get("config") != config:
+                raise FolderInUse(
+                    f"--resume: {self.path} holds a run with another configuration; use the "
+                    "same options, or --overwrite"
+                )
+            return
+        if busy and not overwrite:
+            raise FolderInUse(
+                f"--out {self.path} is not empty; pass --overwrite to replace its benchmark "
+                "files or --resume to finish the run in it"
+            )
+        if busy:
+            for pattern in OUTPUT_GLOBS:
+                for f in self.path.glob(pattern):
+                    f.unlink()
+            shutil.rmtree(self.episodes, ignore_errors=True)
+        self.path.mkdir(parents=True, exist_ok=True)
+
+    def read_meta(self) -> dict[str, Any] | None:
+        try:
+            return json.loads((self.path / META).read_text())
+        except (OSError, ValueError):
+            return None
+
+    def write_meta(self, meta: dict[str, Any]) -> Path:
+        path = self.path / META
+        write_text_atomic(path, json.dumps(meta, indent=2, default=str))
+        return path
+
+    # ------------------------------------------------------------------ tasks
+    def save(self, res: TaskResult) -> None:
+        """Store a finished task: arrays first, the json (the completion mark) last."""
+        stem = _file_stem(res.task)
+        arrays: dict[str, np.ndarray] = {}
+        for k, r in enumerate(res.results):
+            arrays[f"compute_s_{k}"] = r.compute_s
+            if r.solver_cpu_s is not None:
+                arrays[f"solver_cpu_s_{k}"] = r.solver_cpu_s
+            if r.record is not None:
+                for name in ("t", "force", "reference", "current"):
+                    arrays[f"trace_{name}_{k}"] = getattr(r.record, name)
+        doc = {
+            "key": res.task.key,
+            "note": res.note,
+            "rows": [r.row for r in res.results],
+            "terminations": [
+                None if r.record is None else r.record.termination for r in res.results
+            ],
+        }
+        write_atomic(self.episodes / f"{stem}.npz", lambda p: _savez(p, arrays))
+        write_text_atomic(self.episodes / f"{stem}.json", json.dumps(doc))
+
+    def load(self, task: Task) -> TaskResult | None:
+        """The stored result of ``task``, ``None`` if it has not finished."""
+        stem = _file_stem(task)
+        try:
+            doc = json.loads((self.episodes / f"{stem}.json").read_text())
+        except (OSError, ValueError):
+            return None
+        if doc.get("key") != task.key:
+            return None
+        with np.load(self.episodes / f"{stem}.npz", allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+        results = []
+        for k, (row, term) in enumerate(zip(doc["rows"], doc["terminations"], strict=True)):
+            trace = None
+            if term is not None:
+                t, f, ref, cur = (
+                    arrays[f"trace_{n}_{k}"] for n in ("t", "force", "reference", "current")
+                )
+                trace = Trace(t, f, ref, cur, term)
+            results.append(
+                Result(
+                    row["controller"],
+                    row["scenario"],
+                    int(row["seed"]),
+                    row,
+                    arrays[f"compute_s_{k}"],
+                    trace,
+                    arrays.get(f"solver_cpu_s_{k}"),
+                )
+            )
+        return TaskResult(task, results, doc["note"])
+
+
+def _savez(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    with path.open("wb") as f:
+        np.savez(f, **arrays)
