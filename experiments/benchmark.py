@@ -1,28 +1,35 @@
-"""Benchmark: MPC vs PPO vs classical baselines on identical seeded episodes over the stability map.
+"""Benchmark: every controller of the registry on identical seeded episodes of every scenario.
 
-Every controller of :data:`CONTROLLERS` runs the same seeded episodes of every scenario of
-:data:`SCENARIOS` (``env.reset(seed)`` draws the reference, and in the randomised scenario the
-plant, identically for all controllers). Metrics are those of TASK.md
-(:mod:`wedge_env.metrics`). Outputs in ``--out`` (default ``results/``):
+The pieces: :mod:`experiments.scenarios` (plants, nominal models, sensor settings),
+:mod:`experiments.controllers` (the registry and each controller's information contract),
+:mod:`experiments.presets` (what to run), :mod:`experiments.runner` (tasks of seeded episodes),
+:mod:`experiments.executors` (serial / process / ray), :mod:`experiments.run_folder` (atomic
+outputs, resume), :mod:`experiments.report` (aggregates, tables, CSV), :mod:`experiments.plots`
+and :mod:`experiments.provenance`; this module runs them and is the command line.
 
-* ``benchmark.csv``: one row per (controller, scenario, seed). All metrics are finite except
-  ``settle_s``, written ``inf`` when the force never stays in the 5 % band (``float("inf")``
-  and pandas read it); a terminated episode scores its RMSE with the force held at its last
-  value to the end of the episode (TASK.md), so a crash has a large but finite RMSE.
-* ``benchmark.md``: a summary (RMSE % per controller and scenario) and the aggregates (mean,
-  std, min, max over seeds; compute time pooled over all calls: median and p99).
+``env.reset(seed)`` draws the reference, and in the randomised scenario the plant, identically
+for all controllers. Metrics are those of TASK.md (:mod:`wedge_env.metrics`). Outputs in
+``--out`` (default ``results/``):
+
+* ``benchmark.csv``: one row per (controller, scenario, seed), with the controller's
+  ``observes`` and ``knows``. All metrics are finite except ``settle_s``, written ``inf`` when
+  the force never stays in the 5 % band; a terminated episode scores its RMSE with the force
+  held at its last value to the end of the episode (TASK.md).
+* ``benchmark.md``: the main table (sensors + nominal model), the upper-bound table (true
+  state and parameters), the per-controller table and the aggregates over seeds;
+  ``controllers.csv``: the per-controller table.
 * ``success_map.csv`` and PNGs: ``tracking_<scenario>.png`` (all controllers, first seed),
-  ``tracking_overview.png``, ``tracking_highlights.png`` (four scenarios, the README figure),
-  ``metric_by_angle.png``, ``success_map.png`` (per controller, over
-  a grid of (alpha, mu_c) with the critical line ``mu_c = tan(alpha)``).
-* ``benchmark_meta.json``: configuration, seeds, package versions, git commit, skipped
-  controllers and why, wall times.
+  ``tracking_overview.png``, ``tracking_highlights.png``, ``metric_by_angle.png``,
+  ``success_map.png`` (per controller over (alpha, mu_c), critical line ``mu_c = tan(alpha)``).
+* ``benchmark_meta.json``: written first (``"complete": false``) and at the end; configuration,
+  seeds, sensors, package versions, git commit, skipped controllers and why, wall times.
+* ``episodes/``: every finished task, for ``--resume``.
 
 Controllers whose package or policy is missing (MPC needs casadi, PPO needs ``agents`` and a
 shipped policy) are skipped with a printed note, never silently.
 
-Usage: ``wedge-env benchmark --quick`` (about 3 minutes on 2 cores), ``--tiny`` (seconds, for
-CI), ``--full``; ``python -m experiments.benchmark --help``.
+Usage: ``wedge-env benchmark --quick`` (README: run time), ``--tiny`` (for CI), ``--full``;
+``--executor``, ``--ray-address``, ``--resume``, ``--overwrite``; ``--help``.
 """
 
 from __future__ import annotations
@@ -30,6 +37,7 @@ from __future__ import annotations
 import argparse
 import datetime as _dt
 import json
+import os
 import platform
 import sys
 import time
@@ -121,6 +129,8 @@ def run_benchmark(
             for n in cfg.controllers
         },
         "executor": executor,
+        "workers": workers,
+        "load_avg_1min_start": os.getloadavg()[0],
         "started_utc": started,
         "versions": package_versions(),
         "git": git_commit(),
@@ -199,6 +209,7 @@ def run_benchmark(
     if cfg.plots:
         files += _plots(cfg, results, agg, smap, scenarios, out)
     meta["wall_s"]["total"] = time.perf_counter() - t_start
+    meta["load_avg_1min_end"] = os.getloadavg()[0]
     meta["complete"] = True
     files.append(folder.write_meta(meta))
     return BenchmarkOutput(out, results, agg, smap, notes, summary, files, meta)

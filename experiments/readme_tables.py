@@ -87,10 +87,17 @@ def benchmark_block(folder: Path = RESULTS / "benchmark") -> str:
         f"commit {git[:10]}{' (dirty)' if meta['git']['dirty'] else ''}, executor "
         f"`{meta['executor']}`: {meta['episodes']} episodes + {meta['map_episodes']} "
         f"success-map episodes in {meta['wall_s']['total']:.0f} s; seeds {seeds[0]}-{seeds[-1]}"
-        f"; sensors {sensors}. Files: `docs/results/benchmark/`.*"
+        f"; sensors {sensors}{_load(meta)}. Files: `docs/results/benchmark/`.*"
     )
     tables = benchmark_tables(_aggregates(rows), per_ctrl, controllers, scenarios)
     return head + "\n\n" + tables
+
+
+def _load(meta: dict) -> str:
+    if "load_avg_1min_start" not in meta:
+        return ""
+    a, b = meta["load_avg_1min_start"], meta.get("load_avg_1min_end", float("nan"))
+    return f"; load average {a:.1f} at the start, {b:.1f} at the end"
 
 
 def csv_table(path: Path, columns: Sequence[str] | None = None) -> str:

@@ -135,7 +135,7 @@ def test_help_of_delegated_train_and_reproduce():
         (["evaluate", "--controller", "nope"], "nope"),
         (["evaluate", "--controller", "pi", "--env", "CartPole-v9"], "CartPole-v9"),
         (["evaluate", "--controller", "pi", "--model", "alpha_deg=95"], "alpha_deg"),
-        (["benchmark", "--seeds", "0"], "n_seeds"),
+        (["benchmark", "--seeds", "0"], "--seeds"),
         (["benchmark", "--controllers", "nope"], "nope"),
         (["frobnicate"], "invalid choice"),
         (["simulate", "--alpha"], "expected one argument"),
