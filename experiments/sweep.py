@@ -34,6 +34,10 @@ from .report import write_csv
 
 #: first held-out evaluation seed: the benchmark's, above every training and evaluation block
 EVAL_SEED0 = 4_000_000
+#: training-time tracking evaluations per trial (the learning curve's points)
+EVALS_PER_TRIAL = 4
+#: episodes of each of those evaluations
+TRACK_EPISODES = 4
 
 
 @dataclass(frozen=True)
@@ -103,6 +107,9 @@ def run_trial(trial: Trial) -> dict[str, Any]:
     shutil.rmtree(out, ignore_errors=True)  # a trial interrupted before its trial.json
     argv = ["--env", trial.env_id, "--seed", str(trial.seed), "--out", str(out)]
     argv += ["--timesteps", str(trial.timesteps), "--no-progress", "--export", str(out / "policy")]
+    # a few training-time evaluations: the learning curve, and the checkpoint that is exported
+    argv += ["--eval-freq", str(max(trial.timesteps // EVALS_PER_TRIAL, 1))]
+    argv += ["--track-episodes", str(TRACK_EPISODES)]
     if trial.variant:
         argv += ["--variant", trial.variant]
     if trial.hyperparams:
@@ -143,7 +150,7 @@ def load_trial(trial: Trial) -> dict[str, Any] | None:
         doc = json.loads((Path(trial.out) / "trial.json").read_text())
     except (OSError, ValueError):
         return None
-    return doc if doc.get("trial") == asdict(trial) else None
+    return doc if doc.get("trial") == json.loads(json.dumps(asdict(trial))) else None
 
 
 def summary(docs: Sequence[dict[str, Any]]) -> str:
