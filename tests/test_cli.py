@@ -125,8 +125,6 @@ def test_help_of_delegated_train_and_reproduce():
 
 HAS_RL = all(importlib.util.find_spec(m) for m in ("yaml", "torch", "stable_baselines3"))
 needs_rl = pytest.mark.skipif(not HAS_RL, reason="rl extra missing")
-#: the benchmark handler is helper C's (w-bench): its one-line errors land with that branch
-bench_pending = pytest.mark.xfail(strict=False, reason="benchmark handler fixed on w-bench")
 TRAIN = ["train", "--env", "WedgeClutch-v0", "--out", "{tmp}/run"]
 
 #: (argv, text the one stderr line must contain); ``{tmp}`` is a fresh temporary directory
@@ -164,9 +162,9 @@ BAD_ARGUMENTS = [
     (["evaluate", "--controller", "pi", "--csv", "{tmp}/missing/x.csv"], "--csv"),
     (["evaluate", "--controller", "pi", "--csv", "{tmp}"], "--csv"),
     (["evaluate", "--controller", "ppo", "--policy", "{tmp}/nowhere"], "--policy"),
-    pytest.param(["benchmark", "--seeds", "0"], "seeds", marks=bench_pending),
-    pytest.param(["benchmark", "--controllers", "nope"], "nope", marks=bench_pending),
-    pytest.param(["benchmark", "--seed0", "-5"], "seed0", marks=bench_pending),
+    (["benchmark", "--seeds", "0"], "seeds"),
+    (["benchmark", "--controllers", "nope"], "nope"),
+    (["benchmark", "--seed0", "-5"], "seed0"),
     (["train"], "--env"),
     (["train", "--env", "WedgeClutch-v0", "--out", "{tmp}/r", "--algo", "nope"], "--algo"),
     (["train", "--env", "WedgeClutch-v0", "--out", "{tmp}/r", "--seed", "x"], "--seed"),
