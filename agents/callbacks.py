@@ -65,7 +65,7 @@ def batch_policy(model, n_episodes: int):
 
 
 class TrackingEvalCallback(BaseCallback):
-    """Scores the deterministic policy on fixed held-out seeds with the TASK.md metrics.
+    """Scores the deterministic policy on fixed held-out seeds with the docs/task.md metrics.
 
     Use as ``EvalCallback(callback_after_eval=...)``. Adds a row (timesteps, wall time since
     training start, rmse_pct mean/max, terminations) to ``log_path`` (CSV, rewritten atomically)

@@ -1,4 +1,4 @@
-"""Evaluation of policies on held-out seeds: episode metrics (TASK.md) and their summary."""
+"""Evaluation of policies on held-out seeds: episode metrics (docs/task.md) and their summary."""
 
 from __future__ import annotations
 

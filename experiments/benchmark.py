@@ -8,13 +8,13 @@ outputs, resume), :mod:`experiments.report` (aggregates, tables, CSV), :mod:`exp
 and :mod:`experiments.provenance`; this module runs them and is the command line.
 
 ``env.reset(seed)`` draws the reference, and in the randomised scenario the plant, identically
-for all controllers. Metrics are those of TASK.md (:mod:`wedge_env.metrics`). Outputs in
+for all controllers. Metrics are those of docs/task.md (:mod:`wedge_env.metrics`). Outputs in
 ``--out`` (default ``results/``):
 
 * ``benchmark.csv``: one row per (controller, scenario, seed), with the controller's
   ``observes`` and ``knows``. All metrics are finite except ``settle_s``, written ``inf`` when
   the force never stays in the 5 % band; a terminated episode scores its RMSE with the force
-  held at its last value to the end of the episode (TASK.md).
+  held at its last value to the end of the episode (docs/task.md).
 * ``benchmark.md``: the main table (sensors + nominal model), the upper-bound table (true
   state and parameters), the per-controller table and the aggregates over seeds;
   ``controllers.csv``: the per-controller table.

@@ -1,9 +1,9 @@
 """Independent reference solver of the hybrid wedge clutch: ``solve_ivp`` (Radau) per mode with
-located events, written from MODEL.md directly (it does not use ``wedge_env.modes`` or the exact
-integrator), used to check :func:`wedge_env.simulate` in the tests and the speed benchmark.
+located events, written from docs/model.md directly (it does not use ``wedge_env.modes`` or the
+exact integrator), used to check :func:`wedge_env.simulate` in the tests and the speed benchmark.
 
 Each mode is integrated with terminal events for its guards (rising through zero), the
-transition and impact law of MODEL.md are applied, and the integration restarts. In slip the
+transition and impact law of docs/model.md are applied, and the integration restarts. In slip the
 normal force and the wedge acceleration are solved from the 2x2 linear system of the wedge and
 plate equations at every evaluation instead of from the eliminated closed form.
 """
@@ -25,10 +25,10 @@ STATE_SCALE = np.array([100.0, 1e3, 1.0, 10.0, 1e-3, 0.1])
 
 
 class _Model:
-    """Right-hand sides, outputs and guards of every mode, from the MODEL.md equations.
+    """Right-hand sides, outputs and guards of every mode, from the docs/model.md equations.
 
     Only the fields of the parameter object are read: the derived quantities (``tan(alpha)``,
-    ``J_w``, ``c_w``, the contact angle) are written here again from MODEL.md, so that an error
+    ``J_w``, ``c_w``, the contact angle) are written here again from docs/model.md, so that an error
     in :class:`~wedge_env.params.WedgeClutchParams`' derived properties shows up as a
     disagreement with this reference.
     """
@@ -39,7 +39,7 @@ class _Model:
         R = p.R_cp
         self.t = t
         self.rt = R * t
-        #: MODEL.md: J_w = J_wg + J_wb + M_wb R^2 t^2, c_w = c_wg + c_wb + c_swb R^2 t^2
+        #: docs/model.md: J_w = J_wg + J_wb + M_wb R^2 t^2, c_w = c_wg + c_wb + c_swb R^2 t^2
         self.J_w = p.J_wg + p.J_wb + p.M_wb * (R * t) ** 2
         self.c_w = p.c_wg + p.c_wb + p.c_swb * (R * t) ** 2
         #: contact: the wedge closes the clearance, R t theta_wb = S_wb0
@@ -160,7 +160,7 @@ class _Model:
         return "stick", y
 
     def impact(self, x: np.ndarray) -> tuple[str, np.ndarray]:
-        """Plastic impact with Coulomb friction impulse (MODEL.md, extended to reversal)."""
+        """Plastic impact with Coulomb friction impulse (docs/model.md, extended to reversal)."""
         p, rt, R = self.p, self.rt, self.p.R_cp
         ss, w, v = p.slip_speed, x[3], x[5]
 

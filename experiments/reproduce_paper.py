@@ -1,5 +1,5 @@
-"""Reproduce the paper's figures with the corrected model of MODEL.md and set our numbers beside
-the published ones.
+"""Reproduce the paper's figures with the corrected model of docs/model.md and set our numbers
+beside the published ones.
 
 Run: ``python -m experiments.reproduce_paper --out results/paper [--quick]``.
 
@@ -11,7 +11,7 @@ come from simulations are then marked as quick.
 Current profiles. Fig. 6: a 3 A step from rest at home. Fig. 9/10 and 11: "a step current of
 3 A ... After 3.5 s, the command current reduces back to zero" (Section 5.3.1), i.e. 3 A on
 [0, 3.5) s then 0 A, from rest at home, runs of 5 s. Fig. 12: from the contact position, 1 A
-until 0.3 s, then the holding current ``I* = -0.660419 A`` (MODEL.md), and ``I* +- 1e-3 A``.
+until 0.3 s, then the holding current ``I* = -0.660419 A`` (docs/model.md), and ``I* +- 1e-3 A``.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ from wedge_env.params import self_reinforcement_ratio, slip_stable
 from wedge_env.simulate import Trajectory
 
 P = WedgeClutchParams()
-I_STAR = -0.660419  # A, holds 21,617 N at 6.5 deg (MODEL.md)
+I_STAR = -0.660419  # A, holds 21,617 N at 6.5 deg (docs/model.md)
 OVERLOAD = 25e3  # N, the envs' force limit, used to time the runaway
 #: published numbers quoted in the table
 PAPER = {"case_I_force": 1834.0, "fig9_force": 20000.0}
@@ -124,7 +124,7 @@ def fig6(out: Path, plt: Any) -> dict[str, float]:
     axes[1].set_ylabel("motor speed [rad/s]")
     axes[2].plot(traj.t, traj.state[:, 0], "C0")
     axes[2].set_ylabel("motor angle [rad]")
-    axes[3].plot(traj.t, traj.normal_force / 1e3, "C2", label="ours (MODEL.md)")
+    axes[3].plot(traj.t, traj.normal_force / 1e3, "C2", label="ours (docs/model.md)")
     axes[3].axhline(
         P.static_force(3.0) / 1e3,
         color="C2",
@@ -349,7 +349,7 @@ def _model_rows(n: dict[str, float]) -> list[tuple[str, str, str, str]]:
             f"{n['lam10_fast_re']:.2f} +- {n['lam10_fast_im']:.2f}i, "
             f"{n['lam10_slow_re']:.5f} +- {n['lam10_slow_im']:.4f}i / "
             f"one real +{n['lam6p5']:.5f} 1/s",
-            "MODEL.md acceptance values.",
+            "docs/model.md acceptance values.",
         ),
     ]
 
@@ -375,7 +375,7 @@ def _case_i_rows(n: dict[str, float]) -> list[tuple[str, str, str, str]]:
             f"release {n['case_I_release_s'] * 1e3:.2f} ms, contact {n['case_I_contact_s']:.5f} s,"
             f" separation {n['case_I_separate_s']:.4f} s, re-contact "
             f"{n['case_I_recontact_s']:.4f} s; F_n(0.3 s) = {_fmt(n['case_I_F_0p3'])} N",
-            "Home mode and separation are not in the paper (MODEL.md modes).",
+            "Home mode and separation are not in the paper (docs/model.md modes).",
         ),
     ]
 
@@ -448,7 +448,7 @@ def _self_lock_rows(n: dict[str, float], q: str) -> list[tuple[str, str, str, st
             f"+{n['fig12_lambda']:.3f} 1/s). Table 2's printed k_wp = 1.3 x 10e6 read as "
             f"1.3e6 gives only {_fmt(n['fig12_kwp_1p3e6_F_0p3'])} N at 0.3 s, held by a "
             f"positive {n['fig12_kwp_1p3e6_hold_current']:.3f} A: the negative holding current "
-            "of Fig. 12 needs k_wp = 1.3e7 (MODEL.md). A more negative current (more pull) "
+            "of Fig. 12 needs k_wp = 1.3e7 (docs/model.md). A more negative current (more pull) "
             "drops the force, a less negative one runs away.",
         ),
     ]
@@ -482,7 +482,7 @@ def table(num: dict[str, float], quick: bool) -> str:
     body = "".join(f"| {a} | {b} | {c} | {d} |\n" for a, b, c, d in rows)
     intro = (
         "# Paper reproduction: our numbers beside the paper's\n\n"
-        "Model: MODEL.md (the paper's Sections 3-4 with its errors corrected), parameters of "
+        "Model: docs/model.md (the paper's Sections 3-4 with its errors corrected), parameters of "
         "Table 2 with k_wp = 1.3e7 N/m, exact hybrid simulation (`wedge_env.simulate`, "
         "1 ms grid). Current profiles: Fig. 6 a 3 A step from home; Fig. 9-11 3 A until 3.5 s "
         "then 0 A (Section 5.3.1), from home; Fig. 12 from the contact position, 1 A until "
@@ -492,7 +492,7 @@ def table(num: dict[str, float], quick: bool) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description="Reproduce the paper's figures (MODEL.md model)")
+    ap = argparse.ArgumentParser(description="Reproduce the paper's figures (docs/model.md model)")
     ap.add_argument("--out", type=Path, default=Path("results/paper"), help="output folder")
     ap.add_argument("--quick", action="store_true", help="coarse grids and short runs")
     args = ap.parse_args(argv)

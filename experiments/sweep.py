@@ -5,7 +5,7 @@ held-out episodes.
 A trial trains with :func:`agents.train.run` (the ``wedge-env train`` command line:
 ``--env``, ``--variant``, ``--seed``, ``--timesteps``, ``--hyperparams K=V ...``,
 ``--export``), then runs its exported policy on ``--eval-episodes`` seeded episodes from
-``--eval-seed0`` (never used in training) and reports their ``rmse_pct`` (TASK.md). Outputs in
+``--eval-seed0`` (never used in training) and reports their ``rmse_pct`` (docs/task.md). Outputs in
 ``--out``: ``trials/<trial>/`` (the training run, ``policy/``, ``trial.json`` written last: the
 trial is done), ``sweep.csv`` (one row per trial), ``sweep.md`` (mean and spread over seeds
 per hyperparameter group) and ``curve_<group>.png`` (the training-time tracking RMSE of every

@@ -137,7 +137,7 @@ BAD_ARGUMENTS = [
     (["simulate", "--param", "nonsense=1"], "nonsense"),
     (["simulate", "--param", "k_wp=abc"], "k_wp"),
     (["simulate", "--param", "k_wp"], "NAME=VALUE"),
-    (["simulate", "--param", "n=1e300"], "n=1e300"),
+    (["simulate", "--param", "n=1e300"], "WedgeClutchParams.n must lie in"),
     (["simulate", "--t-end", "-1"], "t_end"),
     (["simulate", "--dt", "0"], "dt"),
     (["simulate", "--current", "nan"], "current"),
@@ -148,7 +148,7 @@ BAD_ARGUMENTS = [
     (["simulate", "--plot", "{tmp}/sim"], "--plot"),
     (["stability", "--mu-c", "-0.1"], "mu_c"),
     (["stability", "--sign", "2"], "--sign"),
-    (["stability", "--param", "n=1e300"], "n=1e300"),
+    (["stability", "--param", "n=1e300"], "WedgeClutchParams.n must lie in"),
     (["stability", "--param", "R_cp=1e300"], "R_cp"),
     (["evaluate"], "--controller"),
     (["evaluate", "--controller", "nope"], "nope"),
@@ -241,7 +241,7 @@ def test_bad_arguments_in_a_subprocess_print_one_line(tmp_path):
             "--timesteps",
         ),
         (["simulate", "--plot", str(tmp_path / "no" / "x.png")], "--plot"),
-        (["stability", "--param", "n=1e300"], "n=1e300"),
+        (["stability", "--param", "n=1e300"], "WedgeClutchParams.n must lie in"),
     ):
         res = run_cli(*args)
         assert res.returncode == 2, res.stderr

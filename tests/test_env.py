@@ -112,7 +112,7 @@ def test_constant_current_matches_simulate():
     amps = float(np.float32(0.6)) * 5.0
     traj = simulate(WedgeClutchParams(), [(0.0, amps)], 0.45)
     np.testing.assert_allclose(forces, traj.normal_force[1:], rtol=1e-9, atol=1e-6)
-    assert forces[299] == pytest.approx(12740, rel=5e-3)  # MODEL.md acceptance value
+    assert forces[299] == pytest.approx(12740, rel=5e-3)  # docs/model.md acceptance value
 
 
 def _rollout(env, seed, actions):

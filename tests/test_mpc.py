@@ -65,7 +65,7 @@ def test_reduced_open_model_is_the_simulators_exact_step():
 
 @pytest.mark.parametrize("alpha", [10.0, 6.842773, 6.5, 6.0])
 def test_steady_state_matches_the_static_balance(alpha):
-    """The equilibrium solved from the discrete model is MODEL.md's static balance; below the
+    """The equilibrium solved from the discrete model is docs/model.md's static balance; below the
     critical angle the holding current of a large force is negative (the gain flips sign)."""
     p = WedgeClutchParams(alpha_deg=alpha)
     m = PredictionModels.build(p, 1e-3, 1e-2).slip

@@ -1,4 +1,4 @@
-"""WedgeClutchParams: defaults, validation, derived quantities (MODEL.md acceptance values)."""
+"""WedgeClutchParams: defaults, validation, derived quantities (docs/model.md acceptance values)."""
 
 from __future__ import annotations
 
@@ -121,7 +121,7 @@ def test_derived_inertia_damping_contact_angle():
 def test_static_force_acceptance_values():
     assert P.static_force(3.0, 1) == pytest.approx(8108.6, abs=5.0)
     assert P.static_force(3.0, -1) == pytest.approx(1541.3, abs=5.0)
-    # MODEL.md Known paper errors: 57,557 N at 7.3 deg (paper: about 20 kN)
+    # docs/model.md Known paper errors: 57,557 N at 7.3 deg (paper: about 20 kN)
     assert P.replace(alpha_deg=7.3).static_force(3.0) == pytest.approx(57557, rel=5e-3)
 
 
@@ -231,7 +231,7 @@ def test_slip_coefficients_are_those_of_the_slip_mode():
 
 
 def test_force_per_motor_radian_and_wedge_angle_at_force():
-    # TASK.md: about 1.5 kN of clamp force per motor radian at 10 deg
+    # docs/task.md: about 1.5 kN of clamp force per motor radian at 10 deg
     assert P.force_per_motor_rad == pytest.approx(1467.6, rel=1e-4)
     assert P.force_per_motor_rad * P.n == pytest.approx(P.force_per_wedge_rad, rel=1e-15)
     theta = P.wedge_angle_at_force(3000.0)

@@ -4,7 +4,7 @@ For every run: finite values, ``F_n >= 0``, states consistent with their mode (p
 wedge in contact, no interpenetration without contact, the slip direction, stick at the plate
 speed, static friction holding), a mode sequence that the event list explains, and the energy
 balance over steps without switches: stored energy change = input power - dissipation +
-friction power, integrated exactly (Van Loan) from energy and power written from MODEL.md.
+friction power, integrated exactly (Van Loan) from energy and power written from docs/model.md.
 """
 
 from __future__ import annotations
@@ -68,7 +68,7 @@ def current_steps(draw) -> tuple[list[tuple[float, float]], float]:
 
 def _quadratic_forms(p: WedgeClutchParams, mode: int) -> tuple[np.ndarray, np.ndarray]:
     """``(H, Q)`` with stored energy ``E = z^T H z`` and power ``dE/dt = z^T Q z``,
-    ``z = [theta_m, omega_m, theta_wb, omega_wb, S_cp, v_cp, I, 1]``, from MODEL.md."""
+    ``z = [theta_m, omega_m, theta_wb, omega_wb, S_cp, v_cp, I, 1]``, from docs/model.md."""
     t, R, n = p.tan_alpha, p.R_cp, p.n
     H = np.zeros((8, 8))
     H[1, 1], H[3, 3], H[5, 5] = p.J_m / 2, p.J_w / 2, p.M_cp / 2  # kinetic (J_w has M_wb)

@@ -1,4 +1,4 @@
-"""experiments/reproduce_paper.py (quick mode): every figure, numbers that meet MODEL.md's
+"""experiments/reproduce_paper.py (quick mode): every figure, numbers that meet docs/model.md's
 acceptance values, and a table rendered from those numbers (nothing hard-coded)."""
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ FIGURES = [
     "fig12_knife_edge.png",
 ]
 
-#: MODEL.md "Public acceptance values": key -> (value, absolute tolerance)
+#: docs/model.md "Public acceptance values": key -> (value, absolute tolerance)
 ACCEPTANCE = {
     "alpha_star_numeric": (6.8427734, 1e-7),
     "alpha_star_closed": (6.8427734, 1e-7),
@@ -42,7 +42,7 @@ ACCEPTANCE = {
     "case_I_recontact_s": (0.7991, 5e-5),
     "fig12_F_0p3": (8496.0, 0.005 * 8496),
     "fig12_F_1": (20924.0, 0.005 * 20924),
-    "fig12_equilibrium_current_21617": (-0.660419, 5e-5),  # I* holds 21,617 N (MODEL.md)
+    "fig12_equilibrium_current_21617": (-0.660419, 5e-5),  # I* holds 21,617 N (docs/model.md)
 }
 
 

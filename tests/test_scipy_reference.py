@@ -1,5 +1,5 @@
 """The exact integrator against an independent tight-tolerance Radau solution with located
-events (experiments/radau_reference.py: written from MODEL.md, not from wedge_env.modes).
+events (experiments/radau_reference.py: written from docs/model.md, not from wedge_env.modes).
 
 The Radau runs (rtol 1e-10, about a minute of CPU) are stored in tests/data/radau_reference.npz
 by ``python -m experiments.radau_reference``; the fast tests compare ``simulate`` with them, and
@@ -86,7 +86,7 @@ def test_the_cases_cover_the_hybrid_behaviour(pair):
 
 
 class _PaperDamping(WedgeClutchParams):
-    """The paper's dimensionally wrong eq. (16): ``c_wg + c_wb + c_swb R tan`` (MODEL.md)."""
+    """The paper's dimensionally wrong eq. (16): ``c_wg + c_wb + c_swb R tan`` (docs/model.md)."""
 
     @property
     def c_w(self) -> float:
@@ -94,7 +94,7 @@ class _PaperDamping(WedgeClutchParams):
 
 
 class _PaperInertia(WedgeClutchParams):
-    """The paper's eq. (14): ``J_wg + (1 + tan^2) J_wb`` (MODEL.md: wrong)."""
+    """The paper's eq. (14): ``J_wg + (1 + tan^2) J_wb`` (docs/model.md: wrong)."""
 
     @property
     def J_w(self) -> float:

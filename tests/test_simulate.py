@@ -1,4 +1,4 @@
-"""simulate() and the exact integrator: MODEL.md acceptance values, static balance, exactness,
+"""simulate() and the exact integrator: docs/model.md acceptance values, static balance, exactness,
 event handling details and bad input."""
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from wedge_env import integrator as ig
 from wedge_env.modes import HOME, MODE_KEYS, N_GUARDS, OPEN, SLIP_POS, STICK, TH_WB
 
 P = WedgeClutchParams()
-I_STAR = -0.660419  # MODEL.md: holds 21,617 N at 6.5 deg
+I_STAR = -0.660419  # docs/model.md: holds 21,617 N at 6.5 deg
 #: stick-slip bench case: no plate rotation, steps down and up
 BENCH_STEPS = [(0.0, 3.0), (0.35, 1.5), (0.5, 3.5), (0.65, 0.8), (0.8, 2.5)]
 

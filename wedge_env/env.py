@@ -46,7 +46,7 @@ class WedgeClutchEnv(gym.Env):
     ## Description
 
     A DC motor drives, through a worm gear, a wedge that clamps a slipping clutch pack
-    (MODEL.md). Starting at rest on the home stop, the current must close the 2 mm clearance,
+    (docs/model.md). Starting at rest on the home stop, the current must close the 2 mm clearance,
     make contact and then track a clamp-force reference while the plate slips. The friction on
     the wedge reinforces the actuation: below the critical angle ``alpha* = arctan(mu_c)``
     (6.84 deg for ``mu_c = 0.12``) the slipping clutch is open-loop unstable and the force runs
@@ -96,7 +96,7 @@ class WedgeClutchEnv(gym.Env):
 
     Per step ``r = -min(w_track e^2 + w_current u^2 + w_rate (u - u_prev)^2, reward_clip)`` with
     ``e = (F_n - F_ref) / max(F_final, 500 N)`` (the episode's holding force, as in the RMSE
-    metric of TASK.md) and ``u`` the clipped action. Defaults: ``w_track = 1``,
+    metric of docs/task.md) and ``u`` the clipped action. Defaults: ``w_track = 1``,
     ``w_current = 1e-3``, ``w_rate = 1e-2``, ``reward_clip = 4``, so ``r`` lies in ``[-4, 0]``.
     On termination ``termination_penalty`` is subtracted; by default ``reward_clip`` times the
     steps left, so crashing never beats any continuation.

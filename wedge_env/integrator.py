@@ -8,8 +8,8 @@ at ``n_sub + 1`` points inside the step (sub-intervals short against the fastest
 A switch is found in a sub-interval either by a sign change of a sampled guard or, when a guard
 has a local maximum between two negative samples that may reach zero (a graze: stick-slip
 chatter makes these common), by locating that maximum on the exact flow. The root is then refined
-by safeguarded Newton on the exact flow, the transition law of MODEL.md is applied, and the step
-continues in the new mode on the same sub-interval grid. The modes, guards and switch laws
+by safeguarded Newton on the exact flow, the transition law of docs/model.md is applied, and the
+step continues in the new mode on the same sub-interval grid. The modes, guards and switch laws
 are those of the hybrid automaton, :mod:`wedge_env.modes`.
 
 The same engine serves :func:`wedge_env.simulate`, both envs (their one-product fast path,
@@ -43,7 +43,8 @@ from .modes import (
 )
 from .params import WedgeClutchParams
 
-#: guard sub-samples per 1 ms (MODEL.md asks for at least 4; chatter switches are ~0.5 ms apart)
+#: guard sub-samples per 1 ms (docs/model.md asks for at least 4; chatter switches come ~0.5 ms
+#: apart)
 SAMPLES_PER_MS = 8
 #: largest phase [rad] of the fastest mode over one guard sub-interval
 MAX_SUB_PHASE = 1.0

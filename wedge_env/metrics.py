@@ -1,4 +1,4 @@
-"""Episode metrics of the tracking task, exactly as TASK.md defines them."""
+"""Episode metrics of the tracking task, exactly as docs/task.md defines them."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ SUCCESS_RMSE_PCT = 5.0
 
 @dataclass(frozen=True)
 class EpisodeMetrics:
-    """Scores of one episode (TASK.md "Metrics").
+    """Scores of one episode (docs/task.md "Metrics").
 
     ``rmse_n`` [N] and ``rmse_pct`` [% of F_final] over the tracking window (from ``t_fill``);
     ``overshoot_pct`` [%]; ``settle_s`` [s] after the last ramp end (inf if never settled);

@@ -24,7 +24,7 @@ from .params import WedgeClutchParams
 HOME, OPEN, SLIP_POS, SLIP_NEG, STICK = range(5)
 #: short keys of the modes, by id
 MODE_KEYS = ("home", "open", "slip+", "slip-", "stick")
-#: MODEL.md names of the modes, by id (both slip signs are ``"slip"``)
+#: docs/model.md names of the modes, by id (both slip signs are ``"slip"``)
 MODE_NAMES = ("home", "open", "slip", "slip", "stick")
 #: whether the plate is in contact with the wedge, by mode id
 IN_CONTACT = (False, False, True, True, True)
@@ -184,7 +184,7 @@ def slip_model_4state(
 
 
 # ----------------------------------------------------------------------------- switch laws
-# What happens when a guard of a mode rises through zero (MODEL.md): release from the home
+# What happens when a guard of a mode rises through zero (docs/model.md): release from the home
 # stop, contact (plastic impact with a Coulomb friction impulse), separation, stick/slip and
 # the home stop. The stepping engine (:mod:`wedge_env.integrator`) locates the switches and
 # calls :func:`transition`; the batched locator of the vector env calls the same function.
@@ -232,7 +232,7 @@ def impact(
 
     Plastic impact with a Coulomb friction impulse: the plate takes the wedge's axial speed,
     the friction impulse is ``s mu_c R`` times the normal impulse while sliding continues in
-    the pre-impact direction ``s`` (MODEL.md's law). If that impulse would reverse the
+    the pre-impact direction ``s`` (docs/model.md's law). If that impulse would reverse the
     relative speed, the contact sticks when the needed impulse lies inside the static cone
     ``mu_s R`` (then the stick/slip choice of :func:`stick_or_slip`), else it slides the other
     way with that sign's law.

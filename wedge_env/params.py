@@ -1,4 +1,4 @@
-"""Physical parameters of the wedge clutch (MODEL.md, Table 2 of the paper) and derived quantities.
+"""Physical parameters of the wedge clutch (docs/model.md, the paper's Table 2), derived quantities.
 
 ``WedgeClutchParams`` is the single source of truth: the simulator, the Gymnasium envs, the
 vectorised env and the CasADi MPC all build their equations from one instance of it. Every
@@ -106,7 +106,7 @@ def slip_stable(alpha_deg: Any, mu_c: Any) -> Any:
 class WedgeClutchParams:
     """Parameters of the wedge clutch actuator, SI units (angles in rad except ``alpha_deg``).
 
-    Field names are fixed by MODEL.md. Construction validates every value and raises a
+    Field names are fixed by docs/model.md. Construction validates every value and raises a
     ``ValueError`` naming the offending field and its range; any real number is accepted
     (``int``, ``np.float32``, ...) and stored as a ``float``. Accepted ranges (:data:`RANGES`,
     both ends included):
@@ -253,7 +253,7 @@ class WedgeClutchParams:
 
     def slip_inertia(self, s: int = 1) -> float:
         """Inertia ``J = J_w + e t R^2 M_cp`` of the slip model with the plate eliminated
-        (MODEL.md; the paper's (26) with (14) corrected) [kg m^2]."""
+        (docs/model.md; the paper's (26) with (14) corrected) [kg m^2]."""
         return self.J_w + self.e(s) * self.tan_alpha * self.R_cp**2 * self.M_cp
 
     def slip_damping(self, s: int = 1) -> float:
@@ -272,7 +272,7 @@ class WedgeClutchParams:
     @property
     def force_per_motor_rad(self) -> float:
         """Clamp force per motor radian near contact ``dF/dtheta_m = k_wp R t / n`` [N/rad]
-        (TASK.md: about 1.5 kN/rad at 10 deg; the shaft twist is neglected)."""
+        (docs/task.md: about 1.5 kN/rad at 10 deg; the shaft twist is neglected)."""
         return self.force_per_wedge_rad / self.n
 
     def wedge_angle_at_force(self, force: float) -> float:

@@ -1,4 +1,4 @@
-"""Clamp-force reference profiles of the tracking task (TASK.md).
+"""Clamp-force reference profiles of the tracking task (docs/task.md).
 
 A reference is a callable ``t [s] -> F_ref [N]`` (scalar or array) with three attributes used by
 the metrics: ``t_fill`` (start of the tracking window [s]), ``F_final`` (the holding force that
@@ -12,7 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-#: default draw ranges of the ``engagement`` profile (TASK.md): times [s], forces [N], rates [N/s]
+#: default draw ranges of the ``engagement`` profile (docs/task.md): times [s], forces [N],
+#: rates [N/s]
 ENGAGEMENT_RANGES: dict[str, tuple[float, float]] = {
     "t_fill": (0.25, 0.35),
     "F_1": (500.0, 2000.0),

@@ -158,7 +158,7 @@ def simulate(
             and held over it (zero-order hold).
         t_end: simulated time [s], > 0.
         dt: output/step grid [s], in ``(0, MAX_DT]``.
-        start: ``"home"`` or ``"contact"`` (MODEL.md initial states).
+        start: ``"home"`` or ``"contact"`` (docs/model.md initial states).
         stop_force: optional clamp force [N]; the run stops (event ``overload``) once ``F_n``
             exceeds it at a grid point.
         disc: optional :class:`~wedge_env.integrator.Discretisation` of ``params`` to reuse

@@ -4,7 +4,7 @@ The 4-state slip model (25)-(26) has state ``X = [omega_m, theta_m, omega_wb, th
 taken from :func:`wedge_env.modes.slip_model_4state` (the one source of the equations). Its
 characteristic polynomial ``a0 z^4 + a1 z^3 + a2 z^2 + a3 z + a4`` is computed twice: from the
 matrix (sums of principal minors) and from the paper's closed forms (28)-(29) written with the
-corrected ``J``, ``A33``, ``A34`` of MODEL.md. The Routh array uses the corrected
+corrected ``J``, ``A33``, ``A34`` of docs/model.md. The Routh array uses the corrected
 
     a31 = (a21 a3 - a1 a22) / a21 = a3 - a1 a4 / a21
 
@@ -89,7 +89,7 @@ def characteristic_polynomial(p: WedgeClutchParams, s: int = 1) -> np.ndarray:
 
 
 def _paper_entries(p: WedgeClutchParams, s: int) -> dict[str, float]:
-    """``J``, ``A33``, ``A34``, ``c_m/J_m``, ``k_sc/J_m`` of (26) with MODEL.md's corrections."""
+    """``J``, ``A33``, ``A34``, ``c_m/J_m``, ``k_sc/J_m`` of (26), corrected as in docs/model.md."""
     J = p.slip_inertia(_check_sign(s))
     return {
         "J": J,
@@ -205,7 +205,7 @@ def critical_angle(
 
     Scans ``max_real_part`` over ``alpha_deg`` in ``[lo_deg, hi_deg]`` for the first sign change
     from unstable (small angles) to stable, then refines it with Brent's method. Compare with
-    ``degrees(arctan(mu_c))``. ``base`` supplies the other parameters (defaults of MODEL.md).
+    ``degrees(arctan(mu_c))``. ``base`` supplies the other parameters (defaults of docs/model.md).
     """
     base = base if base is not None else WedgeClutchParams()
     if mu_c is not None:
