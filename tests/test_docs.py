@@ -48,7 +48,8 @@ def test_docs_exist():
 
 @pytest.mark.parametrize("page", PAGES, ids=lambda p: str(p.relative_to(ROOT)))
 def test_relative_links_resolve_inside_the_repository(page):
-    assert _links(page), f"{page.name} has no links at all (is the parser broken?)"
+    if "results" not in page.parts:  # generated result tables may have no links
+        assert _links(page), f"{page.name} has no links at all (is the parser broken?)"
     for _, target in _links(page):
         if re.match(r"^[a-z]+:", target):
             continue  # absolute URL

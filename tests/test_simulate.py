@@ -212,11 +212,15 @@ def test_the_work_of_one_step_is_bounded():
         disc.n_sub(5.0)
     with pytest.raises(ValueError, match="MAX_SUB_INTERVALS"):
         ig.advance(disc, np.zeros(6), HOME, 1.0, 5.0)
-    stiff = ig.Discretisation(P.replace(k_wp=1e13))  # building it is cheap
+    # the stiffest corner inside the parameter ranges needs ~4e4 sub-intervals per 1 ms
+    corner = P.replace(
+        J_wg=1e-4, J_wb=1e-4, M_wb=0.01, M_cp=0.01, c_wb=1e3, c_wp=1e4, k_wp=1e9, R_cp=1.0
+    )
+    stiff = ig.Discretisation(corner)  # building it is cheap
     with pytest.raises(ValueError, match="k_wp"):
         stiff.n_sub(1e-3)
     with pytest.raises(ValueError, match="MAX_SUB_INTERVALS"):
-        simulate(P.replace(k_wp=1e13), [(0.0, 1.0)], 0.01)
+        simulate(corner, [(0.0, 1.0)], 0.01)
     traj = simulate(P, [(0.0, 3.0)], 2.0, dt=0.1)  # the largest grid: 800 sub-intervals
     assert np.isfinite(traj.normal_force).all() and traj.normal_force[-1] > 0
 
