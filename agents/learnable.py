@@ -81,6 +81,9 @@ class LearnableVecEnv(VecEnv):
         cost_clip: per-decision cost clip (reward units).
         w_rate: weight of the squared action change per decision.
         p_contact: fraction of episodes started at rest at contact (curriculum; 0 = home).
+        fill_force, w_pre: reward only: before ``t_fill`` (where ``F_ref = 0``) the per-step
+            cost is ``w_pre min(|F_n - fill_force| / fill_force, 1)`` (be at contact with a
+            light preload when the reference starts); 0 = off (the |e| + e^2 cost throughout).
         w_fill: weight of the potential-based shaping ``gamma Phi(s') - Phi(s)`` with
             ``Phi = w_fill min(max(theta_m, 0) / FILL_ANGLE, 1)`` (progress of the fill; a
             potential, so the optimal policy is unchanged); 0 = off.
@@ -98,6 +101,8 @@ class LearnableVecEnv(VecEnv):
         w_rate: float = 0.01,
         p_contact: float = 0.0,
         w_fill: float = 0.0,
+        fill_force: float = 0.0,
+        w_pre: float = 1.0,
         gamma: float = 0.97,
         record: bool = False,
     ) -> None:
@@ -122,6 +127,12 @@ class LearnableVecEnv(VecEnv):
         self.w_rate = float(w_rate)
         self.p_contact = float(p_contact)
         self.w_fill = float(w_fill)
+        if float(fill_force) < 0 or float(w_pre) < 0:
+            raise ValueError(f"fill_force and w_pre must be >= 0, got {fill_force}, {w_pre}")
+        self.fill_force = float(fill_force)
+        self.w_pre = float(w_pre)
+        self._t_fill = np.zeros(n_envs)
+        self._inv_scale = np.ones(n_envs)
         self.gamma = float(gamma)
         self.record = bool(record)
         self.dt = self.base.control_dt
@@ -144,6 +155,10 @@ class LearnableVecEnv(VecEnv):
 
     # ------------------------------------------------------------------ episodes
     def _start(self, idx: np.ndarray, raw: np.ndarray) -> None:
+        for i in idx.tolist():
+            ref = self.base.references[i]
+            self._t_fill[i] = float(ref.t_fill)
+            self._inv_scale[i] = 1.0 / max(float(ref.F_final), 500.0)
         self._k[idx] = 0
         self._e_prev[idx] = 0.0
         self._int[idx] = 0.0
@@ -237,7 +252,15 @@ class LearnableVecEnv(VecEnv):
             raw, r, te, tr, info = self.base.step(act)
             live = ~ended
             e2 = -np.asarray(r, dtype=float)
-            cost += np.where(live, np.sqrt(e2) + e2, 0.0)
+            c = np.sqrt(e2) + e2
+            if self.fill_force > 0:
+                # before t_fill (F_ref = 0, so F_n = |e| / inv_scale): a preload target
+                pre = (self._k + 1) * self.dt < self._t_fill - 1e-12
+                f_true = np.sqrt(e2) / self._inv_scale
+                miss = np.abs(f_true - self.fill_force) / self.fill_force
+                c_pre = self.w_pre * np.minimum(miss, 1.0)
+                c = np.where(pre, c_pre, c)
+            cost += np.where(live, c, 0.0)
             fm = raw[:, 0] * 5000.0
             fsum += np.where(live, fm, 0.0)
             cnt += live
@@ -505,3 +528,26 @@ def shipped() -> list[str]:
     if not LEARNABLE_ROOT.is_dir():
         return []
     return sorted(p.name for p in LEARNABLE_ROOT.iterdir() if (p / "policy.json").is_file())
+
+
+def evaluate_shipped(
+    ctrl: LearnableController, seed0: int, n: int = 20, env_id: str | None = None
+) -> list[EpisodeMetrics]:
+    """TASK.md metrics of ``ctrl`` (numpy actor, deterministic) on seeds ``seed0 .. +n-1`` in
+    the vector design, env kwargs and design as recorded in its metadata."""
+    meta = ctrl.meta
+    design = {k: meta["design"][k] for k in ("repeat", "cost_clip", "w_rate")}
+    venv = LearnableVecEnv(
+        env_id or meta["env_id"], n, env_kwargs=meta.get("env_kwargs"), record=True, **design
+    )
+    venv.seed(seed0)
+    obs = venv.reset()
+    for _ in range(venv.n_decisions):
+        z = np.clip((obs - ctrl.obs_mean) / ctrl.obs_std, -ctrl.clip_obs, ctrl.clip_obs)
+        h = z.T
+        for w, b in zip(ctrl.weights[:-1], ctrl.biases[:-1], strict=True):
+            h = np.tanh(w @ h + b[:, None])
+        act = np.clip(ctrl.weights[-1] @ h + ctrl.biases[-1][:, None], -1.0, 1.0)[0]
+        venv.step_async(act)
+        obs, _, _, _ = venv.step_wait()
+    return venv.metrics()

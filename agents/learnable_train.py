@@ -70,7 +70,71 @@ def evaluate(
     }
 
 
+def _command(cfg: dict[str, Any]) -> str:
+    """The training command of a run (its argv, else rebuilt from the parsed arguments)."""
+    argv = cfg.get("argv")
+    if argv is None:
+        argv = []
+        for key, val in cfg["args"].items():
+            if key in ("ppo",):
+                argv += ["--ppo", *val] if val else []
+            elif val is not None:
+                argv += [f"--{key.replace('_', '-')}", str(val)]
+    return "python -m agents.learnable_train " + " ".join(argv)
+
+
+def export_run(run: str | Path, out: str | Path) -> Path:
+    """Export a run's best-by-validation policy (numpy files) with its command, seed, steps,
+    wall time, the first evaluation at or below 5 % held-out mean, and its held-out numbers."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from .learnable import LearnableVecEnv, export_policy
+    from .learnable_plot import first_below, read_log
+
+    run = Path(run)
+    cfg = json.loads((run / "config.json").read_text())
+    summary = json.loads((run / "summary.json").read_text())
+    a = cfg["args"]
+    model = PPO.load(run / "best.zip", device="cpu")
+    stats = VecNormalize.load(
+        str(run / "best_vecnormalize.pkl"), LearnableVecEnv(a["env"], 1, repeat=a["repeat"])
+    )
+    log = read_log(run / "log.csv")
+    reach = first_below(log, 5.0)
+    best = summary["best"]
+    meta = {
+        "env_id": a["env"],
+        "label": "PPO from scratch (learnable design: no prior, no plant parameters)",
+        "command": _command(cfg),
+        "seed": a["seed"],
+        "design": {**cfg["design"], "w_fill": a["w_fill"], "p_contact": a["p_contact"]}
+        | {"fill_force": a.get("fill_force", 0.0), "w_pre": a.get("w_pre", 1.0)},
+        "env_kwargs": cfg["env_kwargs"],
+        "ppo": cfg["ppo"],
+        "best_at_decisions": best["at"],
+        "best_at_env_steps": best["at"] * a["repeat"],
+        "best_at_wall_s": round(best["wall"], 1),
+        "total_env_steps": summary["total_env_steps"],
+        "wall_s": summary["wall_s"],
+        "first_heldout_mean_le_5pct": None
+        if reach is None
+        else {"env_steps": reach[0], "wall_s": reach[1]},
+        "validation": {k: best[k] for k in ("rmse_mean", "rmse_max", "terminations")},
+        "heldout_seeds": [TEST_SEED, TEST_SEED + 19],
+        "heldout": summary["test"],
+    }
+    return export_policy(model, stats.obs_rms, out, meta)
+
+
 def main(argv: list[str] | None = None) -> int:
+    if argv is None:
+        argv = sys.argv[1:]
+    if argv[:1] == ["export"]:
+        if len(argv) != 3:
+            raise SystemExit("usage: python -m agents.learnable_train export RUN_DIR OUT_DIR")
+        print(export_run(argv[1], argv[2]))
+        return 0
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--env", required=True)
     ap.add_argument("--out", required=True)
@@ -83,6 +147,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cost-clip", type=float, default=2.0)
     ap.add_argument("--w-rate", type=float, default=0.01)
     ap.add_argument("--w-fill", type=float, default=0.0)
+    ap.add_argument("--fill-force", type=float, default=0.0)
+    ap.add_argument("--w-pre", type=float, default=1.0)
     ap.add_argument("--sensor-noise", type=float, default=20.0)
     ap.add_argument("--eval-every", type=int, default=100_000, help="decisions x envs")
     ap.add_argument("--n-val", type=int, default=10)
@@ -121,6 +187,8 @@ def main(argv: list[str] | None = None) -> int:
         env_kwargs=env_kwargs,
         p_contact=args.p_contact,
         w_fill=args.w_fill,
+        fill_force=args.fill_force,
+        w_pre=args.w_pre,
         gamma=ppo_kw["gamma"],
         **design,
     )
@@ -161,12 +229,16 @@ def main(argv: list[str] | None = None) -> int:
             **ppo_kw,
         )
     meta = {"args": vars(args), "ppo": ppo_kw, "design": design, "env_kwargs": env_kwargs}
+    meta["argv"] = list(argv if argv is not None else sys.argv[1:])
     (out / "config.json").write_text(json.dumps(meta, indent=1, default=str))
 
     t0 = time.time()
     log_f = open(out / "log.csv", "w", newline="")
     log = csv.writer(log_f)
-    log.writerow(["decisions", "env_steps", "wall_s", "val_mean", "val_max", "val_term"])
+    log.writerow(
+        ["decisions", "env_steps", "wall_s", "val_mean", "val_max", "val_term"]
+        + ["test_mean", "test_max", "test_term"]
+    )
     best = {"val_mean": float("inf")}
     deadline = t0 + 60.0 * args.minutes
 
@@ -221,26 +293,7 @@ def main(argv: list[str] | None = None) -> int:
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     if args.export:
-        from .learnable import export_policy
-
-        meta = {
-            "env_id": args.env,
-            "label": "PPO from scratch (learnable design: no prior, no plant parameters)",
-            "command": "python -m agents.learnable_train " + " ".join(argv or sys.argv[1:]),
-            "seed": args.seed,
-            "design": {**design, "w_fill": args.w_fill, "p_contact": args.p_contact},
-            "env_kwargs": env_kwargs,
-            "ppo": ppo_kw,
-            "best_at_decisions": best.get("at"),
-            "best_at_env_steps": None if best.get("at") is None else best["at"] * args.repeat,
-            "best_at_wall_s": best.get("wall"),
-            "total_env_steps": summary["total_env_steps"],
-            "wall_s": summary["wall_s"],
-            "validation": {k: best[k] for k in ("rmse_mean", "rmse_max", "terminations")},
-            "heldout_seeds": [TEST_SEED, TEST_SEED + 19],
-            "heldout": test,
-        }
-        export_policy(best_model, stats.obs_rms, args.export, meta)
+        export_run(out, args.export)
     print(json.dumps(summary), flush=True)
     return 0
 
