@@ -48,4 +48,4 @@ def test_shipped_policy_targets(env_id):
 
 
 #: families whose shipped policy meets the mean and max targets (see agents/README.md)
-MET = {"WedgeClutch", "WedgeClutchRandom"}
+MET = {"WedgeClutch", "WedgeClutchUnstable", "WedgeClutchRandom"}
