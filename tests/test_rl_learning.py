@@ -12,9 +12,10 @@ pytest.importorskip("stable_baselines3")
 @pytest.mark.slow
 def test_short_ppo_from_scratch_improves_heldout_rmse(tmp_path):
     """Budget: 64k decisions (640k env-steps of 1 ms, 32 envs, the shipped WedgeClutch-v0
-    design). Measured when written: held-out mean 71.7 % untrained, 21.7 % on validation after
-    50k decisions. Asserted: the best-by-validation policy is at least 30 points better on the 20
-    held-out seeds than the untrained one, and never terminates."""
+    design, seed 0). Measured when written: held-out mean 71.7 % untrained, 65.6 % after 32k
+    and 17.2 % (max 27.3 %) after 64k decisions, 40 s on 2 free cores. Asserted: the
+    best-by-validation policy is at least 30 points better on the 20 held-out seeds than the
+    untrained one, and never terminates."""
     from agents.learnable_train import main
 
     out = tmp_path / "run"
