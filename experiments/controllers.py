@@ -164,6 +164,31 @@ def plain_policy_for(sc: Scenario) -> str:
     return PLAIN_PREFIX + "WedgeClutch-v0"
 
 
+def learnable_policy_for(sc: Scenario) -> str:
+    """The from-scratch policy ``ppo`` runs on ``sc`` (``agents/policies/learnable/<id>``): the
+    one of the scenario's env id when the plant has that id's geometry and such a policy is
+    shipped, else the ``WedgeClutchRandom-v0`` one (trained over 6-10 deg and mu_c 0.10-0.14)."""
+    from agents.learnable import shipped
+
+    if _matches_id(sc) and sc.env_id in shipped():
+        return sc.env_id
+    return RANDOM_POLICY
+
+
+def _learnable(b: Build) -> Controller:
+    """PPO from scratch on the learnable design (10 ms decisions, tracking-error features built
+    from the sensor observation): :class:`agents.learnable.LearnableController`."""
+    try:
+        from agents.learnable import load_controller
+    except ImportError as exc:
+        raise Unavailable(f"agents package not importable ({exc})") from exc
+    name = learnable_policy_for(b.scenario)
+    try:
+        return load_controller(name)
+    except (FileNotFoundError, ValueError, OSError) as exc:
+        raise Unavailable(f"no usable shipped from-scratch PPO policy {name} ({exc})") from exc
+
+
 def _policy(policy_of: Callable[[Scenario], str], prior_only: bool = False):
     def factory(b: Build) -> Controller:
         try:
@@ -249,11 +274,21 @@ def _specs() -> dict[str, ControllerSpec]:
         ),
         ControllerSpec(
             "ppo",
+            _learnable,
+            s,
+            n,
+            "PPO from scratch (no prior, no feedforward, no plant-derived gain) on the learnable "
+            "design of agents.learnable: the policy of the scenario's id where the geometry "
+            "matches, else the WedgeClutchRandom-v0 one",
+        ),
+        ControllerSpec(
+            "ppo-1ms",
             _policy(plain_policy_for),
             s,
             n,
-            "PPO from scratch (no prior, no feedforward): the shipped plain policy of the "
-            "scenario's id where one is shipped, else the plain WedgeClutch-v0 one (10 deg)",
+            "PPO from scratch on the raw 1 ms observation and reward of the v0 env (the earlier "
+            "design, agents/policies/plain): the policy of the scenario's id where one is "
+            "shipped, else the 10 deg one",
         ),
         ControllerSpec(
             "ppo-residual",

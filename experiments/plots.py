@@ -23,6 +23,7 @@ COLOURS = {
     "gs-pi": "#ff7f0e",
     "mpc": "#1f77b4",
     "ppo": "#9467bd",
+    "ppo-1ms": "#c5b0d5",
     "ppo-residual": "#2ca02c",
     "prior": "#bcbd22",
     "mpc-oracle": "#17becf",

@@ -97,6 +97,10 @@ def test_policy_choice_follows_the_geometry():
     assert reg.residual_policy_for(sc["alpha=7.3"]) == "WedgeClutchRandom-v0"
     assert reg.plain_policy_for(sc["alpha=6.5"]) == "plain/WedgeClutchUnstable-v0"
     assert reg.plain_policy_for(sc["random"]) == "plain/WedgeClutch-v0"
+    assert reg.learnable_policy_for(sc["alpha=6.5"]) == "WedgeClutchUnstable-v0"
+    assert reg.learnable_policy_for(sc["alpha=10"]) == "WedgeClutch-v0"
+    assert reg.learnable_policy_for(sc["alpha=7.3"]) == "WedgeClutchRandom-v0"
+    assert reg.learnable_policy_for(sc["random"]) == "WedgeClutchRandom-v0"
 
 
 def test_process_executor_gives_the_serial_csv(serial_run, tmp_path):
