@@ -7,6 +7,8 @@ compares and exits 1 naming the stale blocks. Blocks and their sources:
 * ``benchmark``: ``docs/results/benchmark/`` (``benchmark.csv``, ``controllers.csv``,
   ``benchmark_meta.json``: a ``wedge-env benchmark --quick --out docs/results/benchmark`` run);
 * ``speed``: ``docs/results/speed.csv`` (one row per measurement of the ``bench_*`` scripts);
+* ``rl``: ``agents/policies/learnable/*/policy.json`` (the shipped from-scratch PPO policies
+  and the held-out numbers recorded when they were exported);
 * ``executors``: ``docs/results/executors.csv`` (wall time of one benchmark configuration per
   executor, written by :mod:`experiments.executor_speed`).
 
@@ -117,11 +119,45 @@ def executors_block() -> str:
     return csv_table(RESULTS / "executors.csv")
 
 
+#: the shipped from-scratch policies (agents.learnable) and their recorded held-out numbers
+LEARNABLE = ROOT / "agents" / "policies" / "learnable"
+#: issue 10's targets, rmse_pct mean / max
+RL_TARGETS = {"WedgeClutchRandom-v0": (5.0, 10.0)}
+
+
+def rl_block(folder: Path = LEARNABLE) -> str:
+    """One row per shipped from-scratch PPO policy, read from its ``policy.json``."""
+    lines = [
+        "| env id | rmse_pct mean / max (20 held-out seeds) | terminations | target mean / max "
+        "| env-steps (all stages) | training wall time | commands | first held-out mean <= 5 % |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for js in sorted(folder.glob("*/policy.json")):
+        m = json.loads(js.read_text())
+        h, stages = m["heldout"], m.get("stages") or [m]
+        first = m.get("first_heldout_mean_le_5pct") or {}
+        steps = m.get("total_env_steps_all_stages", m["total_env_steps"])
+        wall = m.get("wall_s_all_stages", m["wall_s"])
+        tm, tx = RL_TARGETS.get(m["env_id"], (2.0, 5.0))
+        lines.append(
+            f"| {m['env_id']} | {h['rmse_mean']:.2f} / {h['rmse_max']:.2f} | "
+            f"{h['terminations']} | {tm:g} / {tx:g} | {steps / 1e6:.1f} M | "
+            f"{wall / 60:.0f} min | {len(stages)} | "
+            + (
+                f"{first['env_steps'] / 1e6:.2f} M steps, {first['wall_s'] / 60:.1f} min |"
+                if first
+                else "- |"
+            )
+        )
+    return "\n".join(lines)
+
+
 #: generated block name -> its text
 BLOCKS: dict[str, Callable[[], str]] = {
     "benchmark": benchmark_block,
     "speed": speed_block,
     "executors": executors_block,
+    "rl": rl_block,
 }
 
 
