@@ -278,6 +278,21 @@ class CondensedQP:
             self._solver = ca.conic(
                 "mpc_qp", name, {"h": self._H_dm.sparsity(), "a": self._A_dm.sparsity()}, opts
             )
+            self._packed = self._pack(
+                lambda g, lba, uba, z0, lx, la: self._solver(
+                    h=self._H_dm,
+                    a=self._A_dm,
+                    g=g,
+                    lbx=self._lbx_dm,
+                    ubx=self._ubx_dm,
+                    lba=lba,
+                    uba=uba,
+                    x0=z0,
+                    lam_x0=lx,
+                    lam_a0=la,
+                ),
+                "lam_a",
+            )
         else:  # the same QP, as an NLP for IPOPT
             z = ca.SX.sym("z", self.nz)
             g = ca.SX.sym("g", self.nz)
@@ -300,6 +315,35 @@ class CondensedQP:
                 opts["ipopt"]["max_iter"] = int(max_iter)
             nlp = {"x": z, "p": g, "f": f, "g": ca.mtimes(self._A_dm, z)}
             self._solver = ca.nlpsol("mpc_nlp", "ipopt", nlp, opts)
+            self._packed = self._pack(
+                lambda g, lba, uba, z0, lx, la: self._solver(
+                    x0=z0,
+                    p=g,
+                    lbx=self._lbx_dm,
+                    ubx=self._ubx_dm,
+                    lbg=lba,
+                    ubg=uba,
+                    lam_x0=lx,
+                    lam_g0=la,
+                ),
+                "lam_g",
+            )
+
+    def _pack(self, call, lam_key: str) -> ca.Function:
+        """``call`` (the solver on ``g, lba, uba, x0, lam_x0, lam_a0``) as one CasADi function of
+        one stacked vector returning ``[x; lam_x; lam_a]``: each solve then converts a single
+        numpy argument to ``casadi.DM`` (each conversion costs tens of microseconds) instead of
+        six. Same solver, same inputs: the same answer, bit for bit."""
+        nz, na = self.nz, self.A.shape[0]
+        packed = ca.MX.sym("packed", 3 * nz + 3 * na)
+        parts, o = [], 0
+        for n in (nz, na, na, nz, nz, na):
+            parts.append(packed[o : o + n])
+            o += n
+        out = call(*parts)
+        return ca.Function(
+            "packed_solve", [packed], [ca.vertcat(out["x"], out["lam_x"], out[lam_key])]
+        )
 
     # ------------------------------------------------------------------ solving
     def reset(self) -> None:
@@ -381,45 +425,15 @@ class CondensedQP:
         return bool(viol <= FEAS_TOL)
 
     def _call(self, g, lba, uba, z0, lx, la):
+        nz, na = self.nz, self.A.shape[0]
+        packed = np.concatenate([g, lba, uba, z0, lx, la])
         c0 = time.process_time()
         t0 = time.perf_counter()
-        if self.solver_name in QP_SOLVERS:
-            out = self._solver(
-                h=self._H_dm,
-                a=self._A_dm,
-                g=g,
-                lbx=self._lbx_dm,
-                ubx=self._ubx_dm,
-                lba=lba,
-                uba=uba,
-                x0=z0,
-                lam_x0=lx,
-                lam_a0=la,
-            )
-            lam_a = out["lam_a"]
-        else:
-            out = self._solver(
-                x0=z0,
-                p=g,
-                lbx=self._lbx_dm,
-                ubx=self._ubx_dm,
-                lbg=lba,
-                ubg=uba,
-                lam_x0=lx,
-                lam_g0=la,
-            )
-            lam_a = out["lam_g"]
+        out = np.asarray(self._packed(packed)).ravel()
         wall = time.perf_counter() - t0
         cpu = time.process_time() - c0
-        st = self._solver.stats()
-        return (
-            np.asarray(out["x"]).ravel(),
-            np.asarray(out["lam_x"]).ravel(),
-            np.asarray(lam_a).ravel(),
-            st,
-            wall,
-            cpu,
-        )
+        st = self._packed.stats()
+        return out[:nz], out[nz : 2 * nz], out[2 * nz : 2 * nz + na], st, wall, cpu
 
     def predict_output(self, p: np.ndarray, plan: np.ndarray, row: np.ndarray, off: float):
         """Predicted ``row xr_k + off`` for ``k = 1..N`` under ``plan`` (for checks/plots)."""
