@@ -16,7 +16,8 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from .atomic import write_text
+from wedge_env.atomic import write_text
+
 from .checkpoint import save_checkpoint
 from .envs import find_vec_normalize
 from .evaluate import rollout_batch, summarize

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from .atomic import atomic_dir, write_text
+from wedge_env.atomic import atomic_dir, write_text
 
 RUN_JSON = "run.json"
 WEIGHTS = "policy.pt"

@@ -22,7 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from .atomic import atomic_path, write_text
+from wedge_env.atomic import atomic_path, write_text
+
 from .checkpoint import CHECKPOINTS, is_complete, load_run
 from .policy import FORMAT_VERSION, JSON_NAME, NPZ_NAME, load_policy
 

@@ -402,7 +402,7 @@ def start_record(args: argparse.Namespace, cfg: RunConfig) -> dict[str, Any]:
 
 
 def write_record(out: Path, record: dict[str, Any]) -> None:
-    from .atomic import write_text
+    from wedge_env.atomic import write_text
 
     write_text(out / "run.json", json.dumps(record, indent=2, default=str))
 

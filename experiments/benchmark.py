@@ -46,7 +46,8 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from .atomic import write_text_atomic
+from wedge_env.atomic import write_text as write_text_atomic
+
 from .controllers import (  # noqa: F401  (re-exported: the benchmark's public names)
     CONTROLLERS,
     DEFAULT_CONTROLLERS,

@@ -199,7 +199,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{args.readme}: generated blocks up to date")
         return 0
     if changed:
-        from .atomic import write_text_atomic
+        from wedge_env.atomic import write_text as write_text_atomic
 
         write_text_atomic(args.readme, new)
     print(f"{args.readme}: rewrote {', '.join(changed) or 'nothing (up to date)'}")

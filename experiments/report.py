@@ -237,7 +237,7 @@ def success_cells(results: Sequence[Result], cfg: Any) -> list[dict[str, Any]]:
 
 def write_csv(path: Path, rows: Sequence[dict[str, Any]]) -> None:
     """Rows as CSV (floats as repr: ``inf`` stays ``inf``), written atomically."""
-    from .atomic import write_atomic
+    from wedge_env.atomic import write_atomic
 
     def write(tmp: Path) -> None:
         with tmp.open("w", newline="") as f:

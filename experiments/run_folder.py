@@ -19,7 +19,9 @@ from typing import Any
 
 import numpy as np
 
-from .atomic import write_atomic, write_text_atomic
+from wedge_env.atomic import write_atomic
+from wedge_env.atomic import write_text as write_text_atomic
+
 from .runner import Result, Task, TaskResult, Trace
 
 META = "benchmark_meta.json"

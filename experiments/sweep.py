@@ -28,7 +28,8 @@ from typing import Any
 
 import numpy as np
 
-from .atomic import write_text_atomic
+from wedge_env.atomic import write_text as write_text_atomic
+
 from .executors import EXECUTORS, ExecutorUnavailable, execute, import_ray
 from .report import write_csv
 

@@ -1,34 +1,43 @@
-"""Atomic output: a file or a directory appears complete or not at all (temporary + rename)."""
+"""Atomic output for every writer of the project (run folders, benchmark results, exported
+policies): a file or a directory appears complete or not at all (temporary beside it + rename).
+Standard library only; nothing in :mod:`wedge_env` imports it at start-up."""
 
 from __future__ import annotations
 
 import contextlib
 import os
 import shutil
-from collections.abc import Iterator
+import tempfile
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 
 @contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
-    """Yields a temporary path beside ``path``; renamed onto ``path`` if the block succeeds."""
+    """Yields a fresh temporary file path beside ``path`` (its folder is created); renamed onto
+    ``path`` if the block succeeds, removed otherwise."""
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    tmp = Path(name)
     try:
         yield tmp
         os.replace(tmp, path)
     finally:
-        if tmp.is_dir():
-            shutil.rmtree(tmp, ignore_errors=True)
-        else:
-            tmp.unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
+
+
+def write_atomic(path: str | Path, write: Callable[[Path], None]) -> Path:
+    """``write(tmp)`` into a temporary file beside ``path``, then rename it to ``path``."""
+    with atomic_path(path) as tmp:
+        write(tmp)
+    return Path(path)
 
 
 def write_text(path: str | Path, text: str) -> Path:
     """Write ``text`` to ``path`` atomically."""
-    with atomic_path(path) as tmp:
-        tmp.write_text(text)
-    return Path(path)
+    return write_atomic(path, lambda tmp: tmp.write_text(text))
 
 
 @contextlib.contextmanager
