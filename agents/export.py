@@ -1,8 +1,9 @@
-"""Export a trained SB3 PPO model + its VecNormalize statistics to a numpy policy directory.
+"""Export a trained SB3 / sb3-contrib model (PPO, SAC, TQC, RecurrentPPO) + its VecNormalize
+statistics to a numpy policy directory.
 
 ``python -m agents.export RUN_DIR --out agents/policies/WedgeClutch-v0 [--which best_rmse]``
 
-Reads a checkpoint of a complete PPO training run (:mod:`agents.train` output) from its safe
+Reads a checkpoint of a complete training run (:mod:`agents.train` output) from its safe
 files (:mod:`agents.checkpoint`: ``policy.pt`` read with ``torch.load(weights_only=True)``,
 ``vecnormalize.json``); SB3's pickle files (``model.zip``, ``vecnormalize.pkl``, which can run
 code when read) only with ``--trust-pickle``. The exported ``policy.json`` + ``policy.npz`` are
@@ -33,31 +34,67 @@ N_TEST_EPISODES = 20
 _ACT_NAMES = {"Tanh": "tanh", "ReLU": "relu", "ELU": "elu", "LeakyReLU": "leaky_relu"}
 
 
-def actor_arrays(model) -> tuple[list[np.ndarray], list[np.ndarray], str]:
-    """Weights, biases (action head last) and activation of an SB3 MlpPolicy actor."""
-    from stable_baselines3.common.torch_layers import FlattenExtractor
+def _linear_stack(seq, where: str) -> tuple[list[np.ndarray], list[np.ndarray], set[str]]:
+    """Weights, biases and activation names of an ``nn.Sequential`` of Linear + activations."""
     from torch import nn
 
-    policy = model.policy
-    if not isinstance(policy.pi_features_extractor, FlattenExtractor):
-        raise ValueError("only MlpPolicy with the flatten features extractor can be exported")
-    if getattr(policy, "squash_output", False):
-        raise ValueError("squashed (tanh) outputs are not supported by the numpy policy")
     ws, bs, acts = [], [], set()
-    for m in policy.mlp_extractor.policy_net:
+    for m in seq:
         if isinstance(m, nn.Linear):
             ws.append(m.weight.detach().cpu().numpy().astype(np.float32))
             bs.append(m.bias.detach().cpu().numpy().astype(np.float32))
         elif type(m).__name__ in _ACT_NAMES:
             acts.add(_ACT_NAMES[type(m).__name__])
         else:
-            raise ValueError(f"unsupported layer {m!r} in the actor")
-    head = policy.action_net
+            raise ValueError(f"unsupported layer {m!r} in the {where}")
+    return ws, bs, acts
+
+
+def actor_arrays(model) -> dict[str, Any]:
+    """The deterministic actor of an SB3 / sb3-contrib model as plain arrays.
+
+    ``weights``/``biases`` (action head last), ``activation``, ``output`` (``"identity"``: the
+    Gaussian mean of PPO / RecurrentPPO, clipped to [-1, 1]; ``"tanh"``: the squashed mean of
+    SAC / TQC) and ``lstm`` (RecurrentPPO's actor LSTM as ``W_ih, W_hh, b_ih, b_hh`` in PyTorch's
+    gate order i, f, g, o; ``None`` otherwise)."""
+    from stable_baselines3.common.torch_layers import FlattenExtractor
+
+    policy = model.policy
+    lstm = None
+    if hasattr(policy, "actor") and hasattr(policy.actor, "latent_pi"):  # SAC, TQC
+        actor = policy.actor
+        if not isinstance(actor.features_extractor, FlattenExtractor):
+            raise ValueError("only MlpPolicy with the flatten features extractor can be exported")
+        if getattr(actor, "use_sde", False):
+            raise ValueError("gSDE actors (use_sde=True) are not supported by the numpy policy")
+        ws, bs, acts = _linear_stack(actor.latent_pi, "actor")
+        head, output = actor.mu, "tanh"
+    else:  # PPO, RecurrentPPO
+        if not isinstance(policy.pi_features_extractor, FlattenExtractor):
+            raise ValueError("only MlpPolicy with the flatten features extractor can be exported")
+        if getattr(policy, "squash_output", False):
+            raise ValueError("squashed (tanh) PPO outputs are not supported by the numpy policy")
+        if hasattr(policy, "lstm_actor"):
+            net = policy.lstm_actor
+            if net.num_layers != 1 or net.bidirectional or getattr(net, "proj_size", 0):
+                raise ValueError("only a one-layer, one-directional LSTM can be exported")
+            lstm = {
+                k: getattr(net, f"{k}_l0").detach().cpu().numpy().astype(np.float32)
+                for k in ("weight_ih", "weight_hh", "bias_ih", "bias_hh")
+            }
+        ws, bs, acts = _linear_stack(policy.mlp_extractor.policy_net, "actor")
+        head, output = policy.action_net, "identity"
     ws.append(head.weight.detach().cpu().numpy().astype(np.float32))
     bs.append(head.bias.detach().cpu().numpy().astype(np.float32))
     if len(acts) > 1:
         raise ValueError(f"mixed activations {acts} are not supported")
-    return ws, bs, acts.pop() if acts else "tanh"
+    return {
+        "weights": ws,
+        "biases": bs,
+        "activation": acts.pop() if acts else "tanh",
+        "output": output,
+        "lstm": lstm,
+    }
 
 
 def export_policy(
@@ -66,10 +103,14 @@ def export_policy(
     """Write ``policy.npz`` (weights, obs mean/var) and ``policy.json`` (``meta`` + layout)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    ws, bs, act = actor_arrays(model)
+    actor = actor_arrays(model)
+    ws, bs, act = actor["weights"], actor["biases"], actor["activation"]
     rms = vecnorm.obs_rms
     arrays = {f"W{i}": w for i, w in enumerate(ws)}
     arrays.update({f"b{i}": b for i, b in enumerate(bs)})
+    lstm = actor["lstm"]
+    if lstm is not None:
+        arrays.update({f"lstm_{k}": v for k, v in lstm.items()})
     arrays["obs_mean"] = np.asarray(rms.mean, dtype=np.float64)
     arrays["obs_var"] = np.asarray(rms.var, dtype=np.float64)
     with atomic_path(out / NPZ_NAME) as tmp, open(tmp, "wb") as fh:
@@ -78,12 +119,19 @@ def export_policy(
         "format_version": FORMAT_VERSION,
         **meta,
         "architecture": [int(w.shape[0]) for w in ws[:-1]],
-        "input_dim": int(ws[0].shape[1]),
+        "input_dim": int(ws[0].shape[1]) if lstm is None else int(lstm["weight_ih"].shape[1]),
         "n_layers": len(ws),
         "activation": act,
+        "output": actor["output"],
+        "lstm_hidden": None if lstm is None else int(lstm["weight_hh"].shape[1]),
         "action_mode": "direct",
-        "action": "deterministic mean of the Gaussian policy, clipped to [-1, 1]; "
-        "current = max_current * action",
+        "action": (
+            "deterministic mean of the Gaussian policy, clipped to [-1, 1]"
+            if actor["output"] == "identity"
+            else "tanh of the mean of the squashed Gaussian policy (SAC / TQC)"
+        )
+        + ("; after a one-layer LSTM (state reset at each episode)" if lstm is not None else "")
+        + "; current = max_current * action",
         "prior": None,
         "frame_stack": int(frame_stack),
         "obs_normalization": {
@@ -167,8 +215,9 @@ def export_run(
     notes: str = "",
     trust_pickle: bool = False,
 ) -> dict[str, Any]:
-    """Export a complete PPO run's checkpoint and (optionally) evaluate it; returns the metadata
-    written. ``ValueError`` for an unfinished run, another algorithm or unsafe files."""
+    """Export a complete run's checkpoint (PPO, SAC, TQC or RecurrentPPO) and (optionally)
+    evaluate it; returns the metadata written. ``ValueError`` for an unfinished run or unsafe
+    files."""
     import stable_baselines3
     import torch
 
@@ -180,14 +229,16 @@ def export_run(
             f"{run_dir}: run status {record.get('status')!r}, not 'complete' (an interrupted "
             "or running training): nothing exported"
         )
-    if record.get("algo", "ppo") != "ppo":
-        raise ValueError(f"{run_dir}: only PPO runs can be exported, got {record['algo']!r}")
+    from .algos import get_algo
+
+    algo = get_algo(record.get("algo", "ppo"))
     model, vn, rec = load_run(run_dir, which, trust_pickle=trust_pickle)
     meta = {
         "env_id": rec["env_id"],
         "env_kwargs": rec.get("env_kwargs") or {},
         "prior": rec.get("prior"),
-        "algorithm": "PPO (stable-baselines3)",
+        "algo": algo.name,
+        "algorithm": f"{algo.cls} ({algo.module.replace('_', '-')})",
         "checkpoint": which,
         "notes": notes,
         "training_command": rec["command"],

@@ -61,6 +61,10 @@ class PolicySpec:
     activation: str
     prior: Any = None
     source: str = ""
+    #: ``"identity"`` (Gaussian mean, PPO) or ``"tanh"`` (squashed mean, SAC / TQC)
+    output: str = "identity"
+    #: RecurrentPPO's actor LSTM ``(W_ih, W_hh, b_ih, b_hh)`` (gate order i, f, g, o) or None
+    lstm: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
 
     @property
     def obs_dim(self) -> int:
@@ -98,6 +102,7 @@ class PolicyController:
         self._act = ACTIVATION_FUNCS[self.spec.activation]
         self._stack = np.zeros(self.spec.frame_stack * self.spec.obs_dim)
         self.last_stats: dict[str, Any] = {}
+        self.reset()
 
     @property
     def env_id(self) -> str:
@@ -106,6 +111,10 @@ class PolicyController:
     def reset(self, seed: int | None = None) -> None:
         self._stack[:] = 0.0
         self._fresh = True
+        if self.spec.lstm is not None:
+            hidden = self.spec.lstm[1].shape[1]
+            self._h = np.zeros(hidden)
+            self._c = np.zeros(hidden)
 
     def normalize(self, observation: np.ndarray) -> np.ndarray:
         """The observation normalised and clipped as ``VecNormalize`` does (float64)."""
@@ -114,14 +123,26 @@ class PolicyController:
         return np.clip(z, -c, c)
 
     def forward(self, x: np.ndarray) -> np.ndarray:
-        """Mean action (unclipped) of normalised, stacked observations ``(..., in_dim)``."""
+        """Mean action (unclipped; tanh-squashed for SAC / TQC) of normalised, stacked
+        observations ``(..., in_dim)`` (after the LSTM for a recurrent policy, whose state
+        :meth:`act` carries)."""
         h = x
         n = len(self.spec.weights)
         for i, (w, b) in enumerate(zip(self.spec.weights, self.spec.biases, strict=True)):
             h = h @ w.T + b
             if i < n - 1:
                 h = self._act(h)
-        return h
+        return np.tanh(h) if self.spec.output == "tanh" else h
+
+    def _lstm_step(self, x: np.ndarray) -> np.ndarray:
+        """One step of the actor LSTM (PyTorch's equations); returns the new hidden state."""
+        w_ih, w_hh, b_ih, b_hh = self.spec.lstm
+        g = w_ih @ x + b_ih + w_hh @ self._h + b_hh
+        i, f, c, o = np.split(g, 4)
+        sig = lambda v: 0.5 * (1.0 + np.tanh(0.5 * v))  # noqa: E731  (the logistic function)
+        self._c = sig(f) * self._c + sig(i) * np.tanh(c)
+        self._h = sig(o) * np.tanh(self._c)
+        return self._h
 
     def act(self, observation: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
         z = self.normalize(observation)
@@ -135,6 +156,8 @@ class PolicyController:
         else:
             x = z
         self._fresh = False
+        if self.spec.lstm is not None:
+            x = self._lstm_step(x)
         a = np.clip(self.forward(x), -1.0, 1.0)
         if self.spec.prior is not None:
             from .prior import residual_action
@@ -143,17 +166,21 @@ class PolicyController:
         return a.astype(np.float32)
 
 
-#: shipped policy variants besides the default (residual) ones: sub-directories of
-#: :data:`POLICY_ROOT` holding one directory per env id ("plain": plain PPO, no physics prior)
-VARIANTS = ("plain",)
+#: shipped policy variants: sub-directories of :data:`POLICY_ROOT` holding one directory per
+#: env id. From scratch (nothing but the env's observation): ``plain`` (PPO), ``sac``, ``tqc``,
+#: ``recurrentppo``, ``ppo-1ms`` (PPO on the 1 ms -v0 design, which does not learn the task);
+#: ``residual``: PPO residual on a physics prior (:mod:`agents.prior`; NOT from scratch)
+VARIANTS = ("plain", "sac", "tqc", "recurrentppo", "ppo-1ms", "residual")
+#: the variant of a bare env id (``load_policy("WedgeClutch-v1")``)
+DEFAULT_VARIANT = "plain"
 
 
 def resolve_policy_dir(path_or_env_id: str | Path, variant: str | None = None) -> Path:
-    """A shipped env id (``"WedgeClutch-v0"``), a shipped variant (``"plain/WedgeClutch-v0"``, or
-    the env id with ``variant="plain"``), a policy directory or a ``policy.json`` path."""
+    """A shipped ``"<variant>/<env-id>"`` (``"plain/WedgeClutch-v1"``, ``"sac/WedgeClutch-v1"``,
+    ...), a bare env id (the ``plain`` variant), an env id with ``variant=...``, a policy
+    directory or a ``policy.json`` path."""
     if variant is not None:
-        if variant not in VARIANTS:
-            raise ValueError(f"variant must be one of {VARIANTS} or None, got {variant!r}")
+        _check_variant(variant)
         path_or_env_id = f"{variant}/{path_or_env_id}"
     p = Path(path_or_env_id)
     if p.name == JSON_NAME or p.name == NPZ_NAME:
@@ -161,24 +188,30 @@ def resolve_policy_dir(path_or_env_id: str | Path, variant: str | None = None) -
     if p.is_dir() and variant is None:
         return p
     name = str(path_or_env_id)
-    shipped = POLICY_ROOT / name
     head, sep, tail = name.partition("/")
-    if (not sep or (head in VARIANTS and "/" not in tail)) and shipped.is_dir():
+    if not sep:
+        head, tail = DEFAULT_VARIANT, name
+    shipped = POLICY_ROOT / head / tail
+    if head in VARIANTS and tail and "/" not in tail and shipped.is_dir():
         return shipped
+    listing = "; ".join(f"{v}: {shipped_policies(v)}" for v in VARIANTS if shipped_policies(v))
     raise FileNotFoundError(
-        f"no policy at {name!r} (not a directory, policy.json, or shipped env id; "
-        f"shipped: {shipped_policies()}, plain: {shipped_policies('plain')})"
+        f"no policy at {name!r} (not a directory, policy.json, or shipped '<variant>/<env-id>'; "
+        f"shipped: {listing})"
     )
 
 
+def _check_variant(variant: str) -> None:
+    if variant not in VARIANTS:
+        raise ValueError(f"variant must be one of {VARIANTS} or None, got {variant!r}")
+
+
 def shipped_policies(variant: str | None = None) -> list[str]:
-    """Env ids with a shipped policy (``variant=None``: the default residual ones; ``"plain"``:
-    the plain PPO ones under ``policies/plain/``)."""
-    root = POLICY_ROOT
-    if variant is not None:
-        if variant not in VARIANTS:
-            raise ValueError(f"variant must be one of {VARIANTS} or None, got {variant!r}")
-        root = POLICY_ROOT / variant
+    """Env ids with a shipped policy of ``variant`` (``None``: :data:`DEFAULT_VARIANT`, the
+    from-scratch PPO ones under ``policies/plain/``)."""
+    variant = DEFAULT_VARIANT if variant is None else variant
+    _check_variant(variant)
+    root = POLICY_ROOT / variant
     if not root.is_dir():
         return []
     return sorted(d.name for d in root.iterdir() if (d / JSON_NAME).is_file())
@@ -190,6 +223,11 @@ MAX_NPZ_BYTES = 64 << 20
 MAX_ARRAY_BYTES = 16 << 20
 MAX_LAYERS = 64
 MAX_FRAME_STACK = 64
+MAX_LSTM_HIDDEN = 4096
+#: policy outputs: the Gaussian mean (PPO, RecurrentPPO) or its tanh (SAC, TQC)
+OUTPUTS = ("identity", "tanh")
+#: the LSTM arrays of a recurrent policy (``lstm_<name>`` in the npz; PyTorch's names)
+LSTM_ARRAYS = ("weight_ih", "weight_hh", "bias_ih", "bias_hh")
 _ENV_ID = re.compile(r"^[A-Za-z0-9_.:/-]+-v[0-9]+$")
 
 
@@ -277,6 +315,11 @@ def _check_meta(meta: dict[str, Any], jpath: Path) -> tuple[int, int, str, str]:
         raise ValueError(f"{jpath}: unknown action_mode {mode!r}")
     frame_stack = _int_field(meta, "frame_stack", jpath, MAX_FRAME_STACK)
     n_layers = _int_field(meta, "n_layers", jpath, MAX_LAYERS)
+    output = meta.get("output", "identity")
+    if not isinstance(output, str) or output not in OUTPUTS:
+        raise ValueError(f"{jpath}: field 'output' must be one of {OUTPUTS}, got {output!r}")
+    if meta.get("lstm_hidden") is not None:
+        _int_field(meta, "lstm_hidden", jpath, MAX_LSTM_HIDDEN)
     return frame_stack, n_layers, activation, mode
 
 
@@ -303,6 +346,9 @@ def load_policy_spec(path_or_env_id: str | Path, variant: str | None = None) -> 
         except (ValueError, TypeError) as exc:
             raise ValueError(f"{jpath}: field 'prior': {exc}") from exc
     names = [f"{p}{i}" for i in range(n_layers) for p in ("W", "b")] + ["obs_mean", "obs_var"]
+    hidden = meta.get("lstm_hidden")
+    if hidden is not None:
+        names += [f"lstm_{k}" for k in LSTM_ARRAYS]
     arrays = {k: a.astype(np.float64) for k, a in _read_npz(npath, names).items()}
     weights = [arrays[f"W{i}"] for i in range(n_layers)]
     biases = [arrays[f"b{i}"] for i in range(n_layers)]
@@ -310,6 +356,13 @@ def load_policy_spec(path_or_env_id: str | Path, variant: str | None = None) -> 
     if mean.ndim != 1 or mean.shape[0] < 1 or var.shape != mean.shape or np.any(var < 0):
         raise ValueError(f"corrupt policy weights file {npath}: bad obs_mean/obs_var")
     width = frame_stack * mean.shape[0]
+    lstm = None
+    if hidden is not None:
+        lstm = tuple(arrays[f"lstm_{k}"] for k in LSTM_ARRAYS)
+        shapes = ((4 * hidden, width), (4 * hidden, hidden), (4 * hidden,), (4 * hidden,))
+        if tuple(a.shape for a in lstm) != shapes:
+            raise ValueError(f"corrupt policy weights file {npath}: LSTM arrays shape mismatch")
+        width = hidden
     for i, (w, b) in enumerate(zip(weights, biases, strict=True)):
         if w.ndim != 2 or b.shape != (w.shape[0],) or w.shape[1] != width:
             raise ValueError(f"corrupt policy weights file {npath}: layer {i} shape mismatch")
@@ -328,15 +381,18 @@ def load_policy_spec(path_or_env_id: str | Path, variant: str | None = None) -> 
         activation=activation,
         prior=prior,
         source=str(d),
+        output=meta.get("output", "identity"),
+        lstm=lstm,
     )
 
 
 def load_policy(path_or_env_id: str | Path, variant: str | None = None) -> PolicyController:
     """A :class:`PolicyController` from a policy directory, ``policy.json`` or shipped env id.
 
-    ``load_policy("WedgeClutch-v0")`` is the shipped residual policy (PPO on a physics prior);
-    ``load_policy("plain/WedgeClutch-v0")`` or ``load_policy("WedgeClutch-v0", variant="plain")``
-    the shipped plain PPO policy (no prior)."""
+    ``load_policy("plain/WedgeClutch-v1")`` (or ``load_policy("WedgeClutch-v1")``) is the
+    shipped from-scratch PPO policy of that id, ``load_policy("sac/WedgeClutch-v1")`` the SAC
+    one (see :data:`VARIANTS`), ``load_policy("residual/WedgeClutch-v0")`` the PPO residual on a
+    physics prior."""
     return PolicyController(load_policy_spec(path_or_env_id, variant))
 
 

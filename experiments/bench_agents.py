@@ -134,8 +134,8 @@ def main(argv: list[str] | None = None) -> str:
         "|---|---|---|---|---|---|",
     ]
     metas = {}
-    for env_id in shipped_policies():
-        meta = json.loads((POLICY_ROOT / env_id / "policy.json").read_text())
+    for env_id in shipped_policies("residual"):
+        meta = json.loads((POLICY_ROOT / "residual" / env_id / "policy.json").read_text())
         metas[env_id] = meta
         hit = time_to_target(meta)
         cell = f"{hit[0]:.0f} | {hit[1]}" if hit else "not reached | -"
@@ -148,7 +148,7 @@ def main(argv: list[str] | None = None) -> str:
     for env_id in metas:
         runs = dict(item.split("=", 1) for item in args.run)
         run_dir = Path(runs[env_id]) if env_id in runs else None
-        r = inference_us(POLICY_ROOT / env_id, run_dir)
+        r = inference_us(POLICY_ROOT / "residual" / env_id, run_dir)
         sb3 = f"{r['sb3_us']:.0f}" if "sb3_us" in r else "(no run dir)"
         lines.append(f"| {env_id} | {r['numpy_us']:.1f} | {sb3} |")
     lines += ["", "## Notes", ""]

@@ -127,8 +127,10 @@ def _mpc_oracle(b: Build) -> Controller:
     return _import_mpc().MPCController.make(information="oracle", params=None, **b.limits)
 
 
-#: the plain (from-scratch, no prior) PPO policies: agents/policies/plain/<env-id>/
-PLAIN_PREFIX = "plain/"
+#: the 1 ms from-scratch PPO policies of the -v0 design: agents/policies/ppo-1ms/<env-id>/
+PPO_1MS_PREFIX = "ppo-1ms/"
+#: the residual PPO policies on a physics prior: agents/policies/residual/<env-id>/
+RESIDUAL_PREFIX = "residual/"
 
 
 def _matches_id(sc: Scenario) -> bool:
@@ -144,10 +146,9 @@ def residual_policy_for(sc: Scenario) -> str:
     from agents import shipped_policies
 
     if sc.ppo_policy is not None:
-        return sc.ppo_policy
-    if sc.randomized:
-        return RANDOM_POLICY
-    return sc.env_id if _matches_id(sc) and sc.env_id in shipped_policies() else RANDOM_POLICY
+        return RESIDUAL_PREFIX + sc.ppo_policy
+    own = _matches_id(sc) and sc.env_id in shipped_policies("residual")
+    return RESIDUAL_PREFIX + (sc.env_id if own else RANDOM_POLICY)
 
 
 def plain_policy_for(sc: Scenario) -> str:
@@ -157,11 +158,11 @@ def plain_policy_for(sc: Scenario) -> str:
 
     if _matches_id(sc):
         try:
-            resolve_policy_dir(PLAIN_PREFIX + sc.env_id)
-            return PLAIN_PREFIX + sc.env_id
+            resolve_policy_dir(PPO_1MS_PREFIX + sc.env_id)
+            return PPO_1MS_PREFIX + sc.env_id
         except (FileNotFoundError, ValueError):
             pass
-    return PLAIN_PREFIX + "WedgeClutch-v0"
+    return PPO_1MS_PREFIX + "WedgeClutch-v0"
 
 
 def learnable_policy_for(sc: Scenario) -> str:
@@ -287,7 +288,7 @@ def _specs() -> dict[str, ControllerSpec]:
             s,
             n,
             "PPO from scratch on the raw 1 ms observation and reward of the v0 env (the earlier "
-            "design, agents/policies/plain): the policy of the scenario's id where one is "
+            "design, agents/policies/ppo-1ms): the policy of the scenario's id where one is "
             "shipped, else the 10 deg one",
         ),
         ControllerSpec(

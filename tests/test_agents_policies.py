@@ -1,4 +1,5 @@
-"""The shipped PPO policies on 20 held-out episodes each (seeds never used in training)."""
+"""The shipped 1 ms PPO policies (the residual ones on a physics prior, ``residual/<id>``, and the
+from-scratch 1 ms ones, ``ppo-1ms/<id>``) on held-out episodes (seeds never used in training)."""
 
 from __future__ import annotations
 
@@ -22,12 +23,12 @@ SEEDS = [SEED_BLOCKS["test"] + i for i in range(N_EPISODES)]
 
 @functools.cache
 def _evaluate(env_id: str):
-    ctrl = load_policy(env_id)
+    ctrl = load_policy(f"residual/{env_id}")
     return ctrl, *evaluate_controller(ctrl, env_id, SEEDS, ctrl.spec.env_kwargs)
 
 
 def test_required_policies_are_shipped():
-    assert set(REQUIRED) <= set(shipped_policies())
+    assert set(REQUIRED) <= set(shipped_policies("residual"))
 
 
 @pytest.mark.parametrize("env_id", REQUIRED)
@@ -67,13 +68,13 @@ def test_shipped_random_policy_tracks():
 
 def test_shipped_policies_say_what_they_are():
     for env_id in REQUIRED:
-        meta = load_policy(env_id).spec.meta
+        meta = load_policy(f"residual/{env_id}").spec.meta
         assert meta["action_mode"] == "residual_prior" and "RESIDUAL" in meta["action"]
         if meta["prior"].get("k_p"):
             assert "PD controller plus feedforward" in meta["action"]
 
 
-# ---------------------------------------------------------------- plain PPO (no physics prior)
+# ------------------------------------------------ PPO from scratch at 1 ms (the v0 design)
 PLAIN_ENVS = ("WedgeClutch-v0", "WedgeClutchUnstable-v0")
 #: held-out seeds for the plain policies (the first of the stored 20-episode block)
 PLAIN_SEEDS = SEEDS[:5]
@@ -86,11 +87,10 @@ PLAIN_RMSE_BOUNDS = {"WedgeClutch-v0": (20.0, 25.0), "WedgeClutchUnstable-v0": (
 
 @pytest.mark.parametrize("env_id", PLAIN_ENVS)
 def test_plain_policy_loads_by_name_and_variant(env_id):
-    assert env_id in shipped_policies("plain")
-    assert "plain" not in shipped_policies()  # the default list is unchanged
-    a = load_policy(f"plain/{env_id}")
-    b = load_policy(env_id, variant="plain")
-    assert a.spec.source == b.spec.source != load_policy(env_id).spec.source
+    assert env_id in shipped_policies("ppo-1ms")
+    a = load_policy(f"ppo-1ms/{env_id}")
+    b = load_policy(env_id, variant="ppo-1ms")
+    assert a.spec.source == b.spec.source != load_policy(f"residual/{env_id}").spec.source
     meta = a.spec.meta
     assert meta["env_id"] == env_id
     assert meta["action_mode"] == "direct" and meta["prior"] is None and a.spec.prior is None
@@ -102,11 +102,13 @@ def test_plain_policy_loader_errors():
         load_policy("WedgeClutch-v0", variant="no-such-variant")
     with pytest.raises(FileNotFoundError, match="no policy"):
         load_policy("plain/NoSuchEnv-v0")
+    with pytest.raises(FileNotFoundError, match="no policy"):
+        load_policy("no-such-variant/WedgeClutch-v0")
 
 
 @pytest.mark.parametrize("env_id", PLAIN_ENVS)
 def test_plain_policy_on_held_out_seeds(env_id):
-    ctrl = load_policy(env_id, variant="plain")
+    ctrl = load_policy(env_id, variant="ppo-1ms")
     lo, hi = ctrl.spec.meta["train_seeds"]
     assert hi < MAX_TRAIN_SEED and min(PLAIN_SEEDS) > hi >= lo
     summary, metrics = evaluate_controller(ctrl, env_id, PLAIN_SEEDS, ctrl.spec.env_kwargs)

@@ -29,7 +29,7 @@ def _shipped(env_id: str) -> bool:
     try:
         import agents
 
-        return env_id in agents.shipped_policies()
+        return env_id in agents.shipped_policies("residual")
     except Exception:
         return False
 

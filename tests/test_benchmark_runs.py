@@ -93,10 +93,10 @@ def test_policy_choice_follows_the_geometry():
     if not importlib.util.find_spec("agents"):
         pytest.skip("agents not installed")
     sc = bm.SCENARIOS
-    assert reg.residual_policy_for(sc["alpha=6.5"]) == "WedgeClutchUnstable-v0"
-    assert reg.residual_policy_for(sc["alpha=7.3"]) == "WedgeClutchRandom-v0"
-    assert reg.plain_policy_for(sc["alpha=6.5"]) == "plain/WedgeClutchUnstable-v0"
-    assert reg.plain_policy_for(sc["random"]) == "plain/WedgeClutch-v0"
+    assert reg.residual_policy_for(sc["alpha=6.5"]) == "residual/WedgeClutchUnstable-v0"
+    assert reg.residual_policy_for(sc["alpha=7.3"]) == "residual/WedgeClutchRandom-v0"
+    assert reg.plain_policy_for(sc["alpha=6.5"]) == "ppo-1ms/WedgeClutchUnstable-v0"
+    assert reg.plain_policy_for(sc["random"]) == "ppo-1ms/WedgeClutch-v0"
     assert reg.learnable_policy_for(sc["alpha=6.5"]) == "WedgeClutchUnstable-v0"
     assert reg.learnable_policy_for(sc["alpha=10"]) == "WedgeClutch-v0"
     assert reg.learnable_policy_for(sc["alpha=7.3"]) == "WedgeClutchRandom-v0"

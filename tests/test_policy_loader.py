@@ -12,7 +12,7 @@ import pytest
 
 from agents.policy import JSON_NAME, MAX_ARRAY_BYTES, NPZ_NAME, POLICY_ROOT, load_policy
 
-SHIPPED = POLICY_ROOT / "plain" / "WedgeClutch-v0"
+SHIPPED = POLICY_ROOT / "ppo-1ms" / "WedgeClutch-v0"
 
 
 @pytest.fixture

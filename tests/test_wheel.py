@@ -25,12 +25,12 @@ from pathlib import Path
 import numpy as np
 import agents, wedge_env
 from agents import load_policy, shipped_policies
-from agents.policy import POLICY_ROOT
+from agents.policy import POLICY_ROOT, VARIANTS
 root = Path(sys.argv[1]).resolve()
 loaded = []
-for variant in (None, "plain"):
+for variant in VARIANTS:
     for env_id in shipped_policies(variant):
-        name = env_id if variant is None else f"{variant}/{env_id}"
+        name = f"{variant}/{env_id}"
         ctrl = load_policy(name)
         a = ctrl.act(np.zeros(ctrl.spec.obs_dim))
         assert np.isfinite(a).all(), name
@@ -99,5 +99,5 @@ def test_wheel_installs_outside_the_repo_with_every_shipped_policy(tmp_path):
     for key in ("agents", "wedge_env", "policy_root"):
         assert Path(info[key]).is_relative_to(venv), info
     n_shipped = len([p for p in shipped if p.endswith("policy.json")])
-    assert len(info["loaded"]) == n_shipped and "plain/WedgeClutch-v0" in info["loaded"]
+    assert len(info["loaded"]) == n_shipped and "ppo-1ms/WedgeClutch-v0" in info["loaded"]
     assert "learnable/WedgeClutch-v0" in info["loaded"]
