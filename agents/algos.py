@@ -9,10 +9,11 @@ tqc            ``sb3_contrib.TQC``                         MlpPolicy     off-pol
 recurrentppo   ``sb3_contrib.RecurrentPPO``                MlpLstmPolicy on-policy
 =============  ==========================================  ============  ==========
 
-Constructor arguments (:func:`algo_kwargs`): PPO and RecurrentPPO take the yml entry's PPO keys
-(``agents.hyperparams.ppo_kwargs``). The yml is tuned for PPO, so SAC and TQC take only what is
-a property of the task (``gamma``, a list ``net_arch``, ``activation_fn``) and SB3's defaults for
-the rest; ``--hyperparams key=value`` sets any other constructor argument of the chosen class.
+Constructor arguments (:func:`algo_kwargs`): from the algorithm's own rl-zoo3 file
+``agents/hyperparams/<algo>.yml`` where it has an entry for the env id (every key of it). Else
+from ``ppo.yml``: RecurrentPPO takes its PPO keys; that file is tuned for PPO, so SAC and TQC take
+only what is a property of the task (``gamma``, a list ``net_arch``, ``activation_fn``) and SB3's
+defaults for the rest, and ``--hyperparams key=value`` sets any other constructor argument.
 """
 
 from __future__ import annotations
@@ -83,11 +84,19 @@ def policy_name(algo: Algo, hp: dict[str, Any]) -> str:
     return name
 
 
-def algo_kwargs(algo: Algo, hp: dict[str, Any], extra: dict[str, Any] | None = None) -> dict:
-    """Constructor arguments of ``algo`` from a hyperparameter entry ``hp`` plus ``extra``."""
-    from .hyperparams import ppo_kwargs
+def algo_kwargs(
+    algo: Algo, hp: dict[str, Any], extra: dict[str, Any] | None = None, own_file: bool = False
+) -> dict:
+    """Constructor arguments of ``algo`` from a hyperparameter entry ``hp`` plus ``extra``;
+    ``own_file``: ``hp`` comes from the algorithm's own yml (all its keys are used), else from
+    the PPO-tuned ``ppo.yml`` (module docstring)."""
+    from . import hyperparams
 
-    kw = ppo_kwargs(hp)
+    if own_file:
+        kw = hyperparams.algo_kwargs(hp, algo.name)
+        kw.update(extra or {})
+        return kw
+    kw = hyperparams.ppo_kwargs(hp)
     if not algo.on_policy:
         pk = kw.get("policy_kwargs", {})
         kept = {k: pk[k] for k in ("activation_fn",) if k in pk}
@@ -102,7 +111,9 @@ def algo_kwargs(algo: Algo, hp: dict[str, Any], extra: dict[str, Any] | None = N
     return kw
 
 
-def split_overrides(algo: Algo, items: list[str]) -> tuple[list[str], dict[str, Any]]:
+def split_overrides(
+    algo: Algo, items: list[str], own_file: bool = False
+) -> tuple[list[str], dict[str, Any]]:
     """``--hyperparams`` items -> (items for the yml entry, constructor arguments of ``algo``).
 
     For PPO every item goes to the yml entry (as before the registry). For the other algorithms
@@ -110,7 +121,7 @@ def split_overrides(algo: Algo, items: list[str]) -> tuple[list[str], dict[str, 
     constructor argument; the rest (``n_envs``, ``normalize``, ...) go to the entry."""
     from .hyperparams import parse_value
 
-    if algo.name == "ppo":
+    if algo.name == "ppo" or own_file:
         return list(items), {}
     args = algo.arguments()
     own, extra = [], {}

@@ -69,9 +69,11 @@ class TrackingEvalCallback(BaseCallback):
     """Scores the deterministic policy on fixed held-out seeds with the docs/task.md metrics.
 
     Use as ``EvalCallback(callback_after_eval=...)``. Adds a row (timesteps, wall time since
-    training start, rmse_pct mean/max, terminations) to ``log_path`` (CSV, rewritten atomically)
-    and keeps the checkpoint with the lowest mean rmse_pct among those without terminations in
-    ``best_dir``.
+    training start, rmse_pct mean/max, terminations on the validation ``seeds``) to ``log_path``
+    (CSV, rewritten atomically) and keeps the checkpoint with the lowest mean rmse_pct among those
+    without terminations in ``best_dir``. With ``curve_seeds`` (the held-out block) each row also
+    gets their numbers, for the learning curve only: they never choose a checkpoint.
+    ``plant_steps`` = timesteps x ``decision_steps`` (1 ms plant steps per env step).
     """
 
     FIELDS = (
@@ -82,6 +84,10 @@ class TrackingEvalCallback(BaseCallback):
         "self_lock",
         "overload",
         "success_rate",
+        "plant_steps",
+        "heldout_rmse_pct_mean",
+        "heldout_rmse_pct_max",
+        "heldout_terminations",
     )
 
     def __init__(
@@ -96,8 +102,12 @@ class TrackingEvalCallback(BaseCallback):
         verbose: int = 1,
         prior=None,
         algo: str = "ppo",
+        curve_seeds: Sequence[int] = (),
+        decision_steps: int = 1,
     ) -> None:
         super().__init__(verbose)
+        self.curve_seeds = list(curve_seeds)
+        self.decision_steps = int(decision_steps)
         self.env_id = env_id
         self.seeds = list(seeds)
         self.frame_stack = int(frame_stack)
@@ -124,7 +134,9 @@ class TrackingEvalCallback(BaseCallback):
         )
         s = summarize(metrics)
         row = {"timesteps": self.num_timesteps, "wall_s": time.perf_counter() - self.t_start}
-        row.update({k: s[k] for k in self.FIELDS[2:]})
+        row.update({k: s[k] for k in self.FIELDS[2:7]})
+        row["plant_steps"] = self.num_timesteps * self.decision_steps
+        row.update(self._curve(model, vn))
         self.history.append(row)
         self._write_log()
         for k in self.FIELDS[2:]:
@@ -142,6 +154,26 @@ class TrackingEvalCallback(BaseCallback):
                 flush=True,
             )
         return True
+
+    def _curve(self, model, vn) -> dict[str, Any]:
+        """Held-out numbers for the learning curve only (never used to choose a checkpoint)."""
+        if not self.curve_seeds:
+            return {k: "" for k in self.FIELDS[8:]}
+        metrics = rollout_batch(
+            self.env_id,
+            self.curve_seeds,
+            batch_policy(model, len(self.curve_seeds)),
+            vn.normalize_obs,
+            self.frame_stack,
+            self.env_kwargs,
+            self.prior,
+        )
+        h = summarize(metrics)
+        return {
+            "heldout_rmse_pct_mean": h["rmse_pct_mean"],
+            "heldout_rmse_pct_max": h["rmse_pct_max"],
+            "heldout_terminations": h["self_lock"] + h["overload"],
+        }
 
     def _write_log(self) -> None:
         """The whole history as CSV, replaced atomically (never half a row)."""

@@ -59,7 +59,8 @@ def rollout_batch(
     ``normalize`` maps raw observations ``(k, d)`` to normalised ones; ``policy`` maps the
     stacked normalised observations ``(k, frame_stack*d)`` of the episodes ``idx`` (indices into
     ``seeds``, ``policy(obs, idx)``) to actions ``(k, 1)``. The same
-    samples as ``run_episode`` are recorded, so the metrics are the same. With a ``prior``
+    samples as ``run_episode`` are recorded (every 1 ms plant step, also where an env step holds
+    the action for several), so the metrics are the same. With a ``prior``
     (:class:`agents.prior.PriorSpec`) the policy's action is a residual on top of it.
     """
     from .prior import residual_action
@@ -84,9 +85,14 @@ def rollout_batch(
             o, _, terminated, truncated, info = envs[i].step(actions[j])
             obs[i] = o
             raw[i] = o
-            rec[i]["t"].append(info["t"])
-            rec[i]["F"].append(info["F_n"])
-            rec[i]["I"].append(info["current"])
+            if "plant_t" in info:  # an env step of several 1 ms plant steps (-v1 ids)
+                rec[i]["t"].extend(np.asarray(info["plant_t"], dtype=float).tolist())
+                rec[i]["F"].extend(np.asarray(info["plant_F_n"], dtype=float).tolist())
+                rec[i]["I"].extend(np.asarray(info["plant_current"], dtype=float).tolist())
+            else:
+                rec[i]["t"].append(info["t"])
+                rec[i]["F"].append(info["F_n"])
+                rec[i]["I"].append(info["current"])
             if terminated:
                 term[i] = info.get("termination", "")
             if not (terminated or truncated):

@@ -226,6 +226,15 @@ def _entry(key: str, path: Path) -> tuple[dict[str, Any], bool]:
     raise ValueError(f"no hyperparameters for {key!r} in {path}")
 
 
+def has_entry(path: str | Path, key: str) -> bool:
+    """Whether the hyperparameter file ``path`` has an entry for ``key`` (any variant rule)."""
+    try:
+        _entry(key, Path(path))
+    except ValueError:
+        return False
+    return True
+
+
 def algo_file(algo: str) -> Path:
     """The shipped hyperparameter file of ``algo`` (``agents/hyperparams/<algo>.yml``)."""
     return HYPERPARAMS_DIR / f"{algo}.yml"

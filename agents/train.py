@@ -77,7 +77,18 @@ def build_parser(prog: str = "agents.train", raise_errors: bool = False) -> argp
     ap.add_argument("--backend", default="auto", choices=("auto", "native", "dummy", "sync"))
     ap.add_argument("--eval-freq", type=int, default=DEFAULT_EVAL_FREQ, help="env steps")
     ap.add_argument("--eval-episodes", type=int, default=4, help="EvalCallback episodes")
-    ap.add_argument("--track-episodes", type=int, default=8, help="rmse tracking episodes")
+    ap.add_argument(
+        "--track-episodes",
+        type=int,
+        default=10,
+        help="validation episodes scored every evaluation (they choose best_rmse)",
+    )
+    ap.add_argument(
+        "--curve-episodes",
+        type=int,
+        default=20,
+        help="held-out episodes scored every evaluation for the learning curve only (0: none)",
+    )
     ap.add_argument("--tensorboard", default=None, help="TensorBoard log dir (if installed)")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     ap.add_argument("--export", default=None, help="export the best_rmse policy to this dir")
@@ -120,16 +131,19 @@ class RunConfig:
 
     algo: Any  # agents.algos.Algo
     hp_key: str
+    hp_file: str  # the yml the entry came from (the algorithm's own file, or ppo.yml)
     hp: dict[str, Any]
     algo_kwargs: dict[str, Any]  # constructor arguments from --hyperparams beyond the yml
     n_envs: int
     timesteps: int
     frame_stack: int
-    env_kwargs: dict[str, Any]
+    env_kwargs: dict[str, Any]  # of the training envs
+    eval_kwargs: dict[str, Any]  # of every evaluation: without the training-only kwargs
     gamma: float
     prior: Any
     eval_seed: int
     track_seeds: list[int]
+    curve_seeds: list[int]
 
 
 # --------------------------------------------------------------------------- checks
@@ -166,6 +180,8 @@ def check_args(args: argparse.Namespace) -> None:
     for name in ("eval_freq", "eval_episodes", "track_episodes"):
         if getattr(args, name) < 1:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
+    if not 0 <= args.curve_episodes <= 1000:
+        raise ValueError(f"--curve-episodes must be in [0, 1000], got {args.curve_episodes}")
     if args.hyperparams_file is not None and not Path(args.hyperparams_file).is_file():
         raise ValueError(f"--hyperparams-file: no such file {args.hyperparams_file!r}")
     out = Path(args.out)
@@ -248,6 +264,36 @@ def _float_or_none(text: str) -> float | None:
 
 
 # --------------------------------------------------------------------------- pieces
+#: env kwargs that shape training only (a curriculum): evaluations and exported policies use the
+#: id's own value
+TRAINING_ONLY_KWARGS = ("contact_start_prob",)
+
+
+def evaluation_kwargs(env_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """``env_kwargs`` without :data:`TRAINING_ONLY_KWARGS`."""
+    return {k: v for k, v in env_kwargs.items() if k not in TRAINING_ONLY_KWARGS}
+
+
+def decision_steps(env_id: str, env_kwargs: dict[str, Any]) -> int:
+    """Plant steps (1 ms) per env step of ``env_id`` with ``env_kwargs`` (1 for the -v0 ids)."""
+    import gymnasium as gym
+
+    return int({**gym.spec(env_id).kwargs, **env_kwargs}.get("decision_steps", 1))
+
+
+def hyperparams_file_for(args: argparse.Namespace) -> Path:
+    """``--hyperparams-file``, else the algorithm's own ``agents/hyperparams/<algo>.yml`` when it
+    has an entry for the env, else ``ppo.yml`` (whose task settings the algorithm then takes)."""
+    from .hyperparams import DEFAULT_FILE, algo_file, has_entry
+
+    if args.hyperparams_file is not None:
+        return Path(args.hyperparams_file)
+    own = algo_file(args.algo)
+    if own.is_file() and has_entry(own, hyperparams_key(args.env, args.variant)):
+        return own
+    return DEFAULT_FILE
+
+
 def load_config(args: argparse.Namespace) -> RunConfig:
     """Hyperparameters (yml entry + overrides), seeds and the prior of a training."""
     from .algos import get_algo, split_overrides
@@ -256,8 +302,12 @@ def load_config(args: argparse.Namespace) -> RunConfig:
 
     algo = get_algo(args.algo)
     hp_key = hyperparams_key(args.env, args.variant)
-    own, extra = split_overrides(algo, list(args.hyperparams))
-    hp = load_hyperparams(hp_key, parse_overrides(own), args.hyperparams_file)
+    hp_file = hyperparams_file_for(args)
+    own_file = Path(hp_file).stem == algo.name
+    own, extra = split_overrides(algo, list(args.hyperparams), own_file)
+    hp = load_hyperparams(
+        hp_key, parse_overrides(own), hp_file, algo=algo.name if own_file else None
+    )
     check_numbers(hp)
     n_envs = _int_setting(hp, "n_envs", 1, 4096)
     frame_stack = _int_setting(hp, "frame_stack", 1, 64)
@@ -282,16 +332,19 @@ def load_config(args: argparse.Namespace) -> RunConfig:
     return RunConfig(
         algo=algo,
         hp_key=hp_key,
+        hp_file=str(hp_file),
         hp=hp,
         algo_kwargs=extra,
         n_envs=n_envs,
         timesteps=timesteps,
         frame_stack=frame_stack,
         env_kwargs=env_kwargs,
+        eval_kwargs=evaluation_kwargs(env_kwargs),
         gamma=float(hp.get("gamma", 0.99)),
         prior=prior,
         eval_seed=eval_seed,
         track_seeds=[track0 + i for i in range(args.track_episodes)],
+        curve_seeds=[SEED_BLOCKS["test"] + i for i in range(args.curve_episodes)],
     )
 
 
@@ -300,7 +353,8 @@ def make_envs(cfg: RunConfig, args: argparse.Namespace):
     from .envs import make_base_vec, wrap
 
     def stack(n: int, seed: int, training: bool):
-        base = make_base_vec(args.env, n, seed, cfg.env_kwargs, args.backend, cfg.prior)
+        kwargs = cfg.env_kwargs if training else cfg.eval_kwargs
+        base = make_base_vec(args.env, n, seed, kwargs, args.backend, cfg.prior)
         return wrap(base, cfg.hp["normalize"], cfg.frame_stack, cfg.gamma, training=training)
 
     return stack(cfg.n_envs, args.seed, True), stack(args.eval_episodes, cfg.eval_seed, False)
@@ -316,7 +370,7 @@ def make_model(cfg: RunConfig, args: argparse.Namespace, venv):
             print("tensorboard not installed: --tensorboard ignored", file=sys.stderr)
         else:
             tb = args.tensorboard
-    kw = algo_kwargs(cfg.algo, cfg.hp, cfg.algo_kwargs)
+    kw = algo_kwargs(cfg.algo, cfg.hp, cfg.algo_kwargs, Path(cfg.hp_file).stem == cfg.algo.name)
     try:
         model = cfg.algo.load()(
             policy_name(cfg.algo, cfg.hp),
@@ -346,10 +400,12 @@ def make_callbacks(cfg: RunConfig, args: argparse.Namespace, out: Path, eval_env
         cfg.frame_stack,
         out / "eval_log.csv",
         out / "best_rmse",
-        cfg.env_kwargs,
+        cfg.eval_kwargs,
         t_start=t0,
         prior=cfg.prior,
         algo=cfg.algo.name,
+        curve_seeds=cfg.curve_seeds,
+        decision_steps=decision_steps(args.env, cfg.env_kwargs),
     )
     eval_cb = EvalCallback(
         eval_env,
@@ -386,17 +442,21 @@ def start_record(args: argparse.Namespace, cfg: RunConfig) -> dict[str, Any]:
         "command": "python -m agents.train " + shlex.join(args.argv),
         "seed": args.seed,
         "hyperparams_key": cfg.hp_key,
+        "hyperparams_file": cfg.hp_file,
         "variant": args.variant,
         "init_from": args.init_from,
         "train_seeds": [args.seed, args.seed + cfg.n_envs - 1],
         "eval_callback_seeds": [cfg.eval_seed, cfg.eval_seed + args.eval_episodes - 1],
         "tracking_seeds": [cfg.track_seeds[0], cfg.track_seeds[-1]],
+        "curve_seeds": [cfg.curve_seeds[0], cfg.curve_seeds[-1]] if cfg.curve_seeds else None,
+        "decision_steps": decision_steps(args.env, cfg.env_kwargs),
         "timesteps_planned": cfg.timesteps,
         "backend": args.backend,
         "hyperparams": cfg.hp,
         "algo_kwargs": cfg.algo_kwargs,
         "frame_stack": cfg.frame_stack,
-        "env_kwargs": cfg.env_kwargs,
+        "env_kwargs": cfg.eval_kwargs,
+        "train_env_kwargs": cfg.env_kwargs,
         "prior": None if cfg.prior is None else cfg.prior.as_dict(),
     }
 
@@ -468,6 +528,7 @@ def train(args: argparse.Namespace | None = None, **options: Any) -> TrainingRun
             timesteps=int(model.num_timesteps),
             wall_s=wall,
             steps_per_s=model.num_timesteps / wall,
+            plant_steps_per_s=model.num_timesteps * record["decision_steps"] / wall,
             vec_env=type(venv.unwrapped).__name__,
             tracking_history=tracking.history,
             best_tracking_score=tracking.best,

@@ -7,8 +7,10 @@ compares and exits 1 naming the stale blocks. Blocks and their sources:
 * ``benchmark``: ``docs/results/benchmark/`` (``benchmark.csv``, ``controllers.csv``,
   ``benchmark_meta.json``: a ``wedge-env benchmark --quick --out docs/results/benchmark`` run);
 * ``speed``: ``docs/results/speed.csv`` (one row per measurement of the ``bench_*`` scripts);
-* ``rl``: ``agents/policies/learnable/*/policy.json`` (the shipped from-scratch PPO policies
-  and the held-out numbers recorded when they were exported);
+* ``rl``: ``docs/results/rl/<env-id>/<algo>.json`` (every from-scratch training run: held-out
+  numbers, steps, wall time, written by :mod:`experiments.rl_results`);
+* ``rl-speed``: ``docs/results/rl/throughput.csv`` (training throughput per algorithm on the
+  native vector env, written by :mod:`experiments.bench_agents`);
 * ``executors``: ``docs/results/executors.csv`` (wall time of one benchmark configuration per
   executor, written by :mod:`experiments.executor_speed`).
 
@@ -119,37 +121,36 @@ def executors_block() -> str:
     return csv_table(RESULTS / "executors.csv")
 
 
-#: the shipped from-scratch policies (agents.learnable) and their recorded held-out numbers
-LEARNABLE = ROOT / "agents" / "policies" / "learnable"
-#: issue 10's targets, rmse_pct mean / max
-RL_TARGETS = {"WedgeClutchRandom-v0": (5.0, 10.0)}
+def rl_block(folder: Path = RESULTS / "rl") -> str:
+    """One row per from-scratch training run, read from ``docs/results/rl/<env>/<algo>.json``
+    (:mod:`experiments.rl_results`)."""
+    from .rl_results import summaries
 
-
-def rl_block(folder: Path = LEARNABLE) -> str:
-    """One row per shipped from-scratch PPO policy, read from its ``policy.json``."""
     lines = [
-        "| env id | rmse_pct mean / max (20 held-out seeds) | terminations | target mean / max "
-        "| env-steps (all stages) | training wall time | commands | first held-out mean <= 5 % |",
-        "|---|---|---|---|---|---|---|---|",
+        "| env id | algorithm | rmse_pct mean / max (20 held-out seeds) | terminations "
+        "| target mean / max | met | env-steps (1 ms) | wall time | first held-out mean <= 5 % "
+        "| shipped as |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for js in sorted(folder.glob("*/policy.json")):
-        m = json.loads(js.read_text())
-        h, stages = m["heldout"], m.get("stages") or [m]
-        first = m.get("first_heldout_mean_le_5pct") or {}
-        steps = m.get("total_env_steps_all_stages", m["total_env_steps"])
-        wall = m.get("wall_s_all_stages", m["wall_s"])
-        tm, tx = RL_TARGETS.get(m["env_id"], (2.0, 5.0))
+    for m in summaries(folder):
+        h, t, first = m["heldout"], m["target"], m.get("first_heldout_mean_le_5pct")
         lines.append(
-            f"| {m['env_id']} | {h['rmse_mean']:.2f} / {h['rmse_max']:.2f} | "
-            f"{h['terminations']} | {tm:g} / {tx:g} | {steps / 1e6:.1f} M | "
-            f"{wall / 60:.0f} min | {len(stages)} | "
+            f"| {m['env_id']} | {m['algo']} | {h['rmse_pct_mean']:.2f} / {h['rmse_pct_max']:.2f} "
+            f"| {h['terminations']} | {t['rmse_pct_mean']:g} / {t['rmse_pct_max']:g} "
+            f"| {'yes' if m['target_met'] else 'no'} | {m['plant_steps'] / 1e6:.1f} M "
+            f"| {m['wall_s'] / 60:.1f} min | "
             + (
-                f"{first['env_steps'] / 1e6:.2f} M steps, {first['wall_s'] / 60:.1f} min |"
+                f"{first['plant_steps'] / 1e6:.2f} M steps, {first['wall_s'] / 60:.1f} min"
                 if first
-                else "- |"
+                else "not reached"
             )
+            + f" | {m.get('shipped') or '-'} |"
         )
     return "\n".join(lines)
+
+
+def rl_speed_block() -> str:
+    return csv_table(RESULTS / "rl" / "throughput.csv")
 
 
 #: generated block name -> its text
@@ -158,6 +159,7 @@ BLOCKS: dict[str, Callable[[], str]] = {
     "speed": speed_block,
     "executors": executors_block,
     "rl": rl_block,
+    "rl-speed": rl_speed_block,
 }
 
 

@@ -105,3 +105,51 @@ WedgeClutchRandom-v0:
   normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, clip_reward: 1000.0}
   policy_kwargs: "dict(log_std_init=-2.5, net_arch=dict(pi=[128, 128], vf=[128, 128]), activation_fn=nn.Tanh, ortho_init=True)"
   env_kwargs: {on_zeno: truncate, reward_clip: 2.0}
+
+# ---------------------------------------------------------------- the -v1 ids (the learnable design)
+# The -v1 ids present the task for learning (docs/task.md "v1"): 10 ms decisions, tracking-error
+# features, an |e| + e^2 reward with a preload target before the fill, a fill potential, 20 N
+# force-sensor noise and a 4096-count encoder. These entries are PPO from scratch on them:
+# `wedge-env train --env <id> --algo ppo --out runs/x` is the whole training. Why:
+# - gamma 0.98 (~0.5 s at 10 ms; also the env's shaping_gamma), gae 0.95, lr 6e-4 constant;
+# - 32 envs x n_steps 64 (2048 decisions per update), batch 512, 10 epochs;
+# - i.i.d. Gaussian exploration (log_std_init -1, no gSDE: at 10 ms the noise is not
+#   low-passed away by the motor as it was at 1 ms);
+# - tanh [64, 64] actor, [128, 128] critic; VecNormalize obs and reward (clip_reward 1000: the
+#   termination penalty must not be clipped away);
+# - env_kwargs contact_start_prob 0.3: a curriculum, 30 % of training episodes start at rest at
+#   contact (evaluation always starts at home, the id's default).
+WedgeClutch-v1: &v1
+  n_envs: 32
+  n_timesteps: !!float 6e5
+  policy: MlpPolicy
+  n_steps: 64
+  batch_size: 512
+  gamma: 0.98
+  gae_lambda: 0.95
+  learning_rate: !!float 6e-4
+  ent_coef: 0.0
+  vf_coef: 0.5
+  clip_range: 0.2
+  n_epochs: 10
+  max_grad_norm: 0.5
+  use_sde: false
+  normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, clip_reward: 1000.0}
+  policy_kwargs: "dict(log_std_init=-1.0, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh)"
+  env_kwargs: {contact_start_prob: 0.3}
+
+# 7 deg: the WedgeClutch-v1 settings, longer.
+WedgeClutchNearCritical-v1:
+  <<: *v1
+  n_timesteps: !!float 1e6
+
+# 6.5 deg (unstable slip model): the WedgeClutch-v1 settings, longer.
+WedgeClutchUnstable-v1:
+  <<: *v1
+  n_timesteps: !!float 1.4e6
+
+# angle 6-10 deg and friction 0.10-0.14 drawn per episode, not observed: the integral and rate
+# of the error are the policy's only adaptation (no history).
+WedgeClutchRandom-v1:
+  <<: *v1
+  n_timesteps: !!float 1.2e6

@@ -1,0 +1,85 @@
+"""Training throughput of every algorithm on the native vector env, side by side in one run.
+
+``python -m experiments.bench_rl [--env WedgeClutch-v1] [--seconds 60]
+[--out docs/results/rl/throughput.csv]``
+
+Each algorithm trains with its shipped yml entry through the same pipeline as ``wedge-env
+train`` (native ``WedgeClutchVectorEnv`` through the SB3 adapter, ``VecNormalize``, torch 1
+thread) for about ``--seconds`` of wall time, with no evaluation in between; the table gives env
+steps (decisions) and plant steps (1 ms) per second, rollouts and updates included. The
+algorithms run one after the other on the same machine, so their ratios are comparable; the
+absolute numbers depend on the load (printed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+ALGOS = ("ppo", "sac", "tqc", "recurrentppo")
+FIELDS = (
+    "algo",
+    "env_id",
+    "n_envs",
+    "env_steps",
+    "wall_s",
+    "env_steps_per_s",
+    "plant_steps_per_s",
+    "load_avg",
+)
+
+
+def measure(env_id: str, algo: str, seconds: float) -> dict[str, object]:
+    """One short training of ``algo``: a probe run sizes the timed one to ``seconds``."""
+    from agents.train import train
+
+    with tempfile.TemporaryDirectory() as tmp:
+        common = dict(env=env_id, algo=algo, no_progress=True, eval_freq=10**9, curve_episodes=0)
+        probe = train(out=f"{tmp}/probe", timesteps=2048, **common).record
+        rate = probe["timesteps"] / probe["wall_s"]
+        steps = max(int(rate * seconds), 4096)
+        rec = train(out=f"{tmp}/run", timesteps=steps, **common).record
+    return {
+        "algo": algo,
+        "env_id": env_id,
+        "n_envs": int(rec["hyperparams"]["n_envs"]),
+        "env_steps": int(rec["timesteps"]),
+        "wall_s": round(rec["wall_s"], 1),
+        "env_steps_per_s": round(rec["steps_per_s"]),
+        "plant_steps_per_s": round(rec["plant_steps_per_s"]),
+        "load_avg": round(os.getloadavg()[0], 1),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m experiments.bench_rl", description=__doc__)
+    ap.add_argument("--env", default="WedgeClutch-v1")
+    ap.add_argument("--algos", nargs="+", default=list(ALGOS), choices=ALGOS)
+    ap.add_argument("--seconds", type=float, default=60.0)
+    ap.add_argument("--out", default=str(ROOT / "docs" / "results" / "rl" / "throughput.csv"))
+    args = ap.parse_args(argv)
+    if args.seconds <= 0:
+        ap.error(f"--seconds must be > 0, got {args.seconds}")
+    rows = []
+    for algo in args.algos:
+        t0 = time.perf_counter()
+        rows.append(measure(args.env, algo, args.seconds))
+        print(rows[-1], f"({time.perf_counter() - t0:.0f} s)", flush=True)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with out.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=FIELDS, lineterminator="\n")
+        w.writeheader()
+        w.writerows(rows)
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
