@@ -19,8 +19,8 @@ from stable_baselines3.common.callbacks import BaseCallback
 from wedge_env.atomic import write_text
 
 from .checkpoint import save_checkpoint
-from .envs import find_vec_normalize
-from .evaluate import rollout_batch, summarize
+from .envs import find_vec_normalize, native_available
+from .evaluate import rollout_batch, rollout_vector, summarize
 
 
 class SaveCheckpointCallback(BaseCallback):
@@ -123,16 +123,7 @@ class TrackingEvalCallback(BaseCallback):
     def _on_step(self) -> bool:
         vn = find_vec_normalize(self.model.get_env())
         model = self.model
-        metrics = rollout_batch(
-            self.env_id,
-            self.seeds,
-            batch_policy(model, len(self.seeds)),
-            vn.normalize_obs,
-            self.frame_stack,
-            self.env_kwargs,
-            self.prior,
-        )
-        s = summarize(metrics)
+        s = summarize(self._rollout(model, vn, self.seeds))
         row = {"timesteps": self.num_timesteps, "wall_s": time.perf_counter() - self.t_start}
         row.update({k: s[k] for k in self.FIELDS[2:7]})
         row["plant_steps"] = self.num_timesteps * self.decision_steps
@@ -155,20 +146,27 @@ class TrackingEvalCallback(BaseCallback):
             )
         return True
 
-    def _curve(self, model, vn) -> dict[str, Any]:
-        """Held-out numbers for the learning curve only (never used to choose a checkpoint)."""
-        if not self.curve_seeds:
-            return {k: "" for k in self.FIELDS[8:]}
-        metrics = rollout_batch(
+    def _rollout(self, model, vn, seeds: Sequence[int]):
+        """Deterministic episodes on ``seeds``: on the native vector env where nothing but the
+        observation is needed (no frame stack, no prior), else one single env each."""
+        policy = batch_policy(model, len(seeds))
+        if self.frame_stack == 1 and self.prior is None and native_available():
+            return rollout_vector(self.env_id, seeds, policy, vn.normalize_obs, self.env_kwargs)
+        return rollout_batch(
             self.env_id,
-            self.curve_seeds,
-            batch_policy(model, len(self.curve_seeds)),
+            seeds,
+            policy,
             vn.normalize_obs,
             self.frame_stack,
             self.env_kwargs,
             self.prior,
         )
-        h = summarize(metrics)
+
+    def _curve(self, model, vn) -> dict[str, Any]:
+        """Held-out numbers for the learning curve only (never used to choose a checkpoint)."""
+        if not self.curve_seeds:
+            return {k: "" for k in self.FIELDS[8:]}
+        h = summarize(self._rollout(model, vn, self.curve_seeds))
         return {
             "heldout_rmse_pct_mean": h["rmse_pct_mean"],
             "heldout_rmse_pct_max": h["rmse_pct_max"],

@@ -118,3 +118,57 @@ def rollout_batch(
         )
         e.close()
     return out
+
+
+def rollout_vector(
+    env_id: str,
+    seeds: Sequence[int],
+    policy: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    normalize: Callable[[np.ndarray], np.ndarray],
+    env_kwargs: dict[str, Any] | None = None,
+) -> list[EpisodeMetrics]:
+    """:func:`rollout_batch` on the native vector env (one batched step for all episodes; no
+    frame stack, no prior): the same episodes and metrics, seeded per env, much faster for the
+    -v1 ids. Each env's first episode is recorded; the steps after its end are ignored."""
+    import gymnasium as gym
+
+    k = len(seeds)
+    kwargs = {"blas_threads": None, **(env_kwargs or {})}  # the caller's thread limits stand
+    venv = gym.make_vec(env_id, num_envs=k, vectorization_mode="vector_entry_point", **kwargs)
+    base = venv.unwrapped
+    obs, info = venv.reset(seed=[int(s) for s in seeds])
+    refs = list(base.references)
+    rec: list[dict[str, list]] = [{"t": [], "F": [], "I": []} for _ in range(k)]
+    term = [""] * k
+    alive = np.ones(k, dtype=bool)
+    while alive.any():
+        idx = np.flatnonzero(alive)
+        actions = np.zeros((k, 1), np.float32)
+        actions[idx] = np.clip(np.asarray(policy(normalize(obs[idx]), idx)), -1.0, 1.0)
+        obs, _, terminated, truncated, info = venv.step(actions)
+        traces = "plant_t" in info
+        for i in idx.tolist():
+            if traces:
+                ok = np.isfinite(info["plant_t"][i])
+                rec[i]["t"].extend(info["plant_t"][i][ok].tolist())
+                rec[i]["F"].extend(info["plant_F_n"][i][ok].tolist())
+                rec[i]["I"].extend(info["plant_current"][i][ok].tolist())
+            else:
+                rec[i]["t"].append(float(info["t"][i]))
+                rec[i]["F"].append(float(info["F_n"][i]))
+                rec[i]["I"].append(float(info["current"][i]))
+            if terminated[i]:
+                term[i] = str(info["termination"][i])
+        alive &= ~(terminated | truncated)
+    venv.close()
+    return [
+        episode_metrics(
+            np.asarray(r["t"]),
+            np.asarray(r["F"]),
+            np.asarray(r["I"]),
+            refs[i],
+            base.episode_seconds,
+            term[i],
+        )
+        for i, r in enumerate(rec)
+    ]

@@ -36,6 +36,8 @@ from typing import Any
 
 #: rollout steps between evaluations (per env: divided by n_envs)
 DEFAULT_EVAL_FREQ = 100_000
+#: the same for ids whose env step holds the action for several plant steps (-v1: 250k plant steps)
+DEFAULT_EVAL_FREQ_DECISIONS = 25_000
 #: modules of the ``rl`` extra that training needs
 RL_MODULES = ("yaml", "torch", "stable_baselines3")
 RL_HINT = 'pip install "wedge-env[rl]"'
@@ -75,7 +77,13 @@ def build_parser(prog: str = "agents.train", raise_errors: bool = False) -> argp
         "no physics prior)",
     )
     ap.add_argument("--backend", default="auto", choices=("auto", "native", "dummy", "sync"))
-    ap.add_argument("--eval-freq", type=int, default=DEFAULT_EVAL_FREQ, help="env steps")
+    ap.add_argument(
+        "--eval-freq",
+        type=int,
+        default=None,
+        help=f"env steps between evaluations (default {DEFAULT_EVAL_FREQ}; "
+        f"{DEFAULT_EVAL_FREQ_DECISIONS} for ids with decision_steps > 1)",
+    )
     ap.add_argument("--eval-episodes", type=int, default=4, help="EvalCallback episodes")
     ap.add_argument(
         "--track-episodes",
@@ -177,6 +185,9 @@ def check_args(args: argparse.Namespace) -> None:
         raise ValueError(f"--seed must be in [0, {MAX_TRAIN_SEED}), got {args.seed}")
     if args.timesteps is not None and args.timesteps < 1:
         raise ValueError(f"--timesteps must be >= 1, got {args.timesteps}")
+    if args.eval_freq is None:
+        d = decision_steps(args.env, {})
+        args.eval_freq = DEFAULT_EVAL_FREQ if d == 1 else DEFAULT_EVAL_FREQ_DECISIONS
     for name in ("eval_freq", "eval_episodes", "track_episodes"):
         if getattr(args, name) < 1:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
