@@ -165,29 +165,47 @@ def plain_policy_for(sc: Scenario) -> str:
     return PPO_1MS_PREFIX + "WedgeClutch-v0"
 
 
-def learnable_policy_for(sc: Scenario) -> str:
-    """The from-scratch policy ``ppo`` runs on ``sc`` (``agents/policies/learnable/<id>``): the
-    one of the scenario's env id when the plant has that id's geometry and such a policy is
-    shipped, else the ``WedgeClutchRandom-v0`` one (trained over 6-10 deg and mu_c 0.10-0.14)."""
-    from agents.learnable import shipped
-
-    if _matches_id(sc) and sc.env_id in shipped():
-        return sc.env_id
-    return RANDOM_POLICY
+def v1_twin(env_id: str) -> str:
+    """The -v1 id (the learnable design) of a -v0 id's physics."""
+    return env_id[: -len("-v0")] + "-v1" if env_id.endswith("-v0") else env_id
 
 
-def _learnable(b: Build) -> Controller:
-    """PPO from scratch on the learnable design (10 ms decisions, tracking-error features built
-    from the sensor observation): :class:`agents.learnable.LearnableController`."""
-    try:
-        from agents.learnable import load_controller
-    except ImportError as exc:
-        raise Unavailable(f"agents package not importable ({exc})") from exc
-    name = learnable_policy_for(b.scenario)
-    try:
-        return load_controller(name)
-    except (FileNotFoundError, ValueError, OSError) as exc:
-        raise Unavailable(f"no usable shipped from-scratch PPO policy {name} ({exc})") from exc
+def from_scratch_policy_for(sc: Scenario, variant: str = "plain") -> str:
+    """The from-scratch policy of ``variant`` (``plain`` = PPO, ``sac``, ``tqc``,
+    ``recurrentppo``) for ``sc``: the one trained on the -v1 twin of the scenario's id when the
+    plant has that id's geometry and such a policy is shipped, else the ``WedgeClutchRandom-v1``
+    one (trained over 6-10 deg and mu_c 0.10-0.14). ValueError if neither is shipped."""
+    from agents import shipped_policies
+
+    have = shipped_policies(variant)
+    own = v1_twin(sc.env_id)
+    if _matches_id(sc) and own in have:
+        return f"{variant}/{own}"
+    if v1_twin(RANDOM_POLICY) in have:
+        return f"{variant}/{v1_twin(RANDOM_POLICY)}"
+    raise ValueError(f"no shipped {variant} policy for {sc.name} ({own} or the Random one)")
+
+
+def _from_scratch(variant: str):
+    """A from-scratch policy of a -v1 id (10 ms decisions on the feature observation) on the
+    scenario's 1 ms sensors env, through :class:`wedge_env.decision.DecisionAdapter` (the task
+    core's own features, so it sees exactly what it saw in training)."""
+
+    def factory(b: Build) -> Controller:
+        try:
+            import agents
+        except ImportError as exc:
+            raise Unavailable(f"agents package not importable ({exc})") from exc
+        from wedge_env.decision import DecisionAdapter
+
+        try:
+            name = from_scratch_policy_for(b.scenario, variant)
+            ctrl = agents.load_policy(name)
+        except (FileNotFoundError, KeyError, ValueError, OSError) as exc:
+            raise Unavailable(f"no usable shipped {variant} policy ({exc})") from exc
+        return DecisionAdapter.for_env(ctrl, ctrl.env_id)
+
+    return factory
 
 
 def _policy(policy_of: Callable[[Scenario], str], prior_only: bool = False):
@@ -275,12 +293,33 @@ def _specs() -> dict[str, ControllerSpec]:
         ),
         ControllerSpec(
             "ppo",
-            _learnable,
+            _from_scratch("plain"),
             s,
             n,
-            "PPO from scratch (no prior, no feedforward, no plant-derived gain) on the learnable "
-            "design of agents.learnable: the policy of the scenario's id where the geometry "
-            "matches, else the WedgeClutchRandom-v0 one",
+            "PPO from scratch (no prior, no feedforward, no plant-derived gain), trained on the "
+            "-v1 design (10 ms decisions on tracking-error features of the sensors): the policy of "
+            "the scenario's id where the geometry matches, else the WedgeClutchRandom-v1 one",
+        ),
+        ControllerSpec(
+            "sac",
+            _from_scratch("sac"),
+            s,
+            n,
+            "SAC from scratch on the -v1 design (as ppo; where a policy is shipped)",
+        ),
+        ControllerSpec(
+            "tqc",
+            _from_scratch("tqc"),
+            s,
+            n,
+            "TQC from scratch on the -v1 design (as ppo; where a policy is shipped)",
+        ),
+        ControllerSpec(
+            "recurrentppo",
+            _from_scratch("recurrentppo"),
+            s,
+            n,
+            "RecurrentPPO (LSTM) from scratch on the -v1 design (as ppo; where shipped)",
         ),
         ControllerSpec(
             "ppo-1ms",

@@ -1,51 +1,62 @@
-"""Every shipped from-scratch PPO policy of the learnable design (agents/policies/learnable/)
-reproduces its recorded held-out numbers (20 seeds from 3 000 000, the 20 N sensor noise) and
-the targets of issue 10 that it meets."""
+"""Every shipped from-scratch policy (PPO, SAC, TQC, RecurrentPPO on a -v1 id) reproduces its
+recorded numbers on its 20 held-out seeds (3 000 000 + i, never used in training or to choose a
+checkpoint) and meets issue 10's target; through the DecisionAdapter it is the same controller on
+the 1 ms sensors env of the benchmark."""
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 import pytest
+from wedge_env.decision import DecisionAdapter, plant_env
 
-from agents.learnable import evaluate_shipped, load_controller, shipped
+import wedge_env  # noqa: F401
+from agents import load_policy, shipped_policies
+from agents.envs import SEED_BLOCKS
+from wedge_env.rollout import run_episode
 
-#: (mean, max) rmse_pct targets of issue 10 per env family
+FROM_SCRATCH = ("plain", "sac", "tqc", "recurrentppo")
+SHIPPED = [(v, e) for v in FROM_SCRATCH for e in shipped_policies(v)]
+SEEDS = [SEED_BLOCKS["test"] + i for i in range(20)]
+#: (mean, max) rmse_pct targets of issue 10 per env family; 0 terminations everywhere
 TARGETS = {"WedgeClutchRandom": (5.0, 10.0)}
 DEFAULT_TARGET = (2.0, 5.0)
 
 
-def test_policies_are_shipped():
-    assert "WedgeClutch-v0" in shipped()
+def test_from_scratch_ppo_is_shipped_for_the_main_ids():
+    assert {"WedgeClutch-v1", "WedgeClutchUnstable-v1"} <= set(shipped_policies("plain"))
+    assert (
+        load_policy("WedgeClutch-v1").spec.source == load_policy("plain/WedgeClutch-v1").spec.source
+    )
 
 
-@pytest.mark.parametrize("env_id", shipped())
-def test_shipped_policy_reproduces_its_heldout_numbers(env_id):
-    ctrl = load_controller(env_id)
-    meta = ctrl.meta
-    assert meta["env_id"] == env_id
-    assert meta["env_kwargs"]["sensor_noise"] == 20.0
-    assert meta["heldout_seeds"] == [3_000_000, 3_000_019]
-    m = evaluate_shipped(ctrl, 3_000_000, 20)
-    rmse = np.array([x.rmse_pct for x in m])
-    rec = meta["heldout"]
-    # the numpy actor (float64) against the recorded torch run (float32): same episodes
-    np.testing.assert_allclose(rmse, rec["rmse"], rtol=2e-2, atol=2e-2)
-    assert rmse.mean() == pytest.approx(rec["rmse_mean"], rel=1e-2, abs=1e-2)
-    assert sum(bool(x.termination) for x in m) == rec["terminations"]
+@pytest.mark.parametrize(("variant", "env_id"), SHIPPED)
+def test_shipped_policy_meets_its_target_on_its_heldout_seeds(variant, env_id):
+    ctrl = load_policy(f"{variant}/{env_id}")
+    meta = ctrl.spec.meta
+    assert meta["env_id"] == env_id and meta["prior"] is None
+    assert meta["action_mode"] == "direct"
+    assert "contact_start_prob" not in meta["env_kwargs"]  # evaluated from home, as the id
+    ev = meta["evaluation"]
+    assert ev["seeds"] == [SEEDS[0], SEEDS[-1]]
+    env = gym.make(env_id, **meta["env_kwargs"])
+    recs = [run_episode(env, ctrl, seed=s) for s in SEEDS]
+    rmse = np.array([r.metrics.rmse_pct for r in recs])
+    # the numbers recorded at export are reproduced (numpy actor, same episodes)
+    np.testing.assert_allclose(rmse, ev["rmse_pct_per_episode"], atol=2e-3)
+    assert [r.termination for r in recs] == [""] * len(SEEDS)
+    mean_t, max_t = TARGETS.get(env_id.split("-")[0], DEFAULT_TARGET)
+    assert rmse.mean() <= mean_t and rmse.max() <= max_t, (rmse.mean(), rmse.max())
 
 
-@pytest.mark.parametrize("env_id", shipped())
-def test_shipped_policy_targets(env_id):
-    """The recorded held-out numbers against the issue's targets (asserted where met; the
-    README says which are not)."""
-    rec = load_controller(env_id).meta["heldout"]
-    family = env_id.split("-")[0]
-    mean_t, max_t = TARGETS.get(family, DEFAULT_TARGET)
-    assert rec["terminations"] == 0
-    if family in MET:
-        assert rec["rmse_mean"] <= mean_t
-        assert rec["rmse_max"] <= max_t
-
-
-#: families whose shipped policy meets the mean and max targets (see agents/README.md)
-MET = {"WedgeClutch", "WedgeClutchUnstable", "WedgeClutchRandom"}
+@pytest.mark.parametrize(("variant", "env_id"), SHIPPED[:2])
+def test_adapter_runs_the_policy_on_the_1ms_sensors_env(variant, env_id):
+    """The benchmark's way: the same policy at 1 ms through the adapter gives the same episode."""
+    ctrl = load_policy(f"{variant}/{env_id}")
+    v1 = gym.make(env_id)
+    plant = plant_env(env_id)
+    adapter = DecisionAdapter.for_env(ctrl, env_id)
+    for seed in SEEDS[:2]:
+        a = run_episode(v1, ctrl, seed=seed).metrics.rmse_pct
+        b = run_episode(plant, adapter, seed=seed).metrics.rmse_pct
+        assert a == pytest.approx(b, abs=1e-9)

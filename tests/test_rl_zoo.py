@@ -111,9 +111,29 @@ def test_loader_errors_name_the_culprit(tmp_path):
     assert load_hyperparams("WedgeClutch-v0-x", path=own)["residual"] is True
 
 
-def _zoo(module: str, *args: str, cwd: Path) -> subprocess.CompletedProcess:
+def test_off_policy_and_recurrent_entries_are_constructor_arguments():
+    """What rl-zoo3 passes on to ``SAC`` / ``TQC`` / ``RecurrentPPO`` is in their signatures."""
+    from agents.algos import get_algo
+
+    pytest.importorskip("sb3_contrib")
+    for name in ("sac", "tqc", "recurrentppo"):
+        accepted = set(inspect.signature(get_algo(name).load().__init__).parameters)
+        table = _table(HYPERPARAMS_DIR / f"{name}.yml")
+        assert {"WedgeClutch-v1", "WedgeClutchRandom-v1"} <= set(table)
+        for env_id, entry in table.items():
+            rest = set(entry) - ZOO_KEYS
+            assert rest <= accepted, (name, env_id, sorted(rest - accepted))
+
+
+def _zoo(
+    module: str,
+    *args: str,
+    cwd: Path,
+    env_id: str = "WedgeClutchUnstable-v0",
+    algo: str = "ppo",
+) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
-    cmd = [sys.executable, "-m", module, "--algo", "ppo", "--env", "WedgeClutchUnstable-v0"]
+    cmd = [sys.executable, "-m", module, "--algo", algo, "--env", env_id]
     cmd += ["--gym-packages", "wedge_env", "--num-threads", "1", "--device", "cpu", *args]
     return subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=900)
 
@@ -139,6 +159,23 @@ def test_rl_zoo3_trains_and_enjoys_with_the_shipped_file(tmp_path):
     lengths = [int(n) for n in re.findall(r"Episode Length (\d+)", enjoy.stdout)]
     assert lengths and all(0 < n <= 1500 for n in lengths), enjoy.stdout[-2000:]
     assert "Loading running average" in enjoy.stdout  # VecNormalize statistics were used
+
+
+@pytest.mark.slow
+def test_rl_zoo3_trains_and_enjoys_a_v1_id(tmp_path):
+    """The -v1 design through rl-zoo3: ``ppo.yml``'s WedgeClutch-v1 entry (10 ms decisions, 150
+    env steps per episode), then ``enjoy`` of the result."""
+    pytest.importorskip("rl_zoo3")
+    kw = {"cwd": tmp_path, "env_id": "WedgeClutch-v1"}
+    run = _zoo("rl_zoo3.train", "-conf", str(DEFAULT_FILE), "-n", "4096", "-f", "logs", **kw)
+    assert run.returncode == 0, run.stderr[-3000:]
+    exp = tmp_path / "logs" / "ppo" / "WedgeClutch-v1_1"
+    config = (exp / "WedgeClutch-v1" / "config.yml").read_text()
+    assert "contact_start_prob" in config and "n_steps" in config
+    enjoy = _zoo("rl_zoo3.enjoy", "-f", "logs", "--exp-id", "1", "-n", "300", "--no-render", **kw)
+    assert enjoy.returncode == 0, enjoy.stderr[-3000:]
+    lengths = [int(n) for n in re.findall(r"Episode Length (\d+)", enjoy.stdout)]
+    assert lengths and all(0 < n <= 150 for n in lengths), enjoy.stdout[-2000:]
 
 
 def test_the_algorithm_file_decides_the_valid_keys(tmp_path):

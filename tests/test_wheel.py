@@ -35,13 +35,6 @@ for variant in VARIANTS:
         a = ctrl.act(np.zeros(ctrl.spec.obs_dim))
         assert np.isfinite(a).all(), name
         loaded.append(name)
-from agents.learnable import load_controller, shipped as learnable_shipped
-for env_id in learnable_shipped():
-    ctrl = load_controller(env_id)
-    ctrl.reset(0)
-    a = ctrl.act(np.zeros(9, np.float32), {"t": 0.0})
-    assert np.isfinite(a).all(), env_id
-    loaded.append(f"learnable/{env_id}")
 print(json.dumps({
     "agents": agents.__file__, "wedge_env": wedge_env.__file__, "policy_root": str(POLICY_ROOT),
     "loaded": loaded, "repo_on_path": any(Path(p or ".").resolve() == root for p in sys.path),
@@ -100,4 +93,4 @@ def test_wheel_installs_outside_the_repo_with_every_shipped_policy(tmp_path):
         assert Path(info[key]).is_relative_to(venv), info
     n_shipped = len([p for p in shipped if p.endswith("policy.json")])
     assert len(info["loaded"]) == n_shipped and "ppo-1ms/WedgeClutch-v0" in info["loaded"]
-    assert "learnable/WedgeClutch-v0" in info["loaded"]
+    assert "plain/WedgeClutch-v1" in info["loaded"]
