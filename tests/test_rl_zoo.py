@@ -71,8 +71,11 @@ def test_project_variants_and_default():
         assert plain["gamma"] == table[env_id]["gamma"]
         assert plain["n_timesteps"] == float(table[env_id]["n_timesteps"])
         default = load_hyperparams(env_id)
-        assert default == load_hyperparams(f"{env_id}-residual")
-        assert default["residual"] is True
+        if env_id in section["variants"]["residual"]:  # the -v0 ids
+            assert default == load_hyperparams(f"{env_id}-residual")
+            assert default["residual"] is True
+        else:  # the -v1 ids have no residual variant: the bare id is from scratch
+            assert env_id.endswith("-v1") and default == plain
     assert load_hyperparams("WedgeClutchRandom-v0")["prior"]["creep_speed"] == 60.0
     with pytest.raises(ValueError, match="no hyperparameters"):
         load_hyperparams("WedgeClutch-v0-nosuch")
