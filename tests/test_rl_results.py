@@ -1,0 +1,62 @@
+"""experiments.rl_results: a run's held-out summary, the shipping rule, the curves and the README
+block that reads them."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from experiments import readme_tables, rl_results  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def tiny_v1_run(tmp_path_factory):
+    from agents.train import train
+
+    out = tmp_path_factory.mktemp("rl") / "run"
+    return train(
+        env="WedgeClutch-v1",
+        algo="ppo",
+        out=str(out),
+        timesteps=1024,
+        eval_freq=512,
+        track_episodes=2,
+        curve_episodes=3,
+        no_progress=True,
+        hyperparams={"n_envs": 4, "n_steps": 64, "batch_size": 64},
+    )
+
+
+def test_collect_writes_the_heldout_summary_and_curve(tiny_v1_run, tmp_path):
+    s = rl_results.collect(tiny_v1_run.out, ship=True, results=tmp_path)
+    assert s["env_id"] == "WedgeClutch-v1" and s["algo"] == "ppo"
+    assert s["command"].startswith("wedge-env train --env WedgeClutch-v1")
+    assert s["plant_steps"] == 10 * s["env_steps"] >= 10_240
+    h = s["heldout"]
+    assert h["seeds"] == [3_000_000, 3_000_019] and len(h["rmse_pct_per_episode"]) == 20
+    assert h["rmse_pct_mean"] > 20.0  # untrained: it stays at home (about 70 %)
+    assert s["target"] == {"rmse_pct_mean": 2.0, "rmse_pct_max": 5.0, "terminations": 0}
+    assert s["target_met"] is False and s["shipped"] is None  # a miss is never shipped
+    assert s["first_heldout_mean_le_5pct"] is None
+    on_disk = json.loads((tmp_path / "WedgeClutch-v1" / "ppo.json").read_text())
+    assert on_disk == s
+    curve = rl_results.read_curve(tmp_path / "WedgeClutch-v1" / "ppo.csv")
+    assert len(curve["plant_steps"]) >= 2 and curve["plant_steps"][0] > 0
+    assert [p.name for p in rl_results.plot(tmp_path)] == ["WedgeClutch-v1.png"]
+    block = readme_tables.rl_block(tmp_path)
+    assert "| WedgeClutch-v1 | ppo |" in block and "| no |" in block and "not reached" in block
+
+
+def test_targets_and_first_reached():
+    assert rl_results.target_of("WedgeClutchRandom-v1") == (5.0, 10.0)
+    assert rl_results.target_of("WedgeClutchUnstable-v1") == (2.0, 5.0)
+    hist = [
+        {"plant_steps": 10, "wall_s": 1.0, "heldout_rmse_pct_mean": 9.0},
+        {"plant_steps": 20, "wall_s": 2.0, "heldout_rmse_pct_mean": 4.0},
+        {"plant_steps": 30, "wall_s": 3.0, "heldout_rmse_pct_mean": 3.0},
+    ]
+    assert rl_results.first_reached(hist) == {"plant_steps": 20, "wall_s": 2.0}
+    assert rl_results.first_reached(hist, 1.0) is None
