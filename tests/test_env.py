@@ -23,19 +23,22 @@ INFO_KEYS = set(task.INFO_KEYS)
 
 @pytest.mark.parametrize("env_id", IDS)
 def test_gymnasium_check_env(env_id):
+    # made outside: gym.make warns that a -v1 of the id exists (not the checker's business)
+    env, env_state = gym.make(env_id), gym.make(env_id, observation="state")
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # any checker warning fails the test
-        check_env(gym.make(env_id).unwrapped)
-        check_env(gym.make(env_id, observation="state").unwrapped, skip_render_check=True)
+        check_env(env.unwrapped)
+        check_env(env_state.unwrapped, skip_render_check=True)
 
 
 @pytest.mark.parametrize("env_id", IDS)
 def test_sb3_check_env(env_id):
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
+    env = gym.make(env_id)  # (outside: gym.make warns that a -v1 of the id exists)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        sb3_check_env(gym.make(env_id))
+        sb3_check_env(env)
 
 
 def test_make_without_import():

@@ -3,15 +3,17 @@
 from .integrator import Discretisation, advance, initial_state
 from .modes import MODE_KEYS, MODE_NAMES, STATE_NAMES, build_modes
 from .params import WedgeClutchParams
-from .registration import SCENARIOS, register_envs
+from .registration import DESIGN_V1, SCENARIOS, SCENARIOS_V1, register_envs
 from .simulate import Trajectory, simulate
 
 register_envs()
 
 __all__ = [
+    "DESIGN_V1",
     "MODE_KEYS",
     "MODE_NAMES",
     "SCENARIOS",
+    "SCENARIOS_V1",
     "STATE_NAMES",
     "Discretisation",
     "Trajectory",

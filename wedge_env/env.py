@@ -171,6 +171,9 @@ class WedgeClutchEnv(gym.Env):
         self._engine_for(cfg.params)  # the nominal discretisation: bad step sizes fail here
         self._z = np.zeros(8)
         self._z[7] = 1.0
+        self._features = cfg.observation == "features"
+        self._mem: task.FeatureMemory | None = None
+        self._phi = 0.0
         self._history: dict[str, list] = {}
         self._renderer = None  # wedge_env.render.EpisodeRenderer, made by the first render()
 
@@ -223,13 +226,18 @@ class WedgeClutchEnv(gym.Env):
         self._noise = None if ep.noise is None else ep.noise.tolist()
         self._inv_scale = ep.inv_scale
         self._term_kind = ep.termination
+        self._t_fill = float(ep.reference.t_fill)
         x = ep.x0.copy()
         force = output_force(self._engine.modes(0), self._mode, x)
         encoder = None
         if cfg.encoder_counts is not None:
             self._enc = task.encoder_angle(cfg, x[0])
             encoder = (self._enc, 0.0)  # no earlier reading: speed 0
-        obs = self._observe(force, x, 0.0, 0, encoder)
+        if self._features:
+            self._mem = task.FeatureMemory.zeros()
+        obs, sens = self._observe(force, x, 0.0, 0, encoder)
+        if cfg.weights.fill > 0:
+            self._phi = self._potential(sens)
         info = self._info(0.0, 0, x, force, 0.0, "")
         if self.render_mode is not None:
             self._history = {"t": [0.0], "F": [force], "ref": [info["reference"]], "I": [0.0]}
@@ -242,49 +250,91 @@ class WedgeClutchEnv(gym.Env):
         if self._done:
             raise RuntimeError("the episode terminated: call reset() before step()")
         cfg = self.config
+        w = cfg.weights
         a = action_to_unit(action)
         current = a * self.max_current
         k = self._k
         self._z[6] = current
-        x, self._mode, force, zeno = task.transition(
-            self._engine, self._z, self._mode, k * self.control_dt, cfg.on_zeno
-        )
-        k += 1
-        self._k = k
         n = self.n_steps
-        kr = k if k <= n else n
-        terminated = task.terminal(cfg, force)
-        reward = task.reward(
-            cfg, force, self._grid_list[kr], self._inv_scale, a, self._u, terminated, max(n - k, 0)
+        dt = self.control_dt
+        d = cfg.decision_steps
+        fill = w.fill_force > 0
+        mem = self._mem if self._features else None
+        trace = [] if d > 1 else None
+        h = self._history if self.render_mode is not None else None
+        encoder = None
+        cost = 0.0
+        for j in range(d):  # the plant steps of the decision, the action held
+            x, self._mode, force, zeno = task.transition(
+                self._engine, self._z, self._mode, k * dt, cfg.on_zeno
+            )
+            k += 1
+            kr = k if k <= n else n
+            terminated = task.terminal(cfg, force)
+            pre = fill and task.before_fill(k * dt, self._t_fill)
+            c = task.plant_cost(force, self._grid_list[kr], self._inv_scale, a, w, pre)
+            cost = c if j == 0 else cost + c
+            if cfg.encoder_counts is not None:
+                encoder = task.encoder_reading(cfg, x[0], self._enc)
+                self._enc = encoder[0]
+            if mem is not None:
+                task.feature_add(mem, task.force_reading(self._measured(force, kr)))
+            if trace is not None:
+                trace.append((k * dt, force, current))
+            if h is not None:
+                h["t"].append(k * dt)
+                h["F"].append(force)
+                h["ref"].append(self._grid_list[kr])
+                h["I"].append(current)
+                h["mode"].append(self._mode)
+            if terminated or zeno or k >= n:
+                break
+        self._k = k
+        obs, sens = self._observe(force, x, a, kr, encoder)
+        shaping = None
+        if w.fill > 0:
+            phi = self._potential(sens)
+            shaping = task.fill_shaping(w, self._phi, phi, terminated)
+            self._phi = phi
+        reward = task.decision_reward(
+            cfg, cost, j + 1, a, self._u, terminated, max(n - k, 0), shaping
         )
         self._u = a
         termination = ""
         if terminated:
             termination = self._term_kind
             self._done = True
-        encoder = None
-        if cfg.encoder_counts is not None:
-            encoder = task.encoder_reading(cfg, x[0], self._enc)
-            self._enc = encoder[0]
-        obs = self._observe(force, x, a, kr, encoder)
-        info = self._info(k * self.control_dt, kr, x, force, current, termination)
+        info = self._info(k * dt, kr, x, force, current, termination)
+        if trace is not None:
+            info["plant_t"], info["plant_F_n"], info["plant_current"] = np.array(trace).T
         if zeno:
             info["zeno"] = True
-        if self.render_mode is not None:
-            h = self._history
-            h["t"].append(info["t"])
-            h["F"].append(force)
-            h["ref"].append(info["reference"])
-            h["I"].append(current)
-            h["mode"].append(self._mode)
         return obs, float(reward), bool(terminated), zeno or k >= n, info
 
     # ------------------------------------------------------------------ views of the task core
-    def _observe(self, force: float, x: np.ndarray, u: float, k: int, encoder) -> np.ndarray:
+    def _measured(self, force: float, k: int) -> float:
+        """The force [N] the sensor measures after ``k`` steps (noise added)."""
+        return force if self._noise is None else force + self._noise[k]
+
+    def _observe(self, force: float, x: np.ndarray, u: float, k: int, encoder):
+        """``(observation, sensor observation or None)`` after ``k`` plant steps; the sensor
+        observation when the features or the shaping need it."""
+        cfg = self.config
+        force = self._measured(force, k)
+        sens = None
+        if self._features or cfg.weights.fill > 0:
+            th, om = (x[0], x[1]) if encoder is None else encoder
+            sens = np.empty(len(task.SENSOR_OBS), np.float32)
+            task.observe_sensors(sens, force, th, om, u, self._ref_obs[k])
         out = np.empty(self.observation_space.shape, np.float32)
-        if self._noise is not None:
-            force = force + self._noise[k]
-        return task.observation(self.config, out, force, x, u, self._ref_obs[k], encoder)
+        if self._features:
+            return task.features(cfg, out, self._mem, sens, k * self.control_dt), sens
+        return task.observation(cfg, out, force, x, u, self._ref_obs[k], encoder), sens
+
+    def _potential(self, sens: np.ndarray) -> float:
+        """The shaping potential of the observed motor angle (sensor entry 1, over 20 rad)."""
+        theta = float(sens[1]) * task.STATE_SCALE[0]
+        return float(task.fill_potential(self.config.weights, theta))
 
     def _info(self, t: float, k: int, x: np.ndarray, force: float, current: float, term: str):
         preview = self._grid[k + 1 : k + 1 + INFO_PREVIEW_STEPS].copy()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import gymnasium as gym
@@ -11,7 +12,7 @@ VECTOR_ENTRY_POINT = "wedge_env.vector_env:WedgeClutchVectorEnv"
 #: control steps per episode (1.5 s at 1 ms)
 MAX_EPISODE_STEPS = 1500
 
-#: registered ids and their kwargs (JSON-native: lists, not tuples, so that
+#: registered -v0 ids and their kwargs (JSON-native: lists, not tuples, so that
 #: ``EnvSpec.from_json(spec.to_json()) == spec``)
 SCENARIOS: dict[str, dict[str, Any]] = {
     "WedgeClutch-v0": {"alpha_deg": 10.0},
@@ -23,16 +24,58 @@ SCENARIOS: dict[str, dict[str, Any]] = {
     },
 }
 
+#: the v1 task design (issue 10: a task an RL agent learns from scratch): 10 ms decisions, the
+#: feature observation, the |e| + e^2 cost with a preload target before t_fill and the fill
+#: shaping, on the prototype's sensors (20 N force noise, 4096-count encoder)
+DESIGN_V1: dict[str, Any] = {
+    "decision_steps": 10,
+    "observation": "features",
+    "w_abs": 1.0,
+    "w_track": 1.0,
+    "w_current": 0.0,
+    "w_rate": 0.01,
+    "reward_clip": 2.0,
+    "fill_force": 100.0,
+    "w_pre": 0.2,
+    "w_fill": 2.0,
+    "shaping_gamma": 0.98,
+    "sensor_noise": 20.0,
+    "encoder_counts": 4096,
+    "on_zeno": "truncate",
+    "contact_start_prob": 0.0,
+    "termination_penalty": None,
+}
+
+#: registered -v1 ids: the physics of their -v0 twin with :data:`DESIGN_V1`
+SCENARIOS_V1: dict[str, dict[str, Any]] = {
+    env_id.replace("-v0", "-v1"): {**kwargs, **DESIGN_V1} for env_id, kwargs in SCENARIOS.items()
+}
+
+
+def max_episode_steps(kwargs: dict[str, Any]) -> int:
+    """Env steps per episode of ids with ``kwargs``: ``ceil(1500 / decision_steps)``."""
+    d = int(kwargs.get("decision_steps", 1))
+    return -(-MAX_EPISODE_STEPS // d)
+
 
 def register_envs() -> None:
-    """Register every id of :data:`SCENARIOS` (idempotent)."""
-    for env_id, kwargs in SCENARIOS.items():
+    """Register every id of :data:`SCENARIOS` and :data:`SCENARIOS_V1` (idempotent).
+
+    The -v0 ids are not deprecated by their -v1 twins (v1 presents the same task differently;
+    the benchmark stays on v0): gymnasium's "out of date, consider upgrading" warning of
+    ``gym.make`` on a -v0 id is filtered (that message for these ids only)."""
+    warnings.filterwarnings(
+        "ignore",
+        message=r".*The environment WedgeClutch\w*-v0 is out of date",
+        category=DeprecationWarning,
+    )
+    for env_id, kwargs in {**SCENARIOS, **SCENARIOS_V1}.items():
         if env_id in gym.registry:
             continue
         gym.register(
             id=env_id,
             entry_point=ENTRY_POINT,
             vector_entry_point=VECTOR_ENTRY_POINT,
-            max_episode_steps=MAX_EPISODE_STEPS,
+            max_episode_steps=max_episode_steps(kwargs),
             kwargs=kwargs,
         )

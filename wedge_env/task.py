@@ -7,7 +7,12 @@ Split like gymnasium's functional envs. :class:`TaskConfig` (built from the env 
 * :func:`transition`: the exact hybrid step of one clutch or of ``N`` (the stepping engine
   :class:`wedge_env.batch.BatchKernel`: one kernel product, located switches);
 * :func:`observation`, :func:`reward`, :func:`terminal`, :func:`info`: what the agent sees and
-  gets after a step.
+  gets after a step;
+* the decision level (``decision_steps`` plant steps per env step): :func:`plant_cost` per plant
+  step and :func:`decision_reward` per env step, and the feature observation (:data:`FEATURE_OBS`)
+  from the sensor readings with its memory :class:`FeatureMemory` (:func:`force_reading`,
+  :func:`feature_add`, :func:`features`), also used by :class:`wedge_env.decision.DecisionAdapter`
+  on a 1 ms env.
 
 Every function takes Python floats (one env) or numpy arrays over envs (the vector env) alike;
 the envs only keep their state (scalars, or columns over envs) and call these. New observation
@@ -77,7 +82,32 @@ STATE_OBS = (
     "current",
     "F_ref",
 ) + SENSOR_OBS[5:]
-OBSERVATIONS = {"sensors": SENSOR_OBS, "state": STATE_OBS}
+#: the decision-level feature observation (``observation="features"``), built from the sensor
+#: readings of the decision's plant steps by :func:`features`
+FEATURE_OBS = (
+    (
+        "F_avg/5kN",
+        "e/1kN",
+        "de/1kN",
+        "int_e/(1kN s)",
+        "theta_m/20rad",
+        "omega_m/200rad/s",
+        "u_prev",
+        "F_ref/5kN",
+    )
+    + tuple(f"dF_ref+{int(round(s * 1e3))}ms/1kN" for s in PREVIEW_S)
+    + ("t/1.5s",)
+)
+OBSERVATIONS = {"sensors": SENSOR_OBS, "state": STATE_OBS, "features": FEATURE_OBS}
+#: force scale of the tracking error in the features [N]
+ERROR_SCALE = 1000.0
+#: the integral of the error in the features is clipped to +-INT_CLIP [kN s]
+INT_CLIP = 0.5
+#: motor angle [rad] at which the fill potential of the shaping saturates (a round scale below
+#: the contact angles of 18-30 rad, not a plant-derived gain)
+FILL_ANGLE = 15.0
+#: tolerance [s] of "before t_fill" (as the tracking window of the metrics)
+T_FILL_TOL = 1e-12
 #: reference kinds drawn per episode
 REFERENCES = ("engagement", "step", "random")
 STARTS = ("home", "contact")
@@ -112,6 +142,13 @@ _TASK_KWARGS = (
     "sensor_noise",
     "on_zeno",
     "encoder_counts",
+    "decision_steps",
+    "contact_start_prob",
+    "w_abs",
+    "fill_force",
+    "w_pre",
+    "w_fill",
+    "shaping_gamma",
 )
 #: what the envs do when the integrator raises ZenoError (too many switches in one step)
 ON_ZENO = ("raise", "truncate")
@@ -119,17 +156,30 @@ ON_ZENO = ("raise", "truncate")
 
 @dataclass(frozen=True)
 class RewardWeights:
-    """Per-step reward ``-min(w_track e^2 + w_current u^2 + w_rate (u - u_prev)^2, clip)`` with
-    ``e = (F_n - F_ref) / max(F_final, 500 N)`` and ``u`` the action (current / max_current).
-    On termination ``termination_penalty`` is subtracted; ``None`` means ``clip`` times the
-    number of steps left (a crash costs as much as the worst reward for the rest of the
-    episode, so it never pays)."""
+    """Reward per env step ``-min(mean_k cost_k + w_rate (u - u_prev)^2, clip) + shaping`` over
+    the decision's plant steps ``k`` with ``cost_k = w_abs |e_k| + w_track e_k^2 + w_current
+    u^2``, ``e_k = (F_n - F_ref) / max(F_final, 500 N)`` (true force) and ``u`` the action
+    (current / max_current); with one plant step per env step and ``w_abs = 0`` the v0 reward
+    ``-min(w_track e^2 + w_current u^2 + w_rate (u - u_prev)^2, clip)``.
+
+    ``fill_force`` > 0 [N]: before ``t_fill`` (where ``F_ref = 0``) ``cost_k = w_pre
+    min(|F_n - fill_force| / fill_force, 1)`` instead (arrive at contact with a light preload).
+    ``fill`` > 0: potential-based shaping ``shaping_gamma Phi(s') - Phi(s)`` with ``Phi = fill
+    min(max(theta_m, 0) / FILL_ANGLE, 1)`` of the observed motor angle, ``Phi = 0`` after a
+    termination (a potential: the optimal policy is unchanged). On termination
+    ``termination_penalty`` is subtracted; ``None`` means ``clip`` times the env steps left (a
+    crash costs as much as the worst reward for the rest of the episode, so it never pays)."""
 
     track: float = 1.0
     current: float = 1e-3
     rate: float = 1e-2
     clip: float = 4.0
     termination_penalty: float | None = None
+    abs: float = 0.0
+    fill_force: float = 0.0
+    pre: float = 1.0
+    fill: float = 0.0
+    shaping_gamma: float = 0.99
 
 
 @dataclass(frozen=True)
@@ -152,11 +202,20 @@ class TaskConfig:
     #: counts per motor revolution of the incremental encoder of the sensor observation
     #: (None: the exact angle and speed)
     encoder_counts: int | None = None
+    #: plant steps of ``control_dt`` per env step (the action is held over them)
+    decision_steps: int = 1
+    #: fraction of the resets that start at rest at contact instead of ``start``
+    contact_start_prob: float = 0.0
 
     @property
     def n_steps(self) -> int:
-        """Control steps per episode."""
+        """Control (plant) steps per episode."""
         return int(round(self.episode_seconds / self.control_dt))
+
+    @property
+    def n_decisions(self) -> int:
+        """Env steps per episode: ``ceil(n_steps / decision_steps)``."""
+        return -(-self.n_steps // self.decision_steps)
 
     @property
     def preview_steps(self) -> tuple[int, ...]:
@@ -202,6 +261,20 @@ def _counts(name: str, value: Any) -> int | None:
     if not 1 <= value <= 2**31:
         raise ValueError(f"{name} must be in [1, 2**31], got {value!r}")
     return int(value)
+
+
+def _int_in(name: str, value: Any, lo: int, hi: int) -> int:
+    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Integral):
+        raise ValueError(f"{name} must be an int, got {value!r}")
+    if not lo <= value <= hi:
+        raise ValueError(f"{name} must be in [{lo}, {hi}], got {value!r}")
+    return int(value)
+
+
+def _unit(name: str, value: Any) -> float:
+    if not _real(value) or not 0.0 <= value <= 1.0:
+        raise ValueError(f"{name} must be a number in [0, 1], got {value!r}")
+    return float(value)
 
 
 def _choice(name: str, value: Any, options: tuple[str, ...]) -> str:
@@ -298,7 +371,15 @@ def make_config(**kwargs: Any) -> TaskConfig:
         termination_penalty=None
         if penalty is None
         else _nonnegative("termination_penalty", penalty),
+        abs=_nonnegative("w_abs", kwargs.get("w_abs", RewardWeights.abs)),
+        fill_force=_nonnegative("fill_force", kwargs.get("fill_force", RewardWeights.fill_force)),
+        pre=_nonnegative("w_pre", kwargs.get("w_pre", RewardWeights.pre)),
+        fill=_nonnegative("w_fill", kwargs.get("w_fill", RewardWeights.fill)),
+        shaping_gamma=_unit(
+            "shaping_gamma", kwargs.get("shaping_gamma", RewardWeights.shaping_gamma)
+        ),
     )
+    n_steps = int(round(episode_seconds / control_dt))
     return TaskConfig(
         params=params,
         reference=reference,
@@ -314,6 +395,8 @@ def make_config(**kwargs: Any) -> TaskConfig:
         sensor_noise=_nonnegative("sensor_noise", kwargs.get("sensor_noise", 0.0)),
         on_zeno=_choice("on_zeno", kwargs.get("on_zeno", "raise"), ON_ZENO),
         encoder_counts=_counts("encoder_counts", kwargs.get("encoder_counts")),
+        decision_steps=_int_in("decision_steps", kwargs.get("decision_steps", 1), 1, n_steps),
+        contact_start_prob=_unit("contact_start_prob", kwargs.get("contact_start_prob", 0.0)),
     )
 
 
@@ -428,8 +511,10 @@ def initial(
     options: Mapping[str, Any] | None = None,
     with_ref_obs: bool = True,
 ) -> Episode:
-    """Draw an episode from ``rng``: parameters, then the reference, then the sensor noise.
-    ``with_ref_obs=False`` leaves ``ref_obs`` None (the vector env builds its own)."""
+    """Draw an episode from ``rng``: parameters, then the reference, then the sensor noise, then
+    (``contact_start_prob`` > 0) whether it starts at contact (reset ``options`` with a start
+    of their own win; the draw is made anyway). ``with_ref_obs=False`` leaves ``ref_obs`` None
+    (the vector env builds its own)."""
     params = sample_params(config, rng)
     reference = sample_reference(config, rng)
     grid = reference_grid(config, reference)
@@ -437,6 +522,11 @@ def initial(
     noise = None
     if config.sensor_noise > 0:
         noise = rng.standard_normal(config.n_steps + 1) * config.sensor_noise
+    if config.contact_start_prob > 0:
+        contact = rng.random() < config.contact_start_prob
+        own = options is not None and any(k != "reset_mask" for k in options)
+        if contact and not own:
+            x0, mode0 = initial_condition(params, "contact")
     scale = max(float(reference.F_final), MIN_FORCE_SCALE)
     return Episode(
         params=params,
@@ -481,7 +571,10 @@ def observation(config: TaskConfig, out: np.ndarray, force, x, u, ref_obs, encod
     ``force`` [N] (as measured: noise added), ``x`` the state ((6,) or (N, 6)), ``u`` the
     last action, ``ref_obs`` the reference part (:func:`ref_obs_values`). ``encoder``:
     ``(theta_m, omega_m)`` as the encoder measures them (:func:`encoder_reading`) when
-    ``config.encoder_counts`` is set."""
+    ``config.encoder_counts`` is set. ``observation="features"`` has a memory: see
+    :func:`features` (from this function's sensor observation)."""
+    if config.observation == "features":
+        raise ValueError("observation='features' is built by task.features(), not observation()")
     if config.observation == "sensors":
         xt = x.T  # (6,) or (6, N): state i is xt[i]
         th, om = (xt[0], xt[1]) if encoder is None else encoder
@@ -536,8 +629,9 @@ def _clip_obs(out: np.ndarray) -> np.ndarray:
 
 # ----------------------------------------------------------------------------- reward, end
 def reward(config: TaskConfig, force, f_ref, inv_scale, u, u_prev, terminated, steps_left):
-    """Reward of a step: :func:`step_reward`, less :func:`termination_penalty` where the step
-    ``terminated`` (``steps_left``: control steps left in the episode). Floats or arrays."""
+    """Reward of a single plant step (:func:`step_reward`), less :func:`termination_penalty`
+    where the step ``terminated`` (``steps_left``: control steps left in the episode). Floats
+    or arrays. (Env steps of several plant steps: :func:`decision_reward`.)"""
     r = step_reward(force, f_ref, inv_scale, u, u_prev, config.weights)
     if terminated is True or (terminated is not False and terminated.any()):
         r = r - termination_penalty(steps_left, config.weights) * terminated
@@ -546,9 +640,56 @@ def reward(config: TaskConfig, force, f_ref, inv_scale, u, u_prev, terminated, s
 
 def step_reward(force, f_ref, inv_scale, u, u_prev, w: RewardWeights):
     """Per-step reward in ``[-w.clip, 0]`` (see :class:`RewardWeights`); floats or arrays."""
+    return _clipped(plant_cost(force, f_ref, inv_scale, u, w), u, u_prev, w)
+
+
+def plant_cost(force, f_ref, inv_scale, u, w: RewardWeights, pre=False):
+    """``cost_k`` of one plant step (see :class:`RewardWeights`): the clamp force ``force`` [N]
+    after it, the reference ``f_ref`` [N] then, ``inv_scale = 1 / max(F_final, 500 N)``, the
+    action ``u``; ``pre``: whether the step ends before ``t_fill`` (the fill cost replaces the
+    tracking cost there when ``w.fill_force`` > 0). Floats or arrays."""
     e = (force - f_ref) * inv_scale
+    cost = w.track * e * e + w.current * u * u
+    if w.abs:
+        cost = cost + w.abs * abs(e)
+    if w.fill_force > 0 and (pre is True or (pre is not False and np.any(pre))):
+        miss = abs(force - w.fill_force) / w.fill_force
+        c_pre = w.pre * np.minimum(miss, 1.0)
+        cost = np.where(pre, c_pre, cost) if np.ndim(cost) else float(c_pre)
+    return cost
+
+
+def before_fill(t, t_fill):
+    """Whether a plant step ending at ``t`` [s] is before the episode's ``t_fill`` [s] (outside
+    the tracking window of the metrics); floats or arrays."""
+    return t < t_fill - T_FILL_TOL
+
+
+def decision_reward(
+    config: TaskConfig, cost_sum, count, u, u_prev, terminated, plant_steps_left, shaping=None
+):
+    """Reward of an env step: ``-min(cost_sum / count + w_rate (u - u_prev)^2, reward_clip)``
+    (``cost_sum`` the sum of :func:`plant_cost` over the ``count`` plant steps of the decision),
+    less :func:`termination_penalty` where it ``terminated`` (``plant_steps_left``: plant steps
+    left in the episode, over ``decision_steps`` = env steps left), plus ``shaping`` (None: no
+    term). Floats or arrays; with ``count = 1`` and one plant step per env step this is
+    :func:`reward` bit for bit."""
+    w = config.weights
+    mean = cost_sum if isinstance(count, int) and count == 1 else cost_sum / count
+    r = _clipped(mean, u, u_prev, w)
+    if terminated is True or (terminated is not False and terminated.any()):
+        d = config.decision_steps
+        left = plant_steps_left if d == 1 else plant_steps_left / d
+        r = r - termination_penalty(left, w) * terminated
+    if shaping is not None:
+        r = r + shaping
+    return r
+
+
+def _clipped(cost, u, u_prev, w: RewardWeights):
+    """``-min(cost + w.rate (u - u_prev)^2, w.clip)``; floats or arrays."""
     du = u - u_prev
-    cost = w.track * e * e + w.current * u * u + w.rate * du * du
+    cost = cost + w.rate * du * du
     if isinstance(cost, float):
         return -(cost if cost < w.clip else w.clip)
     return -np.minimum(cost, w.clip)
@@ -556,10 +697,106 @@ def step_reward(force, f_ref, inv_scale, u, u_prev, w: RewardWeights):
 
 def termination_penalty(steps_left, w: RewardWeights):
     """Penalty [reward units] subtracted on the terminating step (see :class:`RewardWeights`);
-    ``steps_left`` is an int or an array of ints."""
+    ``steps_left`` (env steps left) is a number or an array."""
     if w.termination_penalty is not None:
         return w.termination_penalty * np.ones_like(steps_left, dtype=float)
     return w.clip * steps_left
+
+
+def fill_potential(w: RewardWeights, theta_m):
+    """The shaping potential ``w.fill min(max(theta_m, 0) / FILL_ANGLE, 1)`` of the observed
+    motor angle ``theta_m`` [rad]; floats or arrays."""
+    return w.fill * np.clip(theta_m / FILL_ANGLE, 0.0, 1.0)
+
+
+def fill_shaping(w: RewardWeights, phi_prev, phi, terminated):
+    """``shaping_gamma Phi(s') - Phi(s)`` with ``Phi(s') = 0`` where the step terminated."""
+    return w.shaping_gamma * np.where(terminated, 0.0, phi) - phi_prev
+
+
+# ----------------------------------------------------------------------------- features
+@dataclass
+class FeatureMemory:
+    """What :data:`FEATURE_OBS` remembers between decisions, of one env (floats) or ``N``
+    (arrays): the sum [N] and number of the force readings since the last decision, the last
+    error ``e_prev`` [kN] and the clipped integral of the error [kN s]."""
+
+    f_sum: Any = 0.0
+    count: Any = 0
+    e_prev: Any = 0.0
+    integral: Any = 0.0
+
+    @classmethod
+    def zeros(cls, n: int | None = None) -> FeatureMemory:
+        """A fresh memory (episode start) of one env (``n`` None) or of ``n``."""
+        if n is None:
+            return cls()
+        return cls(np.zeros(n), np.zeros(n, dtype=np.intp), np.zeros(n), np.zeros(n))
+
+    def clear(self, idx) -> None:
+        """Start new episodes in envs ``idx`` (arrays)."""
+        for f in dataclasses.fields(self):
+            getattr(self, f.name)[idx] = 0
+
+    def take(self, idx) -> FeatureMemory:
+        """The memory of envs ``idx`` (copies)."""
+        return FeatureMemory(*(getattr(self, f.name)[idx] for f in dataclasses.fields(self)))
+
+    def put(self, idx, other: FeatureMemory) -> None:
+        """Write ``other`` (from :meth:`take`) back into envs ``idx``."""
+        for f in dataclasses.fields(self):
+            getattr(self, f.name)[idx] = getattr(other, f.name)
+
+
+def force_reading(force):
+    """The clamp force [N] as the sensor observation reports it: entry 0 of :data:`SENSOR_OBS`
+    (``F / 5 kN`` as float32, clipped to the bounds) times 5 kN; ``force`` as measured (noise
+    added). Equals ``float(obs[0]) * 5000`` of the sensor observation. Floats or arrays."""
+    q = np.asarray(force * _INV_F, dtype=np.float32)
+    q = np.minimum(np.maximum(q, -OBS_BOUND), OBS_BOUND).astype(float) * FORCE_SCALE
+    return float(q) if q.ndim == 0 else q
+
+
+def feature_add(mem: FeatureMemory, reading) -> None:
+    """Add one plant step's force reading [N] (:func:`force_reading`) to the decision's sum."""
+    mem.f_sum += reading
+    mem.count += 1
+
+
+def features(config: TaskConfig, out: np.ndarray, mem: FeatureMemory, sensors, t) -> np.ndarray:
+    """Fill ``out`` (``(13,)`` or ``(N, 13)`` float32) with :data:`FEATURE_OBS` at a decision
+    and update ``mem``. ``sensors``: the sensor observation (:data:`SENSOR_OBS`, float32) after
+    the decision's last plant step, ``t`` [s] the time then.
+
+    The force is the mean of the decision's readings (``mem``; at the episode start, the reset
+    reading), ``e = (F_ref - F_avg) / 1 kN``, ``de = e - e_prev``, the integral ``+= e count dt``
+    clipped to :data:`INT_CLIP`, then ``theta_m / 20 rad``, ``omega_m / 200 rad/s``, the last
+    action and ``F_ref / 5 kN`` as in the sensors, the preview as ``(F_ref(t + h) - F_ref(t)) /
+    1 kN`` for the :data:`PREVIEW_S` offsets, and ``t / episode_seconds``; clipped to the bounds.
+    Floats or arrays (``mem`` of one env or of ``N``)."""
+    r = sensors
+    scalar = not isinstance(mem.count, np.ndarray)
+    f_now = np.asarray(r[..., 0], dtype=float) * FORCE_SCALE
+    ref = np.asarray(r[..., 4], dtype=float) * FORCE_SCALE
+    count = mem.count
+    f_avg = np.where(count > 0, mem.f_sum / np.maximum(count, 1), f_now)
+    e = (ref - f_avg) / ERROR_SCALE
+    integral = np.clip(mem.integral + e * count * config.control_dt, -INT_CLIP, INT_CLIP)
+    out[..., 0] = f_avg / FORCE_SCALE
+    out[..., 1] = e
+    out[..., 2] = e - mem.e_prev
+    out[..., 3] = integral
+    out[..., 4:8] = r[..., 1:5]
+    out[..., 8:12] = (r[..., 5:9] - r[..., 4:5]) * np.float32(FORCE_SCALE / ERROR_SCALE)
+    out[..., 12] = t / config.episode_seconds
+    _clip_obs(out)
+    if scalar:
+        mem.e_prev, mem.integral, mem.f_sum, mem.count = float(e), float(integral), 0.0, 0
+    else:
+        mem.e_prev, mem.integral = e, integral
+        mem.f_sum[...] = 0.0
+        mem.count[...] = 0
+    return out
 
 
 def terminal(config: TaskConfig, force):
@@ -598,7 +835,10 @@ def config_dict(config: TaskConfig) -> dict[str, Any]:
 
 __all__ = [
     "ENGAGEMENT_RANGES",
+    "FEATURE_OBS",
+    "FILL_ANGLE",
     "FORCE_SCALE",
+    "INT_CLIP",
     "INFO_KEYS",
     "INFO_PREVIEW_STEPS",
     "OBSERVATIONS",
@@ -607,10 +847,17 @@ __all__ = [
     "STATE_OBS",
     "STATE_SCALE",
     "Episode",
+    "FeatureMemory",
     "RewardWeights",
     "TaskConfig",
+    "before_fill",
+    "decision_reward",
     "encoder_angle",
     "encoder_reading",
+    "feature_add",
+    "features",
+    "fill_potential",
+    "force_reading",
     "info",
     "initial",
     "make_config",
@@ -618,7 +865,9 @@ __all__ = [
     "observation_space",
     "observe_sensors",
     "observe_state",
+    "plant_cost",
     "reward",
+    "fill_shaping",
     "step_reward",
     "terminal",
     "termination_kind",

@@ -47,6 +47,8 @@ from .threads import limit_blas_threads
 
 _MODE_ARR = np.array(MODE_KEYS, dtype=object)
 _TERM_ARR = np.array(["", "overload", "self_lock"], dtype=object)
+#: info keys of the plant steps of a decision (``decision_steps`` > 1, ``full_info``)
+PLANT_KEYS = ("plant_t", "plant_F_n", "plant_current")
 
 
 class WedgeClutchVectorEnv(VectorEnv):
@@ -101,12 +103,15 @@ class WedgeClutchVectorEnv(VectorEnv):
         self.max_current = cfg.max_current
         self.force_limit = cfg.force_limit
         self.episode_seconds = cfg.episode_seconds
-        steps = cfg.n_steps
+        d = cfg.decision_steps
+        plant = cfg.n_steps
         if max_episode_steps is not None:
             if int(max_episode_steps) < 1:
                 raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps!r}")
-            steps = min(steps, int(max_episode_steps))
-        self.max_episode_steps = steps
+            plant = min(plant, int(max_episode_steps) * d)
+        #: truncation [env steps] and [plant steps]
+        self.max_episode_steps = -(-plant // d)
+        self.max_plant_steps = self._max_plant = plant
         self._n_ref = cfg.n_steps  # last episode index of the reference grid
         self._obs_dim = self.single_observation_space.shape[0]
         self._offsets = np.array((0, *cfg.preview_steps))
@@ -135,6 +140,11 @@ class WedgeClutchVectorEnv(VectorEnv):
         self._done = np.zeros(n, dtype=bool)
         self._enc = np.zeros(n)  # last encoder readings [rad] (encoder_counts set)
         self._enc_speed = np.zeros(n)  # speeds from them [rad/s]
+        self._t_fill = np.zeros(n)  # the episodes' t_fill [s]
+        features = cfg.observation == "features"
+        self._mem = task.FeatureMemory.zeros(n) if features else None
+        self._feat = np.zeros((n, self._obs_dim), np.float32)  # the last features
+        self._phi = np.zeros(n)  # shaping potentials of the last observations
         self._started = False
 
     # ------------------------------------------------------------------ episodes
@@ -184,6 +194,11 @@ class WedgeClutchVectorEnv(VectorEnv):
         k0 = int(self._k[0])
         self._sync = k0 if (self._k == k0).all() else None
         self._uniform = bool((self._mode == self._mode[0]).all())
+        self._t_fill[idx] = [float(ep.reference.t_fill) for ep in eps]
+        if self._mem is not None:
+            self._mem.clear(idx)
+        if cfg.weights.fill > 0:
+            self._phi[idx] = self._potential(self._sensors())[idx]
 
     def reset(
         self,
@@ -211,7 +226,7 @@ class WedgeClutchVectorEnv(VectorEnv):
             idx = np.flatnonzero(mask)
         self._reset_envs(idx, opts or None)
         self._started = True
-        obs = self._observe()
+        obs = self._observe(None if mask is None else idx)
         zeros = np.zeros(self.num_envs, dtype=np.intp)
         info = self._info(np.zeros(self.num_envs), zeros, self._refs())
         if mask is not None:
@@ -242,40 +257,29 @@ class WedgeClutchVectorEnv(VectorEnv):
         if not self._started:
             raise RuntimeError("call reset() before step()")
         a = self._actions(actions)
-        Zt = self._Zt
-        Zt[6] = a * self.max_current
-        skip = self._done if self.autoreset_mode == AutoresetMode.NEXT_STEP else None
-        self._Zt, _, F, zeno = task.transition(
-            self.kernel, Zt, self._mode, uniform=self._uniform, skip=skip
-        )
-        if len(self.kernel.last_slow):
-            self._uniform = bool((self._mode == self._mode[0]).all())
-        self._F = F
-        self._k += 1
-        if self._sync is not None:
-            self._sync += 1
-            truncated = np.full(self.num_envs, self._sync >= self.max_episode_steps)
-        else:
-            truncated = self._k >= self.max_episode_steps
-        if zeno:
-            truncated[zeno] = True  # on_zeno="truncate": the episode ends there
-        f_ref = self._refs()
+        mode_ar = self.autoreset_mode
+        if mode_ar == AutoresetMode.DISABLED and self._done.any():
+            bad = np.flatnonzero(self._done)[:8].tolist()
+            raise RuntimeError(f"env(s) {bad} ended: reset them with options['reset_mask']")
         cfg = self.config
-        terminated = task.terminal(cfg, F)
+        self._Zt[6] = a * self.max_current
+        terminated, truncated, zeno, cost, count, traces = self._decision(a)
+        f_ref = self._refs()
         ended_any = bool(terminated.any())
         left = np.maximum(self._n_ref - self._k, 0) if ended_any else 0
-        reward = task.reward(cfg, F, f_ref, self._inv_scale, a, self._u, terminated, left)
+        shaping = None
+        if cfg.weights.fill > 0:
+            phi = self._potential(self._sensors())
+            shaping = task.fill_shaping(cfg.weights, self._phi, phi, terminated)
+            self._phi = phi
+        reward = task.decision_reward(cfg, cost, count, a, self._u, terminated, left, shaping)
         self._u = a
-        if cfg.encoder_counts is not None:
-            q, self._enc_speed = task.encoder_reading(cfg, self._Zt[0], self._enc)
-            self._enc = q
         term_code = None
         if ended_any:
             term_code = terminated * (1 + self._self_lock)
         ended = terminated | truncated
         current = self._Zt[6].copy()
 
-        mode_ar = self.autoreset_mode
         if mode_ar == AutoresetMode.NEXT_STEP:
             redo = np.flatnonzero(self._done)
             if redo.size:
@@ -286,12 +290,14 @@ class WedgeClutchVectorEnv(VectorEnv):
                 if term_code is not None:
                     term_code[redo] = 0
                 current[redo] = 0.0
+                if traces is not None:
+                    traces[:, redo] = np.nan  # a reset step: no plant steps
             self._done = ended
             obs = self._observe()
-            info = self._info(current, term_code, f_ref)
+            info = self._info(current, term_code, f_ref, traces)
         elif mode_ar == AutoresetMode.SAME_STEP:
             obs = self._observe()
-            info = self._info(current, term_code, f_ref)
+            info = self._info(current, term_code, f_ref, traces)
             done = np.flatnonzero(ended)
             if done.size:
                 final_obs = np.full(self.num_envs, None, dtype=object)
@@ -299,46 +305,187 @@ class WedgeClutchVectorEnv(VectorEnv):
                     final_obs[i] = obs[i].copy()
                 final_info = _masked(info, ended)
                 self._reset_envs(done)
-                obs = self._observe()
+                obs = self._observe(done)
                 reset_info = self._info(np.zeros(self.num_envs), None, self._refs())
                 for key, value in reset_info.items():
                     if not key.startswith("_"):
                         info[key][done] = value[done]
+                for key in PLANT_KEYS:
+                    if key in info:
+                        info[key][done] = np.nan
                 info["final_obs"], info["_final_obs"] = final_obs, ended.copy()
                 info["final_info"], info["_final_info"] = final_info, ended.copy()
         else:  # DISABLED
-            if self._done.any():
-                bad = np.flatnonzero(self._done)[:8].tolist()
-                raise RuntimeError(f"env(s) {bad} ended: reset them with options['reset_mask']")
             self._done = ended
             obs = self._observe()
-            info = self._info(current, term_code, f_ref)
+            info = self._info(current, term_code, f_ref, traces)
         if zeno:
             info["zeno"] = np.zeros(self.num_envs, dtype=bool)
             info["zeno"][zeno] = True
             info["_zeno"] = info["zeno"].copy()
         return obs, reward, terminated, truncated, info
 
+    def _decision(self, a: np.ndarray):
+        """The plant steps of one env step at the held actions ``a``: every env advances by
+        ``decision_steps`` plant steps in one batch each, an env that ends on the way is left
+        out of the rest (its end state kept). Returns ``(terminated, truncated, zeno envs,
+        cost sums, plant step counts, traces (3, N, d) or None)``."""
+        cfg = self.config
+        w = cfg.weights
+        n = self.num_envs
+        d = cfg.decision_steps
+        dt = self.control_dt
+        next_step = self.autoreset_mode == AutoresetMode.NEXT_STEP
+        # envs whose plant results are discarded: ended before (NEXT_STEP: reset after this
+        # step) or in an earlier plant step of this decision
+        stopped = self._done.copy() if next_step else np.zeros(n, dtype=bool)
+        terminated = np.zeros(n, dtype=bool)
+        truncated = np.zeros(n, dtype=bool)
+        zeno_all: list[int] = []
+        mem = self._mem
+        fill = w.fill_force > 0
+        traces = np.full((3, n, d), np.nan) if d > 1 and self.full_info else None
+        k0 = self._k.copy()
+        snaps = []
+        cost = None
+        for j in range(d):
+            skip = stopped if next_step or (j and stopped.any()) else None
+            self._Zt, _, F, zeno = task.transition(
+                self.kernel, self._Zt, self._mode, uniform=self._uniform, skip=skip
+            )
+            if len(self.kernel.last_slow):
+                self._uniform = bool((self._mode == self._mode[0]).all())
+            self._F = F
+            self._k += 1
+            if self._sync is not None:
+                self._sync += 1
+                trunc = np.full(n, self._sync >= self._max_plant)
+            else:
+                trunc = self._k >= self._max_plant
+            if zeno:
+                trunc[zeno] = True  # on_zeno="truncate": the episode ends there
+                zeno_all += zeno
+            term = task.terminal(cfg, F)
+            pre = fill and task.before_fill(self._k * dt, self._t_fill)
+            c = task.plant_cost(F, self._refs(), self._inv_scale, a, w, pre)
+            cost = c if j == 0 else cost + c
+            if cfg.encoder_counts is not None:
+                q, self._enc_speed = task.encoder_reading(cfg, self._Zt[0], self._enc)
+                self._enc = q
+            if mem is not None:
+                task.feature_add(mem, task.force_reading(self._measured()))
+            if traces is not None:
+                traces[0, :, j] = self._k * dt
+                traces[1, :, j] = F
+                traces[2, :, j] = self._Zt[6]
+            if d == 1:  # (every env's flags; NEXT_STEP overwrites those of the reset envs)
+                return term, trunc, zeno_all, cost, 1, None
+            end = (term | trunc) & ~stopped
+            if end.any():
+                terminated |= term & end
+                truncated |= trunc & end
+                if j < d - 1:
+                    snaps.append(self._snapshot(np.flatnonzero(end), cost))
+                stopped |= end
+                if stopped.all():
+                    break
+        for idx, snap in snaps:  # the ended envs back to their end
+            cost[idx] = self._restore(idx, snap)
+        if snaps:
+            self._sync = None
+        count = self._k - k0
+        if traces is not None:
+            traces[:, np.arange(d)[None, :] >= count[:, None]] = np.nan
+        return terminated, truncated, zeno_all, cost, np.maximum(count, 1), traces
+
+    def _snapshot(self, idx: np.ndarray, cost: np.ndarray) -> tuple[np.ndarray, dict]:
+        """The per-env plant state of envs ``idx`` (ended inside a decision)."""
+        snap = {
+            "Z": self._Zt[:, idx].copy(),
+            "F": self._F[idx].copy(),
+            "k": self._k[idx].copy(),
+            "enc": self._enc[idx].copy(),
+            "enc_speed": self._enc_speed[idx].copy(),
+            "cost": cost[idx].copy(),
+        }
+        if self._mem is not None:
+            snap["mem"] = self._mem.take(idx)
+        return idx, snap
+
+    def _restore(self, idx: np.ndarray, snap: dict) -> np.ndarray:
+        """Put envs ``idx`` back to :meth:`_snapshot`; returns their cost sums."""
+        self._Zt[:, idx] = snap["Z"]
+        self._F[idx] = snap["F"]
+        self._k[idx] = snap["k"]
+        self._enc[idx] = snap["enc"]
+        self._enc_speed[idx] = snap["enc_speed"]
+        if self._mem is not None:
+            self._mem.put(idx, snap["mem"])
+        return snap["cost"]
+
     # ------------------------------------------------------------------ pieces
-    def _observe(self) -> np.ndarray:
-        """Observations (N, d) float32 (a transposed view of a fresh (d, N) array)."""
-        # the reference part, made observation entries here (not for the whole grid at reset)
-        if self._sync is not None:
-            refo = ref_obs_values(self._grid_t[min(self._sync, self._n_ref) + self._offsets])
-        else:
-            kr = np.minimum(self._k, self._n_ref)
-            refo = ref_obs_values(self._grid_t[kr[None, :] + self._offsets[:, None], self._arange])
-        out = np.empty((self._obs_dim, self.num_envs), np.float32).T
+    def _measured(self) -> np.ndarray:
+        """The clamp forces [N] the sensors measure now (noise added)."""
         F = self._F
         if self._noise_t is not None:
             if self._sync is not None:
                 F = F + self._noise_t[min(self._sync, self._n_ref)]
             else:
                 F = F + self._noise_t[np.minimum(self._k, self._n_ref), self._arange]
-        encoder = None if self.config.encoder_counts is None else (self._enc, self._enc_speed)
+        return F
+
+    def _ref_part(self) -> np.ndarray:
+        """The reference part of the observation, (1 + len(PREVIEW_S), N) float32."""
+        if self._sync is not None:
+            return ref_obs_values(self._grid_t[min(self._sync, self._n_ref) + self._offsets])
+        kr = np.minimum(self._k, self._n_ref)
+        return ref_obs_values(self._grid_t[kr[None, :] + self._offsets[:, None], self._arange])
+
+    def _encoder(self):
+        return None if self.config.encoder_counts is None else (self._enc, self._enc_speed)
+
+    def _observe(self, idx: np.ndarray | None = None) -> np.ndarray:
+        """Observations (N, d) float32. ``observation="features"``: the features of envs ``idx``
+        (default all) are made (their memory updated), the others' are the last ones."""
+        if self._mem is not None:
+            return self._observe_features(idx)
+        # the reference part, made observation entries here (not for the whole grid at reset)
+        refo = self._ref_part()
+        out = np.empty((self._obs_dim, self.num_envs), np.float32).T
+        F = self._measured()
+        encoder = self._encoder()
         return task.observation(self.config, out, F, self._Zt[:6].T, self._u, refo.T, encoder)
 
-    def _info(self, current: np.ndarray, term_code: np.ndarray | None, f_ref: np.ndarray):
+    def _sensors(self) -> np.ndarray:
+        """The sensor observations (N, 9) float32 (whatever the configured observation)."""
+        out = np.empty((len(task.SENSOR_OBS), self.num_envs), np.float32).T
+        enc = self._encoder()
+        th, om = (self._Zt[0], self._Zt[1]) if enc is None else enc
+        return task.observe_sensors(out, self._measured(), th, om, self._u, self._ref_part().T)
+
+    def _observe_features(self, idx: np.ndarray | None) -> np.ndarray:
+        sens = self._sensors()
+        t = self._k * self.control_dt
+        if idx is None:
+            task.features(self.config, self._feat, self._mem, sens, t)
+        elif idx.size:
+            mem = self._mem.take(idx)
+            out = np.empty((idx.size, self._obs_dim), np.float32)
+            self._feat[idx] = task.features(self.config, out, mem, sens[idx], t[idx])
+            self._mem.put(idx, mem)
+        return self._feat.copy()
+
+    def _potential(self, sens: np.ndarray) -> np.ndarray:
+        """Shaping potentials of the observed motor angles (sensor entry 1, over 20 rad)."""
+        return task.fill_potential(self.config.weights, sens[:, 1] * task.STATE_SCALE[0])
+
+    def _info(
+        self,
+        current: np.ndarray,
+        term_code: np.ndarray | None,
+        f_ref: np.ndarray,
+        traces: np.ndarray | None = None,
+    ):
         n = self.num_envs
         term = self._blank.copy() if term_code is None else _TERM_ARR[term_code]
         info: dict[str, Any] = {"termination": term, "_termination": np.ones(n, dtype=bool)}
@@ -367,6 +514,9 @@ class WedgeClutchVectorEnv(VectorEnv):
         for key in INFO_KEYS:
             if key != "termination":
                 info[f"_{key}"] = np.ones(n, dtype=bool)
+        if traces is not None:
+            for key, trace in zip(PLANT_KEYS, traces, strict=True):
+                info[key], info[f"_{key}"] = trace, np.ones(n, dtype=bool)
         return info
 
     @property
