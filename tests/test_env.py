@@ -177,6 +177,14 @@ def test_bad_kwargs_raise_value_error_naming_them():
         "bogus": {"bogus": 1},
         "w_track": {"w_track": -1.0},
         "start": {"start": "middle"},
+        "decision_steps": {"decision_steps": 0},
+        "features": {"observation": "featurs"},
+        "contact_start_prob": {"contact_start_prob": 1.5},
+        "fill_force": {"fill_force": -1.0},
+        "w_pre": {"w_pre": -0.1},
+        "w_fill": {"w_fill": float("nan")},
+        "w_abs": {"w_abs": -1.0},
+        "shaping_gamma": {"shaping_gamma": 1.5},
     }
     for name, kwargs in cases.items():
         with pytest.raises(ValueError, match=name):

@@ -16,10 +16,13 @@ least ``status`` and ``wall_s`` of the last call).
 
 Every contract may read the time ``"t"``, the reference ``"reference"`` and its preview
 ``"reference_preview"`` (the planned trajectory is the command, not a measurement), the applied
-current ``"current"`` (also in the observation) and the episode flags ``"termination"`` and
-``"zeno"``. :func:`run_episode` hands ``act`` an :class:`InfoView` of the env's info dict that
-raises a ``KeyError`` naming the field and the contract for anything else. A controller that
-declares nothing is treated as the strictest contract, ``sensors`` + ``nominal``.
+current ``"current"`` (also in the observation), the episode flags ``"termination"`` and
+``"zeno"``, and of an env step of several plant steps (``decision_steps`` > 1) the plant times
+``"plant_t"`` and currents ``"plant_current"``; its noise-free plant forces ``"plant_F_n"`` are
+``observes="state"`` fields. :func:`run_episode` hands ``act`` an :class:`InfoView` of the env's
+info dict that raises a ``KeyError`` naming the field and the contract for anything else. A
+controller that declares nothing is treated as the strictest contract, ``sensors`` +
+``nominal``.
 """
 
 from __future__ import annotations
@@ -38,9 +41,18 @@ OBSERVES = ("sensors", "state")
 #: values of a controller's ``knows`` attribute
 KNOWS = ("nominal", "true")
 #: info fields every contract may read
-PUBLIC_FIELDS = ("t", "reference", "reference_preview", "current", "termination", "zeno")
-#: info fields of ``observes="state"`` (true state, true mode, noise-free force)
-STATE_FIELDS = ("state", "mode", "F_n")
+PUBLIC_FIELDS = (
+    "t",
+    "reference",
+    "reference_preview",
+    "current",
+    "termination",
+    "zeno",
+    "plant_t",
+    "plant_current",
+)
+#: info fields of ``observes="state"`` (true state, true mode, noise-free forces)
+STATE_FIELDS = ("state", "mode", "F_n", "plant_F_n")
 #: info fields of ``knows="true"`` (the episode's parameters)
 TRUE_FIELDS = ("params",)
 #: the contract of a controller that declares none (the strictest)
@@ -137,7 +149,9 @@ class Controller(Protocol):
 
 @dataclass
 class EpisodeRecord:
-    """One closed-loop episode: samples after each step, and its metrics."""
+    """One closed-loop episode: samples after each env step, and its metrics. An env of several
+    plant steps per env step (info ``"plant_t"``) also gives the plant (1 ms) samples
+    ``plant_t``, ``plant_force``, ``plant_current`` (else None); the metrics come from these."""
 
     t: np.ndarray  # [s]
     force: np.ndarray  # F_n [N]
@@ -150,18 +164,24 @@ class EpisodeRecord:
     reward: float
     stats: list[dict]
     metrics: EpisodeMetrics
+    plant_t: np.ndarray | None = None  # [s]
+    plant_force: np.ndarray | None = None  # F_n [N]
+    plant_current: np.ndarray | None = None  # [A]
 
 
 def run_episode(env, controller: Controller, seed: int | None = None) -> EpisodeRecord:
     """Run ``controller`` on ``env`` (a ``WedgeClutchEnv``, possibly wrapped) for one episode.
 
     ``act`` gets the observation and the info restricted to the controller's contract
-    (:func:`restrict`); reading a field outside it raises ``KeyError``."""
+    (:func:`restrict`); reading a field outside it raises ``KeyError``. The metrics are those
+    of docs/task.md at the plant step (1 ms): from the plant samples of the info
+    (``"plant_t"``, ``"plant_F_n"``, ``"plant_current"``) when the env has them."""
     contract = contract_of(controller)
     obs, info = env.reset(seed=seed)
     controller.reset(seed)
     base = env.unwrapped
     ts, fs, refs, cur, modes, states, comp, stats = [], [], [], [], [], [], [], []
+    plant: list[tuple] = []
     total = 0.0
     termination = ""
     while True:
@@ -179,14 +199,25 @@ def run_episode(env, controller: Controller, seed: int | None = None) -> Episode
         cur.append(info["current"])
         modes.append(info["mode"])
         states.append(info["state"])
+        if "plant_t" in info:
+            plant.append((info["plant_t"], info["plant_F_n"], info["plant_current"]))
         if terminated or truncated:
             termination = info.get("termination", "") if terminated else ""
             break
     t = np.asarray(ts)
     force = np.asarray(fs)
     current = np.asarray(cur)
+    pt = pf = pc = None
+    if plant:
+        pt, pf, pc = (np.concatenate(x) for x in zip(*plant, strict=True))
     metrics = episode_metrics(
-        t, force, current, base.reference, base.episode_seconds, termination, np.asarray(comp)
+        t if pt is None else pt,
+        force if pf is None else pf,
+        current if pc is None else pc,
+        base.reference,
+        base.episode_seconds,
+        termination,
+        np.asarray(comp),
     )
     return EpisodeRecord(
         t,
@@ -200,4 +231,7 @@ def run_episode(env, controller: Controller, seed: int | None = None) -> Episode
         total,
         stats,
         metrics,
+        pt,
+        pf,
+        pc,
     )

@@ -477,7 +477,8 @@ class WedgeClutchVectorEnv(VectorEnv):
 
     def _potential(self, sens: np.ndarray) -> np.ndarray:
         """Shaping potentials of the observed motor angles (sensor entry 1, over 20 rad)."""
-        return task.fill_potential(self.config.weights, sens[:, 1] * task.STATE_SCALE[0])
+        theta = sens[:, 1].astype(float) * task.STATE_SCALE[0]
+        return task.fill_potential(self.config.weights, theta)
 
     def _info(
         self,
