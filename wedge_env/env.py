@@ -85,12 +85,28 @@ class WedgeClutchEnv(gym.Env):
     (200 rad/s), ``theta_wb`` (0.2 rad), ``omega_wb`` (2 rad/s), ``S_cp`` (0.5 mm), ``v_cp``
     (0.05 m/s), last current / ``max_current``, then the reference and its preview as above.
 
+    ``observation="features"`` (d = 13, :data:`wedge_env.task.FEATURE_OBS`, the v1 ids; built
+    from the sensor observation of each plant step by :func:`wedge_env.task.features`):
+
+    | Num | Observation | Scale |
+    |-----|-------------|-------|
+    | 0 | measured force, mean over the env step's plant steps (at reset: the reading) | 5 kN |
+    | 1 | error ``e = F_ref - F_avg`` | 1 kN |
+    | 2 | its change since the last env step | 1 kN |
+    | 3 | its integral, ``+= e count control_dt``, clipped to ``INT_CLIP`` = 0.5 kN s | 1 kN s |
+    | 4-7 | motor angle, motor speed, last action, ``F_ref(t)``: sensor entries 1-4 | as there |
+    | 8-11 | ``F_ref(t + 5, 10, 20, 50 ms) - F_ref(t)`` | 1 kN |
+    | 12 | ``t / episode_seconds`` | 1 |
+
     ``info`` (after reset and every step): ``"t"`` [s] (time after the step), ``"state"`` (6,)
     true state [SI], ``"mode"`` (``"home"``, ``"open"``, ``"slip+"``, ``"slip-"``, ``"stick"``),
     ``"F_n"`` [N], ``"reference"`` [N] (``F_ref(t)``), ``"reference_preview"`` (50,) [N]
     (``F_ref(t + k control_dt)``, ``k = 1..50``), ``"current"`` [A] (over the last step, 0 at
     reset), ``"params"`` (the episode's ``WedgeClutchParams``), ``"termination"`` (``""``,
-    ``"self_lock"`` or ``"overload"``).
+    ``"self_lock"`` or ``"overload"``); these at the env step's last plant step. With
+    ``decision_steps`` > 1 a step's info also has its plant steps: ``"plant_t"`` [s],
+    ``"plant_F_n"`` [N] (noise-free) and ``"plant_current"`` [A], arrays of length <=
+    ``decision_steps`` (the 1 ms metrics come from these).
 
     ## Rewards
 
@@ -101,23 +117,38 @@ class WedgeClutchEnv(gym.Env):
     On termination ``termination_penalty`` is subtracted; by default ``reward_clip`` times the
     steps left, so crashing never beats any continuation.
 
+    In general (the v1 ids), per env step over its plant steps ``k``: ``r = -min(mean_k cost_k +
+    w_rate (u - u_prev)^2, reward_clip) + shaping`` with ``cost_k = w_abs |e_k| + w_track e_k^2
+    + w_current u^2`` (v0: one plant step, ``w_abs = 0``: the formula above, bit for bit).
+    ``fill_force`` > 0 [N]: before ``t_fill`` (``F_ref = 0``) ``cost_k = w_pre min(|F_n -
+    fill_force| / fill_force, 1)`` instead. ``w_fill`` > 0: ``shaping = shaping_gamma Phi(s') -
+    Phi(s)``, ``Phi = w_fill min(max(theta_m, 0) / 15 rad, 1)`` of the observed motor angle and
+    ``Phi = 0`` after a termination. The default penalty is ``reward_clip`` times the env steps
+    left (plant steps left / ``decision_steps``). See :class:`wedge_env.task.RewardWeights`.
+
     ## Starting State
 
     ``start="home"`` (default): all zero, the wedge on its home stop. ``start="contact"``: at
     rest at the contact angle. Reset options: ``{"start": ...}``, ``{"initial_force": F}`` (at
     rest in the slip equilibrium holding ``F`` [N]), or ``{"initial_state": x, "initial_mode":
-    key}``. The reference is drawn at reset: ``"engagement"`` (default, paper Fig. 7: zero
-    during the fill until ``t_fill`` in [0.25, 0.35] s, a ramp to ``F_1`` in [0.5, 2] kN, from
-    ``t_2`` in [0.6, 0.9] s a ramp to ``F_2`` in [3, 6] kN, ramps at 5-20 kN/s), ``"step"``,
-    ``"random"`` (piecewise constant) or a user callable ``t -> F_ref`` [N].
+    key}``. ``contact_start_prob`` (0 by default) is the fraction of resets (drawn from
+    ``np_random`` after the episode's other draws) that start at contact instead of ``start``
+    (reset options with a start of their own win). The reference is drawn at reset:
+    ``"engagement"`` (default, paper Fig. 7: zero during the fill until ``t_fill`` in [0.25,
+    0.35] s, a ramp to ``F_1`` in [0.5, 2] kN, from ``t_2`` in [0.6, 0.9] s a ramp to ``F_2`` in
+    [3, 6] kN, ramps at 5-20 kN/s), ``"step"``, ``"random"`` (piecewise constant) or a user
+    callable ``t -> F_ref`` [N].
 
     ## Episode End
 
     Terminated when ``F_n > force_limit`` (default 25 kN); ``info["termination"]`` is
     ``"self_lock"`` if the episode's slip model is unstable (``params.slip_stable`` False), else
     ``"overload"``; ``step()`` then raises ``RuntimeError`` until ``reset()``. Truncated after
-    ``episode_seconds`` (1.5 s = 1500 steps; the registered ids also have
-    ``max_episode_steps=1500``).
+    ``episode_seconds`` (1.5 s = 1500 plant steps; the registered -v0 ids also have
+    ``max_episode_steps=1500``). With ``decision_steps`` > 1 an env step ends at the plant step
+    that terminates (or truncates), and the episode has ``ceil(1500 / decision_steps)`` env
+    steps (the -v1 ids: 150, registered as their ``max_episode_steps``; give
+    ``max_episode_steps`` to ``gym.make`` with another ``decision_steps``).
 
     ## Arguments
 
@@ -127,11 +158,16 @@ class WedgeClutchEnv(gym.Env):
     ``max_current`` [A] (5), ``control_dt`` [s] (1e-3), ``episode_seconds`` [s] (1.5),
     ``force_limit`` [N] (25e3), ``start`` ("home"), ``randomize`` (dict field -> (lo, hi) drawn
     uniformly per episode, or None), ``w_track``, ``w_current``, ``w_rate``, ``reward_clip``,
-    ``termination_penalty``, ``sensor_noise`` (std of the force sensor noise [N], 0 = off),
+    ``termination_penalty``, ``w_abs``, ``fill_force`` [N], ``w_pre``, ``w_fill``,
+    ``shaping_gamma`` (in [0, 1]; the agent's gamma) (see Rewards), ``decision_steps`` (int in
+    ``[1, episode steps]``, plant steps of ``control_dt`` per env step, the action held; 1),
+    ``contact_start_prob`` (in [0, 1]; 0), ``sensor_noise`` (std of the force sensor noise [N],
+    0 = off),
     ``encoder_counts`` (int counts per motor revolution of the angle sensor, None = exact),
     ``on_zeno`` ("raise" | "truncate": if the integrator raises ``ZenoError``, too many switches
     in one step, hold the state and truncate the episode with ``info["zeno"] = True``),
-    ``render_mode`` (None | "rgb_array": a plot of force vs reference, current and mode),
+    ``render_mode`` (None | "rgb_array": a plot of force vs reference, current and mode, at
+    the plant steps),
     ``blas_threads`` (numpy's and scipy's OpenBLAS threads, set at construction, default 1, see
     :mod:`wedge_env.threads`; None leaves them alone).
     Invalid values raise ``ValueError`` naming the argument (``max_current`` <= 1 kA,
@@ -142,7 +178,17 @@ class WedgeClutchEnv(gym.Env):
 
     ## Version History
 
-    * v0: initial version (``encoder_counts`` added later, default off: results unchanged).
+    * v1: the task design for RL from scratch (issue 10), same physics as v0 and the same
+      metrics (at 1 ms): ``decision_steps=10`` (10 ms decisions: the credit for the fill is 20
+      decisions away, not 200), ``observation="features"`` (what a tracking controller needs;
+      the averaging divides the 20 N noise by about 3), the reward ``|e| + e^2`` (a gradient
+      near zero error) with ``reward_clip=2``, ``w_rate=0.01``, ``w_current=0``, the preload
+      target before ``t_fill`` (``fill_force=100``, ``w_pre=0.2``: without it policies arrived
+      0.2-0.3 s late), the fill shaping (``w_fill=2``, ``shaping_gamma=0.98``), the prototype's
+      sensors (``sensor_noise=20``, ``encoder_counts=4096``), ``on_zeno="truncate"``.
+      Kwargs: :data:`wedge_env.registration.DESIGN_V1`.
+    * v0: initial version (``encoder_counts`` added later, default off: results unchanged);
+      unchanged by v1 (its new kwargs default to v0's behaviour, bit for bit).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}

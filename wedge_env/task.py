@@ -675,8 +675,14 @@ def decision_reward(
     term). Floats or arrays; with ``count = 1`` and one plant step per env step this is
     :func:`reward` bit for bit."""
     w = config.weights
-    mean = cost_sum if isinstance(count, int) and count == 1 else cost_sum / count
-    r = _clipped(mean, u, u_prev, w)
+    cost = cost_sum if type(count) is int and count == 1 else cost_sum / count
+    du = u - u_prev
+    cost = cost + w.rate * du * du
+    r = (
+        -(cost if cost < w.clip else w.clip)
+        if isinstance(cost, float)
+        else -np.minimum(cost, w.clip)
+    )
     if terminated is True or (terminated is not False and terminated.any()):
         d = config.decision_steps
         left = plant_steps_left if d == 1 else plant_steps_left / d
@@ -752,6 +758,9 @@ def force_reading(force):
     """The clamp force [N] as the sensor observation reports it: entry 0 of :data:`SENSOR_OBS`
     (``F / 5 kN`` as float32, clipped to the bounds) times 5 kN; ``force`` as measured (noise
     added). Equals ``float(obs[0]) * 5000`` of the sensor observation. Floats or arrays."""
+    if isinstance(force, float):  # (one env: Python scalars, the per-plant-step hot path)
+        q = float(np.float32(force * _INV_F))
+        return (-OBS_BOUND if q < -OBS_BOUND else (OBS_BOUND if q > OBS_BOUND else q)) * FORCE_SCALE
     q = np.asarray(force * _INV_F, dtype=np.float32)
     q = np.minimum(np.maximum(q, -OBS_BOUND), OBS_BOUND).astype(float) * FORCE_SCALE
     return float(q) if q.ndim == 0 else q
@@ -838,9 +847,9 @@ __all__ = [
     "FEATURE_OBS",
     "FILL_ANGLE",
     "FORCE_SCALE",
-    "INT_CLIP",
     "INFO_KEYS",
     "INFO_PREVIEW_STEPS",
+    "INT_CLIP",
     "OBSERVATIONS",
     "PREVIEW_S",
     "SENSOR_OBS",
@@ -857,6 +866,7 @@ __all__ = [
     "feature_add",
     "features",
     "fill_potential",
+    "fill_shaping",
     "force_reading",
     "info",
     "initial",
@@ -867,7 +877,6 @@ __all__ = [
     "observe_state",
     "plant_cost",
     "reward",
-    "fill_shaping",
     "step_reward",
     "terminal",
     "termination_kind",

@@ -24,6 +24,14 @@ as in the single env (``encoder_counts`` and every other single-env kwarg includ
 ``info`` holds every key of the single env's info as arrays over envs (``"mode"``,
 ``"termination"`` and ``"params"`` as object arrays), each with its ``"_key"`` mask.
 ``full_info=False`` keeps only ``"termination"`` (for fast training loops).
+
+``decision_steps`` > 1 (the v1 ids): an env step is that many plant steps at the held actions,
+each one batched step of all envs (no loop over envs); an env that terminates or truncates on
+the way is left out of the rest of the step (its end state kept; the others go on), and the
+autoreset modes act per env step as above. ``max_episode_steps`` counts env steps
+(``max_plant_steps`` the plant steps). The info's plant traces :data:`PLANT_KEYS` are
+``(N, decision_steps)`` arrays, NaN after an env's last plant step of the step (and for a reset
+env), so a batch evaluation can score the 1 ms metrics.
 """
 
 from __future__ import annotations
@@ -56,8 +64,9 @@ class WedgeClutchVectorEnv(VectorEnv):
 
     Args:
         num_envs: number of sub-envs.
-        max_episode_steps: truncation [steps] (``make_vec`` passes the registered 1500);
-            the episode also ends after ``episode_seconds``, as in the single env.
+        max_episode_steps: truncation [env steps] (``make_vec`` passes the registered 1500,
+            or 150 of the v1 ids); the episode also ends after ``episode_seconds``, as in the
+            single env.
         autoreset_mode: ``AutoresetMode`` or its value (default ``NEXT_STEP``).
         full_info: whether info carries every key of the single env's info.
         blas_threads: numpy's and scipy's OpenBLAS threads (see :mod:`wedge_env.threads`).
@@ -263,8 +272,18 @@ class WedgeClutchVectorEnv(VectorEnv):
             raise RuntimeError(f"env(s) {bad} ended: reset them with options['reset_mask']")
         cfg = self.config
         self._Zt[6] = a * self.max_current
-        terminated, truncated, zeno, cost, count, traces = self._decision(a)
-        f_ref = self._refs()
+        w = cfg.weights
+        if cfg.decision_steps == 1:  # (every env's flags; NEXT_STEP overwrites the reset envs')
+            F, truncated, zeno = self._plant_step(
+                self._done if mode_ar == AutoresetMode.NEXT_STEP else None
+            )
+            f_ref = self._refs()
+            pre = self._pre() if w.fill_force > 0 else False
+            cost = task.plant_cost(F, f_ref, self._inv_scale, a, w, pre)
+            terminated = task.terminal(cfg, F)
+            count, traces = 1, None
+        else:
+            terminated, truncated, zeno, cost, count, traces, f_ref = self._decision(a)
         ended_any = bool(terminated.any())
         left = np.maximum(self._n_ref - self._k, 0) if ended_any else 0
         shaping = None
@@ -329,57 +348,33 @@ class WedgeClutchVectorEnv(VectorEnv):
         """The plant steps of one env step at the held actions ``a``: every env advances by
         ``decision_steps`` plant steps in one batch each, an env that ends on the way is left
         out of the rest (its end state kept). Returns ``(terminated, truncated, zeno envs,
-        cost sums, plant step counts, traces (3, N, d) or None)``."""
+        cost sums, plant step counts, traces (3, N, d) or None, references now [N])``
+        (``decision_steps`` > 1)."""
         cfg = self.config
         w = cfg.weights
-        n = self.num_envs
         d = cfg.decision_steps
-        dt = self.control_dt
         next_step = self.autoreset_mode == AutoresetMode.NEXT_STEP
+        n = self.num_envs
         # envs whose plant results are discarded: ended before (NEXT_STEP: reset after this
         # step) or in an earlier plant step of this decision
         stopped = self._done.copy() if next_step else np.zeros(n, dtype=bool)
         terminated = np.zeros(n, dtype=bool)
         truncated = np.zeros(n, dtype=bool)
         zeno_all: list[int] = []
-        mem = self._mem
-        fill = w.fill_force > 0
-        traces = np.full((3, n, d), np.nan) if d > 1 and self.full_info else None
+        traces = np.full((3, n, d), np.nan) if self.full_info else None
         k0 = self._k.copy()
         snaps = []
         cost = None
         for j in range(d):
-            skip = stopped if next_step or (j and stopped.any()) else None
-            self._Zt, _, F, zeno = task.transition(
-                self.kernel, self._Zt, self._mode, uniform=self._uniform, skip=skip
-            )
-            if len(self.kernel.last_slow):
-                self._uniform = bool((self._mode == self._mode[0]).all())
-            self._F = F
-            self._k += 1
-            if self._sync is not None:
-                self._sync += 1
-                trunc = np.full(n, self._sync >= self._max_plant)
-            else:
-                trunc = self._k >= self._max_plant
-            if zeno:
-                trunc[zeno] = True  # on_zeno="truncate": the episode ends there
-                zeno_all += zeno
+            F, trunc, zeno = self._plant_step(stopped if next_step or stopped.any() else None)
+            zeno_all += zeno
             term = task.terminal(cfg, F)
-            pre = fill and task.before_fill(self._k * dt, self._t_fill)
-            c = task.plant_cost(F, self._refs(), self._inv_scale, a, w, pre)
+            c = task.plant_cost(F, self._refs(), self._inv_scale, a, w, self._pre())
             cost = c if j == 0 else cost + c
-            if cfg.encoder_counts is not None:
-                q, self._enc_speed = task.encoder_reading(cfg, self._Zt[0], self._enc)
-                self._enc = q
-            if mem is not None:
-                task.feature_add(mem, task.force_reading(self._measured()))
             if traces is not None:
-                traces[0, :, j] = self._k * dt
+                traces[0, :, j] = self._k * self.control_dt
                 traces[1, :, j] = F
                 traces[2, :, j] = self._Zt[6]
-            if d == 1:  # (every env's flags; NEXT_STEP overwrites those of the reset envs)
-                return term, trunc, zeno_all, cost, 1, None
             end = (term | trunc) & ~stopped
             if end.any():
                 terminated |= term & end
@@ -396,7 +391,41 @@ class WedgeClutchVectorEnv(VectorEnv):
         count = self._k - k0
         if traces is not None:
             traces[:, np.arange(d)[None, :] >= count[:, None]] = np.nan
-        return terminated, truncated, zeno_all, cost, np.maximum(count, 1), traces
+        count = np.maximum(count, 1)
+        return terminated, truncated, zeno_all, cost, count, traces, self._refs()
+
+    def _plant_step(self, skip: np.ndarray | None):
+        """One plant step of every env (the results of ``skip`` discarded), with its sensor
+        readings (encoder, the features' force sum): returns the clamp forces [N], the
+        truncation flags and the envs the integrator gave up on (zeno)."""
+        self._Zt, _, F, zeno = task.transition(
+            self.kernel, self._Zt, self._mode, uniform=self._uniform, skip=skip
+        )
+        if len(self.kernel.last_slow):
+            self._uniform = bool((self._mode == self._mode[0]).all())
+        self._F = F
+        self._k += 1
+        if self._sync is not None:
+            self._sync += 1
+            truncated = np.full(self.num_envs, self._sync >= self._max_plant)
+        else:
+            truncated = self._k >= self._max_plant
+        if zeno:
+            truncated[zeno] = True  # on_zeno="truncate": the episode ends there
+        cfg = self.config
+        if cfg.encoder_counts is not None:
+            q, self._enc_speed = task.encoder_reading(cfg, self._Zt[0], self._enc)
+            self._enc = q
+        if self._mem is not None:  # the force reading, for the features
+            task.feature_add(self._mem, task.force_reading(self._measured()))
+        return F, truncated, zeno
+
+    def _pre(self):
+        """Whether the plant step just made ended before ``t_fill`` (False without the fill
+        cost)."""
+        if self.config.weights.fill_force > 0:
+            return task.before_fill(self._k * self.control_dt, self._t_fill)
+        return False
 
     def _snapshot(self, idx: np.ndarray, cost: np.ndarray) -> tuple[np.ndarray, dict]:
         """The per-env plant state of envs ``idx`` (ended inside a decision)."""
@@ -449,11 +478,19 @@ class WedgeClutchVectorEnv(VectorEnv):
         (default all) are made (their memory updated), the others' are the last ones."""
         if self._mem is not None:
             return self._observe_features(idx)
-        # the reference part, made observation entries here (not for the whole grid at reset)
-        refo = self._ref_part()
+        # (inline: the 1 ms step's hot path) the reference part, made observation entries
+        # here (not for the whole grid at reset), and the measured force
+        F = self._F
+        if self._sync is not None:
+            kr = min(self._sync, self._n_ref)
+            refo = ref_obs_values(self._grid_t[kr + self._offsets])
+            if self._noise_t is not None:
+                F = F + self._noise_t[kr]
+        else:
+            refo = self._ref_part()
+            F = self._measured()
         out = np.empty((self._obs_dim, self.num_envs), np.float32).T
-        F = self._measured()
-        encoder = self._encoder()
+        encoder = None if self.config.encoder_counts is None else (self._enc, self._enc_speed)
         return task.observation(self.config, out, F, self._Zt[:6].T, self._u, refo.T, encoder)
 
     def _sensors(self) -> np.ndarray:
