@@ -382,8 +382,8 @@ class WedgeClutchVectorEnv(VectorEnv):
                 if j < d - 1:
                     snaps.append(self._snapshot(np.flatnonzero(end), cost))
                 stopped |= end
-                if stopped.all():
-                    break
+            if stopped.all():
+                break
         for idx, snap in snaps:  # the ended envs back to their end
             cost[idx] = self._restore(idx, snap)
         if snaps:
