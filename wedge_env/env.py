@@ -85,12 +85,28 @@ class WedgeClutchEnv(gym.Env):
     (200 rad/s), ``theta_wb`` (0.2 rad), ``omega_wb`` (2 rad/s), ``S_cp`` (0.5 mm), ``v_cp``
     (0.05 m/s), last current / ``max_current``, then the reference and its preview as above.
 
+    ``observation="features"`` (d = 13, :data:`wedge_env.task.FEATURE_OBS`, the v1 ids; built
+    from the sensor observation of each plant step by :func:`wedge_env.task.features`):
+
+    | Num | Observation | Scale |
+    |-----|-------------|-------|
+    | 0 | measured force, mean over the env step's plant steps (at reset: the reading) | 5 kN |
+    | 1 | error ``e = F_ref - F_avg`` | 1 kN |
+    | 2 | its change since the last env step | 1 kN |
+    | 3 | its integral, ``+= e count control_dt``, clipped to ``INT_CLIP`` = 0.5 kN s | 1 kN s |
+    | 4-7 | motor angle, motor speed, last action, ``F_ref(t)``: sensor entries 1-4 | as there |
+    | 8-11 | ``F_ref(t + 5, 10, 20, 50 ms) - F_ref(t)`` | 1 kN |
+    | 12 | ``t / episode_seconds`` | 1 |
+
     ``info`` (after reset and every step): ``"t"`` [s] (time after the step), ``"state"`` (6,)
     true state [SI], ``"mode"`` (``"home"``, ``"open"``, ``"slip+"``, ``"slip-"``, ``"stick"``),
     ``"F_n"`` [N], ``"reference"`` [N] (``F_ref(t)``), ``"reference_preview"`` (50,) [N]
     (``F_ref(t + k control_dt)``, ``k = 1..50``), ``"current"`` [A] (over the last step, 0 at
     reset), ``"params"`` (the episode's ``WedgeClutchParams``), ``"termination"`` (``""``,
-    ``"self_lock"`` or ``"overload"``).
+    ``"self_lock"`` or ``"overload"``); these at the env step's last plant step. With
+    ``decision_steps`` > 1 a step's info also has its plant steps: ``"plant_t"`` [s],
+    ``"plant_F_n"`` [N] (noise-free) and ``"plant_current"`` [A], arrays of length <=
+    ``decision_steps`` (the 1 ms metrics come from these).
 
     ## Rewards
 
@@ -101,23 +117,38 @@ class WedgeClutchEnv(gym.Env):
     On termination ``termination_penalty`` is subtracted; by default ``reward_clip`` times the
     steps left, so crashing never beats any continuation.
 
+    In general (the v1 ids), per env step over its plant steps ``k``: ``r = -min(mean_k cost_k +
+    w_rate (u - u_prev)^2, reward_clip) + shaping`` with ``cost_k = w_abs |e_k| + w_track e_k^2
+    + w_current u^2`` (v0: one plant step, ``w_abs = 0``: the formula above, bit for bit).
+    ``fill_force`` > 0 [N]: before ``t_fill`` (``F_ref = 0``) ``cost_k = w_pre min(|F_n -
+    fill_force| / fill_force, 1)`` instead. ``w_fill`` > 0: ``shaping = shaping_gamma Phi(s') -
+    Phi(s)``, ``Phi = w_fill min(max(theta_m, 0) / 15 rad, 1)`` of the observed motor angle and
+    ``Phi = 0`` after a termination. The default penalty is ``reward_clip`` times the env steps
+    left (plant steps left / ``decision_steps``). See :class:`wedge_env.task.RewardWeights`.
+
     ## Starting State
 
     ``start="home"`` (default): all zero, the wedge on its home stop. ``start="contact"``: at
     rest at the contact angle. Reset options: ``{"start": ...}``, ``{"initial_force": F}`` (at
     rest in the slip equilibrium holding ``F`` [N]), or ``{"initial_state": x, "initial_mode":
-    key}``. The reference is drawn at reset: ``"engagement"`` (default, paper Fig. 7: zero
-    during the fill until ``t_fill`` in [0.25, 0.35] s, a ramp to ``F_1`` in [0.5, 2] kN, from
-    ``t_2`` in [0.6, 0.9] s a ramp to ``F_2`` in [3, 6] kN, ramps at 5-20 kN/s), ``"step"``,
-    ``"random"`` (piecewise constant) or a user callable ``t -> F_ref`` [N].
+    key}``. ``contact_start_prob`` (0 by default) is the fraction of resets (drawn from
+    ``np_random`` after the episode's other draws) that start at contact instead of ``start``
+    (reset options with a start of their own win). The reference is drawn at reset:
+    ``"engagement"`` (default, paper Fig. 7: zero during the fill until ``t_fill`` in [0.25,
+    0.35] s, a ramp to ``F_1`` in [0.5, 2] kN, from ``t_2`` in [0.6, 0.9] s a ramp to ``F_2`` in
+    [3, 6] kN, ramps at 5-20 kN/s), ``"step"``, ``"random"`` (piecewise constant) or a user
+    callable ``t -> F_ref`` [N].
 
     ## Episode End
 
     Terminated when ``F_n > force_limit`` (default 25 kN); ``info["termination"]`` is
     ``"self_lock"`` if the episode's slip model is unstable (``params.slip_stable`` False), else
     ``"overload"``; ``step()`` then raises ``RuntimeError`` until ``reset()``. Truncated after
-    ``episode_seconds`` (1.5 s = 1500 steps; the registered ids also have
-    ``max_episode_steps=1500``).
+    ``episode_seconds`` (1.5 s = 1500 plant steps; the registered -v0 ids also have
+    ``max_episode_steps=1500``). With ``decision_steps`` > 1 an env step ends at the plant step
+    that terminates (or truncates), and the episode has ``ceil(1500 / decision_steps)`` env
+    steps (the -v1 ids: 150, registered as their ``max_episode_steps``; give
+    ``max_episode_steps`` to ``gym.make`` with another ``decision_steps``).
 
     ## Arguments
 
@@ -127,11 +158,16 @@ class WedgeClutchEnv(gym.Env):
     ``max_current`` [A] (5), ``control_dt`` [s] (1e-3), ``episode_seconds`` [s] (1.5),
     ``force_limit`` [N] (25e3), ``start`` ("home"), ``randomize`` (dict field -> (lo, hi) drawn
     uniformly per episode, or None), ``w_track``, ``w_current``, ``w_rate``, ``reward_clip``,
-    ``termination_penalty``, ``sensor_noise`` (std of the force sensor noise [N], 0 = off),
+    ``termination_penalty``, ``w_abs``, ``fill_force`` [N], ``w_pre``, ``w_fill``,
+    ``shaping_gamma`` (in [0, 1]; the agent's gamma) (see Rewards), ``decision_steps`` (int in
+    ``[1, episode steps]``, plant steps of ``control_dt`` per env step, the action held; 1),
+    ``contact_start_prob`` (in [0, 1]; 0), ``sensor_noise`` (std of the force sensor noise [N],
+    0 = off),
     ``encoder_counts`` (int counts per motor revolution of the angle sensor, None = exact),
     ``on_zeno`` ("raise" | "truncate": if the integrator raises ``ZenoError``, too many switches
     in one step, hold the state and truncate the episode with ``info["zeno"] = True``),
-    ``render_mode`` (None | "rgb_array": a plot of force vs reference, current and mode),
+    ``render_mode`` (None | "rgb_array": a plot of force vs reference, current and mode, at
+    the plant steps),
     ``blas_threads`` (numpy's and scipy's OpenBLAS threads, set at construction, default 1, see
     :mod:`wedge_env.threads`; None leaves them alone).
     Invalid values raise ``ValueError`` naming the argument (``max_current`` <= 1 kA,
@@ -142,7 +178,17 @@ class WedgeClutchEnv(gym.Env):
 
     ## Version History
 
-    * v0: initial version (``encoder_counts`` added later, default off: results unchanged).
+    * v1: the task design for RL from scratch (issue 10), same physics as v0 and the same
+      metrics (at 1 ms): ``decision_steps=10`` (10 ms decisions: the credit for the fill is 20
+      decisions away, not 200), ``observation="features"`` (what a tracking controller needs;
+      the averaging divides the 20 N noise by about 3), the reward ``|e| + e^2`` (a gradient
+      near zero error) with ``reward_clip=2``, ``w_rate=0.01``, ``w_current=0``, the preload
+      target before ``t_fill`` (``fill_force=100``, ``w_pre=0.2``: without it policies arrived
+      0.2-0.3 s late), the fill shaping (``w_fill=2``, ``shaping_gamma=0.98``), the prototype's
+      sensors (``sensor_noise=20``, ``encoder_counts=4096``), ``on_zeno="truncate"``.
+      Kwargs: :data:`wedge_env.registration.DESIGN_V1`.
+    * v0: initial version (``encoder_counts`` added later, default off: results unchanged);
+      unchanged by v1 (its new kwargs default to v0's behaviour, bit for bit).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
@@ -171,6 +217,9 @@ class WedgeClutchEnv(gym.Env):
         self._engine_for(cfg.params)  # the nominal discretisation: bad step sizes fail here
         self._z = np.zeros(8)
         self._z[7] = 1.0
+        self._features = cfg.observation == "features"
+        self._mem: task.FeatureMemory | None = None
+        self._phi = 0.0
         self._history: dict[str, list] = {}
         self._renderer = None  # wedge_env.render.EpisodeRenderer, made by the first render()
 
@@ -223,13 +272,18 @@ class WedgeClutchEnv(gym.Env):
         self._noise = None if ep.noise is None else ep.noise.tolist()
         self._inv_scale = ep.inv_scale
         self._term_kind = ep.termination
+        self._t_fill = float(ep.reference.t_fill)
         x = ep.x0.copy()
         force = output_force(self._engine.modes(0), self._mode, x)
         encoder = None
         if cfg.encoder_counts is not None:
             self._enc = task.encoder_angle(cfg, x[0])
             encoder = (self._enc, 0.0)  # no earlier reading: speed 0
-        obs = self._observe(force, x, 0.0, 0, encoder)
+        if self._features:
+            self._mem = task.FeatureMemory.zeros()
+        obs, sens = self._observe(force, x, 0.0, 0, encoder)
+        if cfg.weights.fill > 0:
+            self._phi = self._potential(sens)
         info = self._info(0.0, 0, x, force, 0.0, "")
         if self.render_mode is not None:
             self._history = {"t": [0.0], "F": [force], "ref": [info["reference"]], "I": [0.0]}
@@ -242,49 +296,91 @@ class WedgeClutchEnv(gym.Env):
         if self._done:
             raise RuntimeError("the episode terminated: call reset() before step()")
         cfg = self.config
+        w = cfg.weights
         a = action_to_unit(action)
         current = a * self.max_current
         k = self._k
         self._z[6] = current
-        x, self._mode, force, zeno = task.transition(
-            self._engine, self._z, self._mode, k * self.control_dt, cfg.on_zeno
-        )
-        k += 1
-        self._k = k
         n = self.n_steps
-        kr = k if k <= n else n
-        terminated = task.terminal(cfg, force)
-        reward = task.reward(
-            cfg, force, self._grid_list[kr], self._inv_scale, a, self._u, terminated, max(n - k, 0)
+        dt = self.control_dt
+        d = cfg.decision_steps
+        fill = w.fill_force > 0
+        mem = self._mem if self._features else None
+        trace = [] if d > 1 else None
+        h = self._history if self.render_mode is not None else None
+        encoder = None
+        cost = 0.0
+        for j in range(d):  # the plant steps of the decision, the action held
+            x, self._mode, force, zeno = task.transition(
+                self._engine, self._z, self._mode, k * dt, cfg.on_zeno
+            )
+            k += 1
+            kr = k if k <= n else n
+            terminated = task.terminal(cfg, force)
+            pre = fill and task.before_fill(k * dt, self._t_fill)
+            c = task.plant_cost(force, self._grid_list[kr], self._inv_scale, a, w, pre)
+            cost = c if j == 0 else cost + c
+            if cfg.encoder_counts is not None:
+                encoder = task.encoder_reading(cfg, x[0], self._enc)
+                self._enc = encoder[0]
+            if mem is not None:
+                task.feature_add(mem, task.force_reading(self._measured(force, kr)))
+            if trace is not None:
+                trace.append((k * dt, force, current))
+            if h is not None:
+                h["t"].append(k * dt)
+                h["F"].append(force)
+                h["ref"].append(self._grid_list[kr])
+                h["I"].append(current)
+                h["mode"].append(self._mode)
+            if terminated or zeno or k >= n:
+                break
+        self._k = k
+        obs, sens = self._observe(force, x, a, kr, encoder)
+        shaping = None
+        if w.fill > 0:
+            phi = self._potential(sens)
+            shaping = task.fill_shaping(w, self._phi, phi, terminated)
+            self._phi = phi
+        reward = task.decision_reward(
+            cfg, cost, j + 1, a, self._u, terminated, max(n - k, 0), shaping
         )
         self._u = a
         termination = ""
         if terminated:
             termination = self._term_kind
             self._done = True
-        encoder = None
-        if cfg.encoder_counts is not None:
-            encoder = task.encoder_reading(cfg, x[0], self._enc)
-            self._enc = encoder[0]
-        obs = self._observe(force, x, a, kr, encoder)
-        info = self._info(k * self.control_dt, kr, x, force, current, termination)
+        info = self._info(k * dt, kr, x, force, current, termination)
+        if trace is not None:
+            info["plant_t"], info["plant_F_n"], info["plant_current"] = np.array(trace).T
         if zeno:
             info["zeno"] = True
-        if self.render_mode is not None:
-            h = self._history
-            h["t"].append(info["t"])
-            h["F"].append(force)
-            h["ref"].append(info["reference"])
-            h["I"].append(current)
-            h["mode"].append(self._mode)
         return obs, float(reward), bool(terminated), zeno or k >= n, info
 
     # ------------------------------------------------------------------ views of the task core
-    def _observe(self, force: float, x: np.ndarray, u: float, k: int, encoder) -> np.ndarray:
+    def _measured(self, force: float, k: int) -> float:
+        """The force [N] the sensor measures after ``k`` steps (noise added)."""
+        return force if self._noise is None else force + self._noise[k]
+
+    def _observe(self, force: float, x: np.ndarray, u: float, k: int, encoder):
+        """``(observation, sensor observation or None)`` after ``k`` plant steps; the sensor
+        observation when the features or the shaping need it."""
+        cfg = self.config
+        force = self._measured(force, k)
+        sens = None
+        if self._features or cfg.weights.fill > 0:
+            th, om = (x[0], x[1]) if encoder is None else encoder
+            sens = np.empty(len(task.SENSOR_OBS), np.float32)
+            task.observe_sensors(sens, force, th, om, u, self._ref_obs[k])
         out = np.empty(self.observation_space.shape, np.float32)
-        if self._noise is not None:
-            force = force + self._noise[k]
-        return task.observation(self.config, out, force, x, u, self._ref_obs[k], encoder)
+        if self._features:
+            return task.features(cfg, out, self._mem, sens, k * self.control_dt), sens
+        return task.observation(cfg, out, force, x, u, self._ref_obs[k], encoder), sens
+
+    def _potential(self, sens: np.ndarray) -> float:
+        """The shaping potential of the observed motor angle (sensor entry 1, over 20 rad)."""
+        theta = float(sens[1]) * task.STATE_SCALE[0]
+        return float(task.fill_potential(self.config.weights, theta))
 
     def _info(self, t: float, k: int, x: np.ndarray, force: float, current: float, term: str):
         preview = self._grid[k + 1 : k + 1 + INFO_PREVIEW_STEPS].copy()
