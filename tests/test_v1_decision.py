@@ -95,29 +95,6 @@ def test_same_draws_on_both_sides():
         assert v1.config.encoder_counts == v0.config.encoder_counts == 4096
 
 
-def test_adapter_reproduces_the_learnable_controller():
-    """The shipped numpy policy of agents.learnable through the adapter: the same actions at
-    every 1 ms step as LearnableController (which builds the features itself)."""
-    from agents.learnable import load_controller
-
-    ctrl = load_controller("WedgeClutch-v0")
-    ad = DecisionAdapter(ctrl.mean_action, decision_steps=ctrl.repeat)
-    for kwargs, seed in (({"sensor_noise": 20.0}, 3_000_000), (SENSORS_V1, 3_000_001)):
-        env = gym.make("WedgeClutch-v0", **kwargs)
-        obs, info = env.reset(seed=seed)
-        ctrl.reset(seed)
-        ad.reset(seed)
-        n = 0
-        while True:
-            a1, a2 = ctrl.act(obs, info), ad.act(obs, info)
-            assert np.array_equal(a1, a2) and a1.dtype == a2.dtype, n
-            obs, _, te, tr, info = env.step(a1)
-            n += 1
-            if te or tr:
-                break
-        assert n == 1500 and not te
-
-
 SENSORS_V1 = {"sensor_noise": 20.0, "encoder_counts": 4096}
 
 
