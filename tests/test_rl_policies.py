@@ -8,11 +8,11 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
-from wedge_env.decision import DecisionAdapter, plant_env
 
 import wedge_env  # noqa: F401
 from agents import load_policy, shipped_policies
 from agents.envs import SEED_BLOCKS
+from wedge_env.decision import DecisionAdapter, plant_env
 from wedge_env.rollout import run_episode
 
 FROM_SCRATCH = ("plain", "sac", "tqc", "recurrentppo")
