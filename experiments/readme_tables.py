@@ -127,17 +127,21 @@ def rl_block(folder: Path = RESULTS / "rl") -> str:
     from .rl_results import summaries
 
     lines = [
-        "| env id | algorithm | rmse_pct mean / max (20 held-out seeds) | terminations "
-        "| target mean / max | met | env-steps (1 ms) | wall time | first held-out mean <= 5 % "
-        "| shipped as |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| env id | algorithm | seed | rmse_pct mean / max (20 held-out seeds) | terminations "
+        "| target mean / max | met | validation mean / max | env-steps (1 ms) | wall time "
+        "| first held-out mean <= 5 % | shipped as |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for m in summaries(folder):
         h, t, first = m["heldout"], m["target"], m.get("first_heldout_mean_le_5pct")
+        v = m["validation"]
         lines.append(
-            f"| {m['env_id']} | {m['algo']} | {h['rmse_pct_mean']:.2f} / {h['rmse_pct_max']:.2f} "
+            f"| {m['env_id']} | {m['algo']} | {m['seed']} "
+            f"| {h['rmse_pct_mean']:.2f} / {h['rmse_pct_max']:.2f} "
             f"| {h['terminations']} | {t['rmse_pct_mean']:g} / {t['rmse_pct_max']:g} "
-            f"| {'yes' if m['target_met'] else 'no'} | {m['plant_steps'] / 1e6:.1f} M "
+            f"| {'yes' if m['target_met'] else 'no'} "
+            f"| {v['rmse_pct_mean']:.2f} / {v['rmse_pct_max']:.2f} "
+            f"| {m['plant_steps'] / 1e6:.1f} M "
             f"| {m['wall_s'] / 60:.1f} min | "
             + (
                 f"{first['plant_steps'] / 1e6:.2f} M steps, {first['wall_s'] / 60:.1f} min"

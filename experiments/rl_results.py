@@ -3,10 +3,13 @@
 ``python -m experiments.rl_results collect RUN_DIR [RUN_DIR ...] [--ship]`` scores each complete
 :mod:`agents.train` run's ``best_rmse`` checkpoint (chosen on the validation seeds) on the 20
 held-out seeds (``agents.envs.SEED_BLOCKS["test"]``), and writes ``docs/results/rl/<env-id>/
-<algo>.json`` (command, seed, steps, wall time, throughput, held-out numbers, target met) and
-``<algo>.csv`` (the run's ``eval_log.csv``: validation and held-out rmse over env-steps and wall
-time). With ``--ship`` a run that meets its target is exported to ``agents/policies/<variant>/
-<env-id>`` (variant ``plain`` for PPO, else the algorithm's name).
+<algo>-s<seed>.json`` (command, seed, steps, wall time, throughput, validation and held-out
+numbers, target met) and ``<algo>-s<seed>.csv`` (the run's ``eval_log.csv``: validation and
+held-out rmse over env-steps and wall time). Every run is listed, the ones that miss too. With
+``--ship`` a run that meets its target is exported to ``agents/policies/<variant>/<env-id>``
+(variant ``plain`` for PPO, else the algorithm's name); of several runs of one algorithm and id,
+ship the one with the best validation score (``validation`` in the json), never choose by the
+held-out numbers.
 
 ``python -m experiments.rl_results plot`` draws ``docs/results/rl/<env-id>.png`` per env: the
 held-out mean of every algorithm against plant steps and against wall time.
@@ -69,6 +72,14 @@ def chosen_row(history: Sequence[dict[str, Any]]) -> dict[str, Any] | None:
     return best
 
 
+def _repo_path(path: str | None) -> str | None:
+    """A shipped hyperparameter file as its path in the repository (``agents/hyperparams/x``)."""
+    if path is None:
+        return None
+    p = Path(path)
+    return f"agents/hyperparams/{p.name}" if p.parent.name == "hyperparams" else str(p)
+
+
 def summarize_run(run_dir: Path, policy_dir: Path) -> dict[str, Any]:
     """Export ``run_dir``'s best_rmse checkpoint into ``policy_dir`` and score it (held out)."""
     from agents.checkpoint import read_record
@@ -87,7 +98,7 @@ def summarize_run(run_dir: Path, policy_dir: Path) -> dict[str, Any]:
         "algo": rec["algo"],
         "command": rec["command"].replace("python -m agents.train", "wedge-env train", 1),
         "seed": rec["seed"],
-        "hyperparams_file": rec.get("hyperparams_file"),
+        "hyperparams_file": _repo_path(rec.get("hyperparams_file")),
         "decision_steps": d,
         "env_steps": int(rec["timesteps"]),
         "plant_steps": int(rec["timesteps"]) * d,
@@ -96,6 +107,10 @@ def summarize_run(run_dir: Path, policy_dir: Path) -> dict[str, Any]:
         "chosen_at": {
             "plant_steps": int(chosen.get("plant_steps") or 0),
             "wall_s": round(float(chosen.get("wall_s") or 0.0), 1),
+        },
+        "validation": {
+            "rmse_pct_mean": round(float(chosen.get("rmse_pct_mean", "nan")), 3),
+            "rmse_pct_max": round(float(chosen.get("rmse_pct_max", "nan")), 3),
         },
         "first_heldout_mean_le_5pct": first_reached(hist),
         "heldout": {
@@ -128,8 +143,9 @@ def collect(run_dir: str | Path, ship: bool = False, results: Path = RL_RESULTS)
                 shutil.rmtree(dest)
             shutil.copytree(Path(tmp) / "policy", dest)
             summary["shipped"] = f"{VARIANT[summary['algo']]}/{summary['env_id']}"
-    (out / f"{summary['algo']}.json").write_text(json.dumps(summary, indent=1) + "\n")
-    shutil.copyfile(run_dir / "eval_log.csv", out / f"{summary['algo']}.csv")
+    stem = f"{summary['algo']}-s{summary['seed']}"
+    (out / f"{stem}.json").write_text(json.dumps(summary, indent=1) + "\n")
+    shutil.copyfile(run_dir / "eval_log.csv", out / f"{stem}.csv")
     return summary
 
 
@@ -160,8 +176,8 @@ def plot(results: Path = RL_RESULTS) -> list[Path]:
             (axes[0], "plant_steps", "env-steps (1 ms plant steps)"),
             (axes[1], "wall_s", "wall time [s] (2 shared cores)"),
         ):
-            for j, (algo, c) in enumerate(curves.items()):
-                ax.semilogy(c[key], c["heldout_rmse_pct_mean"], f"C{j}-", label=f"{algo} mean")
+            for j, (run, c) in enumerate(curves.items()):
+                ax.semilogy(c[key], c["heldout_rmse_pct_mean"], f"C{j}-", label=f"{run} mean")
                 ax.semilogy(c[key], c["heldout_rmse_pct_max"], f"C{j}:", lw=0.8)
             tm, tx = target_of(env_dir.name)
             ax.axhline(tm, color="k", ls="-.", lw=0.7)
