@@ -7,7 +7,7 @@
 # that can identify the unknown angle and friction of WedgeClutchRandom from the episode so far.
 WedgeClutch-v1: &v1
   n_envs: 32
-  n_timesteps: !!float 4e5
+  n_timesteps: !!float 3e5
   policy: MlpLstmPolicy
   n_steps: 64
   batch_size: 512

@@ -6,10 +6,11 @@
 # Chosen on validation seeds in 10-minute runs on the design (lr 3e-4 / 8 envs: 24 % rmse at
 # 100k decisions; lr 1e-3 / 16 envs: 11 % at 140k): 16 envs (16 transitions per gradient step),
 # lr 1e-3, gamma 0.98 as PPO, [256, 256] ReLU actor and critics (SB3's default), VecNormalize
-# obs and reward (clip_reward 1000, as PPO), the contact curriculum of the PPO entries.
+# obs and reward (clip_reward 1000, as PPO), the contact curriculum of the PPO entries. Budget
+# 250k decisions: what fitted the session on 2 shared cores (SAC steps at ~150-250 decisions/s).
 WedgeClutch-v1: &v1
   n_envs: 16
-  n_timesteps: !!float 5e5
+  n_timesteps: !!float 2.5e5
   policy: MlpPolicy
   learning_rate: !!float 1e-3
   buffer_size: 1000000

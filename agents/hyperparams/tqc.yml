@@ -4,11 +4,11 @@
 #       -conf agents/hyperparams/tqc.yml
 #   wedge-env train --env WedgeClutch-v1 --algo tqc --out runs/sac
 # Not tuned separately: the settings of sac.yml (chosen for SAC on validation seeds) with TQC's
-# default critics (2 nets x 25 quantiles, the top 2 per net dropped). Budget 250k decisions (about
-# 30 min on 2 shared cores: TQC's gradient step costs more than SAC's).
+# default critics (2 nets x 25 quantiles, the top 2 per net dropped). Budget 150k decisions (what fitted
+# the session on 2 shared cores: TQC's gradient step costs more than SAC's).
 WedgeClutch-v1: &v1
   n_envs: 16
-  n_timesteps: !!float 2.5e5
+  n_timesteps: !!float 1.5e5
   policy: MlpPolicy
   learning_rate: !!float 1e-3
   buffer_size: 1000000
