@@ -2,9 +2,11 @@
 does not know (the benchmark's ``mpc``; contract ``observes="sensors"``, ``knows="nominal"``).
 
 It is :class:`mpc.controller.MPCController` in the sensors setting (mode-aware Kalman filter with
-offset-free disturbance estimates, condensed QP on the exact 1 ms slip model, fill QP) plus the
-CasADi EKF of :mod:`mpc.ekf`, which estimates ``(alpha_deg, mu_c)`` online from the measured
-force and motor angle and speed. The MPC predicts with the estimate: once the estimate is
+offset-free disturbance estimates, condensed QP on the exact 1 ms model of the slip, fill QP)
+plus the CasADi EKF of :mod:`mpc.ekf`, which estimates ``(alpha_deg, mu_c)`` online from the
+measured force and motor angle and speed. In contact the EKF's contact mode (``slip+``,
+``slip-`` or ``stick``, with the estimated angle and friction) is the mode of the Kalman
+filter and of the QP. The MPC predicts with the estimate: once the estimate is
 confident (std below ``switch_std``) and off the current model's grid cell, the models and QPs
 are switched to the estimate snapped to a grid (``grid`` steps, anchored at the nominal, so a
 plant equal to the nominal keeps the nominal model); built machinery is cached per grid point.
@@ -22,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from wedge_env.modes import SLIP_POS, TH_M, TH_WB
+from wedge_env.modes import IN_CONTACT, SLIP_POS, TH_M, TH_WB
 from wedge_env.params import WedgeClutchParams
 
 from .controller import MPCController, _Machinery
@@ -87,7 +89,11 @@ class AdaptiveMPC(MPCController):
             self.alpha_range,
             self.mu_range,
             r_std=(float(self.sensor_noise), *map(float, self.ekf_motor_std)),
-            **self.ekf_options,
+            **{
+                "speed_band": self.config.speed_band,
+                "torque_band": self.config.torque_band,
+                **self.ekf_options,
+            },
         )
         super().__post_init__()
 
@@ -122,8 +128,8 @@ class AdaptiveMPC(MPCController):
         from .measure import from_observation
 
         y = (self.measure or from_observation)(observation, info)
-        contact = self._kf is not None and self._kf.mode == SLIP_POS
-        self.ekf.step(y, contact, float(self._u_prev))
+        contact = self._kf is not None and IN_CONTACT[self._kf.mode]
+        self.ekf.step(y, contact, float(self._u_prev), self._kf.mode if contact else None)
         self._maybe_switch()
         self.last_stats["alpha_hat"] = self.ekf.alpha_deg
         self.last_stats["mu_hat"] = self.ekf.mu_c
@@ -132,6 +138,10 @@ class AdaptiveMPC(MPCController):
         return action
 
     # ------------------------------------------------------------------ internals
+    def _contact_hint(self) -> int:
+        """In contact the Kalman filter and the QP use the EKF's contact mode."""
+        return self.ekf.contact_mode()
+
     def _grid_params(self, key: tuple[int, int]) -> WedgeClutchParams:
         if key == (0, 0):
             return self.params
@@ -164,20 +174,24 @@ class AdaptiveMPC(MPCController):
 
     def _switch(self, p: WedgeClutchParams) -> None:
         """Predict with ``p`` from now on; carry the Kalman filter over."""
+        old: ModeAwareKalmanFilter = self._kf
+        old_mach: _Machinery = self._mach
         mach = self._cache.get(p)
         if mach is None:
             from .controller import _build
 
-            mach = self._cache[p] = _build(self.config, p)
-        old: ModeAwareKalmanFilter = self._kf
-        old_mach: _Machinery = self._mach
-        mach.track.reset()
+            # slip+ and the slips this episode has tracked in so far
+            slips = tuple(sorted({SLIP_POS, *self._slips_used}))
+            mach = self._cache[p] = _build(self.config, p, slips)
+        mach.reset_tracks()
         mach.fill.reset()
         kf = ModeAwareKalmanFilter(
             mach.models,
             np.asarray(self.config.kf_q_std),
             np.asarray(self.config.kf_r_std),
             adapt_contact=self.config.adapt_contact,
+            speed_band=self.config.speed_band,
+            torque_band=self.config.torque_band,
         )
         # once anchored at the contact, the anchor moves with the model's contact angle
         delta = mach.theta_c - old_mach.theta_c if old._anchored else 0.0

@@ -12,14 +12,19 @@ solvable in a fraction of a millisecond; the mode changes only at the contact):
   plate is touched at a low speed (a soft arrival). The fill cannot be timed to ``t_fill`` (the
   preview is only 50 ms), so the clutch closes as fast as it can (0.22 s at 10 deg, 0.29 s at
   6 deg) and then holds a small preload.
-* **Engaged** (slip, ``s = +1``): a condensed tracking QP on the exact 1 ms slip model over
-  ``horizon`` steps, tracking ``clip(F_ref, preload, force_margin * force_limit)`` from
+* **Engaged** (contact): a condensed tracking QP on the exact 1 ms model of the contact mode
+  (``slip+`` or ``slip-``; in ``stick``, whose force does not respond to the current, the slip
+  it will break into: ``slip-`` when the reference at the horizon's end lies more than
+  ``stick_band`` above the force the stick would hold, ``slip+`` when below, else the last
+  one) over ``horizon`` steps, tracking ``clip(F_ref, preload, force_margin * force_limit)`` from
   ``info["reference_preview"]``, with ``|I| <= max_current`` (hard),
   ``0 <= F_n <= force_margin * force_limit`` (soft: slacks with quadratic + linear penalty,
   imposed at ``con_steps``) and a terminal cost from the discrete Riccati equation of the same
   slip model, so a 30 ms horizon still stabilises the unstable mode below the critical angle
   (the unconstrained solution is the infinite-horizon LQR; the sign flip of the static gain
-  below alpha* is in the model).
+  below alpha* is in the model). The QP of each slip sign is built once per parameter set, on
+  its first use (:meth:`MPCController.prepare` builds both ahead). The mode is the true one in
+  the oracle setting and the Kalman filter's (:func:`mpc.model.contact_mode`) from the sensors.
 * **Offset-free**: additive disturbance estimates enter the prediction and the equilibrium
   target (see :mod:`mpc.estimator`): from the true state in the oracle setting, from a
   mode-aware Kalman filter on ``[F_n, theta_m, omega_m]`` in the sensors setting.
@@ -58,11 +63,30 @@ from typing import Any
 
 import numpy as np
 
-from wedge_env.modes import HOME, MODE_KEYS, OM_WB, OPEN, SLIP_POS, TH_M, TH_WB
+from wedge_env.modes import (
+    HOME,
+    IN_CONTACT,
+    MODE_KEYS,
+    OM_WB,
+    OPEN,
+    SLIP_NEG,
+    SLIP_POS,
+    STICK,
+    TH_M,
+    TH_WB,
+)
 from wedge_env.params import WedgeClutchParams, check_current
 
 from .estimator import DisturbanceObserver, ModeAwareKalmanFilter, contact_shift
-from .model import NX, REDUCED, PredictionModels, lqr, reduce_state, steady_state_map
+from .model import (
+    ENGAGED,
+    NX,
+    REDUCED,
+    PredictionModels,
+    lqr,
+    reduce_state,
+    steady_state_map,
+)
 from .nmpc import SmoothedContactNLP
 from .qp import NLP_SOLVERS, QP_SOLVERS, CondensedQP, QPWeights, SolveResult
 
@@ -76,7 +100,7 @@ _I_THM = REDUCED.index(TH_M)
 
 
 def _oracle_sample(info: dict[str, Any]) -> tuple[np.ndarray, int, float] | None:
-    """``(xr, model mode, F_n)`` from the oracle's ``info``, or None if any is not finite."""
+    """``(xr, mode, F_n)`` from the oracle's ``info``, or None if any is not finite."""
     try:
         x = reduce_state(np.asarray(info["state"], dtype=float))
         force = float(info["F_n"])
@@ -85,7 +109,7 @@ def _oracle_sample(info: dict[str, Any]) -> tuple[np.ndarray, int, float] | None
         return None
     if not (np.all(np.isfinite(x)) and math.isfinite(force)):
         return None
-    return x, (OPEN if mode == OPEN else (HOME if mode == HOME else SLIP_POS)), force
+    return x, mode, force
 
 
 def _default_con_steps(N: int) -> tuple[int, ...]:
@@ -133,6 +157,23 @@ class MPCConfig:
     adapt_contact: bool = True
     #: motor speed [rad/s] at which the fill target creeps on when it is reached without contact
     fill_creep_speed: float = 20.0
+    #: in stick: force gap [N] between the reference and the stuck force that picks the slip
+    stick_band: float = 20.0
+    #: hystereses of the sensors' contact-mode estimate (:func:`mpc.model.contact_mode`):
+    #: relative wedge speed [rad/s] and friction torque beyond the static cone [N m]
+    speed_band: float = 5e-3
+    torque_band: float = 0.0
+    #: keep the tracking plan inside its slip (soft: the wedge does not pass the plate's speed)
+    #: when the plate turns slower than guard_speed [rad/s] (else the wedge, engaged, cannot
+    #: reach its speed: a turning plate leaves the QP as it was)
+    mode_guard: bool = True
+    guard_speed: float = 10.0
+    #: soft bound [N] of the plan's overshoot past the reference in a slip that cannot return
+    overshoot: float = 2.0
+    #: a stick holds the current within this fraction of the static cone's width of it
+    stick_margin: float = 0.1
+    #: creep of the held current in a stick [A per N of force error and second]
+    stick_creep: float = 1.0
 
     def __post_init__(self) -> None:
         if self.information not in INFORMATION:
@@ -162,7 +203,7 @@ class MPCConfig:
             raise ValueError(
                 f"MPCConfig.preload ({self.preload} N) must be below force_margin * force_limit"
             )
-        for name in ("adapt_contact",):
+        for name in ("adapt_contact", "mode_guard"):
             if not isinstance(getattr(self, name), bool | np.bool_):
                 raise ValueError(f"MPCConfig.{name} must be a bool, got {getattr(self, name)!r}")
 
@@ -185,6 +226,13 @@ _REAL_FIELDS = (
     ("disturbance_gain", 0.0, 1.0, True),
     ("contact_smoothing", 0.0, 1e6, False),
     ("fill_creep_speed", 0.0, 1e4, True),
+    ("stick_band", 0.0, 1e7, True),
+    ("speed_band", 0.0, 1e4, True),
+    ("torque_band", 0.0, 1e6, True),
+    ("overshoot", 0.0, 1e7, True),
+    ("stick_margin", 0.0, 0.5, True),
+    ("guard_speed", 0.0, 1e4, True),
+    ("stick_creep", 0.0, 1e6, True),
 )
 
 
@@ -217,27 +265,56 @@ def _check_vector(name: str, value: Any, size: int, positive: bool) -> None:
         raise ValueError(f"MPCConfig.{name} must be {size} finite numbers {sign}, got {value!r}")
 
 
+@dataclass(frozen=True)
+class _Track:
+    """The tracking QP of one slip model, its equilibrium map and its LQR gain (fallback)."""
+
+    qp: Any  # CondensedQP, or SmoothedContactNLP in the "ipopt-nlp" variant
+    tmap: tuple[np.ndarray, np.ndarray]
+    K: np.ndarray
+
+
 @dataclass
 class _Machinery:
-    """Everything built from one parameter set: models, QPs, fallback gains."""
+    """Everything built from one parameter set: models, QPs, fallback gains. The tracking QP of
+    each slip sign is built on first use (:meth:`track_for`)."""
 
+    cfg: MPCConfig
     models: PredictionModels
-    track: CondensedQP
+    tracks: dict[int, _Track]
     fill: CondensedQP
-    track_map: tuple[np.ndarray, np.ndarray]
     fill_map: tuple[np.ndarray, np.ndarray]
-    K_track: np.ndarray
     K_fill: np.ndarray
     fill_target: float  # wedge angle [units of theta_contact]
     theta_c: float
     nonlinear: bool  # the engaged phase is the smoothed-contact NLP (it also sees contact)
+    static: WedgeClutchParams  # the parameters with mu_c = mu_s (the static friction cone)
+
+    def track_for(self, mode: int) -> _Track:
+        """The tracking QP of slip ``mode`` (the NLP variant has one, on slip+, for both)."""
+        if self.nonlinear:
+            mode = SLIP_POS
+        t = self.tracks.get(mode)
+        if t is None:
+            t = self.tracks[mode] = _build_track(self.cfg, self.models, mode)
+        return t
+
+    @property
+    def track(self):
+        """The slip+ tracking QP."""
+        return self.track_for(SLIP_POS).qp
+
+    def reset_tracks(self) -> None:
+        for t in self.tracks.values():
+            t.qp.reset()
 
 
-def _build(cfg: MPCConfig, p: WedgeClutchParams) -> _Machinery:
-    models = PredictionModels.build(p, cfg.control_dt, cfg.fill_dt)
+def _build_track(cfg: MPCConfig, models: PredictionModels, mode: int) -> _Track:
+    """Tracking QP on the slip model ``mode``, force output in units of force_scale."""
+    if mode not in ENGAGED:
+        raise ValueError(f"the tracking QP predicts with slip+ or slip-, got mode {mode!r}")
     Fs = cfg.force_scale
-    # engaged: slip model, force output in units of force_scale
-    m = models.slip
+    m = models.for_mode(mode)
     row, off = m.C / Fs, m.f0 / Fs
     qx = np.asarray(cfg.q_state, dtype=float)
     Q = cfg.q_force * np.outer(row, row) + np.diag(qx)
@@ -248,10 +325,8 @@ def _build(cfg: MPCConfig, p: WedgeClutchParams) -> _Machinery:
     weights = QPWeights(
         cfg.q_force, qx, cfg.r_current, cfg.r_rate, P, cfg.slack_weight, cfg.slack_weight / 100
     )
-    nonlinear = cfg.solver == "ipopt-nlp"
-    qp_solver = "ipopt" if nonlinear else cfg.solver
-    if nonlinear:
-        track = SmoothedContactNLP(
+    if cfg.solver == "ipopt-nlp":
+        qp = SmoothedContactNLP(
             open_model=models.open_dt,
             slip_model=m,
             N=N,
@@ -264,7 +339,19 @@ def _build(cfg: MPCConfig, p: WedgeClutchParams) -> _Machinery:
             max_iter=cfg.max_iter,
         )
     else:
-        track = CondensedQP(
+        guards = []
+        ss = models.params.slip_speed
+        if cfg.mode_guard and abs(ss) <= cfg.guard_speed:
+            # s (slip_speed - omega_wb) >= 0, in force_scale per step
+            s = 1.0 if mode == SLIP_POS else -1.0
+            scale = models.params.force_per_wedge_rad * cfg.control_dt / Fs
+            g_row = np.zeros(NX)
+            g_row[_I_OMWB] = -s * scale
+            guards.append((g_row, s * scale * ss, 0.0))
+            if s * ss <= 0.0:  # one way: the force cannot return (slip- cannot lower it)
+                margin = cfg.overshoot / Fs  # s (y_k - r_k) + margin >= 0
+                guards.append((s * row, s * off + margin, -s))
+        qp = CondensedQP(
             model=m,
             N=N,
             out_row=row,
@@ -273,10 +360,19 @@ def _build(cfg: MPCConfig, p: WedgeClutchParams) -> _Machinery:
             weights=weights,
             i_max=cfg.max_current,
             bounds=(0.0, cfg.force_margin * cfg.force_limit / Fs),
-            solver=qp_solver,
+            solver=cfg.solver,
             max_iter=cfg.max_iter,
             con_steps=steps,
+            guards=tuple(guards),
         )
+    return _Track(qp, tmap, K)
+
+
+def _build(cfg: MPCConfig, p: WedgeClutchParams, engaged: tuple[int, ...] = (SLIP_POS,)):
+    """The machinery of ``p`` with the tracking QPs of the slips ``engaged`` built."""
+    models = PredictionModels.build(p, cfg.control_dt, cfg.fill_dt)
+    nonlinear = cfg.solver == "ipopt-nlp"
+    qp_solver = "ipopt" if nonlinear else cfg.solver
     # fill: open model at the coarse step, wedge angle in units of theta_contact
     mf = models.open_fill
     theta_c = p.theta_contact
@@ -303,7 +399,11 @@ def _build(cfg: MPCConfig, p: WedgeClutchParams) -> _Machinery:
         con_steps=None,  # the braking bound is needed at every step
         shift_warm=False,
     )
-    return _Machinery(models, track, fill, tmap, fmap, K, Kf, target, theta_c, nonlinear)
+    static = p.replace(mu_c=p.mu_s)
+    mach = _Machinery(cfg, models, {}, fill, fmap, Kf, target, theta_c, nonlinear, static)
+    for mode in engaged:
+        mach.track_for(mode)
+    return mach
 
 
 @dataclass
@@ -314,7 +414,9 @@ class MPCController:
     (1,). ``last_stats`` after each call: ``status``, ``iterations``, ``wall_s`` (solver wall
     time [s]), ``cpu_s`` (its CPU time [s], not counting time the OS gave to other
     processes), ``act_s`` (whole call [s]), ``fallback`` (bool), ``phase`` ("fill"/"track"),
-    ``mode`` (model used), ``current`` [A], ``solver``, ``rejected`` (names of the inputs
+    ``mode`` (the plant's mode: true in the oracle setting, estimated from the sensors),
+    ``qp_mode`` (the mode of the model the QP predicted with: "open" in the fill, "slip+" or
+    "slip-" in tracking), ``current`` [A], ``solver``, ``rejected`` (names of the inputs
     rejected as non-finite at this call: ``"state"``, ``"observation"``,
     ``"reference_preview"``).
 
@@ -364,8 +466,10 @@ class MPCController:
         self._observer: DisturbanceObserver | None = None
         self._kf: ModeAwareKalmanFilter | None = None
         if self._mach is not None:
-            self._mach.track.reset()
+            self._mach.reset_tracks()
             self._mach.fill.reset()
+        self._engaged: int | None = None  # the slip model of the last tracking solve
+        self._slips_used: set[int] = set()  # the slip models tracked with in this episode
         self._mach_for_episode: _Machinery | None = None
         self._held: tuple[np.ndarray, int, float] | None = None  # last good oracle sample
         self._held_preview: np.ndarray | None = None
@@ -378,7 +482,7 @@ class MPCController:
         if p is None:
             raise ValueError("prepare() needs params when MPCConfig.params is None")
         if p not in self._cache:
-            self._cache[p] = _build(self.config, p)
+            self._cache[p] = _build(self.config, p, ENGAGED)
 
     def force_failures(self, n: int = 1) -> None:
         """Test hook: the next ``n`` solves are treated as solver failures."""
@@ -389,19 +493,40 @@ class MPCController:
         cfg = self.config
         mach = self._machinery(info)
         rejected: list[str] = []
-        x, mode, w, d_F = self._estimate(mach, observation, info, rejected)
+        x, mode, force = self._estimate(mach, observation, info, rejected)
         preview = self._preview(info, rejected)
-        phase = "track" if mode == SLIP_POS or self._approach else "fill"
+        phase = "track" if IN_CONTACT[mode] or self._approach else "fill"
         wall, cpu, iters = 0.0, 0.0, 0
+        w = np.zeros(NX)
+        f_hi = cfg.force_margin * cfg.force_limit  # never ask for more than the bound
+        engaged = OPEN
         for _ in range(2):  # a second pass only when the NLP variant takes over the approach
+            if phase == "track":
+                ref_n = np.clip(preview[: cfg.horizon], cfg.preload, f_hi)
+                engaged, breakaway = self._engaged_model(mach, mode, x, force, ref_n)
             if phase != self._phase:
-                (mach.track if phase == "track" else mach.fill).reset()
+                mach.reset_tracks() if phase == "track" else mach.fill.reset()
                 self._plan = None
                 self._phase = phase
+            if phase == "track" and engaged == STICK:  # the force cannot move and need not
+                u_hold = self._stick_hold(mach, force, float(ref_n[0]))
+                qp, p = None, None
+                res = SolveResult(
+                    np.full(cfg.horizon, u_hold), np.zeros(2), "stick hold", 0, 0.0, True, 0.0
+                )
+                self._engaged = STICK
+                break
             if phase == "track":
-                qp = mach.track
-                f_hi = cfg.force_margin * cfg.force_limit  # never ask for more than the bound
-                ref = (np.clip(preview[: qp.N], cfg.preload, f_hi) - d_F) / cfg.force_scale
+                track = mach.track_for(engaged)
+                if self._engaged is not None and engaged != self._engaged:
+                    track.qp.reset()  # its warm start is from an earlier stretch of contact
+                self._engaged = engaged
+                self._slips_used.add(engaged)
+                qp = track.qp
+                w, d_F = self._disturbance(mach, engaged)
+                if breakaway:  # the plan must first overcome the static friction
+                    w = w + mach.models.for_mode(engaged).B * breakaway
+                ref = (ref_n - d_F) / cfg.force_scale
                 p = qp.parameters(x, w, self._u_prev, ref)
             else:
                 qp = mach.fill
@@ -428,13 +553,14 @@ class MPCController:
         if self._forced_failures > 0:
             self._forced_failures -= 1
             res.success, res.status = False, "forced failure"
-            qp.reset()
+            if qp is not None:
+                qp.reset()
         fallback = not res.success
         if not fallback:
             u = float(res.plan[0])
             self._plan = (phase, res.plan.copy(), 0)
         else:
-            u = self._fallback(mach, phase, x, w, p)
+            u = self._fallback(mach, phase, engaged, x, w, p)
             if not math.isfinite(u):  # a corrupted estimate: hold the last current
                 u = self._u_prev
         u = float(np.clip(u, -cfg.max_current, cfg.max_current))
@@ -452,6 +578,7 @@ class MPCController:
             "fallback": fallback,
             "phase": phase,
             "mode": MODE_KEYS[mode],
+            "qp_mode": MODE_KEYS[engaged],
             "current": u,
             "solver": cfg.solver,
             "rejected": tuple(rejected),
@@ -465,9 +592,9 @@ class MPCController:
         p = self.config.params if self.config.params is not None else info["params"]
         mach = self._cache.get(p)
         if mach is None:
-            mach = _build(self.config, p)
+            mach = _build(self.config, p, ENGAGED)
             self._cache[p] = mach
-        mach.track.reset()
+        mach.reset_tracks()
         mach.fill.reset()
         self._mach = self._mach_for_episode = mach
         if self.config.information == "oracle":
@@ -478,24 +605,70 @@ class MPCController:
                 np.asarray(self.config.kf_q_std),
                 np.asarray(self.config.kf_r_std),
                 adapt_contact=self.config.adapt_contact,
+                speed_band=self.config.speed_band,
+                torque_band=self.config.torque_band,
             )
         return mach
 
+    def _engaged_model(
+        self, mach: _Machinery, mode: int, x, force: float, ref
+    ) -> tuple[int, float]:
+        """``(slip, breakaway)``: the slip model of the tracking QP for ``mode`` (module
+        docstring) and an input offset [A] for it; slip ``STICK`` = no QP (hold and creep,
+        :meth:`_stick_hold`). In slip its own model and no offset. In stick, when the reference
+        ``ref`` [N] moves within the horizon (or the stick's own force drift ``k_wp R t
+        slip_speed`` does) by more than ``stick_band``, the slip it breaks into to reach
+        ``ref[-1]`` from the force ``force`` [N], with the offset that puts the model's holding
+        current at the static friction's breakaway current; else ``STICK``."""
+        if mode in ENGAGED:
+            return mode, 0.0
+        if mode != STICK:  # the NLP variant's approach
+            return SLIP_POS, 0.0
+        p, band = mach.models.params, self.config.stick_band
+        drift = p.force_per_wedge_rad * p.slip_speed * len(ref) * self.config.control_dt
+        gap = float(ref[-1]) - (force + drift)
+        if abs(float(ref[-1] - ref[0])) + abs(drift) <= band or abs(gap) <= band:
+            return STICK, 0.0
+        s = -1 if gap > 0 else 1  # up: the wedge must outrun the plate (slip-)
+        offset = p.equilibrium_current(force, s) - mach.static.equilibrium_current(force, s)
+        return (SLIP_POS if s > 0 else SLIP_NEG), offset
+
+    def _stick_hold(self, mach: _Machinery, force: float, ref: float) -> float:
+        """The current [A] of a stick with a steady reference: the force cannot follow small
+        current changes, so the last current is held, creeping at ``stick_creep`` per newton of
+        the error ``ref - force`` [N] (so that a stuck error breaks away slowly, as far as
+        needed), within ``stick_margin`` of the width of the static friction cone of ``force``
+        at rest (inside it at the first step of a stick)."""
+        lo = mach.static.equilibrium_current(force, 1)  # below: breaks into slip+
+        hi = mach.static.equilibrium_current(force, -1)  # above: breaks into slip-
+        m = self.config.stick_margin * (hi - lo)
+        if self._engaged != STICK:  # a new stick: inside the cone
+            return float(np.clip(self._u_prev, lo + m, hi - m))
+        u = self._u_prev + self.config.stick_creep * self.config.control_dt * (ref - force)
+        return float(np.clip(u, lo - m, hi + m))
+
+    def _disturbance(self, mach: _Machinery, engaged: int) -> tuple[np.ndarray, float]:
+        """``(w, d_F)``: additive state disturbance and force offset [N] of slip ``engaged``."""
+        if self._observer is not None:
+            return self._observer.estimate(engaged)
+        return mach.models.for_mode(engaged).B * self._kf.d_u, self._kf.d_F
+
     def _estimate(self, mach: _Machinery, observation, info, rejected: list[str]) -> tuple:
-        """``(xr, mode, w, d_F)``: reduced state, model mode, additive disturbance, force
-        offset [N]. A non-finite sample (or an unknown mode) is rejected: its name is appended
-        to ``rejected``, the last good sample is held and the estimators are not updated."""
+        """``(xr, mode, F_n)``: reduced state, mode, clamp force [N] (measured in the oracle
+        setting, the filter's estimate from the sensors). A non-finite sample (or an unknown
+        mode) is rejected: its name is appended to ``rejected``, the last good sample is held
+        and the estimators are not updated."""
         if self.config.information == "oracle":
             sample = _oracle_sample(info)
             if sample is None:
                 rejected.append("state")
                 self._observer.skip()
                 if self._held is None:  # nothing good seen yet: at rest at home
-                    return np.zeros(NX), HOME, self._observer.w, self._observer.d_F
-                x, mode, _ = self._held
-                return x.copy(), mode, self._observer.w, self._observer.d_F
+                    return np.zeros(NX), HOME, 0.0
+                x, mode, force = self._held
+                return x.copy(), mode, force
             x, mode, force = sample
-            if mode == SLIP_POS and not self._anchored:
+            if IN_CONTACT[mode] and not self._anchored:
                 self._anchored = True
                 if self.config.adapt_contact:
                     self._shift = contact_shift(mach.models, x[_I_THWB], force)
@@ -503,19 +676,25 @@ class MPCController:
                 x[_I_THWB] += self._shift
                 x[_I_THM] += mach.models.params.n * self._shift
             self._held = (x.copy(), mode, force)
-            w, d_F = self._observer.update(x, mode, force)
-            return x, mode, w, d_F
+            self._observer.update(x, mode, force)
+            return x, mode, force
         from .measure import from_observation
 
         measure = self.measure or from_observation
         y = np.asarray(measure(observation, info), dtype=float)
         if y.shape == (3,) and np.all(np.isfinite(y)):
-            mode = self._kf.update(y)
+            mode = self._kf.update(y, self._contact_hint())
         else:  # hold: the filter keeps its prediction from the last good sample
             rejected.append("observation")
             mode = self._kf.mode
-        w = mach.models.slip.B * self._kf.d_u
-        return self._kf.x, mode, w, self._kf.d_F
+        x = self._kf.x
+        m = mach.models.for_mode(mode)
+        return x, mode, float(m.C @ x + m.f0 + self._kf.d_F)
+
+    def _contact_hint(self) -> int | None:
+        """The contact mode the Kalman filter is told to use if in contact (None: its own
+        estimate); :class:`mpc.adaptive.AdaptiveMPC` passes its parameter EKF's."""
+        return None
 
     def _preview(self, info: dict[str, Any], rejected: list[str]) -> np.ndarray:
         """The reference preview [N]; a non-finite one is rejected (the last good one held)."""
@@ -559,7 +738,7 @@ class MPCController:
         theta = mach.fill.predict_output(p, res.plan, frow, 0.0)[:k]
         return bool(np.max(theta) >= mach.theta_c)
 
-    def _fallback(self, mach: _Machinery, phase: str, x, w, p) -> float:
+    def _fallback(self, mach: _Machinery, phase: str, engaged: int, x, w, p) -> float:
         """Rest of the last plan of this phase, else the phase's LQR law."""
         if self._plan is not None and self._plan[0] == phase:
             _, plan, age = self._plan
@@ -573,10 +752,13 @@ class MPCController:
             if idx < plan.size:
                 self._plan = (phase, plan, age)
                 return float(plan[idx])
+        if phase == "track" and engaged == STICK:
+            return self._u_prev  # a stick holds its current
         if phase == "track":
-            S, s0 = mach.track_map
+            track = mach.track_for(engaged)
+            S, s0 = track.tmap
             r = p[2 * NX + 1]
-            K = mach.K_track
+            K = track.K
         else:
             S, s0 = mach.fill_map
             r = mach.fill_target + self._fill_extra

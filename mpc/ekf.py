@@ -12,7 +12,8 @@ and their Jacobians in the augmented state, and the Kalman algebra (Joseph form)
 Modes: ``open`` before contact (the friction is frozen; the angle acts, weakly, through the
 return spring's torque ``R tan(alpha) F_rs`` and the wedge inertia and damping seen in the
 motor's response), and in contact ``slip+``, ``slip-`` (wedge faster than the plate) or
-``stick`` (wedge speed within :data:`STICK_BAND` of the plate's) from the estimated wedge speed.
+``stick`` by the automaton's switch laws on the estimate (:func:`mpc.model.contact_mode`, with
+the estimated angle and friction), or as told by the caller.
 
 Identifiability: in slip at rest the motor equation gives the shaft twist from the current,
 hence ``theta_wb`` from ``theta_m``; the plate spring ``F_n = k_wp (R tan(alpha) theta_wb -
@@ -31,34 +32,27 @@ from scipy.linalg import expm
 from wedge_env.modes import HOME, IN_CONTACT, OM_WB, OPEN, SLIP_NEG, SLIP_POS, STICK, build_modes
 from wedge_env.params import WedgeClutchParams
 
-from .model import NX, REDUCED
+from .model import NX, REDUCED, contact_mode, reduce_flow
 
 #: grid steps of the cached linearisations: (alpha [deg], mu_c [-])
 GRID = (0.05, 0.002)
 #: finite-difference steps of the parameter derivatives
 DIFF = (0.01, 0.0005)
-#: |omega_wb - slip_speed| [rad/s] under which the estimated contact mode is stick
-STICK_BAND = 0.5
 NZ = NX + 2
-_I_OMWB = REDUCED.index(OM_WB)
 _CACHE_SIZE = 4096
+_I_OMWB = REDUCED.index(OM_WB)
 
 
 def _reduced(p: WedgeClutchParams, h: float, modes_ids=(HOME, OPEN, SLIP_POS, SLIP_NEG, STICK)):
-    """Exact ZOH ``(A, B, c, C, f0)`` of each mode over ``h`` [s], reduced to the 4 states."""
+    """Exact ZOH ``(A, B, c, C, f0)`` of each mode over ``h`` [s], reduced to the 4 states
+    (:func:`mpc.model.reduce_flow`)."""
     modes = build_modes(p)
     idx = list(REDUCED)
     out = {}
     for k in modes_ids:
         m = modes[k]
-        Phi = expm(m.augmented * h)
-        out[k] = (
-            Phi[np.ix_(idx, idx)],
-            Phi[idx, 6],
-            Phi[idx, 7],
-            np.asarray(m.F)[idx],
-            float(m.f0),
-        )
+        A, B, c = reduce_flow(k, expm(m.augmented * h), m, p.slip_speed)
+        out[k] = (A, B, c, np.asarray(m.F)[idx], float(m.f0))
     return out
 
 
@@ -111,6 +105,9 @@ class ParameterEKF:
         r_std: measurement noise std of ``[F_n [N], theta_m [rad], omega_m [rad/s]]``.
         open_alpha: also estimate the angle before contact (from the return spring's torque
             seen in the motor's response); else it is frozen until contact.
+        speed_band, torque_band: hystereses [rad/s], [N m] of the contact-mode choice.
+        mu_speed: the friction is estimated only in a slip faster than this [rad/s] (relative
+            to the plate).
     """
 
     def __init__(
@@ -125,6 +122,9 @@ class ParameterEKF:
         q_param: tuple[float, float] = (1e-4, 2e-6),
         r_std: tuple[float, float, float] = (20.0, 1e-3, 0.1),
         open_alpha: bool = True,
+        speed_band: float = 5e-3,
+        torque_band: float = 0.0,
+        mu_speed: float = 0.01,
     ) -> None:
         if not isinstance(nominal, WedgeClutchParams):
             raise ValueError(f"nominal must be a WedgeClutchParams, got {nominal!r}")
@@ -133,7 +133,16 @@ class ParameterEKF:
                 raise ValueError(f"{name} must be (lo, hi) with lo < hi, got {(lo, hi)!r}")
         if not (0 < alpha_range[0] and alpha_range[1] < 90):
             raise ValueError(f"alpha_range must lie in (0, 90) deg, got {alpha_range!r}")
+        if not speed_band >= 0:
+            raise ValueError(f"speed_band must be >= 0 rad/s, got {speed_band!r}")
+        if not torque_band >= 0:
+            raise ValueError(f"torque_band must be >= 0 N m, got {torque_band!r}")
+        self.speed_band, self.torque_band = float(speed_band), float(torque_band)
+        if not mu_speed >= 0:
+            raise ValueError(f"mu_speed must be >= 0 rad/s, got {mu_speed!r}")
+        self.mu_speed = float(mu_speed)
         self.nominal = nominal
+        self._modes: OrderedDict = OrderedDict()
         self.open_alpha = bool(open_alpha)
         self.dt = float(dt)
         self.alpha_range = (float(alpha_range[0]), float(alpha_range[1]))
@@ -175,23 +184,35 @@ class ParameterEKF:
             alpha_deg=self.alpha_deg, mu_c=mu, mu_s=max(self.nominal.mu_s, mu)
         )
 
-    def step(self, y: np.ndarray, contact: bool, current: float) -> None:
+    def step(self, y: np.ndarray, contact: bool, current: float, mode: int | None = None) -> None:
         """Measurement update with ``y = [F_n, theta_m, omega_m]`` (``contact``: the plate is
         touched, the force row is used and the friction is free; non-finite entries of ``y``
-        are skipped), then the time update with ``current`` [A] held over the next step."""
+        are skipped), then the time update with ``current`` [A] held over the next step.
+        ``mode``: the contact mode to use in contact (default: :meth:`contact_mode`)."""
         y = np.asarray(y, dtype=float)
         if not self.started and np.all(np.isfinite(y[1:])):
             self.z[0], self.z[1] = y[1], y[2]
             self.z[2] = max(y[1] / self.nominal.n, 0.0)
             self.started = True
-        mode = self._mode(contact)
+        if not contact:
+            mode = OPEN
+        elif mode is None:
+            mode = self.contact_mode()
+        elif not IN_CONTACT[mode]:
+            raise ValueError(f"mode must be a contact mode in contact, got {mode!r}")
         lin = self._linearisation(mode)
         Q = self.Q.copy()
         P = self.P
         # without contact the friction does not act (frozen); the angle acts through the
-        # return spring's torque R tan(alpha) F_rs and the wedge inertia and damping
-        frozen = [NX + 1] if self.open_alpha else [NX, NX + 1]
+        # return spring's torque R tan(alpha) F_rs and the wedge inertia and damping. In a
+        # stick, or a slip slower than mu_speed (where a stick is easily mistaken for a slip),
+        # the friction is frozen too (its torque is the static one, anywhere in the cone)
+        frozen: list[int] = []
         if not IN_CONTACT[mode]:
+            frozen = [NX + 1] if self.open_alpha else [NX, NX + 1]
+        elif mode == STICK or abs(self.nominal.slip_speed - self.z[_I_OMWB]) <= self.mu_speed:
+            frozen = [NX + 1]
+        if frozen:
             Q[frozen] = 0.0
             P = P.copy()
             keep = P[np.ix_(frozen, frozen)].copy()
@@ -216,7 +237,7 @@ class ParameterEKF:
         full = np.zeros(3)
         full[rows] = innov
         innov = full
-        if not IN_CONTACT[mode]:  # keep the variance of the frozen estimates
+        if frozen:  # keep the variance of the frozen estimates
             Pn[frozen, :] = 0.0
             Pn[:, frozen] = 0.0
             Pn[np.ix_(frozen, frozen)] = keep
@@ -231,13 +252,24 @@ class ParameterEKF:
         self.mode = mode
 
     # ------------------------------------------------------------------ internals
-    def _mode(self, contact: bool) -> int:
-        if not contact:
-            return OPEN
-        rel = self.z[_I_OMWB] - self.nominal.slip_speed
-        if abs(rel) < STICK_BAND:
-            return STICK
-        return SLIP_NEG if rel > 0 else SLIP_POS
+    def contact_mode(self) -> int:
+        """The contact mode (``SLIP_POS``, ``SLIP_NEG``, ``STICK``) at the current (prior)
+        estimate, after the last one, with the estimated angle and friction (on the grid)."""
+        ga, gm = GRID
+        key = (round(self.z[NX] / ga), round(self.z[NX + 1] / gm))
+        hit = self._modes.get(key)
+        if hit is None:
+            mu = key[1] * gm
+            p = self.nominal.replace(
+                alpha_deg=key[0] * ga, mu_c=mu, mu_s=max(self.nominal.mu_s, mu)
+            )
+            hit = self._modes[key] = (p, build_modes(p))
+            if len(self._modes) > _CACHE_SIZE:
+                self._modes.popitem(last=False)
+        else:
+            self._modes.move_to_end(key)
+        p, modes = hit
+        return contact_mode(p, modes, self.mode, self.z[:NX], self.speed_band, self.torque_band)
 
     def _linearisation(self, mode: int) -> np.ndarray:
         """Packed model of ``mode`` at the grid point nearest the estimate and its derivatives

@@ -5,18 +5,20 @@
   ``w`` (4,) and a force output offset ``d_F``.
 * :class:`ModeAwareKalmanFilter` (sensors setting): measurements ``y = [F_n, theta_m,
   omega_m]`` (force only in contact). The filter runs on the model of the estimated mode
-  (slip when the measured force is positive, else home or open) and, in slip, estimates two
-  disturbances: an input current offset ``d_u`` [A] and a force-sensor/output offset ``d_F`` [N]
-  (two disturbances for the two outputs that are constant at a steady state, F_n and theta_m).
+  (contact when the measured force is positive, else home or open; in contact ``slip+``,
+  ``slip-`` or ``stick`` by :func:`mpc.model.contact_mode`, the automaton's switch laws on the
+  estimate) and, in contact, estimates two disturbances: an input current offset ``d_u`` [A]
+  and a force-sensor/output offset ``d_F`` [N] (two disturbances for the two outputs that are
+  constant at a steady state, F_n and theta_m).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from wedge_env.modes import HOME, OM_M, OPEN, SLIP_POS, TH_M, TH_WB
+from wedge_env.modes import HOME, IN_CONTACT, OM_M, OPEN, SLIP_POS, TH_M, TH_WB
 
-from .model import NX, REDUCED, PredictionModels
+from .model import ENGAGED, NX, REDUCED, PredictionModels, contact_mode
 
 _I_THM = REDUCED.index(TH_M)
 _I_OMM = REDUCED.index(OM_M)
@@ -42,10 +44,13 @@ class DisturbanceObserver:
     An additive state disturbance ``w`` (4,) of the prediction ``xr+ = A xr + B I + c + w`` and
     a force output offset ``d_F`` [N] (measured ``F_n`` minus the model's ``C xr + f0``): both
     are low-pass filters of the residuals, ``w <- w + gain (x_now - (A x_prev + B I_prev + c +
-    w))``, updated only over steps that start and end in slip. With one disturbance per measured
-    quantity, the equilibrium target makes the force tracking offset-free at any stable
-    closed-loop steady state (Pannocchia & Rawlings 2003); ``d_F`` is needed because the
-    model's force row contains the plate's inertial term, which a wrong ``mu_c`` biases.
+    w))``, updated only over steps that start and end in the same slip, with that slip's model;
+    each slip sign has its own estimates (a wrong ``mu_c`` errs the other way in the other
+    sign), read with :meth:`estimate`. With one disturbance per measured quantity, the
+    equilibrium target makes the force tracking offset-free at any stable closed-loop steady
+    state (Pannocchia & Rawlings 2003); ``d_F`` is needed because the model's force row
+    contains the plate's inertial term, which a wrong ``mu_c`` biases. ``w``, ``d_F``: the
+    estimates of the last slip updated.
     """
 
     def __init__(self, models: PredictionModels, gain: float) -> None:
@@ -55,22 +60,30 @@ class DisturbanceObserver:
         self.reset()
 
     def reset(self) -> None:
-        self.w = np.zeros(NX)
-        self.d_F = 0.0
+        self._w = {m: np.zeros(NX) for m in ENGAGED}
+        self._d_F = dict.fromkeys(ENGAGED, 0.0)
+        self.w, self.d_F = self._w[SLIP_POS], 0.0
         self._prev: tuple[np.ndarray, int, float] | None = None
+
+    def estimate(self, mode: int) -> tuple[np.ndarray, float]:
+        """``(w, d_F)`` of the slip ``mode`` (``SLIP_POS`` or ``SLIP_NEG``)."""
+        return self._w[mode], self._d_F[mode]
 
     def update(self, x: np.ndarray, mode: int, force: float) -> tuple[np.ndarray, float]:
         """Take the measured reduced state ``x`` and force ``force`` [N] in ``mode``; returns
-        the estimates ``(w, d_F)``."""
-        m = self.models.slip
+        the estimates ``(w, d_F)`` of that mode (of slip+ outside slip)."""
         if self._prev is not None and self.gain > 0.0:
             x_prev, mode_prev, u_prev = self._prev
-            if mode == SLIP_POS and mode_prev == SLIP_POS:
-                resid = x - (m.A @ x_prev + m.B * u_prev + m.c + self.w)
-                self.w = self.w + self.gain * resid
-                self.d_F += self.gain * (force - (m.C @ x + m.f0) - self.d_F)
+            if mode in ENGAGED and mode_prev == mode:
+                m = self.models.for_mode(mode)
+                w = self._w[mode]
+                resid = x - (m.A @ x_prev + m.B * u_prev + m.c + w)
+                self._w[mode] = w = w + self.gain * resid
+                d_F = self._d_F[mode]
+                self._d_F[mode] = d_F = d_F + self.gain * (force - (m.C @ x + m.f0) - d_F)
+                self.w, self.d_F = w, d_F
         self._prev = (np.array(x, dtype=float), mode, 0.0)
-        return self.w, self.d_F
+        return self.estimate(mode if mode in ENGAGED else SLIP_POS)
 
     def skip(self) -> None:
         """A sample was rejected: the next residual must not span the gap."""
@@ -96,6 +109,8 @@ class ModeAwareKalmanFilter:
         adapt_contact: at the first contact, shift the model's coordinates so that its contact
             angle is where the plate was actually met (see :func:`contact_shift`); makes the
             filter and the MPC tolerate an unknown wedge geometry.
+        speed_band, torque_band: hystereses [rad/s], [N m] of the contact-mode choice
+            (:func:`mpc.model.contact_mode`).
 
     The filter works in the model's coordinates: ``x`` is the plant's reduced state plus
     ``shift * [n, 0, 1, 0]`` (``shift`` [rad] of wedge angle, 0 until anchored).
@@ -109,6 +124,8 @@ class ModeAwareKalmanFilter:
         force_on: float | None = None,
         estimate_disturbance: bool = True,
         adapt_contact: bool = True,
+        speed_band: float = 5e-3,
+        torque_band: float = 0.0,
     ) -> None:
         self.models = models
         self.Qn = np.diag(np.asarray(q_std, dtype=float) ** 2)
@@ -119,6 +136,11 @@ class ModeAwareKalmanFilter:
         self.force_first = max(self.force_on, 1.0 + 5.0 * float(r_std[0]))
         self.estimate_disturbance = bool(estimate_disturbance)
         self.adapt_contact = bool(adapt_contact)
+        if not speed_band >= 0:
+            raise ValueError(f"speed_band must be >= 0 rad/s, got {speed_band!r}")
+        if not torque_band >= 0:
+            raise ValueError(f"torque_band must be >= 0 N m, got {torque_band!r}")
+        self.speed_band, self.torque_band = float(speed_band), float(torque_band)
         self._theta_c = models.params.theta_contact
         self.reset()
 
@@ -138,8 +160,8 @@ class ModeAwareKalmanFilter:
         m = self.models.for_mode(mode)
         F = np.eye(NX + 2)
         F[:NX, :NX] = m.A
-        if mode == SLIP_POS:
-            F[:NX, NX] = m.B  # input disturbance acts in slip only
+        if IN_CONTACT[mode]:
+            F[:NX, NX] = m.B  # input disturbance acts in contact only
         Bu = np.concatenate([m.B, [0.0, 0.0]])
         cc = np.concatenate([m.c, [0.0, 0.0]])
         return F, Bu, cc
@@ -166,9 +188,10 @@ class ModeAwareKalmanFilter:
         self.xi[_I_THM] += self.models.params.n * self.shift
 
     # ------------------------------------------------------------------ public
-    def update(self, y: np.ndarray) -> int:
-        """Measurement update with ``y = [F_n, theta_m, omega_m]``; returns the estimated
-        mode (``HOME``, ``OPEN`` or ``SLIP_POS``)."""
+    def update(self, y: np.ndarray, engaged: int | None = None) -> int:
+        """Measurement update with ``y = [F_n, theta_m, omega_m]``; returns the estimated mode
+        (``HOME``, ``OPEN``, or in contact ``SLIP_POS``, ``SLIP_NEG``, ``STICK``: ``engaged``
+        if given, else :func:`mpc.model.contact_mode` on the prior estimate)."""
         y = np.asarray(y, dtype=float)
         if not self._started:  # first sample: take the motor measurements directly
             self.xi[_I_THM], self.xi[_I_OMM] = y[1], y[2]
@@ -180,8 +203,17 @@ class ModeAwareKalmanFilter:
         if mode == SLIP_POS and not self._anchored:
             self._anchor(float(y[0]))
             y[1] += self.models.params.n * self.shift
-        m = self.models.slip
-        if mode == SLIP_POS:
+        if mode == SLIP_POS:  # in contact: which contact mode
+            if engaged is None:
+                p = self.models.params
+                engaged = contact_mode(
+                    p, self.models.modes, self.mode, self.xi[:NX], self.speed_band, self.torque_band
+                )
+            elif not IN_CONTACT[engaged]:
+                raise ValueError(f"engaged must be a contact mode, got {engaged!r}")
+            mode = engaged
+        m = self.models.for_mode(mode)
+        if IN_CONTACT[mode]:
             H = np.zeros((3, NX + 2))
             H[0, :NX], H[0, NX + 1] = m.C, 1.0
             H[1, _I_THM] = 1.0
@@ -198,7 +230,7 @@ class ModeAwareKalmanFilter:
         self.xi = self.xi + K @ (yy - yhat)
         Ikh = np.eye(NX + 2) - K @ H
         self.P = Ikh @ self.P @ Ikh.T + K @ R @ K.T
-        if mode != SLIP_POS and self.xi[_I_THWB] < self.shift:
+        if not IN_CONTACT[mode] and self.xi[_I_THWB] < self.shift:
             self.xi[_I_THWB] = self.shift  # the wedge cannot pass its end stop
         self.mode = mode
         return mode
@@ -208,8 +240,8 @@ class ModeAwareKalmanFilter:
         F, Bu, cc = self._augmented(self.mode)
         self.xi = F @ self.xi + Bu * current + cc
         Q = self.Qn.copy()
-        if self.mode != SLIP_POS or not self.estimate_disturbance:
-            Q[NX:, NX:] = 0.0  # disturbances frozen outside slip
+        if not IN_CONTACT[self.mode] or not self.estimate_disturbance:
+            Q[NX:, NX:] = 0.0  # disturbances frozen outside contact
         self.P = F @ self.P @ F.T + Q
 
     @property

@@ -16,8 +16,10 @@ holds ``y = r`` under ``w``)::
         + r_u (I_k - I_ss,k)^2 + r_du (I_k - I_{k-1})^2
     + (xr_N - xr_ss,N)^T P (xr_N - xr_ss,N) + w_s (s_hi^2 + s_lo^2) + w_s1 (s_hi + s_lo)
 
-subject to ``|I_k| <= I_max`` and the soft output bounds
-``con_lo - s_lo <= con_row xr_k + con_off <= con_hi + s_hi`` for ``k`` in ``con_steps``.
+subject to ``|I_k| <= I_max``, the soft output bounds
+``con_lo - s_lo <= con_row xr_k + con_off <= con_hi + s_hi`` for ``k`` in ``con_steps`` and,
+optionally, soft guards ``row xr_k + off + ref_coef r_k >= -s_g`` at ``guard_steps`` (one third
+slack for all, penalised alike): e.g. the region where the prediction model's mode holds.
 """
 
 from __future__ import annotations
@@ -88,6 +90,13 @@ def _prediction(model: DiscreteModel, N: int):
     return Phi, Gam, Psi_c, Psi_w
 
 
+def _steps(name: str, steps: tuple[int, ...] | None, N: int) -> tuple[int, ...]:
+    out = tuple(range(1, N + 1)) if steps is None else tuple(sorted(set(steps)))
+    if not out or out[0] < 1 or out[-1] > N:
+        raise ValueError(f"{name} must lie in 1..{N}, got {steps!r}")
+    return out
+
+
 class CondensedQP:
     """The parametric QP of one linear MPC (see the module docstring). Keyword arguments only.
 
@@ -105,6 +114,9 @@ class CondensedQP:
         max_iter: iteration limit handed to the solver (small values force failures in tests).
         con_steps: horizon steps (1..N) at which the output bounds are imposed (default all;
             fewer rows make the active-set solvers much faster).
+        guards: ``(row (4,), off, ref_coef)`` triples: the soft constraints ``row xr_k + off +
+            ref_coef r_k >= 0`` (scaled to order 1) at ``guard_steps`` (default ``con_steps``),
+            sharing one slack; empty = none.
         shift_warm: warm-start from the previous plan shifted by one step (for a model step
             equal to the call period) or unshifted (for a coarse model step).
     """
@@ -124,6 +136,8 @@ class CondensedQP:
         max_iter: int | None = None,
         con_steps: tuple[int, ...] | None = None,
         shift_warm: bool = True,
+        guards: tuple[tuple[np.ndarray, float, float], ...] = (),
+        guard_steps: tuple[int, ...] | None = None,
     ) -> None:
         if N < 1:
             raise ValueError(f"horizon N must be >= 1, got {N}")
@@ -133,17 +147,20 @@ class CondensedQP:
             raise ValueError(f"i_max must be > 0, got {i_max!r}")
         self.model, self.N, self.solver_name, self.i_max = model, N, solver, float(i_max)
         self.shift_warm = bool(shift_warm)
-        self.nz = N + 2
+        self.nz = N + 2 + bool(guards)
         self.np_ = 2 * NX + 1 + N
         self._build_cost(out_row, out_off, target_map, weights)
-        steps = tuple(range(1, N + 1)) if con_steps is None else tuple(sorted(set(con_steps)))
-        if not steps or steps[0] < 1 or steps[-1] > N:
-            raise ValueError(f"con_steps must lie in 1..{N}, got {con_steps!r}")
-        self.con_steps = steps
+        self.con_steps = _steps("con_steps", con_steps, N)
         if bounds is None:
             self._build_constraints(None, 0.0, -np.inf, np.inf)
         else:
             self._build_constraints(np.asarray(out_row, float), float(out_off), *map(float, bounds))
+        self.guard_steps: tuple[int, ...] = ()
+        if guards:
+            steps = _steps("guard_steps", self.con_steps if guard_steps is None else guard_steps, N)
+            for row, off, ref_coef in guards:
+                self._add_guard(steps, np.asarray(row, dtype=float), float(off), float(ref_coef))
+            self.guard_steps = steps * len(guards)
         self._build_solver(max_iter)
         self.reset()
 
@@ -207,7 +224,7 @@ class CondensedQP:
         Tp, t0 = target_k(N)
         add(L @ Lz, L @ (Lp - Tp[:NX]), L @ (l0 - t0[:NX]))
         # slacks
-        for j in (N, N + 1):
+        for j in range(N, nz):
             rz = np.zeros(nz)
             rz[j] = sq(w.w_s)
             add(rz, np.zeros(npar), 0.0)
@@ -253,8 +270,31 @@ class CondensedQP:
             inf = np.full(len(self.con_steps), np.inf)
             self.a_lo = np.concatenate([-inf, con_lo - off])
             self.a_hi = np.concatenate([con_hi - off, inf])
-        self.lbx = np.concatenate([np.full(N, -self.i_max), [0.0, 0.0]])
-        self.ubx = np.concatenate([np.full(N, self.i_max), [np.inf, np.inf]])
+        self.lbx = np.concatenate([np.full(N, -self.i_max), np.zeros(nz - N)])
+        self.ubx = np.concatenate([np.full(N, self.i_max), np.full(nz - N, np.inf)])
+
+    def _add_guard(self, steps, row: np.ndarray, off: float, ref_coef: float) -> None:
+        """Rows of ``row xr_k + off + ref_coef r_k + s_g >= 0`` at ``steps`` (slack
+        ``z[N + 2]``)."""
+        N, nz, npar = self.N, self.nz, self.np_
+        Phi, Gam, Psi_c, Psi_w = self._pred
+        rows_z, rows_p, lo = [], [], []
+        for k in steps:
+            r = slice((k - 1) * NX, k * NX)
+            rz = np.zeros(nz)
+            rz[:N] = row @ Gam[r]
+            rz[N + 2] = 1.0
+            rp = np.zeros(npar)
+            rp[:NX] = row @ Phi[r]
+            rp[NX : 2 * NX] = row @ Psi_w[r]
+            rp[2 * NX + k] = ref_coef  # r_k
+            rows_z.append(rz)
+            rows_p.append(rp)
+            lo.append(-(row @ Psi_c[r] + off))
+        self.A = np.vstack([self.A, rows_z])
+        self.Ap_lo = self.Ap_hi = np.vstack([self.Ap_lo, rows_p])
+        self.a_lo = np.concatenate([self.a_lo, lo])
+        self.a_hi = np.concatenate([self.a_hi, np.full(len(lo), np.inf)])
 
     def _build_solver(self, max_iter: int | None) -> None:
         self._H_dm = ca.DM(self.H)
@@ -375,7 +415,7 @@ class CondensedQP:
         lba, uba = self.a_lo - Ap, self.a_hi - Ap
         if self._has_con and np.any(bound_shift):
             shift = np.broadcast_to(bound_shift, (len(self.con_steps),))
-            shift = np.concatenate([shift, shift])
+            shift = np.concatenate([shift, shift, np.zeros(len(self.guard_steps))])
             lba, uba = lba + shift, uba + shift
         warm = self._have_warm
         if warm and not self.shift_warm:
