@@ -89,11 +89,7 @@ class AdaptiveMPC(MPCController):
             self.alpha_range,
             self.mu_range,
             r_std=(float(self.sensor_noise), *map(float, self.ekf_motor_std)),
-            **{
-                "speed_band": self.config.speed_band,
-                "torque_band": self.config.torque_band,
-                **self.ekf_options,
-            },
+            **{"speed_band": self.config.speed_band, **self.ekf_options},
         )
         super().__post_init__()
 
@@ -191,7 +187,6 @@ class AdaptiveMPC(MPCController):
             np.asarray(self.config.kf_r_std),
             adapt_contact=self.config.adapt_contact,
             speed_band=self.config.speed_band,
-            torque_band=self.config.torque_band,
         )
         # once anchored at the contact, the anchor moves with the model's contact angle
         delta = mach.theta_c - old_mach.theta_c if old._anchored else 0.0

@@ -12,19 +12,26 @@ solvable in a fraction of a millisecond; the mode changes only at the contact):
   plate is touched at a low speed (a soft arrival). The fill cannot be timed to ``t_fill`` (the
   preview is only 50 ms), so the clutch closes as fast as it can (0.22 s at 10 deg, 0.29 s at
   6 deg) and then holds a small preload.
-* **Engaged** (contact): a condensed tracking QP on the exact 1 ms model of the contact mode
-  (``slip+`` or ``slip-``; in ``stick``, whose force does not respond to the current, the slip
-  it will break into: ``slip-`` when the reference at the horizon's end lies more than
-  ``stick_band`` above the force the stick would hold, ``slip+`` when below, else the last
-  one) over ``horizon`` steps, tracking ``clip(F_ref, preload, force_margin * force_limit)`` from
-  ``info["reference_preview"]``, with ``|I| <= max_current`` (hard),
-  ``0 <= F_n <= force_margin * force_limit`` (soft: slacks with quadratic + linear penalty,
-  imposed at ``con_steps``) and a terminal cost from the discrete Riccati equation of the same
-  slip model, so a 30 ms horizon still stabilises the unstable mode below the critical angle
-  (the unconstrained solution is the infinite-horizon LQR; the sign flip of the static gain
-  below alpha* is in the model). The QP of each slip sign is built once per parameter set, on
-  its first use (:meth:`MPCController.prepare` builds both ahead). The mode is the true one in
-  the oracle setting and the Kalman filter's (:func:`mpc.model.contact_mode`) from the sensors.
+* **Engaged** (contact): a condensed tracking QP on the exact 1 ms model of the slip the plant
+  is in (``slip+`` or ``slip-``) over ``horizon`` steps, tracking
+  ``clip(F_ref, preload, force_margin * force_limit)`` from ``info["reference_preview"]``, with
+  ``|I| <= max_current`` (hard), ``0 <= F_n <= force_margin * force_limit`` (soft: slacks with
+  quadratic + linear penalty, imposed at ``con_steps``) and a terminal cost from the discrete
+  Riccati equation of the same slip model, so a 30 ms horizon still stabilises the unstable mode
+  below the critical angle (the unconstrained solution is the infinite-horizon LQR; the sign
+  flip of the static gain below alpha* is in the model). Near a resting plate (``|slip_speed|
+  <= guard_speed``, e.g. the bench) the plan is kept inside its slip by soft guards (the wedge
+  does not pass the plate's speed) and, in a slip that cannot return (``slip-`` cannot lower
+  the force on a plate at rest, ``slip+`` cannot raise it), its overshoot past the reference
+  is soft-bounded by ``overshoot``. The QP of each slip sign is built once per parameter set
+  (:meth:`MPCController.prepare` builds both). The mode is the true one in the oracle setting,
+  the Kalman filter's (:func:`mpc.model.contact_mode`) from the sensors.
+* **Stick** (``qp_mode`` "stick"): the force stays put whatever the current inside the static
+  friction cone. While the reference stays within ``stick_band`` over the horizon, the current
+  is held inside the cone and creeps at ``stick_creep`` against the stuck force error, so such
+  an error breaks away slowly and only as far as needed (no QP is solved). When the reference
+  moves by more, the QP of the slip the stick breaks into (``slip-`` to raise the force) takes
+  over, its model's holding current shifted to the static friction's breakaway current.
 * **Offset-free**: additive disturbance estimates enter the prediction and the equilibrium
   target (see :mod:`mpc.estimator`): from the true state in the oracle setting, from a
   mode-aware Kalman filter on ``[F_n, theta_m, omega_m]`` in the sensors setting.
@@ -157,12 +164,10 @@ class MPCConfig:
     adapt_contact: bool = True
     #: motor speed [rad/s] at which the fill target creeps on when it is reached without contact
     fill_creep_speed: float = 20.0
-    #: in stick: force gap [N] between the reference and the stuck force that picks the slip
+    #: in stick: the reference move [N] over the horizon that breaks the stick away
     stick_band: float = 20.0
-    #: hystereses of the sensors' contact-mode estimate (:func:`mpc.model.contact_mode`):
-    #: relative wedge speed [rad/s] and friction torque beyond the static cone [N m]
+    #: hysteresis [rad/s] of the relative wedge speed in the sensors' contact-mode estimate
     speed_band: float = 5e-3
-    torque_band: float = 0.0
     #: keep the tracking plan inside its slip (soft: the wedge does not pass the plate's speed)
     #: when the plate turns slower than guard_speed [rad/s] (else the wedge, engaged, cannot
     #: reach its speed: a turning plate leaves the QP as it was)
@@ -228,7 +233,6 @@ _REAL_FIELDS = (
     ("fill_creep_speed", 0.0, 1e4, True),
     ("stick_band", 0.0, 1e7, True),
     ("speed_band", 0.0, 1e4, True),
-    ("torque_band", 0.0, 1e6, True),
     ("overshoot", 0.0, 1e7, True),
     ("stick_margin", 0.0, 0.5, True),
     ("guard_speed", 0.0, 1e4, True),
@@ -416,9 +420,9 @@ class MPCController:
     processes), ``act_s`` (whole call [s]), ``fallback`` (bool), ``phase`` ("fill"/"track"),
     ``mode`` (the plant's mode: true in the oracle setting, estimated from the sensors),
     ``qp_mode`` (the mode of the model the QP predicted with: "open" in the fill, "slip+" or
-    "slip-" in tracking), ``current`` [A], ``solver``, ``rejected`` (names of the inputs
-    rejected as non-finite at this call: ``"state"``, ``"observation"``,
-    ``"reference_preview"``).
+    "slip-" in tracking, "stick" for a held stick without a QP), ``current`` [A], ``solver``,
+    ``rejected`` (names of the inputs rejected as non-finite at this call: ``"state"``,
+    ``"observation"``, ``"reference_preview"``).
 
     In the sensors setting ``measure(observation, info) -> [F_n, theta_m, omega_m]`` extracts
     the measurements (default: :func:`mpc.measure.from_observation`).
@@ -503,7 +507,7 @@ class MPCController:
         for _ in range(2):  # a second pass only when the NLP variant takes over the approach
             if phase == "track":
                 ref_n = np.clip(preview[: cfg.horizon], cfg.preload, f_hi)
-                engaged, breakaway = self._engaged_model(mach, mode, x, force, ref_n)
+                engaged, breakaway = self._engaged_model(mach, mode, force, ref_n)
             if phase != self._phase:
                 mach.reset_tracks() if phase == "track" else mach.fill.reset()
                 self._plan = None
@@ -606,12 +610,11 @@ class MPCController:
                 np.asarray(self.config.kf_r_std),
                 adapt_contact=self.config.adapt_contact,
                 speed_band=self.config.speed_band,
-                torque_band=self.config.torque_band,
             )
         return mach
 
     def _engaged_model(
-        self, mach: _Machinery, mode: int, x, force: float, ref
+        self, mach: _Machinery, mode: int, force: float, ref: np.ndarray
     ) -> tuple[int, float]:
         """``(slip, breakaway)``: the slip model of the tracking QP for ``mode`` (module
         docstring) and an input offset [A] for it; slip ``STICK`` = no QP (hold and creep,

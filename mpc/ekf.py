@@ -105,7 +105,7 @@ class ParameterEKF:
         r_std: measurement noise std of ``[F_n [N], theta_m [rad], omega_m [rad/s]]``.
         open_alpha: also estimate the angle before contact (from the return spring's torque
             seen in the motor's response); else it is frozen until contact.
-        speed_band, torque_band: hystereses [rad/s], [N m] of the contact-mode choice.
+        speed_band: hysteresis [rad/s] of the relative wedge speed in the contact-mode choice.
         mu_speed: the friction is estimated only in a slip faster than this [rad/s] (relative
             to the plate).
     """
@@ -123,7 +123,6 @@ class ParameterEKF:
         r_std: tuple[float, float, float] = (20.0, 1e-3, 0.1),
         open_alpha: bool = True,
         speed_band: float = 5e-3,
-        torque_band: float = 0.0,
         mu_speed: float = 0.01,
     ) -> None:
         if not isinstance(nominal, WedgeClutchParams):
@@ -135,9 +134,7 @@ class ParameterEKF:
             raise ValueError(f"alpha_range must lie in (0, 90) deg, got {alpha_range!r}")
         if not speed_band >= 0:
             raise ValueError(f"speed_band must be >= 0 rad/s, got {speed_band!r}")
-        if not torque_band >= 0:
-            raise ValueError(f"torque_band must be >= 0 N m, got {torque_band!r}")
-        self.speed_band, self.torque_band = float(speed_band), float(torque_band)
+        self.speed_band = float(speed_band)
         if not mu_speed >= 0:
             raise ValueError(f"mu_speed must be >= 0 rad/s, got {mu_speed!r}")
         self.mu_speed = float(mu_speed)
@@ -269,7 +266,7 @@ class ParameterEKF:
         else:
             self._modes.move_to_end(key)
         p, modes = hit
-        return contact_mode(p, modes, self.mode, self.z[:NX], self.speed_band, self.torque_band)
+        return contact_mode(p, modes, self.mode, self.z[:NX], self.speed_band)
 
     def _linearisation(self, mode: int) -> np.ndarray:
         """Packed model of ``mode`` at the grid point nearest the estimate and its derivatives

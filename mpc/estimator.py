@@ -109,7 +109,7 @@ class ModeAwareKalmanFilter:
         adapt_contact: at the first contact, shift the model's coordinates so that its contact
             angle is where the plate was actually met (see :func:`contact_shift`); makes the
             filter and the MPC tolerate an unknown wedge geometry.
-        speed_band, torque_band: hystereses [rad/s], [N m] of the contact-mode choice
+        speed_band: hysteresis [rad/s] of the relative wedge speed in the contact-mode choice
             (:func:`mpc.model.contact_mode`).
 
     The filter works in the model's coordinates: ``x`` is the plant's reduced state plus
@@ -125,7 +125,6 @@ class ModeAwareKalmanFilter:
         estimate_disturbance: bool = True,
         adapt_contact: bool = True,
         speed_band: float = 5e-3,
-        torque_band: float = 0.0,
     ) -> None:
         self.models = models
         self.Qn = np.diag(np.asarray(q_std, dtype=float) ** 2)
@@ -138,9 +137,7 @@ class ModeAwareKalmanFilter:
         self.adapt_contact = bool(adapt_contact)
         if not speed_band >= 0:
             raise ValueError(f"speed_band must be >= 0 rad/s, got {speed_band!r}")
-        if not torque_band >= 0:
-            raise ValueError(f"torque_band must be >= 0 N m, got {torque_band!r}")
-        self.speed_band, self.torque_band = float(speed_band), float(torque_band)
+        self.speed_band = float(speed_band)
         self._theta_c = models.params.theta_contact
         self.reset()
 
@@ -207,7 +204,7 @@ class ModeAwareKalmanFilter:
             if engaged is None:
                 p = self.models.params
                 engaged = contact_mode(
-                    p, self.models.modes, self.mode, self.xi[:NX], self.speed_band, self.torque_band
+                    p, self.models.modes, self.mode, self.xi[:NX], self.speed_band
                 )
             elif not IN_CONTACT[engaged]:
                 raise ValueError(f"engaged must be a contact mode, got {engaged!r}")

@@ -21,8 +21,6 @@ from scipy.linalg import solve_discrete_are
 
 from wedge_env.integrator import Discretisation
 from wedge_env.modes import (
-    G_SLIP_NEG,
-    G_SLIP_POS,
     HOME,
     OM_M,
     OM_WB,
@@ -34,6 +32,7 @@ from wedge_env.modes import (
     TH_WB,
     AffineMode,
     project_contact,
+    stick_or_slip,
 )
 from wedge_env.params import WedgeClutchParams
 
@@ -124,18 +123,16 @@ def contact_mode(
     prev: int,
     xr: np.ndarray,
     speed_band: float = 0.0,
-    torque_band: float = 0.0,
 ) -> int:
     """The contact mode (``SLIP_POS``, ``SLIP_NEG`` or ``STICK``) of an estimate ``xr`` in
-    contact after the mode ``prev``, by the automaton's own switch laws with hystereses for a
-    noisy estimate (both 0: the simulator's laws).
+    contact after the mode ``prev``, by the automaton's own switch laws with a hysteresis of
+    ``speed_band`` [rad/s] on the relative speed for a noisy estimate (0: the simulator's law).
 
-    A slip of sign ``s`` lasts until ``s (slip_speed - omega_wb)`` falls below ``-speed_band``
-    [rad/s]; entering contact (``prev`` not in contact) with a relative speed beyond the band
-    slides that way; otherwise (a stick, or zero relative speed) the static friction decides
-    with ``omega_wb = slip_speed``: stick unless a guard of stick (``|T_c| - mu_s R F_n``,
-    :func:`wedge_env.modes.build_modes`) exceeds ``torque_band`` [N m], else the slip it breaks
-    into."""
+    A slip of sign ``s`` lasts until ``s (slip_speed - omega_wb)`` falls below ``-speed_band``;
+    entering contact (``prev`` not in contact) with a relative speed beyond the band slides
+    that way; otherwise (a stick, or zero relative speed) the static friction decides
+    (:func:`wedge_env.modes.stick_or_slip`: stick while the torque needed ``|T_c| <= mu_s R
+    F_n``, else the slip it breaks into)."""
     rel = p.slip_speed - float(xr[_I_OMWB])
     if prev in ENGAGED:
         s = 1 if prev == SLIP_POS else -1
@@ -143,15 +140,7 @@ def contact_mode(
             return prev
     elif prev != STICK and abs(rel) > speed_band:
         return SLIP_POS if rel > 0 else SLIP_NEG
-    at_plate = np.array(xr, dtype=float)
-    at_plate[_I_OMWB] = p.slip_speed
-    x = full_state(p, at_plate)
-    st = modes[STICK]
-    for kind, mode in ((G_SLIP_POS, SLIP_POS), (G_SLIP_NEG, SLIP_NEG)):
-        i = st.guard_kinds.index(kind)
-        if float(st.G[i] @ x + st.g0[i]) > torque_band:
-            return mode
-    return STICK
+    return stick_or_slip(p, modes, full_state(p, xr))[0]
 
 
 def steady_state(
