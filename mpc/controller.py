@@ -27,11 +27,11 @@ solvable in a fraction of a millisecond; the mode changes only at the contact):
   (:meth:`MPCController.prepare` builds both). The mode is the true one in the oracle setting,
   the Kalman filter's (:func:`mpc.model.contact_mode`) from the sensors.
 * **Stick** (``qp_mode`` "stick"): the force stays put whatever the current inside the static
-  friction cone. While the reference stays within ``stick_band`` over the horizon, the current
-  is held inside the cone and creeps at ``stick_creep`` against the stuck force error, so such
-  an error breaks away slowly and only as far as needed (no QP is solved). When the reference
-  moves by more, the QP of the slip the stick breaks into (``slip-`` to raise the force) takes
-  over, its model's holding current shifted to the static friction's breakaway current.
+  friction cone. While the reference stays within ``stick_band`` of the stuck force or moves
+  by less over the horizon, the current is held, inside the cone (no QP is solved: a stuck
+  error below the band stays, as breaking away to correct it costs more). Else the QP of the
+  slip the stick breaks into (``slip-`` to raise the force) takes over, its model's holding
+  current shifted to the static friction's breakaway current.
 * **Offset-free**: additive disturbance estimates enter the prediction and the equilibrium
   target (see :mod:`mpc.estimator`): from the true state in the oracle setting, from a
   mode-aware Kalman filter on ``[F_n, theta_m, omega_m]`` in the sensors setting.
@@ -175,10 +175,8 @@ class MPCConfig:
     guard_speed: float = 10.0
     #: soft bound [N] of the plan's overshoot past the reference in a slip that cannot return
     overshoot: float = 2.0
-    #: a stick holds the current within this fraction of the static cone's width of it
+    #: a stick holds the current at least this fraction of the static cone's width inside it
     stick_margin: float = 0.1
-    #: creep of the held current in a stick [A per N of force error and second]
-    stick_creep: float = 1.0
 
     def __post_init__(self) -> None:
         if self.information not in INFORMATION:
@@ -236,7 +234,6 @@ _REAL_FIELDS = (
     ("overshoot", 0.0, 1e7, True),
     ("stick_margin", 0.0, 0.5, True),
     ("guard_speed", 0.0, 1e4, True),
-    ("stick_creep", 0.0, 1e6, True),
 )
 
 
@@ -513,7 +510,7 @@ class MPCController:
                 self._plan = None
                 self._phase = phase
             if phase == "track" and engaged == STICK:  # the force cannot move and need not
-                u_hold = self._stick_hold(mach, force, float(ref_n[0]))
+                u_hold = self._stick_hold(mach, force)
                 qp, p = None, None
                 res = SolveResult(
                     np.full(cfg.horizon, u_hold), np.zeros(2), "stick hold", 0, 0.0, True, 0.0
@@ -617,7 +614,7 @@ class MPCController:
         self, mach: _Machinery, mode: int, force: float, ref: np.ndarray
     ) -> tuple[int, float]:
         """``(slip, breakaway)``: the slip model of the tracking QP for ``mode`` (module
-        docstring) and an input offset [A] for it; slip ``STICK`` = no QP (hold and creep,
+        docstring) and an input offset [A] for it; slip ``STICK`` = no QP (the current held,
         :meth:`_stick_hold`). In slip its own model and no offset. In stick, when the reference
         ``ref`` [N] moves within the horizon (or the stick's own force drift ``k_wp R t
         slip_speed`` does) by more than ``stick_band``, the slip it breaks into to reach
@@ -636,19 +633,14 @@ class MPCController:
         offset = p.equilibrium_current(force, s) - mach.static.equilibrium_current(force, s)
         return (SLIP_POS if s > 0 else SLIP_NEG), offset
 
-    def _stick_hold(self, mach: _Machinery, force: float, ref: float) -> float:
+    def _stick_hold(self, mach: _Machinery, force: float) -> float:
         """The current [A] of a stick with a steady reference: the force cannot follow small
-        current changes, so the last current is held, creeping at ``stick_creep`` per newton of
-        the error ``ref - force`` [N] (so that a stuck error breaks away slowly, as far as
-        needed), within ``stick_margin`` of the width of the static friction cone of ``force``
-        at rest (inside it at the first step of a stick)."""
+        current changes, so the last current is held, kept inside the static friction cone of
+        ``force`` [N] at rest (at least ``stick_margin`` of its width from either edge)."""
         lo = mach.static.equilibrium_current(force, 1)  # below: breaks into slip+
         hi = mach.static.equilibrium_current(force, -1)  # above: breaks into slip-
         m = self.config.stick_margin * (hi - lo)
-        if self._engaged != STICK:  # a new stick: inside the cone
-            return float(np.clip(self._u_prev, lo + m, hi - m))
-        u = self._u_prev + self.config.stick_creep * self.config.control_dt * (ref - force)
-        return float(np.clip(u, lo - m, hi + m))
+        return float(np.clip(self._u_prev, lo + m, hi - m))
 
     def _disturbance(self, mach: _Machinery, engaged: int) -> tuple[np.ndarray, float]:
         """``(w, d_F)``: additive state disturbance and force offset [N] of slip ``engaged``."""

@@ -236,7 +236,7 @@ def test_oracle_mpc_predicts_with_the_true_modes_own_model_on_the_bench():
     """slip_speed = 0: a rising force advances the wedge (slip-), a falling one backs it off
     (slip+: the plate then turns faster than the wedge), a held force sticks. The QP predicts
     with the mode's model (a stick with a steady reference holds its current, no QP).
-    Measured: rmse 0.63 % (0.79 % when every contact mode was predicted as slip+)."""
+    Measured: rmse 0.64 % (0.79 % when every contact mode was predicted as slip+)."""
     ctrl = MPCController(MPCConfig(information="oracle"))
     rec = _bench_episode(ctrl, 0, observation="state", reference=_up_and_down)
     assert rec.termination == ""
@@ -274,7 +274,7 @@ def test_adaptive_mpc_on_the_bench_estimates_the_friction_from_slip_neg():
     """AdaptiveMPC (20 N force noise, 4096-count encoder) on the bench: its EKF tells slip-,
     stick and slip+ apart, estimates mu_c only while the wedge clearly slides (a stick with
     the slip- current looks like a slip+ of lower friction), and the MPC tracks. Measured:
-    rmse 0.206 %, mu_c within 0.0004; before 0.233 % (the EKF saw a stick throughout, so it
+    rmse 0.208 %, mu_c within 0.0003; before 0.233 % (the EKF saw a stick throughout, so it
     could not estimate mu_c: at the true value only because the nominal was)."""
     kw = {"sensor_noise": 20.0, "encoder_counts": 4096}
     p = gym.make("WedgeClutch-v0", slip_speed=0.0).unwrapped.params
