@@ -285,3 +285,27 @@ def test_adaptive_mpc_on_the_bench_estimates_the_friction_from_slip_neg():
     est = [s["mode"] for s in rec.stats]
     agree = np.mean([e == m for e, m in zip(est, rec.mode, strict=True)])
     assert agree > 0.85, collections.Counter(zip(rec.mode, est, strict=True))
+
+
+def test_each_slip_has_its_qp_built_once_per_parameter_set():
+    """prepare() builds the QPs of both slips; a machinery built for slip+ only builds the
+    slip- one on its first use, once. Near a resting plate the QPs carry the mode guards;
+    with the plate turning (|slip_speed| > guard_speed) the QP is the unguarded one."""
+    from mpc.controller import _build
+
+    bench = WedgeClutchParams(slip_speed=0.0)
+    ctrl = MPCController(MPCConfig(params=bench))
+    mach = ctrl._cache[bench]
+    assert set(mach.tracks) == {SLIP_POS, SLIP_NEG}
+    assert mach.tracks[SLIP_NEG].qp.model.mode == SLIP_NEG
+    # two guards per step (speed, overshoot) in the one-way slip at rest, on a second slack
+    assert mach.tracks[SLIP_NEG].qp.nz == 30 + 3
+    assert len(mach.tracks[SLIP_NEG].qp.guard_steps) == 2 * len(mach.tracks[SLIP_NEG].qp.con_steps)
+    lazy = _build(MPCConfig(), bench)
+    assert set(lazy.tracks) == {SLIP_POS}
+    first = lazy.track_for(SLIP_NEG)
+    assert lazy.track_for(SLIP_NEG) is first
+    turning = _build(MPCConfig(), WedgeClutchParams())
+    assert turning.track.nz == 30 + 2 and turning.track.guard_steps == ()
+    with pytest.raises(ValueError, match="slip"):
+        turning.track_for(STICK)
