@@ -164,6 +164,8 @@ class ModeAwareKalmanFilter:
         return F, Bu, cc
 
     def _guess_mode(self, force_meas: float) -> int:
+        """``HOME``, ``OPEN`` or ``SLIP_POS`` (standing for contact: :meth:`update` then picks
+        the contact mode)."""
         x = self.xi  # the prior estimate
         if not self._anchored:  # before the first contact: the force sensor alone
             if force_meas > self.force_first:

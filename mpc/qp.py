@@ -14,7 +14,8 @@ holds ``y = r`` under ``w``)::
 
     sum_k q_y (y_k - r_k)^2 + (xr_k - xr_ss,k)^T diag(q_x) (xr_k - xr_ss,k)
         + r_u (I_k - I_ss,k)^2 + r_du (I_k - I_{k-1})^2
-    + (xr_N - xr_ss,N)^T P (xr_N - xr_ss,N) + w_s (s_hi^2 + s_lo^2) + w_s1 (s_hi + s_lo)
+    + (xr_N - xr_ss,N)^T P (xr_N - xr_ss,N) + w_s (s_hi^2 + s_lo^2 [+ s_g^2])
+    + w_s1 (s_hi + s_lo [+ s_g])
 
 subject to ``|I_k| <= I_max``, the soft output bounds
 ``con_lo - s_lo <= con_row xr_k + con_off <= con_hi + s_hi`` for ``k`` in ``con_steps`` and,
@@ -160,7 +161,7 @@ class CondensedQP:
             steps = _steps("guard_steps", self.con_steps if guard_steps is None else guard_steps, N)
             for row, off, ref_coef in guards:
                 self._add_guard(steps, np.asarray(row, dtype=float), float(off), float(ref_coef))
-            self.guard_steps = steps * len(guards)
+            self.guard_steps = steps * len(guards)  # the horizon step of each guard row
         self._build_solver(max_iter)
         self.reset()
 
