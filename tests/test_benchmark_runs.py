@@ -97,10 +97,22 @@ def test_policy_choice_follows_the_geometry():
     assert reg.residual_policy_for(sc["alpha=7.3"]) == "residual/WedgeClutchRandom-v0"
     assert reg.plain_policy_for(sc["alpha=6.5"]) == "ppo-1ms/WedgeClutchUnstable-v0"
     assert reg.plain_policy_for(sc["random"]) == "ppo-1ms/WedgeClutch-v0"
-    assert reg.learnable_policy_for(sc["alpha=6.5"]) == "WedgeClutchUnstable-v0"
-    assert reg.learnable_policy_for(sc["alpha=10"]) == "WedgeClutch-v0"
-    assert reg.learnable_policy_for(sc["alpha=7.3"]) == "WedgeClutchRandom-v0"
-    assert reg.learnable_policy_for(sc["random"]) == "WedgeClutchRandom-v0"
+
+
+def test_from_scratch_policy_choice(monkeypatch):
+    """The -v1 twin's policy where the geometry matches and one is shipped, else the Random one;
+    an error naming the variant when neither is shipped."""
+    agents = pytest.importorskip("agents")
+    sc = bm.SCENARIOS
+    have = {"plain": ["WedgeClutchUnstable-v1", "WedgeClutchRandom-v1"], "sac": []}
+    monkeypatch.setattr(agents, "shipped_policies", lambda v=None: have[v or "plain"])
+    assert reg.from_scratch_policy_for(sc["alpha=6.5"]) == "plain/WedgeClutchUnstable-v1"
+    assert reg.from_scratch_policy_for(sc["alpha=10"]) == "plain/WedgeClutchRandom-v1"
+    assert reg.from_scratch_policy_for(sc["alpha=7.3"]) == "plain/WedgeClutchRandom-v1"
+    assert reg.from_scratch_policy_for(sc["random"]) == "plain/WedgeClutchRandom-v1"
+    with pytest.raises(ValueError, match="no shipped sac policy"):
+        reg.from_scratch_policy_for(sc["alpha=6.5"], "sac")
+    assert reg.v1_twin("WedgeClutchRandom-v0") == "WedgeClutchRandom-v1"
 
 
 def test_process_executor_gives_the_serial_csv(serial_run, tmp_path):
