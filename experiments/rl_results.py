@@ -143,7 +143,7 @@ def collect(run_dir: str | Path, ship: bool = False, results: Path = RL_RESULTS)
                 shutil.rmtree(dest)
             shutil.copytree(Path(tmp) / "policy", dest)
             summary["shipped"] = f"{VARIANT[summary['algo']]}/{summary['env_id']}"
-    stem = f"{summary['algo']}-s{summary['seed']}"
+    stem = f"{summary['algo']}-s{summary['seed']}-{round(summary['env_steps'] / 1e3)}k"
     (out / f"{stem}.json").write_text(json.dumps(summary, indent=1) + "\n")
     shutil.copyfile(run_dir / "eval_log.csv", out / f"{stem}.csv")
     return summary

@@ -41,9 +41,9 @@ def test_collect_writes_the_heldout_summary_and_curve(tiny_v1_run, tmp_path):
     assert s["target"] == {"rmse_pct_mean": 2.0, "rmse_pct_max": 5.0, "terminations": 0}
     assert s["target_met"] is False and s["shipped"] is None  # a miss is never shipped
     assert s["first_heldout_mean_le_5pct"] is None
-    on_disk = json.loads((tmp_path / "WedgeClutch-v1" / "ppo-s0.json").read_text())
+    on_disk = json.loads((tmp_path / "WedgeClutch-v1" / "ppo-s0-1k.json").read_text())
     assert on_disk == s
-    curve = rl_results.read_curve(tmp_path / "WedgeClutch-v1" / "ppo-s0.csv")
+    curve = rl_results.read_curve(tmp_path / "WedgeClutch-v1" / "ppo-s0-1k.csv")
     assert len(curve["plant_steps"]) >= 2 and curve["plant_steps"][0] > 0
     assert [p.name for p in rl_results.plot(tmp_path)] == ["WedgeClutch-v1.png"]
     block = readme_tables.rl_block(tmp_path)

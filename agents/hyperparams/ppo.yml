@@ -121,7 +121,7 @@ WedgeClutchRandom-v0:
 #   contact (evaluation always starts at home, the id's default).
 WedgeClutch-v1: &v1
   n_envs: 32
-  n_timesteps: !!float 6e5
+  n_timesteps: !!float 1.4e6
   policy: MlpPolicy
   n_steps: 64
   batch_size: 512
@@ -138,15 +138,13 @@ WedgeClutch-v1: &v1
   policy_kwargs: "dict(log_std_init=-1.0, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh)"
   env_kwargs: {contact_start_prob: 0.3}
 
-# 7 deg: the WedgeClutch-v1 settings, longer.
+# 7 deg: the WedgeClutch-v1 settings.
 WedgeClutchNearCritical-v1:
   <<: *v1
-  n_timesteps: !!float 1e6
 
-# 6.5 deg (unstable slip model): the WedgeClutch-v1 settings, longer.
+# 6.5 deg (unstable slip model): the WedgeClutch-v1 settings.
 WedgeClutchUnstable-v1:
   <<: *v1
-  n_timesteps: !!float 1.4e6
 
 # angle 6-10 deg and friction 0.10-0.14 drawn per episode, not observed: the integral and rate
 # of the error are the policy's only adaptation (no history).
