@@ -93,4 +93,4 @@ def test_wheel_installs_outside_the_repo_with_every_shipped_policy(tmp_path):
         assert Path(info[key]).is_relative_to(venv), info
     n_shipped = len([p for p in shipped if p.endswith("policy.json")])
     assert len(info["loaded"]) == n_shipped and "ppo-1ms/WedgeClutch-v0" in info["loaded"]
-    assert "plain/WedgeClutch-v1" in info["loaded"]
+    assert "plain/WedgeClutchUnstable-v1" in info["loaded"]
