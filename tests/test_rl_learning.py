@@ -10,9 +10,9 @@ pytest.importorskip("stable_baselines3")
 @pytest.mark.slow
 def test_short_ppo_from_scratch_improves_heldout_rmse(tmp_path):
     """Budget: 64k decisions (640k plant steps of 1 ms; ppo.yml's WedgeClutch-v1 entry, seed 0,
-    evaluations every 32k). Measured when written: held-out mean 71.7 % untrained (the policy
-    stays at home), below 20 % after 64k decisions, about 1 min on 2 cores. Asserted: the last
-    evaluation's held-out mean is at least 30 points below the first one's, with no termination."""
+    evaluations every 32k), about 1-2 min on 2 cores. Untrained, the policy stays at home (held-out
+    mean about 72 %). Asserted: the last evaluation's held-out mean is at least 30 points below
+    the first one's, with no termination."""
     from agents.train import train
 
     run = train(
