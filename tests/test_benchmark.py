@@ -63,6 +63,19 @@ def test_tiny_writes_every_output(tiny):
     assert meta["complete"] is True
 
 
+def _skipped_scenarios(skipped: dict[str, str], controller: str) -> set[str]:
+    """Scenarios where ``controller`` was skipped: ``<ctrl>@<scenario>`` keys, or one ``<ctrl>``
+    key whose reason ends with the scenario list ``[a, b, N success-map cells]``."""
+    out = set()
+    for key, reason in skipped.items():
+        if key.startswith(controller + "@"):
+            out.add(key.split("@", 1)[1])
+        elif key == controller:
+            names = reason.rsplit("[", 1)[1].rstrip("]").split(", ")
+            out |= {n for n in names if not n.endswith("success-map cells")}
+    return out
+
+
 def test_csv_has_one_finite_row_per_controller_scenario_seed(tiny):
     cfg, res, rows = tiny
     skipped = res.meta["skipped"]
@@ -74,12 +87,7 @@ def test_csv_has_one_finite_row_per_controller_scenario_seed(tiny):
     assert len(keys) == len(set(keys))
     for c in ran:
         expect = {(c, s, seed) for s in cfg.scenarios for seed in cfg.seeds}
-        expect -= {
-            (c, k.split("@", 1)[1], seed)
-            for k in skipped
-            if k.startswith(c + "@")
-            for seed in cfg.seeds
-        }
+        expect -= {(c, scen, seed) for scen in _skipped_scenarios(skipped, c) for seed in cfg.seeds}
         assert {k for k in keys if k[0] == c} == expect
     for r in rows:
         for k in (
