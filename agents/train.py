@@ -289,7 +289,9 @@ def decision_steps(env_id: str, env_kwargs: dict[str, Any]) -> int:
     """Plant steps (1 ms) per env step of ``env_id`` with ``env_kwargs`` (1 for the -v0 ids)."""
     import gymnasium as gym
 
-    return int({**gym.spec(env_id).kwargs, **env_kwargs}.get("decision_steps", 1))
+    from wedge_env.task import make_config
+
+    return make_config(**{**gym.spec(env_id).kwargs, **env_kwargs}).decision_steps
 
 
 def hyperparams_file_for(args: argparse.Namespace) -> Path:
