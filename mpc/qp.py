@@ -162,6 +162,7 @@ class CondensedQP:
             for row, off, ref_coef in guards:
                 self._add_guard(steps, np.asarray(row, dtype=float), float(off), float(ref_coef))
             self.guard_steps = steps * len(guards)  # the horizon step of each guard row
+        self._buf = None  # the solve buffer (made at the first solve: _make_buffer)
         self._build_solver(max_iter)
         self.reset()
 
@@ -467,14 +468,36 @@ class CondensedQP:
 
     def _call(self, g, lba, uba, z0, lx, la):
         nz, na = self.nz, self.A.shape[0]
-        packed = np.concatenate([g, lba, uba, z0, lx, la])
+        if self._buf is None:
+            self._make_buffer()
+        np.concatenate([g, lba, uba, z0, lx, la], out=self._buf_in)
         c0 = time.process_time()
         t0 = time.perf_counter()
-        out = np.asarray(self._packed(packed)).ravel()
+        self._trigger()
         wall = time.perf_counter() - t0
         cpu = time.process_time() - c0
-        st = self._packed.stats()
+        st = self._buf.stats()
+        out = self._buf_out.copy()
         return out[:nz], out[nz : 2 * nz], out[2 * nz : 2 * nz + na], st, wall, cpu
+
+    def _make_buffer(self) -> None:
+        """Bind the packed function's input and output to two numpy arrays once
+        (``casadi.Function.buffer``): a solve then copies its arguments into the input array and
+        calls the solver, with no conversion to or from ``casadi.DM`` (which cost more than the
+        daqp solve itself). Same function, same inputs: the same answer, bit for bit."""
+        nz, na = self.nz, self.A.shape[0]
+        self._buf_in = np.zeros(3 * nz + 3 * na)
+        self._buf_out = np.zeros(2 * nz + na)
+        self._buf, self._trigger = self._packed.buffer()
+        self._buf.set_arg(0, memoryview(self._buf_in))
+        self._buf.set_res(0, memoryview(self._buf_out))
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        for k in ("_buf", "_trigger", "_buf_in", "_buf_out"):
+            state.pop(k, None)
+        state["_buf"] = None
+        return state
 
     def predict_output(self, p: np.ndarray, plan: np.ndarray, row: np.ndarray, off: float):
         """Predicted ``row xr_k + off`` for ``k = 1..N`` under ``plan`` (for checks/plots)."""

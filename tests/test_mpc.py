@@ -141,6 +141,35 @@ def test_soft_force_bound_limits_the_predicted_force(solver):
     assert res.slack[0] * 1e3 == pytest.approx(F_con - 22.5e3, rel=1e-3, abs=0.1)
 
 
+@pytest.mark.parametrize("solver", ["daqp", "ipopt"])
+def test_buffered_solve_equals_the_casadi_call_bit_for_bit(solver):
+    """The solve path (numpy arrays bound to ``Function.buffer``) gives exactly what calling the
+    same packed function with a ``casadi.DM`` gives, over a warm-started sequence, and a
+    pickled copy solves alike."""
+    import pickle
+
+    import casadi as ca
+
+    p = WedgeClutchParams(alpha_deg=6.5)
+    m, qp, _, _ = _track_qp(p, solver, con=True)
+    x_eq, _ = steady_state(m, 3000.0)
+    rng = np.random.default_rng(0)
+    for k in range(6):
+        x0 = x_eq + rng.normal(scale=[0.02, 0.5, 1e-5, 2e-3])
+        prm = qp.parameters(x0, np.zeros(4), 0.0, np.full(qp.N, 3.0 + 10.0 * k))
+        g = qp.Gp @ prm + qp.g0
+        lba, uba = qp.a_lo - qp.Ap_lo @ prm, qp.a_hi - qp.Ap_lo @ prm
+        start = (qp._z, qp._lam_x, qp._lam_a)
+        ref = np.asarray(qp._packed(ca.DM(np.concatenate([g, lba, uba, *start])))).ravel()
+        z, lam_x, lam_a, st, _, _ = qp._call(g, lba, uba, *start)
+        assert st["success"]
+        np.testing.assert_array_equal(np.concatenate([z, lam_x, lam_a]), ref)
+        res = qp.solve(prm)
+        np.testing.assert_array_equal(res.plan, np.clip(z[: qp.N], -qp.i_max, qp.i_max))
+    twin = pickle.loads(pickle.dumps(qp))
+    np.testing.assert_array_equal(twin.solve(prm).plan, qp.solve(prm).plan)
+
+
 def test_disturbance_observer_recovers_an_additive_disturbance():
     p = WedgeClutchParams(alpha_deg=10.0)
     models = PredictionModels.build(p, 1e-3, 1e-2)
