@@ -32,6 +32,7 @@ from scipy.linalg import expm
 from wedge_env.modes import HOME, IN_CONTACT, OM_WB, OPEN, SLIP_NEG, SLIP_POS, STICK, build_modes
 from wedge_env.params import WedgeClutchParams
 
+from .buffered import BufferedFunction
 from .model import NX, REDUCED, contact_mode, reduce_flow
 
 #: grid steps of the cached linearisations: (alpha [deg], mu_c [-])
@@ -147,7 +148,7 @@ class ParameterEKF:
         self.P0 = np.diag([1e-4, 1e-2, 1e-8, 1e-4, alpha_std**2, mu_std**2])
         self.Q = np.concatenate([np.asarray(q_std, float) ** 2, np.asarray(q_param, float) ** 2])
         self.R = np.asarray(r_std, dtype=float) ** 2
-        self._f = _ekf_function()
+        self._f = BufferedFunction(_ekf_function())
         self._lin: OrderedDict = OrderedDict()
         self.reset()
 
@@ -217,19 +218,18 @@ class ParameterEKF:
             P[:, frozen] = 0.0
         z = self.z
         h, H, fz, F = self._f(z, current, lin)
-        F = np.asarray(F)
         # rows measured now: the force only in contact; a non-finite sample is skipped
         rows = [r for r in ((0, 1, 2) if IN_CONTACT[mode] else (1, 2)) if np.isfinite(y[r])]
-        H = np.asarray(H)[rows]
+        H = H[rows]
         S = H @ P @ H.T + np.diag(self.R[rows])
         K = np.linalg.solve(S, H @ P).T
-        innov = y[rows] - np.asarray(h).ravel()[rows]
+        innov = y[rows] - h[rows]
         zu = z + K @ innov
         Ikh = np.eye(NZ) - K @ H
         Pu = Ikh @ P @ Ikh.T + (K * self.R[rows]) @ K.T
         # prediction of the updated state, to first order about the prior (exact but for
         # the product of the parameter and state corrections): one CasADi call per step
-        zn = np.asarray(fz).ravel() + F @ (zu - z)
+        zn = fz + F @ (zu - z)
         Pn = F @ Pu @ F.T + np.diag(Q)
         full = np.zeros(3)
         full[rows] = innov

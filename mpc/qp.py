@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from .buffered import BufferedFunction
 from .model import NX, DiscreteModel
 
 #: solvers of the fast QP path (``casadi.conic`` plugins) and the NLP path
@@ -162,7 +163,6 @@ class CondensedQP:
             for row, off, ref_coef in guards:
                 self._add_guard(steps, np.asarray(row, dtype=float), float(off), float(ref_coef))
             self.guard_steps = steps * len(guards)  # the horizon step of each guard row
-        self._buf = None  # the solve buffer (made at the first solve: _make_buffer)
         self._build_solver(max_iter)
         self.reset()
 
@@ -373,9 +373,10 @@ class CondensedQP:
 
     def _pack(self, call, lam_key: str) -> ca.Function:
         """``call`` (the solver on ``g, lba, uba, x0, lam_x0, lam_a0``) as one CasADi function of
-        one stacked vector returning ``[x; lam_x; lam_a]``: each solve then converts a single
-        numpy argument to ``casadi.DM`` (each conversion costs tens of microseconds) instead of
-        six. Same solver, same inputs: the same answer, bit for bit."""
+        one stacked vector returning ``[x; lam_x; lam_a]``, called on bound numpy arrays
+        (:class:`~mpc.buffered.BufferedFunction`: no conversion to or from ``casadi.DM``, which
+        cost more than the daqp solve). Same solver, same inputs: the same answer, bit for
+        bit."""
         nz, na = self.nz, self.A.shape[0]
         packed = ca.MX.sym("packed", 3 * nz + 3 * na)
         parts, o = [], 0
@@ -383,8 +384,10 @@ class CondensedQP:
             parts.append(packed[o : o + n])
             o += n
         out = call(*parts)
-        return ca.Function(
-            "packed_solve", [packed], [ca.vertcat(out["x"], out["lam_x"], out[lam_key])]
+        return BufferedFunction(
+            ca.Function(
+                "packed_solve", [packed], [ca.vertcat(out["x"], out["lam_x"], out[lam_key])]
+            )
         )
 
     # ------------------------------------------------------------------ solving
@@ -468,36 +471,14 @@ class CondensedQP:
 
     def _call(self, g, lba, uba, z0, lx, la):
         nz, na = self.nz, self.A.shape[0]
-        if self._buf is None:
-            self._make_buffer()
-        np.concatenate([g, lba, uba, z0, lx, la], out=self._buf_in)
+        packed = np.concatenate([g, lba, uba, z0, lx, la])
         c0 = time.process_time()
         t0 = time.perf_counter()
-        self._trigger()
+        (out,) = self._packed(packed)
         wall = time.perf_counter() - t0
         cpu = time.process_time() - c0
-        st = self._buf.stats()
-        out = self._buf_out.copy()
+        st = self._packed.stats()
         return out[:nz], out[nz : 2 * nz], out[2 * nz : 2 * nz + na], st, wall, cpu
-
-    def _make_buffer(self) -> None:
-        """Bind the packed function's input and output to two numpy arrays once
-        (``casadi.Function.buffer``): a solve then copies its arguments into the input array and
-        calls the solver, with no conversion to or from ``casadi.DM`` (which cost more than the
-        daqp solve itself). Same function, same inputs: the same answer, bit for bit."""
-        nz, na = self.nz, self.A.shape[0]
-        self._buf_in = np.zeros(3 * nz + 3 * na)
-        self._buf_out = np.zeros(2 * nz + na)
-        self._buf, self._trigger = self._packed.buffer()
-        self._buf.set_arg(0, memoryview(self._buf_in))
-        self._buf.set_res(0, memoryview(self._buf_out))
-
-    def __getstate__(self) -> dict:
-        state = self.__dict__.copy()
-        for k in ("_buf", "_trigger", "_buf_in", "_buf_out"):
-            state.pop(k, None)
-        state["_buf"] = None
-        return state
 
     def predict_output(self, p: np.ndarray, plan: np.ndarray, row: np.ndarray, off: float):
         """Predicted ``row xr_k + off`` for ``k = 1..N`` under ``plan`` (for checks/plots)."""

@@ -160,7 +160,7 @@ def test_buffered_solve_equals_the_casadi_call_bit_for_bit(solver):
         g = qp.Gp @ prm + qp.g0
         lba, uba = qp.a_lo - qp.Ap_lo @ prm, qp.a_hi - qp.Ap_lo @ prm
         start = (qp._z, qp._lam_x, qp._lam_a)
-        ref = np.asarray(qp._packed(ca.DM(np.concatenate([g, lba, uba, *start])))).ravel()
+        ref = np.asarray(qp._packed.f(ca.DM(np.concatenate([g, lba, uba, *start])))).ravel()
         z, lam_x, lam_a, st, _, _ = qp._call(g, lba, uba, *start)
         assert st["success"]
         np.testing.assert_array_equal(np.concatenate([z, lam_x, lam_a]), ref)
@@ -168,6 +168,30 @@ def test_buffered_solve_equals_the_casadi_call_bit_for_bit(solver):
         np.testing.assert_array_equal(res.plan, np.clip(z[: qp.N], -qp.i_max, qp.i_max))
     twin = pickle.loads(pickle.dumps(qp))
     np.testing.assert_array_equal(twin.solve(prm).plan, qp.solve(prm).plan)
+
+
+def test_buffered_function_equals_the_casadi_call_with_sparse_outputs():
+    """The EKF's model function (sparse Jacobian outputs) through the buffer: the same numbers
+    as the ``casadi.DM`` call, matrices in their shape; bad arguments are named."""
+    import pickle
+
+    from mpc.buffered import BufferedFunction
+    from mpc.ekf import _ekf_function
+
+    f = _ekf_function()
+    bf = BufferedFunction(f)
+    rng = np.random.default_rng(1)
+    args = [rng.normal(size=f.sparsity_in(i).shape[0]) for i in range(f.n_in())]
+    for got, ref in zip(bf(*args), f(*args), strict=True):
+        ref = np.asarray(ref)
+        np.testing.assert_array_equal(got, ref.ravel() if ref.shape[1] == 1 else ref)
+    assert bf(*args)[3].shape == (6, 6)
+    twin = pickle.loads(pickle.dumps(bf))
+    np.testing.assert_array_equal(twin(*args)[1], bf(*args)[1])
+    with pytest.raises(TypeError, match="takes 3 arguments"):
+        bf(args[0])
+    with pytest.raises(ValueError, match="shape"):
+        bf(args[0][:2], args[1], args[2])
 
 
 def test_disturbance_observer_recovers_an_additive_disturbance():
