@@ -143,10 +143,26 @@ def collect(run_dir: str | Path, ship: bool = False, results: Path = RL_RESULTS)
                 shutil.rmtree(dest)
             shutil.copytree(Path(tmp) / "policy", dest)
             summary["shipped"] = f"{VARIANT[summary['algo']]}/{summary['env_id']}"
-    stem = f"{summary['algo']}-s{summary['seed']}-{round(summary['env_steps'] / 1e3)}k"
+    stem = _free_stem(
+        out, f"{summary['algo']}-s{summary['seed']}-{round(summary['env_steps'] / 1e3)}k", summary
+    )
     (out / f"{stem}.json").write_text(json.dumps(summary, indent=1) + "\n")
     shutil.copyfile(run_dir / "eval_log.csv", out / f"{stem}.csv")
     return summary
+
+
+def _free_stem(out: Path, stem: str, summary: dict) -> str:
+    """``stem``, or ``stem-run<k>`` if another run (another ``wall_s``) already wrote ``stem``:
+    a repeated run of the same command is a result of its own, never an overwrite."""
+    k = 1
+    name = stem
+    while (out / f"{name}.json").exists():
+        old = json.loads((out / f"{name}.json").read_text())
+        if old.get("wall_s") == summary.get("wall_s"):  # the same run collected again
+            return name
+        k += 1
+        name = f"{stem}-run{k}"
+    return name
 
 
 def read_curve(path: Path) -> dict[str, list[float]]:

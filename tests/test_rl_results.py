@@ -50,6 +50,22 @@ def test_collect_writes_the_heldout_summary_and_curve(tiny_v1_run, tmp_path):
     assert "| WedgeClutch-v1 | ppo | 0 |" in block and "| no |" in block and "not reached" in block
 
 
+def test_a_repeated_run_gets_its_own_result_file(tiny_v1_run, tmp_path):
+    """Collecting the same run twice rewrites its file; another run of the same command (same
+    algo, seed and steps, another wall time) is written beside it, never over it."""
+    first = rl_results.collect(tiny_v1_run.out, results=tmp_path)
+    rl_results.collect(tiny_v1_run.out, results=tmp_path)
+    env_dir = tmp_path / "WedgeClutch-v1"
+    assert sorted(p.name for p in env_dir.glob("*.json")) == ["ppo-s0-1k.json"]
+    other = json.loads((env_dir / "ppo-s0-1k.json").read_text())
+    other["wall_s"] = first["wall_s"] + 1.0  # as if the same command had run again
+    (env_dir / "ppo-s0-1k.json").write_text(json.dumps(other))
+    rl_results.collect(tiny_v1_run.out, results=tmp_path)
+    assert sorted(p.name for p in env_dir.glob("*.json")) == ["ppo-s0-1k-run2.json", "ppo-s0-1k.json"]
+    assert json.loads((env_dir / "ppo-s0-1k.json").read_text())["wall_s"] == other["wall_s"]
+    assert (env_dir / "ppo-s0-1k-run2.csv").exists()
+
+
 def test_targets_and_first_reached():
     assert rl_results.target_of("WedgeClutchRandom-v1") == (5.0, 10.0)
     assert rl_results.target_of("WedgeClutchUnstable-v1") == (2.0, 5.0)
