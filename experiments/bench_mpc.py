@@ -166,7 +166,89 @@ def report(rows: list[dict], seeds: int, load: tuple[float, float], wall: float)
         "alike); `act` is the whole controller call (wall). daqp does not report iterations "
         "through CasADi.",
     ]
+    adaptive = next((q for q in rows if q["solver"] == "adaptive"), None)
+    if adaptive is not None:
+        lines += ["", adaptive_verdict(adaptive)]
     return "\n".join(lines) + "\n"
+
+
+#: targets of the adaptive MPC (issue 11): solve median wall and CPU p99 [us]
+ADAPTIVE_TARGETS = {"med": 300.0, "cpu_p99": 1000.0}
+
+
+def adaptive_verdict(r: dict) -> str:
+    """One sentence: the adaptive row against :data:`ADAPTIVE_TARGETS`."""
+    parts = [
+        f"{label} {r[k]:.0f} us (target <= {t:.0f}: {'met' if r[k] <= t else 'missed'})"
+        for k, label, t in (
+            ("med", "solve median", ADAPTIVE_TARGETS["med"]),
+            ("cpu_p99", "solve CPU p99", ADAPTIVE_TARGETS["cpu_p99"]),
+        )
+    ]
+    return "Targets of the adaptive MPC (issue 11): " + "; ".join(parts) + "."
+
+
+#: ``what`` of the rows of docs/results/speed.csv this benchmark writes, per solver
+SPEED_ROWS = {
+    "daqp": "MPC QP (daqp, oracle state), solve per step (`docs/results/bench_mpc.md`)",
+    "adaptive": (
+        "adaptive MPC (`mpc.adaptive`, EKF of angle and friction, slip+/slip-/stick models, "
+        "20 N noise), solve per step (`docs/results/bench_mpc.md`)"
+    ),
+}
+
+
+def speed_rows(rows: list[dict], load: tuple[float, float], command: str) -> list[dict]:
+    """Rows of docs/results/speed.csv (``what, ours, reference, ratio, measured``) for the
+    daqp and adaptive rows of this run, each against its QP through IPOPT."""
+    by = {r["solver"]: r for r in rows}
+    when = time.strftime("%Y-%m-%d %H:%M")
+    out = []
+    for solver, ref_name, ref_label in (
+        ("daqp", "ipopt", "IPOPT on the same QP"),
+        ("adaptive", "adaptive-ipopt", "its QP through IPOPT"),
+    ):
+        r, ref = by.get(solver), by.get(ref_name)
+        if r is None or ref is None:
+            continue
+        ratio = f"{ref['med'] / r['med']:.1f}x faster"
+        if solver == "adaptive":
+            met = [
+                f"{t:.0f} us {name}: {'met' if r[k] <= t else 'missed'}"
+                for k, name, t in (
+                    ("med", "median", ADAPTIVE_TARGETS["med"]),
+                    ("cpu_p99", "CPU p99", ADAPTIVE_TARGETS["cpu_p99"]),
+                )
+            ]
+            ratio += f" (targets {', '.join(met)})"
+        out.append(
+            {
+                "what": SPEED_ROWS[solver],
+                "ours": (
+                    f"{r['med']:.0f} us median wall; CPU {r['cpu_med']:.0f} / "
+                    f"{r['cpu_p99']:.0f} us median / p99"
+                ),
+                "reference": f"{ref_label}, {ref['med']:,.0f} us median",
+                "ratio": ratio,
+                "measured": f"{when}, `{command}` (load {load[0]:.1f}-{load[1]:.1f})",
+            }
+        )
+    return out
+
+
+def update_speed_csv(path: Path, new: list[dict]) -> None:
+    """Replace the rows of ``path`` with the same ``what`` as a row of ``new`` (append the
+    others), keeping every other row and the column order."""
+    import csv
+
+    fields = ("what", "ours", "reference", "ratio", "measured")
+    old = list(csv.DictReader(path.open(newline=""))) if path.exists() else []
+    by = {r["what"]: r for r in new}
+    rows = [by.pop(r["what"], r) for r in old] + list(by.values())
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=fields, quoting=csv.QUOTE_MINIMAL)
+        w.writeheader()
+        w.writerows({k: r.get(k, "") for k in fields} for r in rows)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -179,6 +261,12 @@ def main(argv: list[str] | None = None) -> int:
         help=f"QP/NLP solvers (oracle state) and the adaptive MPC rows {list(ADAPTIVE)}",
     )
     ap.add_argument("--out", default="results/bench_mpc.md", help="report file (markdown)")
+    ap.add_argument(
+        "--speed-csv",
+        default=None,
+        help="also write the daqp and adaptive rows into this speed table "
+        "(e.g. docs/results/speed.csv, which the README's speed table is made from)",
+    )
     args = ap.parse_args(argv)
 
     load0 = os.getloadavg()
@@ -197,6 +285,11 @@ def main(argv: list[str] | None = None) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text)
     print(f"wrote {out}", file=sys.stderr)
+    if args.speed_csv:
+        argv_text = " ".join(sys.argv[1:] if argv is None else argv)
+        command = f"python -m experiments.bench_mpc {argv_text}".strip()
+        update_speed_csv(Path(args.speed_csv), speed_rows(rows, (load0[0], load1[0]), command))
+        print(f"updated {args.speed_csv}", file=sys.stderr)
     return 0
 
 

@@ -146,6 +146,13 @@ def collect(run_dir: str | Path, ship: bool = False, results: Path = RL_RESULTS)
     stem = _free_stem(
         out, f"{summary['algo']}-s{summary['seed']}-{round(summary['env_steps'] / 1e3)}k", summary
     )
+    if summary["shipped"]:  # the policy folder now holds this run: no other run claims it
+        for other in out.glob("*.json"):
+            if other.stem != stem:
+                rec = json.loads(other.read_text())
+                if rec.get("shipped") == summary["shipped"]:
+                    rec["shipped"] = None
+                    other.write_text(json.dumps(rec, indent=1) + "\n")
     (out / f"{stem}.json").write_text(json.dumps(summary, indent=1) + "\n")
     shutil.copyfile(run_dir / "eval_log.csv", out / f"{stem}.csv")
     return summary

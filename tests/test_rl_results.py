@@ -66,6 +66,33 @@ def test_a_repeated_run_gets_its_own_result_file(tiny_v1_run, tmp_path):
     assert (env_dir / "ppo-s0-1k-run2.csv").exists()
 
 
+def test_shipping_a_run_unclaims_the_run_it_replaces(tiny_v1_run, tmp_path, monkeypatch):
+    """Two runs that met the target, shipped one after the other: the policy folder holds the
+    second, and only its result file says it is shipped."""
+    import agents.policy
+
+    real = rl_results.summarize_run
+
+    def met(run_dir, policy_dir):
+        s = real(run_dir, policy_dir)
+        s["target_met"] = True  # (the tiny run misses; the shipping rule is under test)
+        return s
+
+    monkeypatch.setattr(rl_results, "summarize_run", met)
+    monkeypatch.setattr(agents.policy, "POLICY_ROOT", tmp_path / "policies")
+    first = rl_results.collect(tiny_v1_run.out, ship=True, results=tmp_path)
+    assert first["shipped"] == "plain/WedgeClutch-v1"
+    assert (tmp_path / "policies" / "plain" / "WedgeClutch-v1" / "policy.json").exists()
+    env_dir = tmp_path / "WedgeClutch-v1"
+    old = json.loads((env_dir / "ppo-s0-1k.json").read_text())
+    old["wall_s"] += 1.0  # the first file now stands for an earlier run of the same command
+    (env_dir / "ppo-s0-1k.json").write_text(json.dumps(old))
+    second = rl_results.collect(tiny_v1_run.out, ship=True, results=tmp_path)
+    assert second["shipped"] == "plain/WedgeClutch-v1"
+    assert json.loads((env_dir / "ppo-s0-1k.json").read_text())["shipped"] is None
+    assert json.loads((env_dir / "ppo-s0-1k-run2.json").read_text())["shipped"] == "plain/WedgeClutch-v1"
+
+
 def test_targets_and_first_reached():
     assert rl_results.target_of("WedgeClutchRandom-v1") == (5.0, 10.0)
     assert rl_results.target_of("WedgeClutchUnstable-v1") == (2.0, 5.0)
