@@ -144,3 +144,36 @@ def test_train_keyword_options_are_the_command_line(tmp_path):
     with pytest.raises(ValueError, match="--timesteps"):
         train(env="WedgeClutch-v0", out=str(tmp_path / "r"), timesteps=-1)
     assert not (tmp_path / "r").exists()
+
+
+def test_training_repeats_bit_for_bit_with_the_same_seed(tmp_path):
+    """Two runs of the same training (same seed, same commit) end with the same weights and the
+    same validation curve: a result row names a reproducible run."""
+    import json
+
+    import torch
+    from stable_baselines3 import PPO
+
+    from agents.train import train
+
+    weights, curves = [], []
+    for k in range(2):
+        out = tmp_path / f"run{k}"
+        train(
+            env="WedgeClutch-v1",
+            algo="ppo",
+            out=str(out),
+            timesteps=2048,
+            eval_freq=1024,
+            track_episodes=2,
+            curve_episodes=2,
+            no_progress=True,
+            seed=3,
+            hyperparams={"n_envs": 8, "n_steps": 64, "batch_size": 128},
+        )
+        model = PPO.load(out / "final" / "model.zip", device="cpu")
+        weights.append(torch.cat([p.detach().flatten() for p in model.policy.parameters()]))
+        hist = json.loads((out / "run.json").read_text())["tracking_history"]
+        curves.append([(h["timesteps"], h["rmse_pct_mean"], h["heldout_rmse_pct_max"]) for h in hist])
+    assert torch.equal(weights[0], weights[1])
+    assert curves[0] == curves[1] and len(curves[0]) == 2
