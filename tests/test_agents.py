@@ -83,7 +83,8 @@ def test_plain_variant_hyperparams():
         hp = load_hyperparams(hyperparams_key(env_id, "plain"))
         assert hp["residual"] is False and hp["use_sde"] is True and hp["frame_stack"] == 1
         assert hp["env_kwargs"]["reward_clip"] == 2.0
-        assert load_hyperparams(env_id)["residual"] is True  # the default entries unchanged
+        assert load_hyperparams(env_id) == hp  # the bare id is the plain entry (default)
+        assert load_hyperparams(hyperparams_key(env_id, "residual"))["residual"] is True
     with pytest.raises(ValueError, match="no hyperparameters"):
         load_hyperparams(hyperparams_key("WedgeClutch-v0", "no-such-variant"))
 

@@ -61,9 +61,10 @@ def test_ppo_entries_are_ppo_constructor_arguments():
 
 
 def test_project_variants_and_default():
-    """The bare id is project.yml's default variant; ``-plain`` is ppo.yml's entry itself."""
+    """The bare id is project.yml's default variant, plain (PPO from scratch: ppo.yml's entry
+    itself) on every id; the residual is ``-residual``."""
     section = project_settings()
-    assert section["default_variant"] == "residual"
+    assert section["default_variant"] == "plain"
     table = _table(DEFAULT_FILE)
     for env_id in table:
         plain = load_hyperparams(f"{env_id}-plain")
@@ -71,12 +72,12 @@ def test_project_variants_and_default():
         assert plain["gamma"] == table[env_id]["gamma"]
         assert plain["n_timesteps"] == float(table[env_id]["n_timesteps"])
         default = load_hyperparams(env_id)
+        assert default == plain and default["residual"] is False
         if env_id in section["variants"]["residual"]:  # the -v0 ids
-            assert default == load_hyperparams(f"{env_id}-residual")
-            assert default["residual"] is True
-        else:  # the -v1 ids have no residual variant: the bare id is from scratch
-            assert env_id.endswith("-v1") and default == plain
-    assert load_hyperparams("WedgeClutchRandom-v0")["prior"]["creep_speed"] == 60.0
+            assert load_hyperparams(f"{env_id}-residual")["residual"] is True
+        else:  # the -v1 ids have no residual variant
+            assert env_id.endswith("-v1")
+    assert load_hyperparams("WedgeClutchRandom-v0-residual")["prior"]["creep_speed"] == 60.0
     with pytest.raises(ValueError, match="no hyperparameters"):
         load_hyperparams("WedgeClutch-v0-nosuch")
 

@@ -1,11 +1,12 @@
 # Project-only hyperparameter settings, read by agents/hyperparams.py, never by rl-zoo3.
 # One section per algorithm file beside this one (ppo -> ppo.yml):
-#   default_variant: the variant `python -m agents.train --env ID` trains without --variant;
+#   default_variant: the variant `python -m agents.train --env ID` trains without --variant
+#     (plain: `--algo ppo` is PPO from scratch on every id; the residual needs --variant residual);
 #   variants: <name>: <env id>: a full entry (the algorithm's keys as in <algo>.yml, plus the
 #     project keys `residual` and `prior`). The variant `plain` is <algo>.yml's entry itself
 #     (PPO from scratch); `agents.train --variant NAME` reads variants[NAME].
 ppo:
-  default_variant: residual
+  default_variant: plain
   variants:
     # residual: the action is added to the physics prior of agents/prior.py (PD force feedback
     #   with static and ramp feedforward from the training scenario's nominal parameters); the
