@@ -123,8 +123,9 @@ def executors_block() -> str:
 
 def rl_block(folder: Path = RESULTS / "rl") -> str:
     """One row per from-scratch training run, read from ``docs/results/rl/<env>/<algo>.json``
-    (:mod:`experiments.rl_results`)."""
-    from .rl_results import summaries
+    (:mod:`experiments.rl_results`); a run with ``--hyperparams`` overrides names them after
+    its algorithm."""
+    from .rl_results import overrides_of, summaries
 
     lines = [
         "| env id | algorithm | seed | rmse_pct mean / max (20 held-out seeds) | terminations "
@@ -135,8 +136,10 @@ def rl_block(folder: Path = RESULTS / "rl") -> str:
     for m in summaries(folder):
         h, t, first = m["heldout"], m["target"], m.get("first_heldout_mean_le_5pct")
         v = m["validation"]
+        extra = overrides_of(m.get("command", ""))
+        algo = m["algo"] + (f" ({', '.join(extra)})" if extra else "")
         lines.append(
-            f"| {m['env_id']} | {m['algo']} | {m['seed']} "
+            f"| {m['env_id']} | {algo} | {m['seed']} "
             f"| {h['rmse_pct_mean']:.2f} / {h['rmse_pct_max']:.2f} "
             f"| {h['terminations']} | {t['rmse_pct_mean']:g} / {t['rmse_pct_max']:g} "
             f"| {'yes' if m['target_met'] else 'no'} "

@@ -158,6 +158,19 @@ def collect(run_dir: str | Path, ship: bool = False, results: Path = RL_RESULTS)
     return summary
 
 
+def overrides_of(command: str) -> list[str]:
+    """The ``--hyperparams KEY=VALUE`` overrides of a training command (in its order)."""
+    words = command.split()
+    out: list[str] = []
+    for i, w in enumerate(words):
+        if w == "--hyperparams":
+            for v in words[i + 1 :]:
+                if v.startswith("--"):
+                    break
+                out.append(v)
+    return out
+
+
 def _free_stem(out: Path, stem: str, summary: dict) -> str:
     """``stem``, or ``stem-run<k>`` if another run (another ``wall_s``) already wrote ``stem``:
     a repeated run of the same command is a result of its own, never an overwrite."""

@@ -93,6 +93,12 @@ def test_shipping_a_run_unclaims_the_run_it_replaces(tiny_v1_run, tmp_path, monk
     assert json.loads((env_dir / "ppo-s0-1k-run2.json").read_text())["shipped"] == "plain/WedgeClutch-v1"
 
 
+def test_overrides_of_a_command():
+    cmd = "wedge-env train --env X --hyperparams frame_stack=4 learning_rate=lin_6e-4 --seed 1"
+    assert rl_results.overrides_of(cmd) == ["frame_stack=4", "learning_rate=lin_6e-4"]
+    assert rl_results.overrides_of("wedge-env train --env X --seed 1") == []
+
+
 def test_targets_and_first_reached():
     assert rl_results.target_of("WedgeClutchRandom-v1") == (5.0, 10.0)
     assert rl_results.target_of("WedgeClutchUnstable-v1") == (2.0, 5.0)
