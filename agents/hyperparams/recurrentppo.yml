@@ -24,13 +24,16 @@ WedgeClutch-v1: &v1
   policy_kwargs: "dict(log_std_init=-1.0, lstm_hidden_size=64, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh)"
   env_kwargs: {contact_start_prob: 0.3}
 
+# 3e5 decisions (about 13-20 min on one of the 2 cores), the budget that met the target on
+# WedgeClutch-v1 (its held-out mean first fell below 5 % at 125k)
 WedgeClutchNearCritical-v1:
   <<: *v1
-  n_timesteps: !!float 1e6
+  n_timesteps: !!float 3e5
 
+# the same budget
 WedgeClutchUnstable-v1:
   <<: *v1
-  n_timesteps: !!float 1.4e6
+  n_timesteps: !!float 3e5
 
 WedgeClutchRandom-v1:
   <<: *v1
