@@ -24,8 +24,13 @@ DEFAULT_TARGET = (2.0, 5.0)
 
 
 def test_from_scratch_ppo_is_shipped_for_the_main_ids():
-    """The ids whose PPO run met its target (docs/results/rl: WedgeClutch-v1 did not yet)."""
-    assert {"WedgeClutchUnstable-v1", "WedgeClutchRandom-v1"} <= set(shipped_policies("plain"))
+    """Every -v1 id has a from-scratch PPO policy that met its target (docs/results/rl)."""
+    assert {
+        "WedgeClutch-v1",
+        "WedgeClutchNearCritical-v1",
+        "WedgeClutchUnstable-v1",
+        "WedgeClutchRandom-v1",
+    } <= set(shipped_policies("plain"))
     bare, plain = load_policy("WedgeClutchUnstable-v1"), load_policy("plain/WedgeClutchUnstable-v1")
     assert bare.spec.source == plain.spec.source
 

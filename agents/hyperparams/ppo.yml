@@ -118,7 +118,12 @@ WedgeClutchRandom-v0:
 # - tanh [64, 64] actor, [128, 128] critic; VecNormalize obs and reward (clip_reward 1000: the
 #   termination penalty must not be clipped away);
 # - env_kwargs contact_start_prob 0.3: a curriculum, 30 % of training episodes start at rest at
-#   contact (evaluation always starts at home, the id's default).
+#   contact (evaluation always starts at home, the id's default);
+# - WedgeClutch-v1 only: env_kwargs w_pre 1.0 (the id's default 0.2) in training, a reward
+#   weight: the cost of not holding the light preload before the reference starts. With 0.2
+#   PPO learnt to track but started the fill late and stayed on that plateau (three seeds,
+#   docs/results/rl/WedgeClutch-v1); the reward weight changes no metric. The other ids keep
+#   their own env_kwargs (the settings their shipped policies were trained with).
 WedgeClutch-v1: &v1
   n_envs: 32
   n_timesteps: !!float 1.4e6
@@ -136,18 +141,21 @@ WedgeClutch-v1: &v1
   use_sde: false
   normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, clip_reward: 1000.0}
   policy_kwargs: "dict(log_std_init=-1.0, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh)"
-  env_kwargs: {contact_start_prob: 0.3}
+  env_kwargs: {contact_start_prob: 0.3, w_pre: 1.0}
 
-# 7 deg: the WedgeClutch-v1 settings.
+# 7 deg: the WedgeClutch-v1 settings, with the id's own preload weight.
 WedgeClutchNearCritical-v1:
   <<: *v1
+  env_kwargs: {contact_start_prob: 0.3}
 
-# 6.5 deg (unstable slip model): the WedgeClutch-v1 settings.
+# 6.5 deg (unstable slip model): the WedgeClutch-v1 settings, with the id's own preload weight.
 WedgeClutchUnstable-v1:
   <<: *v1
+  env_kwargs: {contact_start_prob: 0.3}
 
 # angle 6-10 deg and friction 0.10-0.14 drawn per episode, not observed: the integral and rate
 # of the error are the policy's only adaptation (no history).
 WedgeClutchRandom-v1:
   <<: *v1
   n_timesteps: !!float 1.2e6
+  env_kwargs: {contact_start_prob: 0.3}
