@@ -30,7 +30,8 @@ WedgeClutchNearCritical-v1:
   <<: *v1
   n_timesteps: !!float 3e5
 
-# the same budget
+# the same budget; not enough here: 16.7 / 27.8 % on the held-out seeds after 3e5 (still
+# improving; docs/results/rl/WedgeClutchUnstable-v1)
 WedgeClutchUnstable-v1:
   <<: *v1
   n_timesteps: !!float 3e5
