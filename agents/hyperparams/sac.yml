@@ -6,11 +6,13 @@
 # Chosen on validation seeds in 10-minute runs on the design (lr 3e-4 / 8 envs: 24 % rmse at
 # 100k decisions; lr 1e-3 / 16 envs: 11 % at 140k): 16 envs (16 transitions per gradient step),
 # lr 1e-3, gamma 0.98 as PPO, [256, 256] ReLU actor and critics (SB3's default), VecNormalize
-# obs and reward (clip_reward 1000, as PPO), the contact curriculum of the PPO entries. Budget
-# 250k decisions: what fitted the session on 2 shared cores (SAC steps at ~150-250 decisions/s).
+# obs and reward (clip_reward 1000, as PPO), the contact curriculum and the preload weight
+# w_pre 1.0 of PPO's WedgeClutch-v1 entry (with the id's 0.2, 250k decisions reached 7.9 %;
+# with 1.0, 2.3 %: docs/results/rl/WedgeClutch-v1). Budget 450k decisions: about 20 min on one
+# of the 2 cores (SAC steps at ~350 decisions/s).
 WedgeClutch-v1: &v1
   n_envs: 16
-  n_timesteps: !!float 2.5e5
+  n_timesteps: !!float 4.5e5
   policy: MlpPolicy
   learning_rate: !!float 1e-3
   buffer_size: 1000000
@@ -21,7 +23,7 @@ WedgeClutch-v1: &v1
   train_freq: 1
   gradient_steps: 1
   normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, clip_reward: 1000.0}
-  env_kwargs: {contact_start_prob: 0.3}
+  env_kwargs: {contact_start_prob: 0.3, w_pre: 1.0}
 
 WedgeClutchNearCritical-v1:
   <<: *v1
