@@ -108,8 +108,17 @@ def test_tiny_training_of_each_algorithm(algo, hyperparams, tmp_path):
     assert type(model).__name__ == type(result.model).__name__
     for k, w in result.model.policy.state_dict().items():
         assert torch.equal(w, model.policy.state_dict()[k]), k
-    with pytest.raises(ValueError, match="only PPO"):
-        export_run(out, tmp_path / "exported", which="final", evaluate=False)
+    # every algorithm exports to the numpy format (tanh mean for SAC/TQC, numpy LSTM for
+    # RecurrentPPO), loadable without torch or pickle
+    from agents import load_policy
+
+    meta = export_run(out, tmp_path / "exported", which="final", evaluate=False)
+    assert meta["algo"] == algo
+    ctrl = load_policy(tmp_path / "exported")
+    obs = np.zeros(ctrl.spec.obs_dim, dtype=np.float32)
+    ctrl.reset(0)
+    a = ctrl.act(obs, {"t": 0.0})
+    assert np.all(np.isfinite(a)) and np.all(np.abs(a) <= 1.0)
 
 
 def test_train_keyword_options_are_the_command_line(tmp_path):
