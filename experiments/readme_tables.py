@@ -123,9 +123,9 @@ def executors_block() -> str:
 
 def rl_block(folder: Path = RESULTS / "rl") -> str:
     """One row per from-scratch training run, read from ``docs/results/rl/<env>/<algo>.json``
-    (:mod:`experiments.rl_results`); a run with ``--hyperparams`` overrides names them after
-    its algorithm."""
-    from .rl_results import overrides_of, summaries
+    (:mod:`experiments.rl_results`); a run trained with other env kwargs than the common
+    curriculum, or a frame stack, names them after its algorithm."""
+    from .rl_results import settings_of, summaries
 
     lines = [
         "| env id | algorithm | seed | rmse_pct mean / max (20 held-out seeds) | terminations "
@@ -136,7 +136,7 @@ def rl_block(folder: Path = RESULTS / "rl") -> str:
     for m in summaries(folder):
         h, t, first = m["heldout"], m["target"], m.get("first_heldout_mean_le_5pct")
         v = m["validation"]
-        extra = overrides_of(m.get("command", ""))
+        extra = settings_of(m)
         algo = m["algo"] + (f" ({', '.join(extra)})" if extra else "")
         lines.append(
             f"| {m['env_id']} | {algo} | {m['seed']} "

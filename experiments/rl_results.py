@@ -100,6 +100,8 @@ def summarize_run(run_dir: Path, policy_dir: Path) -> dict[str, Any]:
         "seed": rec["seed"],
         "hyperparams_file": _repo_path(rec.get("hyperparams_file")),
         "decision_steps": d,
+        "train_env_kwargs": dict(rec.get("train_env_kwargs") or {}),
+        "frame_stack": int(rec.get("frame_stack") or 1),
         "env_steps": int(rec["timesteps"]),
         "plant_steps": int(rec["timesteps"]) * d,
         "wall_s": round(float(rec["wall_s"]), 1),
@@ -158,22 +160,27 @@ def collect(run_dir: str | Path, ship: bool = False, results: Path = RL_RESULTS)
     return summary
 
 
-def overrides_of(command: str) -> list[str]:
-    """The ``--hyperparams KEY=VALUE`` overrides of a training command (in its order)."""
-    words = command.split()
-    out: list[str] = []
-    for i, w in enumerate(words):
-        if w == "--hyperparams":
-            for v in words[i + 1 :]:
-                if v.startswith("--"):
-                    break
-                out.append(v)
+#: training env kwargs every -v1 entry shares (not named in the tables and legends)
+COMMON_TRAIN_KWARGS = ("contact_start_prob",)
+
+
+def settings_of(summary: dict) -> list[str]:
+    """What a run's training differed in from its id's defaults and the common curriculum: its
+    training env kwargs (reward weights, ...) and a frame stack, e.g. ``["w_pre 1.0"]``."""
+    out = [
+        f"{k} {v:g}" if isinstance(v, int | float) else f"{k} {v}"
+        for k, v in sorted((summary.get("train_env_kwargs") or {}).items())
+        if k not in COMMON_TRAIN_KWARGS
+    ]
+    if int(summary.get("frame_stack") or 1) > 1:
+        out.append(f"frame_stack {summary['frame_stack']}")
     return out
 
 
 def _free_stem(out: Path, stem: str, summary: dict) -> str:
-    """``stem``, or ``stem-run<k>`` if another run (another ``wall_s``) already wrote ``stem``:
-    a repeated run of the same command is a result of its own, never an overwrite."""
+    """``stem``, or ``stem-run<k>`` if another run (another ``wall_s``) with the same algorithm,
+    seed and steps already wrote ``stem``: every run is a result of its own, never an
+    overwrite."""
     k = 1
     name = stem
     while (out / f"{name}.json").exists():
@@ -203,7 +210,11 @@ def plot(results: Path = RL_RESULTS) -> list[Path]:
 
     written = []
     for env_dir in sorted(p for p in results.iterdir() if p.is_dir()):
-        curves = {c.stem: read_curve(c) for c in sorted(env_dir.glob("*.csv"))}
+        curves = {}
+        for c in sorted(env_dir.glob("*.csv")):
+            js = c.with_suffix(".json")
+            tags = settings_of(json.loads(js.read_text())) if js.exists() else []
+            curves[c.stem + (f" ({', '.join(tags)})" if tags else "")] = read_curve(c)
         curves = {k: v for k, v in curves.items() if v["plant_steps"]}
         if not curves:
             continue
@@ -213,8 +224,8 @@ def plot(results: Path = RL_RESULTS) -> list[Path]:
             (axes[1], "wall_s", "wall time [s] (2 shared cores)"),
         ):
             for j, (run, c) in enumerate(curves.items()):
-                ax.semilogy(c[key], c["heldout_rmse_pct_mean"], f"C{j}-", label=f"{run} mean")
-                ax.semilogy(c[key], c["heldout_rmse_pct_max"], f"C{j}:", lw=0.8)
+                ax.semilogy(c[key], c["heldout_rmse_pct_mean"], f"C{j % 10}-", label=run)
+                ax.semilogy(c[key], c["heldout_rmse_pct_max"], f"C{j % 10}:", lw=0.8)
             tm, tx = target_of(env_dir.name)
             ax.axhline(tm, color="k", ls="-.", lw=0.7)
             ax.axhline(tx, color="k", ls="--", lw=0.7)

@@ -47,7 +47,9 @@ def test_collect_writes_the_heldout_summary_and_curve(tiny_v1_run, tmp_path):
     assert len(curve["plant_steps"]) >= 2 and curve["plant_steps"][0] > 0
     assert [p.name for p in rl_results.plot(tmp_path)] == ["WedgeClutch-v1.png"]
     block = readme_tables.rl_block(tmp_path)
-    assert "| WedgeClutch-v1 | ppo | 0 |" in block and "| no |" in block and "not reached" in block
+    # the yml entry's training weight is named after the algorithm
+    assert "| WedgeClutch-v1 | ppo (w_pre 1) | 0 |" in block
+    assert "| no |" in block and "not reached" in block
 
 
 def test_a_repeated_run_gets_its_own_result_file(tiny_v1_run, tmp_path):
@@ -93,10 +95,12 @@ def test_shipping_a_run_unclaims_the_run_it_replaces(tiny_v1_run, tmp_path, monk
     assert json.loads((env_dir / "ppo-s0-1k-run2.json").read_text())["shipped"] == "plain/WedgeClutch-v1"
 
 
-def test_overrides_of_a_command():
-    cmd = "wedge-env train --env X --hyperparams frame_stack=4 learning_rate=lin_6e-4 --seed 1"
-    assert rl_results.overrides_of(cmd) == ["frame_stack=4", "learning_rate=lin_6e-4"]
-    assert rl_results.overrides_of("wedge-env train --env X --seed 1") == []
+def test_settings_of_a_run_name_what_differs():
+    base = {"train_env_kwargs": {"contact_start_prob": 0.3}, "frame_stack": 1}
+    assert rl_results.settings_of(base) == []
+    run = {"train_env_kwargs": {"contact_start_prob": 0.3, "w_pre": 1.0}, "frame_stack": 4}
+    assert rl_results.settings_of(run) == ["w_pre 1", "frame_stack 4"]
+    assert rl_results.settings_of({}) == []  # an older result file
 
 
 def test_targets_and_first_reached():
