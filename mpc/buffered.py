@@ -58,7 +58,9 @@ class BufferedFunction:
                 )
             dst[:] = a.ravel(order="F") if a.ndim > 1 else a.ravel()
         self._trigger()
-        return [o.reshape(s, order="F").copy() for o, s in zip(self._out, self._shapes_out, strict=True)]
+        return [
+            o.reshape(s, order="F").copy() for o, s in zip(self._out, self._shapes_out, strict=True)
+        ]
 
     def stats(self) -> dict:
         """The stats of the last call (as ``casadi.Function.stats``; of ``f`` if it is dense)."""

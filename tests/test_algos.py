@@ -183,6 +183,8 @@ def test_training_repeats_bit_for_bit_with_the_same_seed(tmp_path):
         model = PPO.load(out / "final" / "model.zip", device="cpu")
         weights.append(torch.cat([p.detach().flatten() for p in model.policy.parameters()]))
         hist = json.loads((out / "run.json").read_text())["tracking_history"]
-        curves.append([(h["timesteps"], h["rmse_pct_mean"], h["heldout_rmse_pct_max"]) for h in hist])
+        curves.append(
+            [(h["timesteps"], h["rmse_pct_mean"], h["heldout_rmse_pct_max"]) for h in hist]
+        )
     assert torch.equal(weights[0], weights[1])
     assert curves[0] == curves[1] and len(curves[0]) == 2

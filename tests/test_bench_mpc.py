@@ -36,9 +36,14 @@ def test_speed_rows_replace_their_own_rows_only(tmp_path):
     ]
     assert rows[0]["med"] == pytest.approx(150.0) and rows[0]["p99"] == pytest.approx(1500.0)
     new = bench_mpc.speed_rows(rows, (0.5, 0.7), "python -m experiments.bench_mpc --seeds 1")
-    assert [r["what"] for r in new] == [bench_mpc.SPEED_ROWS["daqp"], bench_mpc.SPEED_ROWS["adaptive"]]
+    assert [r["what"] for r in new] == [
+        bench_mpc.SPEED_ROWS["daqp"],
+        bench_mpc.SPEED_ROWS["adaptive"],
+    ]
     assert new[0]["ours"].startswith("150 us median wall") and new[0]["ratio"] == "40.0x faster"
-    assert new[1]["ratio"] == "20.0x faster (targets 300 us median: missed, 1000 us CPU p99: missed)"
+    assert (
+        new[1]["ratio"] == "20.0x faster (targets 300 us median: missed, 1000 us CPU p99: missed)"
+    )
     assert "(load 0.5-0.7)" in new[1]["measured"]
     path = tmp_path / "speed.csv"
     with path.open("w", newline="") as f:

@@ -63,7 +63,10 @@ def test_a_repeated_run_gets_its_own_result_file(tiny_v1_run, tmp_path):
     other["wall_s"] = first["wall_s"] + 1.0  # as if the same command had run again
     (env_dir / "ppo-s0-1k.json").write_text(json.dumps(other))
     rl_results.collect(tiny_v1_run.out, results=tmp_path)
-    assert sorted(p.name for p in env_dir.glob("*.json")) == ["ppo-s0-1k-run2.json", "ppo-s0-1k.json"]
+    assert sorted(p.name for p in env_dir.glob("*.json")) == [
+        "ppo-s0-1k-run2.json",
+        "ppo-s0-1k.json",
+    ]
     assert json.loads((env_dir / "ppo-s0-1k.json").read_text())["wall_s"] == other["wall_s"]
     assert (env_dir / "ppo-s0-1k-run2.csv").exists()
 
@@ -92,7 +95,10 @@ def test_shipping_a_run_unclaims_the_run_it_replaces(tiny_v1_run, tmp_path, monk
     second = rl_results.collect(tiny_v1_run.out, ship=True, results=tmp_path)
     assert second["shipped"] == "plain/WedgeClutch-v1"
     assert json.loads((env_dir / "ppo-s0-1k.json").read_text())["shipped"] is None
-    assert json.loads((env_dir / "ppo-s0-1k-run2.json").read_text())["shipped"] == "plain/WedgeClutch-v1"
+    assert (
+        json.loads((env_dir / "ppo-s0-1k-run2.json").read_text())["shipped"]
+        == "plain/WedgeClutch-v1"
+    )
 
 
 def test_settings_of_a_run_name_what_differs():
