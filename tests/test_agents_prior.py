@@ -73,7 +73,7 @@ def test_old_prior_fields_load_unchanged():
 
 def test_random_prior_creeps_into_contact_at_6_deg():
     """Fill aimed at the 9 deg contact: a 6 deg plant (contact 12 rad further) is still reached."""
-    opts = load_hyperparams("WedgeClutchRandom-v0")["prior"]
+    opts = load_hyperparams("WedgeClutchRandom-v0-residual")["prior"]
     prior = PriorSpec.for_env("WedgeClutchRandom-v0", None, opts)
     for alpha in (6.0, 10.0):
         env = gym.make("WedgeClutch-v0", alpha_deg=alpha, mu_c=0.12)
