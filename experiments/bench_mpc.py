@@ -176,14 +176,18 @@ def report(rows: list[dict], seeds: int, load: tuple[float, float], wall: float)
 ADAPTIVE_TARGETS = {"med": 300.0, "cpu_p99": 1000.0}
 
 
+def target_checks(r: dict) -> list[tuple[str, float, float, bool]]:
+    """``(key, value, target, met)`` of the adaptive row ``r`` per :data:`ADAPTIVE_TARGETS`
+    [us]."""
+    return [(k, r[k], t, r[k] <= t) for k, t in ADAPTIVE_TARGETS.items()]
+
+
 def adaptive_verdict(r: dict) -> str:
     """One sentence: the adaptive row against :data:`ADAPTIVE_TARGETS`."""
+    label = {"med": "solve median", "cpu_p99": "solve CPU p99"}
     parts = [
-        f"{label} {r[k]:.0f} us (target <= {t:.0f}: {'met' if r[k] <= t else 'missed'})"
-        for k, label, t in (
-            ("med", "solve median", ADAPTIVE_TARGETS["med"]),
-            ("cpu_p99", "solve CPU p99", ADAPTIVE_TARGETS["cpu_p99"]),
-        )
+        f"{label[k]} {v:.0f} us (target <= {t:.0f}: {'met' if ok else 'missed'})"
+        for k, v, t, ok in target_checks(r)
     ]
     return "Targets of the adaptive MPC (issue 11): " + "; ".join(parts) + "."
 
@@ -213,12 +217,10 @@ def speed_rows(rows: list[dict], load: tuple[float, float], command: str) -> lis
             continue
         ratio = f"{ref['med'] / r['med']:.1f}x faster"
         if solver == "adaptive":
+            name = {"med": "median", "cpu_p99": "CPU p99"}
             met = [
-                f"{t:.0f} us {name}: {'met' if r[k] <= t else 'missed'}"
-                for k, name, t in (
-                    ("med", "median", ADAPTIVE_TARGETS["med"]),
-                    ("cpu_p99", "CPU p99", ADAPTIVE_TARGETS["cpu_p99"]),
-                )
+                f"{t:.0f} us {name[k]}: {'met' if ok else 'missed'}"
+                for k, _, t, ok in target_checks(r)
             ]
             ratio += f" (targets {', '.join(met)})"
         out.append(

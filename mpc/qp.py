@@ -371,7 +371,7 @@ class CondensedQP:
                 "lam_g",
             )
 
-    def _pack(self, call, lam_key: str) -> ca.Function:
+    def _pack(self, call, lam_key: str) -> BufferedFunction:
         """``call`` (the solver on ``g, lba, uba, x0, lam_x0, lam_a0``) as one CasADi function of
         one stacked vector returning ``[x; lam_x; lam_a]``, called on bound numpy arrays
         (:class:`~mpc.buffered.BufferedFunction`: no conversion to or from ``casadi.DM``, which
