@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import csv
-import importlib.util
 import json
 import math
 from dataclasses import replace
 
+import _shipped as shipped  # tests/_shipped.py
 import numpy as np
 import pytest
 
@@ -23,15 +23,6 @@ PNGS = (
     "metric_by_angle.png",
     "success_map.png",
 )
-
-
-def _shipped(env_id: str) -> bool:
-    try:
-        import agents
-
-        return env_id in agents.shipped_policies("residual")
-    except Exception:
-        return False
 
 
 @pytest.fixture(scope="module")
@@ -128,16 +119,17 @@ def test_pi_succeeds_at_10_deg_and_failures_are_recorded(tiny):
     assert not cell[0]["slip_stable"]  # tan(3 deg) < 0.12: unstable slip model
 
 
-def test_mpc_and_ppo_included_when_present(tiny):
-    _, res, rows = tiny
-    ran = {r["controller"] for r in rows}
-    skipped = res.meta["skipped"]
-    if importlib.util.find_spec("casadi") is not None:
-        assert {"mpc", "mpc-oracle"} <= ran, skipped
-    if _shipped("WedgeClutchRandom-v0"):
-        assert {"ppo", "ppo-residual", "prior"} <= ran, skipped
-    else:
-        assert any(k.startswith("ppo-residual") for k in skipped)
+def test_every_controller_runs_where_its_package_and_policy_are(tiny):
+    """Each (controller, scenario) cell runs exactly when casadi (MPC) or the policy files
+    (tests/_shipped.py) are here; only the others are skipped."""
+    cfg, res, rows = tiny
+    ran = {(r["controller"], r["scenario"]) for r in rows}
+    for s in cfg.scenarios:
+        sc = bm.SCENARIOS[s]
+        assert not sc.randomized and "alpha_deg" not in sc.env_kwargs  # the id's own geometry
+        for c in cfg.controllers:
+            assert ((c, s) in ran) == shipped.must_run(c, sc.env_id), (c, s, res.meta["skipped"])
+    assert {("ppo", "alpha=6.5"), ("ppo-residual", "alpha=10"), ("pi", "alpha=10")} <= ran
 
 
 def test_rows_carry_the_information_contract(tiny):

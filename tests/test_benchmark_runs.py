@@ -10,6 +10,7 @@ import json
 import sys
 from dataclasses import replace
 
+import _shipped as shipped  # tests/_shipped.py
 import pytest
 
 from experiments import benchmark as bm
@@ -59,22 +60,35 @@ def serial_run(tmp_path_factory):
     return out, res
 
 
-def test_registry_builds_every_name_with_its_contract():
+@pytest.mark.parametrize("env_id", ["WedgeClutch-v0", "WedgeClutchUnstable-v0"])
+@pytest.mark.parametrize("name", list(reg.CONTROLLERS))
+def test_registry_builds_every_shipped_cell_with_its_contract(name, env_id):
+    """A controller whose package and policy are here builds; only the others are Unavailable."""
+    if not shipped.must_run(name, env_id):
+        with pytest.raises(reg.Unavailable, match=r"mpc|shipped|policy"):
+            reg.make_controller(name, env_id)
+        return
+    ctrl = reg.make_controller(name, env_id)
+    spec = reg.CONTROLLERS[name]
+    assert (ctrl.observes, ctrl.knows) == (spec.observes, spec.knows)
+    assert callable(ctrl.act) and callable(ctrl.reset)
+
+
+def test_registry_names_and_oracles():
     names = set(reg.CONTROLLERS)
     assert {"feedforward", "pi", "gs-pi", "mpc", "mpc-oracle", "ppo", "ppo-residual"} <= names
-    assert "prior" in names
-    for name in names:
-        try:
-            ctrl = reg.make_controller(name, "WedgeClutchUnstable-v0")
-        except reg.Unavailable as exc:
-            assert importlib.util.find_spec("casadi") is None or "mpc" not in name, exc
-            continue
-        spec = reg.CONTROLLERS[name]
-        assert (ctrl.observes, ctrl.knows) == (spec.observes, spec.knows)
-        assert callable(ctrl.act) and callable(ctrl.reset)
+    assert "prior" in names and set(shipped.RL) <= names
     assert not reg.CONTROLLERS["mpc"].oracle and reg.CONTROLLERS["mpc-oracle"].oracle
     with pytest.raises(ValueError, match="unknown controller 'nope'"):
         reg.make_controller("nope", "WedgeClutch-v0")
+
+
+def test_the_expected_policies_are_the_shipped_files():
+    """The expectation above is not vacuous: the main cells are shipped."""
+    assert shipped.policy_for("ppo", "WedgeClutchUnstable-v0") == "plain/WedgeClutchUnstable-v1"
+    assert shipped.policy_for("ppo-residual", "WedgeClutch-v0") == "residual/WedgeClutch-v0"
+    assert shipped.policy_for("sac", "WedgeClutch-v0") == "sac/WedgeClutch-v1"
+    assert shipped.policy_for("ppo-1ms", "WedgeClutchNearCritical-v0") == "ppo-1ms/WedgeClutch-v0"
 
 
 def test_nominal_model_is_the_id_with_mismatch_and_random_centre():
