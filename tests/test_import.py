@@ -57,6 +57,11 @@ def test_import_wedge_env_does_not_load_scipy_linalg():
     assert _loaded("import wedge_env", ("scipy.linalg",)) == []
 
 
+def test_scipy_linalg_is_imported_only_when_a_discretisation_is_built():
+    code = "import wedge_env\nwedge_env.Discretisation(wedge_env.WedgeClutchParams())"
+    assert _loaded(code, ("scipy.linalg",)) == ["scipy.linalg"]
+
+
 def test_agents_and_mpc_do_not_import_each_other():
     """``agents`` and ``mpc`` build on ``wedge_env``, never on each other."""
     assert _loaded("import agents", ("mpc", "casadi")) == []
