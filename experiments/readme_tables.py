@@ -1,14 +1,16 @@
-"""The README's generated tables, from the result files committed under ``docs/results/``.
+"""The docs' generated tables, from the result files committed under ``docs/results/``.
 
-``python -m experiments.readme_tables`` rewrites every block of README.md between
-``<!-- BEGIN generated:NAME -->`` and ``<!-- END generated:NAME -->``; ``--check`` only
-compares and exits 1 naming the stale blocks. Blocks and their sources:
+``python -m experiments.readme_tables`` rewrites every block between
+``<!-- BEGIN generated:NAME -->`` and ``<!-- END generated:NAME -->`` of the pages in
+:data:`PAGES` (README.md and the ``docs/`` pages holding tables); ``--check`` only compares and
+exits 1 naming the stale pages and blocks. Blocks and their sources:
 
 * ``benchmark``: ``docs/results/benchmark/`` (``benchmark.csv``, ``controllers.csv``,
   ``benchmark_meta.json``: a ``wedge-env benchmark --quick --out docs/results/benchmark`` run);
 * ``speed``: ``docs/results/speed.csv`` (one row per measurement of the ``bench_*`` scripts);
 * ``rl``: ``docs/results/rl/<env-id>/<algo>.json`` (every from-scratch training run: held-out
-  numbers, steps, wall time, written by :mod:`experiments.rl_results`);
+  numbers, steps, wall time, written by :mod:`experiments.rl_results`); ``rl-shipped``: the
+  rows of the runs shipped as policies;
 * ``rl-speed``: ``docs/results/rl/throughput.csv`` (training throughput per algorithm on the
   native vector env, written by :mod:`experiments.bench_agents`);
 * ``executors``: ``docs/results/executors.csv`` (wall time of one benchmark configuration per
@@ -34,6 +36,8 @@ from .report import benchmark_tables, summary_table  # noqa: F401  (summary_tabl
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
 README = ROOT / "README.md"
+#: the pages with generated blocks
+PAGES = (README, *(ROOT / "docs" / f"{name}.md" for name in ("rl", "speed", "running")))
 BLOCK = re.compile(
     r"(<!-- BEGIN generated:(?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- END generated:(?P=name) -->)",
     re.S,
@@ -121,10 +125,11 @@ def executors_block() -> str:
     return csv_table(RESULTS / "executors.csv")
 
 
-def rl_block(folder: Path = RESULTS / "rl") -> str:
+def rl_block(folder: Path = RESULTS / "rl", shipped_only: bool = False) -> str:
     """One row per from-scratch training run, read from ``docs/results/rl/<env>/<algo>.json``
     (:mod:`experiments.rl_results`); a run trained with other env kwargs than the common
-    curriculum, or a frame stack, names them after its algorithm."""
+    curriculum, or a frame stack, names them after its algorithm. ``shipped_only``: only the
+    runs shipped as policies."""
     from .rl_results import settings_of, summaries
 
     lines = [
@@ -134,6 +139,8 @@ def rl_block(folder: Path = RESULTS / "rl") -> str:
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for m in summaries(folder):
+        if shipped_only and not m.get("shipped"):
+            continue
         h, t, first = m["heldout"], m["target"], m.get("first_heldout_mean_le_5pct")
         v = m["validation"]
         extra = settings_of(m)
@@ -166,6 +173,7 @@ BLOCKS: dict[str, Callable[[], str]] = {
     "speed": speed_block,
     "executors": executors_block,
     "rl": rl_block,
+    "rl-shipped": lambda: rl_block(shipped_only=True),
     "rl-speed": rl_speed_block,
 }
 
@@ -177,9 +185,7 @@ def render(text: str) -> tuple[str, list[str]]:
     def sub(m: re.Match) -> str:
         name = m.group("name")
         if name not in BLOCKS:
-            raise ValueError(
-                f"README block generated:{name} has no generator; known: {list(BLOCKS)}"
-            )
+            raise ValueError(f"block generated:{name} has no generator; known: {list(BLOCKS)}")
         body = BLOCKS[name]().rstrip("\n") + "\n"
         if body != m.group("body"):
             changed.append(name)
@@ -193,25 +199,33 @@ def main(argv: Sequence[str] | None = None) -> int:
         prog="python -m experiments.readme_tables", description=__doc__.split("\n\n")[0]
     )
     ap.add_argument("--check", action="store_true", help="only check; exit 1 if a block is stale")
-    ap.add_argument("--readme", type=Path, default=README, help="the README to rewrite")
+    ap.add_argument(
+        "--page",
+        type=Path,
+        action="append",
+        help="a page to rewrite (repeatable; default: README.md and the docs/ pages with tables)",
+    )
     args = ap.parse_args(argv)
-    text = args.readme.read_text()
-    new, changed = render(text)
-    if args.check:
+    stale = []
+    for page in args.page or PAGES:
+        new, changed = render(page.read_text())
+        if args.check:
+            stale += [f"{page.name}: {', '.join(changed)}"] if changed else []
+            continue
         if changed:
+            from wedge_env.atomic import write_text as write_text_atomic
+
+            write_text_atomic(page, new)
+        print(f"{page}: rewrote {', '.join(changed) or 'nothing (up to date)'}")
+    if args.check:
+        if stale:
             print(
-                f"{args.readme}: generated blocks out of date: {', '.join(changed)} (run python "
-                "-m experiments.readme_tables)",
+                f"generated blocks out of date: {'; '.join(stale)} (run python -m "
+                "experiments.readme_tables)",
                 file=sys.stderr,
             )
             return 1
-        print(f"{args.readme}: generated blocks up to date")
-        return 0
-    if changed:
-        from wedge_env.atomic import write_text as write_text_atomic
-
-        write_text_atomic(args.readme, new)
-    print(f"{args.readme}: rewrote {', '.join(changed) or 'nothing (up to date)'}")
+        print(f"generated blocks up to date in {len(args.page or PAGES)} pages")
     return 0
 
 

@@ -75,6 +75,16 @@ def test_readme_images_are_absolute_and_exist_in_the_repository():
         assert (ROOT / target[len(RAW) :]).is_file(), target
 
 
+def test_readme_is_short_with_one_picture_and_links_to_every_docs_page():
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= 250, "README.md: at most 250 lines (details go to docs/)"
+    links = _links(ROOT / "README.md")
+    assert sum(is_image for is_image, _ in links) == 1
+    targets = {target.partition("#")[0] for is_image, target in links if not is_image}
+    missing = {f"docs/{p.name}" for p in (ROOT / "docs").glob("*.md")} - targets
+    assert not missing, f"README.md does not link to {sorted(missing)}"
+
+
 def test_model_parameter_table_is_the_dataclass_defaults():
     text = (ROOT / "docs" / "model.md").read_text()
     rows = dict(re.findall(r"^\| `(\w+)` \| ([^|]+?) \|", text, flags=re.M))
