@@ -153,7 +153,11 @@ class WedgeClutchEnv(gym.Env):
     ## Arguments
 
     Any ``WedgeClutchParams`` field (e.g. ``alpha_deg=6.5``), or ``params=`` a
-    ``WedgeClutchParams``; ``reference`` ("engagement" | "step" | "random" | callable),
+    ``WedgeClutchParams``: an explicit ``params`` is used as given, and a field keyword that
+    disagrees with it (an id's registered ``alpha_deg`` included) raises ``ValueError`` naming
+    both values (give the keyword equal to it to override an id's value); with ``randomize``
+    (the random ids) its randomized fields are drawn per episode and must lie in their ranges;
+    ``reference`` ("engagement" | "step" | "random" | callable),
     ``reference_ranges`` (engagement draw ranges), ``observation`` ("sensors" | "state"),
     ``max_current`` [A] (5), ``control_dt`` [s] (1e-3), ``episode_seconds`` [s] (1.5),
     ``force_limit`` [N] (25e3), ``start`` ("home"), ``randomize`` (dict field -> (lo, hi) drawn
@@ -171,7 +175,8 @@ class WedgeClutchEnv(gym.Env):
     ``blas_threads`` (numpy's and scipy's OpenBLAS threads, set at construction, default 1, see
     :mod:`wedge_env.threads`; None leaves them alone).
     Invalid values raise ``ValueError`` naming the argument (``max_current`` <= 1 kA,
-    ``force_limit`` <= 10 MN, ``control_dt`` <= 0.1 s, ``episode_seconds`` <= 1 h;
+    ``force_limit`` <= 10 MN, ``control_dt`` <= 0.1 s, ``episode_seconds`` <= 1 h, at most
+    ``MAX_PLANT_STEPS`` = 3.6e6 plant steps per episode, :mod:`wedge_env.limits`;
     ``reference_ranges`` forces in ``[0, force_limit)``, rates in ``(0, 2e6]`` N/s, times inside
     the episode; a step too long for the parameters' fastest mode, more than
     ``MAX_SUB_INTERVALS`` guard sub-intervals, is refused when the env is made).

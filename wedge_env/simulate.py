@@ -10,7 +10,7 @@ import numpy as np
 
 from .integrator import Discretisation, advance
 from .modes import IN_CONTACT, MODE_NAMES, initial_state
-from .params import WedgeClutchParams
+from .params import CURRENT_LIMIT, WedgeClutchParams, check_current
 
 CurrentSpec = Sequence[tuple[float, float]] | Callable[[float], float]
 
@@ -45,17 +45,26 @@ class Trajectory:
         return float(self.normal_force[int(np.argmin(np.abs(self.t - time)))])
 
 
-def _check_amps(value: float, where: str) -> float:
+def _check_amps(value: float, where: str, max_current: float = CURRENT_LIMIT) -> float:
+    if isinstance(value, bool | np.bool_):
+        raise ValueError(f"current {where} must be a number, got {value!r}")
     try:
         amps = float(value)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise ValueError(f"current {where} must be a number, got {value!r}") from exc
     if not math.isfinite(amps):
         raise ValueError(f"current {where} is not finite: {value!r}")
+    if abs(amps) > max_current:
+        raise ValueError(
+            f"current {where} is {amps:g} A, beyond max_current = {max_current:g} A (|I| <= "
+            f"max_current, as the envs bound their current)"
+        )
     return amps
 
 
-def _step_schedule(spec: Sequence[tuple[float, float]]) -> tuple[np.ndarray, np.ndarray]:
+def _step_schedule(
+    spec: Sequence[tuple[float, float]], max_current: float = CURRENT_LIMIT
+) -> tuple[np.ndarray, np.ndarray]:
     try:
         pairs = [(float(a), b) for a, b in spec]
     except (TypeError, ValueError) as exc:
@@ -65,7 +74,7 @@ def _step_schedule(spec: Sequence[tuple[float, float]]) -> tuple[np.ndarray, np.
     if not pairs:
         raise ValueError("current step list is empty")
     times = np.array([a for a, _ in pairs])
-    amps = np.array([_check_amps(b, f"at t_start={a}") for a, b in pairs])
+    amps = np.array([_check_amps(b, f"at t_start={a:g}", max_current) for a, b in pairs])
     if not np.all(np.isfinite(times)):
         raise ValueError("current step start times must be finite")
     if np.any(np.diff(times) <= 0):
@@ -75,8 +84,9 @@ def _step_schedule(spec: Sequence[tuple[float, float]]) -> tuple[np.ndarray, np.
 
 #: largest output/step grid of :func:`simulate` [s] (as the envs' ``control_dt``)
 MAX_DT = 0.1
-#: most steps of one :func:`simulate` run
-MAX_STEPS = 50_000_000
+#: most steps of one :func:`simulate` run: about 0.13 GB (a trajectory holds ~100 B per
+#: step, ~130 B at the peak) and under a minute at ~40 us per step
+MAX_STEPS = 1_000_000
 
 
 class _Plan:
@@ -84,13 +94,16 @@ class _Plan:
     a callable sampled at the step start (zero-order hold), or a step list, exact at every
     breakpoint (a step with a breakpoint strictly inside is split there)."""
 
-    def __init__(self, current: CurrentSpec, ts: np.ndarray, dt: float) -> None:
+    def __init__(
+        self, current: CurrentSpec, ts: np.ndarray, dt: float, max_current: float = CURRENT_LIMIT
+    ) -> None:
         self.ts, self.dt, n = ts, dt, len(ts) - 1
+        self.max_current = max_current
         if callable(current):
             self.func = current
             return
         self.func = None
-        times, levels = self.times, self.levels = _step_schedule(current)
+        times, levels = self.times, self.levels = _step_schedule(current, max_current)
         # level in force at every step start, and the steps with a breakpoint strictly inside
         self.start_idx = (np.searchsorted(times, ts + 1e-15, side="right") - 1).tolist()
         cell = np.floor(times / dt).astype(np.int64)
@@ -105,7 +118,7 @@ class _Plan:
         """The pieces of grid step ``i`` (from ``ts[i]`` to ``ts[i + 1]``)."""
         t0, dt = self.ts[i], self.dt
         if self.func is not None:
-            return [(t0, dt, _check_amps(self.func(t0), f"I({t0:g})"))]
+            return [(t0, dt, _check_amps(self.func(t0), f"I({t0:g})", self.max_current))]
         if i not in self.split:
             k = self.start_idx[i]
             return [(t0, dt, self.level_list[k] if k >= 0 else 0.0)]
@@ -136,7 +149,10 @@ def _grid_steps(t_end: float, dt: float) -> int:
     if n < 1:
         raise ValueError(f"t_end ({t_end}) must be at least one step dt ({dt})")
     if n > MAX_STEPS:
-        raise ValueError(f"t_end/dt = {n} steps is too many (at most {MAX_STEPS})")
+        raise ValueError(
+            f"t_end/dt = {t_end!r}/{dt!r} = {n} steps is too many (at most {MAX_STEPS}: about "
+            f"0.13 GB and a minute of work): shorten t_end or lengthen dt"
+        )
     return n
 
 
@@ -148,6 +164,7 @@ def simulate(
     start: str = "home",
     stop_force: float | None = None,
     disc: Discretisation | None = None,
+    max_current: float = CURRENT_LIMIT,
 ) -> Trajectory:
     """Simulate the wedge clutch exactly for ``t_end`` seconds.
 
@@ -163,12 +180,16 @@ def simulate(
             exceeds it at a grid point.
         disc: optional :class:`~wedge_env.integrator.Discretisation` of ``params`` to reuse
             (its kernels are cached per step size: repeated runs skip the setup).
+        max_current: bound [A] of ``|I|`` (default and largest: the envs' limit
+            :data:`~wedge_env.params.CURRENT_LIMIT`, 1 kA); a current beyond it, not finite or
+            not a number raises ``ValueError`` naming its time (a step list before the run).
     """
     if not isinstance(params, WedgeClutchParams):
         raise TypeError(f"params must be a WedgeClutchParams, got {type(params).__name__}")
+    max_current = check_current(max_current, "max_current")
     n = _grid_steps(t_end, dt)
     ts = np.arange(n + 1) * dt
-    plan = _Plan(current, ts, dt)
+    plan = _Plan(current, ts, dt, max_current)
     if disc is None:
         disc = Discretisation(params)
     elif disc.params != params:

@@ -32,6 +32,7 @@ import numpy as np
 from gymnasium import spaces
 
 from .integrator import ZenoError
+from .limits import check_plant_steps
 from .modes import MODE_KEYS, build_modes, enter_contact, initial_state, output_force
 from .params import WedgeClutchParams
 from .reference import (
@@ -311,6 +312,34 @@ def _randomize(base: WedgeClutchParams, spec: Any) -> tuple[tuple[str, float, fl
     return tuple(out)
 
 
+def _explicit_params(base: WedgeClutchParams, overrides: dict, randomize: Any) -> dict:
+    """The field keywords (an id's registered ones or given) next to an explicit ``params``: each
+    must agree with it (else ValueError naming both values); a randomized field's keyword is
+    dropped (drawn per episode) and ``params`` must hold a value in its range."""
+    drawn = randomize if isinstance(randomize, Mapping) else {}
+    for name, value in overrides.items():
+        if name in drawn:
+            continue
+        mine = getattr(base, name)
+        if getattr(base.replace(**{name: value}), name) != mine:
+            raise ValueError(
+                f"params.{name} = {mine!r} conflicts with {name} = {value!r} (the env id's "
+                f"registered value or a keyword): give {name}={mine!r} as well to run at it"
+            )
+    for name, rng in drawn.items():
+        try:
+            lo, hi = (float(v) for v in rng)
+        except (TypeError, ValueError):
+            continue  # _randomize names the bad range
+        mine = getattr(base, name, None)
+        if mine is not None and not lo <= mine <= hi:
+            raise ValueError(
+                f"params.{name} = {mine!r} lies outside randomize[{name!r}] = [{lo:g}, {hi:g}], "
+                f"drawn per episode: give randomize=None (or a range holding it) to run at it"
+            )
+    return {k: v for k, v in overrides.items() if k not in drawn}
+
+
 def make_config(**kwargs: Any) -> TaskConfig:
     """Validate the env kwargs (see :class:`wedge_env.env.WedgeClutchEnv`) into a config.
 
@@ -329,6 +358,8 @@ def make_config(**kwargs: Any) -> TaskConfig:
     overrides = {
         k: (v.item() if isinstance(v, np.generic) else v) for k, v in kwargs.items() if k in fields
     }
+    if kwargs.get("params") is not None:
+        overrides = _explicit_params(base, overrides, kwargs.get("randomize"))
     params = base.replace(**overrides) if overrides else base
 
     reference = kwargs.get("reference", "engagement")
@@ -380,6 +411,7 @@ def make_config(**kwargs: Any) -> TaskConfig:
         ),
     )
     n_steps = int(round(episode_seconds / control_dt))
+    check_plant_steps(n_steps, episode_seconds, control_dt)  # before any per-step allocation
     return TaskConfig(
         params=params,
         reference=reference,

@@ -49,6 +49,7 @@ from . import task
 from .batch import BatchKernel
 from .env import REAL_KINDS
 from .integrator import Discretisation
+from .limits import check_vector_size
 from .modes import MODE_KEYS, output_force
 from .task import INFO_KEYS, INFO_PREVIEW_STEPS, make_config, observation_space, ref_obs_values
 from .threads import limit_blas_threads
@@ -63,7 +64,8 @@ class WedgeClutchVectorEnv(VectorEnv):
     """``num_envs`` wedge clutches (see the module docstring and ``WedgeClutchEnv``).
 
     Args:
-        num_envs: number of sub-envs.
+        num_envs: number of sub-envs (at most ``MAX_NUM_ENVS`` = 16384 and ``num_envs`` x grid
+            steps per episode <= ``MAX_VECTOR_CELLS`` = 2**25, :mod:`wedge_env.limits`).
         max_episode_steps: truncation [env steps] (``make_vec`` passes the registered 1500,
             or 150 of the v1 ids); the episode also ends after ``episode_seconds``, as in the
             single env.
@@ -100,7 +102,9 @@ class WedgeClutchVectorEnv(VectorEnv):
         if blas_threads is not None:
             limit_blas_threads(blas_threads)
         self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
+        check_vector_size(int(num_envs))  # the count first, then with the episode's length
         self.config = cfg = make_config(**kwargs)
+        check_vector_size(int(num_envs), cfg.grid_length)  # before the per-env arrays
         self.num_envs = n = int(num_envs)
         self.full_info = bool(full_info)
         self.render_mode = None
