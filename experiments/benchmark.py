@@ -57,7 +57,7 @@ from .controllers import (  # noqa: F401  (re-exported: the benchmark's public n
     make_controller,
 )
 from .executors import EXECUTORS, ExecutorUnavailable, execute, import_ray
-from .presets import PRESETS, BenchmarkConfig
+from .presets import PRESETS, BenchmarkConfig, check_episodes
 from .provenance import git_commit, package_versions
 from .report import _markdown, _skipped, aggregate, benchmark_tables, controller_rows, write_csv
 from .report import success_cells as _success_map
@@ -320,6 +320,7 @@ def config_from_args(args: argparse.Namespace) -> BenchmarkConfig:
     if args.seeds is not None:
         if args.seeds < 1:
             raise ValueError(f"--seeds must be >= 1, got {args.seeds}")
+        check_episodes(args.seeds, "--seeds")
         changes["n_seeds"] = args.seeds
         changes["map_seeds"] = min(cfg.map_seeds, args.seeds)
     if args.seed0 is not None:

@@ -126,7 +126,14 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     p = _params(args)
     if args.plot:
         _check_output_file("--plot", args.plot, PLOT_SUFFIXES)
-    traj = simulate(p, _current_spec(args.current), args.t_end, args.dt, args.start)
+    traj = simulate(
+        p,
+        _current_spec(args.current),
+        args.t_end,
+        args.dt,
+        args.start,
+        max_current=args.max_current,
+    )
     print(
         f"alpha {p.alpha_deg:g} deg, mu_c {p.mu_c:g} (critical angle "
         f"{p.critical_angle_deg:.3f} deg, slip model {'stable' if p.slip_stable else 'UNSTABLE'})"
@@ -251,6 +258,9 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         )
     if args.seeds < 1:
         raise ValueError(f"--seeds must be >= 1, got {args.seeds}")
+    from .presets import check_episodes
+
+    check_episodes(args.seeds, "--seeds")  # before the list of seeds
     if args.seed0 < 0:
         raise ValueError(f"--seed0 must be >= 0, got {args.seed0}")
     if args.csv:
@@ -332,7 +342,16 @@ def build_parser() -> argparse.ArgumentParser:
         default="3",
         help="constant current [A] (e.g. 3) or steps T:AMPS,... (e.g. 0:3,0.5:1); default 3",
     )
-    s.add_argument("--t-end", type=float, default=1.0, help="simulated time [s] (default 1)")
+    s.add_argument(
+        "--max-current",
+        type=float,
+        default=1e3,
+        metavar="A",
+        help="bound of |current| [A], as the envs' max_current (default and largest: 1000)",
+    )
+    s.add_argument(
+        "--t-end", type=float, default=1.0, help="simulated time [s] (default 1, t-end/dt <= 1e6)"
+    )
     s.add_argument("--dt", type=float, default=1e-3, help="output step [s] (default 1e-3)")
     s.add_argument("--start", choices=("home", "contact"), default="home")
     s.add_argument("--plot", metavar="PNG", help="write a plot of force and current")

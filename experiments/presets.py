@@ -9,6 +9,27 @@ from typing import Any
 from .controllers import CONTROLLERS, DEFAULT_CONTROLLERS
 from .scenarios import SCENARIOS, SENSORS
 
+#: most episodes of one run (the tables plus the map; also ``wedge-env evaluate --seeds``): a
+#: run keeps every episode's results in memory, about :data:`EPISODE_BYTES` each (its CSV row,
+#: 1500 compute times, an MPC's 1500 solver times), so 1.5 GB; the full preset has ~3000
+MAX_EPISODES = 50_000
+EPISODE_BYTES = 30_000
+
+
+def episode_count(cfg: BenchmarkConfig) -> int:
+    """Episodes of a run of ``cfg``: seeds x scenarios x controllers, plus the map's."""
+    main = cfg.n_seeds * len(cfg.scenarios) * len(cfg.controllers)
+    return main + cfg.map_seeds * len(cfg.map_grid) * len(cfg.map_names)
+
+
+def check_episodes(n: int, what: str) -> None:
+    """ValueError naming ``what`` if ``n`` episodes exceed :data:`MAX_EPISODES`."""
+    if n > MAX_EPISODES:
+        raise ValueError(
+            f"{what} = {n} episodes, more than {MAX_EPISODES} (about {EPISODE_BYTES // 1000} kB "
+            f"of results each in memory: {MAX_EPISODES * EPISODE_BYTES / 1e9:g} GB)"
+        )
+
 
 @dataclass(frozen=True)
 class BenchmarkConfig:
@@ -45,6 +66,7 @@ class BenchmarkConfig:
             raise ValueError(f"seed0 must be an integer >= 0, got {self.seed0!r}")
         if self.n_seeds < 1:
             raise ValueError(f"n_seeds must be >= 1, got {self.n_seeds}")
+        check_episodes(self.n_seeds, "n_seeds")  # before the counts below multiply it
         if not 0 <= self.map_seeds <= self.n_seeds:
             raise ValueError(f"map_seeds must lie in 0..n_seeds, got {self.map_seeds}")
         for a in self.map_alpha_deg:
@@ -53,6 +75,8 @@ class BenchmarkConfig:
         for mu in self.map_mu_c:
             if not 0.0 <= mu:
                 raise ValueError(f"map_mu_c entries must be >= 0, got {mu}")
+        n_main = f"n_seeds (--seeds) {self.n_seeds} x {len(self.scenarios)} scenarios x "
+        check_episodes(episode_count(self), f"{n_main}{len(self.controllers)} controllers + map")
 
     @property
     def seeds(self) -> list[int]:
