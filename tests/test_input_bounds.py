@@ -4,6 +4,7 @@ anything is allocated (issue 19 items 9-11): tables of (call, expected message f
 from __future__ import annotations
 
 import math
+import warnings
 
 import gymnasium as gym
 import numpy as np
@@ -142,6 +143,16 @@ def test_simulate_refuses_currents_beyond_max_current(kwargs, match):
     with pytest.raises(ValueError, match="current") as err:
         simulate(P, args.pop("current"), **args)
     assert match in str(err.value)
+
+
+@pytest.mark.parametrize("t_far", [1e300, -1e300])
+def test_step_times_far_outside_the_run_are_exact_and_quiet(t_far):
+    """A step at +-1e300 s: never reached (or in force from the start), without a cast warning."""
+    steps = sorted([(0.0, 2.0), (t_far, 1.0)])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        tr = simulate(P, steps, 0.1)
+    np.testing.assert_array_equal(tr.current, np.full(len(tr.t), 2.0))  # the t = 0 step holds
 
 
 @pytest.mark.parametrize("amps", [CURRENT_LIMIT, -CURRENT_LIMIT])

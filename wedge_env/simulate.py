@@ -106,7 +106,8 @@ class _Plan:
         times, levels = self.times, self.levels = _step_schedule(current, max_current)
         # level in force at every step start, and the steps with a breakpoint strictly inside
         self.start_idx = (np.searchsorted(times, ts + 1e-15, side="right") - 1).tolist()
-        cell = np.floor(times / dt).astype(np.int64)
+        # clipped: a step time far outside the run (1e300 s) is never reached, and no cast
+        cell = np.floor(np.clip(times / dt, -1.0, n + 1.0)).astype(np.int64)
         self.split = {
             int(c)
             for c, b in zip(cell, times, strict=True)

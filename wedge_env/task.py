@@ -316,7 +316,12 @@ def _explicit_params(base: WedgeClutchParams, overrides: dict, randomize: Any) -
     """The field keywords (an id's registered ones or given) next to an explicit ``params``: each
     must agree with it (else ValueError naming both values); a randomized field's keyword is
     dropped (drawn per episode) and ``params`` must hold a value in its range."""
-    drawn = randomize if isinstance(randomize, Mapping) else {}
+    fields = WedgeClutchParams.field_names()
+    drawn = (
+        {k: v for k, v in randomize.items() if k in fields}
+        if isinstance(randomize, Mapping)
+        else {}
+    )
     for name, value in overrides.items():
         if name in drawn:
             continue
@@ -331,8 +336,8 @@ def _explicit_params(base: WedgeClutchParams, overrides: dict, randomize: Any) -
             lo, hi = (float(v) for v in rng)
         except (TypeError, ValueError):
             continue  # _randomize names the bad range
-        mine = getattr(base, name, None)
-        if mine is not None and not lo <= mine <= hi:
+        mine = getattr(base, name)
+        if not lo <= mine <= hi:
             raise ValueError(
                 f"params.{name} = {mine!r} lies outside randomize[{name!r}] = [{lo:g}, {hi:g}], "
                 f"drawn per episode: give randomize=None (or a range holding it) to run at it"
