@@ -190,7 +190,7 @@ TOO_LARGE = [
     (lambda: WedgeClutchVectorEnv(num_envs=np.int64(10**9)), ["num_envs"]),
     (
         lambda: gym.make_vec("WedgeClutch-v0", num_envs=64, episode_seconds=3600),
-        ["num_envs", "plant steps", "GB"],
+        ["num_envs", "grid steps per episode", "GB"],
     ),
     (
         lambda: presets.BenchmarkConfig(n_seeds=10**9),

@@ -38,13 +38,16 @@ def check_vector_size(num_envs: int, grid_length: int = 1) -> None:
     """ValueError naming ``num_envs`` if a vector env of ``num_envs`` episodes of
     ``grid_length`` grid steps is larger than :data:`MAX_NUM_ENVS` / :data:`MAX_VECTOR_CELLS`."""
     if num_envs > MAX_NUM_ENVS:
-        raise ValueError(f"num_envs must be <= {MAX_NUM_ENVS}, got {num_envs}")
+        raise ValueError(
+            f"num_envs must be <= {MAX_NUM_ENVS} (up to 0.25 MB per env: about "
+            f"{_gb(MAX_NUM_ENVS * 250e3)} GB at the limit), got {num_envs}"
+        )
     cells = num_envs * grid_length
     if cells > MAX_VECTOR_CELLS:
         raise ValueError(
-            f"num_envs x plant steps per episode = {num_envs} x {grid_length} = {cells}, more "
-            f"than {MAX_VECTOR_CELLS} (about {_gb(cells * BYTES_PER_VECTOR_CELL)} GB): fewer "
-            f"envs or shorter episodes"
+            f"num_envs x grid steps per episode (plant steps + preview) = {num_envs} x "
+            f"{grid_length} = {cells}, more than {MAX_VECTOR_CELLS} (about "
+            f"{_gb(cells * BYTES_PER_VECTOR_CELL)} GB): fewer envs or shorter episodes"
         )
 
 
