@@ -79,6 +79,31 @@ class PolicySpec:
     def env_kwargs(self) -> dict[str, Any]:
         return dict(self.meta.get("env_kwargs") or {})
 
+    @property
+    def name(self) -> str:
+        """``"<variant>/<env-id>"`` of a shipped policy, else its folder."""
+        d = Path(self.source)
+        try:
+            return d.resolve().relative_to(POLICY_ROOT.resolve()).as_posix()
+        except ValueError:
+            return str(d)
+
+    def training_config(self):
+        """The :class:`wedge_env.task.TaskConfig` of the env the policy was trained on (its id's
+        kwargs, then ``env_kwargs``), or None if that id is not registered or the kwargs are
+        invalid."""
+        import gymnasium as gym
+
+        import wedge_env  # noqa: F401
+        from wedge_env.task import make_config
+
+        if self.env_id not in gym.registry:
+            return None
+        try:
+            return make_config(**{**gym.spec(self.env_id).kwargs, **self.env_kwargs})
+        except (TypeError, ValueError):
+            return None
+
 
 @dataclass
 class PolicyController:
@@ -107,6 +132,27 @@ class PolicyController:
     @property
     def env_id(self) -> str:
         return self.spec.env_id
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+    @property
+    def observation_kind(self) -> str | None:
+        """The training env's observation (``"sensors"``, ``"features"``, ...), or None."""
+        cfg = self.spec.training_config()
+        return None if cfg is None else cfg.observation
+
+    @property
+    def env_observation_shape(self) -> tuple[int]:
+        """The observation shape the policy reads (:func:`wedge_env.rollout.check_fits`)."""
+        return (self.spec.obs_dim,)
+
+    @property
+    def env_decision_steps(self) -> int | None:
+        """Plant steps per env step of the training env (None if unknown)."""
+        cfg = self.spec.training_config()
+        return None if cfg is None else cfg.decision_steps
 
     def reset(self, seed: int | None = None) -> None:
         self._stack[:] = 0.0

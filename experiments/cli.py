@@ -233,12 +233,41 @@ def _cmd_stability(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------- evaluate
+def _plant(env_id: str, env_kwargs: dict[str, Any]) -> tuple[str, dict[str, Any]]:
+    """``(id, kwargs)`` of the 1 ms sensors env every controller of ``evaluate`` runs on: the id
+    itself for a 1 ms id; for a -v1 id its -v0 twin with the -v1 id's physics and sensors
+    (:func:`wedge_env.decision.plant_env_kwargs`: the same episodes for the same seeds) as the
+    kwargs that differ from the twin's, then ``env_kwargs``. ValueError for a kwarg that sets
+    what an agent sees (``observation``, ``decision_steps``)."""
+    import gymnasium as gym
+
+    from wedge_env.decision import plant_env_kwargs
+
+    for key in ("observation", "decision_steps"):
+        if key in env_kwargs:
+            raise ValueError(
+                f"--env-kwarg {key}: evaluate runs every controller on the 1 ms sensors plant "
+                f"of {env_id} (RL policies at their own decision period); leave it out"
+            )
+    kwargs = gym.spec(env_id).kwargs
+    if kwargs.get("observation", "sensors") == "sensors" and kwargs.get("decision_steps", 1) == 1:
+        return env_id, dict(env_kwargs)
+    twin = env_id.replace("-v1", "-v0")
+    if twin == env_id or twin not in gym.registry:
+        raise ValueError(f"--env: {env_id} has no 1 ms twin id to run the controllers on")
+    base = gym.spec(twin).kwargs
+    missing = object()
+    plant = {k: v for k, v in plant_env_kwargs(env_id).items() if base.get(k, missing) != v}
+    return twin, {**plant, **env_kwargs}
+
+
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
     import wedge_env  # noqa: F401
 
     from . import benchmark as bm
+    from .controllers import build_controller, policy_name
 
     entry = gym.registry[args.env].entry_point if args.env in gym.registry else None
     if not (isinstance(entry, str) and entry.startswith("wedge_env")):
@@ -255,11 +284,20 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         raise ValueError(f"--seed0 must be >= 0, got {args.seed0}")
     if args.csv:
         _check_output_file("--csv", args.csv)
+    variant = bm.CONTROLLERS[args.controller].variant
+    policy = None
     if args.policy is not None:
+        if variant is None:
+            rl = [n for n, c in bm.CONTROLLERS.items() if c.variant is not None]
+            raise ValueError(
+                f"--policy: {args.controller} takes no policy (the RL controllers do: "
+                f"{', '.join(rl)})"
+            )
         from agents.policy import load_policy_spec
 
+        policy = policy_name(variant, args.policy)
         try:
-            load_policy_spec(args.policy)
+            load_policy_spec(policy)
         except (ValueError, FileNotFoundError) as exc:
             raise ValueError(f"--policy: {exc}") from None
     env_kwargs = {k: _value(v) for k, v in args.env_kwarg}
@@ -268,7 +306,16 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         from wedge_env.params import WedgeClutchParams
 
         bm.override(WedgeClutchParams(), model)  # validate: ValueError names the field
-    scenario = bm.Scenario("evaluate", args.env, env_kwargs, model, args.policy, "command line")
+    plant_id, plant_kwargs = _plant(args.env, env_kwargs)
+    scenario = bm.Scenario("evaluate", plant_id, plant_kwargs, model, policy, "command line")
+    env = scenario.make_env()
+    try:  # the controller fits the env (a policy its observation and period), else exit 2
+        ctrl = build_controller(args.controller, env, scenario)
+    except bm.Unavailable as exc:
+        raise ValueError(f"--controller {args.controller}: {exc}") from None
+    finally:
+        env.close()
+    used = getattr(ctrl, "policy_name", None)
     seeds = [args.seed0 + k for k in range(args.seeds)]
     notes: dict[str, str] = {}
     results = bm.run_sweep([scenario], [args.controller], seeds, False, notes)
@@ -288,7 +335,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         "compute_us_median",
         "compute_us_p99",
     )
-    print(f"{args.controller} on {args.env} {env_kwargs or ''}".rstrip())
+    where = f"{args.env} {env_kwargs or ''}".rstrip()
+    if plant_id != args.env:
+        where += f" (its 1 ms sensors plant: {plant_id} with {plant_kwargs})"
+    print(f"{args.controller}{f' (policy {used})' if used else ''} on {where}")
     print("| " + " | ".join(cols) + " |")
     print("|" + "---|" * len(cols))
     for r in results:
@@ -353,13 +403,21 @@ def build_parser() -> argparse.ArgumentParser:
         help="a controller on an env id over seeds -> metrics table",
         description="Run one benchmark controller on seeded episodes of an env id.",
     )
+    from .controllers import CONTROLLERS
+
+    rl = [n for n, c in CONTROLLERS.items() if c.variant is not None]
     s.add_argument(
         "--controller",
         required=True,
-        help="a benchmark controller (wedge-env benchmark --list): feedforward, pi, gs-pi, mpc, "
-        "ppo, ppo-residual, prior, mpc-oracle, pi-oracle",
+        help=f"a controller of the benchmark's registry: {', '.join(CONTROLLERS)} (wedge-env "
+        f"benchmark --list describes them; the RL ones, {', '.join(rl)}, take --policy)",
     )
-    s.add_argument("--env", default="WedgeClutch-v0", help="registered env id")
+    s.add_argument(
+        "--env",
+        default="WedgeClutch-v0",
+        help="registered env id (-v0 or -v1: every controller runs on the id's 1 ms sensors "
+        "plant, RL policies at their own decision period)",
+    )
     s.add_argument("--seeds", type=int, default=5, help="number of episodes (default 5)")
     s.add_argument("--seed0", type=int, default=4_000_000, help="first seed (default 4000000)")
     s.add_argument(
@@ -381,8 +439,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     s.add_argument(
         "--policy",
-        help="policy of the ppo controllers: a shipped env id or a policy directory (default: "
-        "the env's own if shipped and the angle is not overridden, else the randomised one)",
+        help="policy of an RL controller: a shipped <variant>/<env-id> (plain/WedgeClutch-v1, "
+        "sac/WedgeClutch-v1, residual/WedgeClutch-v0, ...), a bare env id (the controller's own "
+        "variant) or a policy folder (default: the env's own if shipped and the angle is not "
+        "overridden, else the randomised one); a policy that does not fit the env is refused",
     )
     s.add_argument("--csv", help="write the per-episode rows to this CSV")
     s.set_defaults(func=_cmd_evaluate)

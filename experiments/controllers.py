@@ -18,6 +18,8 @@ from __future__ import annotations
 import inspect
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from functools import partial
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -104,7 +106,9 @@ def _import_mpc():
     try:
         import mpc
     except ImportError as exc:  # casadi missing, or the package itself
-        raise Unavailable(f"mpc package not importable ({exc})") from exc
+        raise Unavailable(
+            f'mpc package not importable ({exc}): pip install "wedge-env[mpc]"'
+        ) from exc
     if not hasattr(mpc, "MPCController"):
         raise Unavailable("mpc.MPCController not found")
     return mpc
@@ -139,23 +143,26 @@ def _matches_id(sc: Scenario) -> bool:
 
 
 def residual_policy_for(sc: Scenario) -> str:
-    """The residual policy ``ppo-residual`` runs on ``sc``: ``sc.ppo_policy`` if set; else the
-    shipped policy of the scenario's env id where the plant has that id's geometry
-    (``WedgeClutch-v0`` at 10 deg, ``WedgeClutchUnstable-v0`` at 6.5 deg); else the
-    randomised-scenario policy, the one trained over the whole angle range."""
+    """The residual policy ``ppo-residual`` runs on ``sc``: ``sc.ppo_policy`` if set
+    (:func:`policy_name`); else the shipped policy of the scenario's env id where the plant has
+    that id's geometry (``WedgeClutch-v0`` at 10 deg, ``WedgeClutchUnstable-v0`` at 6.5 deg);
+    else the randomised-scenario policy, the one trained over the whole angle range."""
     from agents import shipped_policies
 
     if sc.ppo_policy is not None:
-        return RESIDUAL_PREFIX + sc.ppo_policy
+        return policy_name("residual", sc.ppo_policy)
     own = _matches_id(sc) and sc.env_id in shipped_policies("residual")
     return RESIDUAL_PREFIX + (sc.env_id if own else RANDOM_POLICY)
 
 
 def plain_policy_for(sc: Scenario) -> str:
-    """The plain policy ``ppo`` runs on ``sc``: the one of the scenario's env id when the plant
-    has that id's geometry and such a policy is shipped, else the 10 deg one."""
+    """The 1 ms policy ``ppo-1ms`` runs on ``sc``: ``sc.ppo_policy`` if set
+    (:func:`policy_name`); else the one of the scenario's env id when the plant has that id's
+    geometry and such a policy is shipped, else the 10 deg one."""
     from agents.policy import resolve_policy_dir
 
+    if sc.ppo_policy is not None:
+        return policy_name("ppo-1ms", sc.ppo_policy)
     if _matches_id(sc):
         try:
             resolve_policy_dir(PPO_1MS_PREFIX + sc.env_id)
@@ -172,11 +179,14 @@ def v1_twin(env_id: str) -> str:
 
 def from_scratch_policy_for(sc: Scenario, variant: str = "plain") -> str:
     """The from-scratch policy of ``variant`` (``plain`` = PPO, ``sac``, ``tqc``,
-    ``recurrentppo``) for ``sc``: the one trained on the -v1 twin of the scenario's id when the
-    plant has that id's geometry and such a policy is shipped, else the ``WedgeClutchRandom-v1``
-    one (trained over 6-10 deg and mu_c 0.10-0.14). ValueError if neither is shipped."""
+    ``recurrentppo``) for ``sc``: ``sc.ppo_policy`` if set (:func:`policy_name`); else the one
+    trained on the -v1 twin of the scenario's id when the plant has that id's geometry and such
+    a policy is shipped, else the ``WedgeClutchRandom-v1`` one (trained over 6-10 deg and mu_c
+    0.10-0.14). ValueError if neither is shipped."""
     from agents import shipped_policies
 
+    if sc.ppo_policy is not None:
+        return policy_name(variant, sc.ppo_policy)
     have = shipped_policies(variant)
     own = v1_twin(sc.env_id)
     if _matches_id(sc) and own in have:
@@ -186,52 +196,66 @@ def from_scratch_policy_for(sc: Scenario, variant: str = "plain") -> str:
     raise ValueError(f"no shipped {variant} policy for {sc.name} ({own} or the Random one)")
 
 
-def _from_scratch(variant: str):
-    """A from-scratch policy of a -v1 id (10 ms decisions on the feature observation) on the
-    scenario's 1 ms sensors env, through :class:`wedge_env.decision.DecisionAdapter` (the task
-    core's own features, so it sees exactly what it saw in training)."""
+def policy_name(variant: str, given: str) -> str:
+    """The policy ``given`` (``evaluate --policy``) names for a controller of ``variant``: a
+    shipped ``"<variant>/<env-id>"`` (any variant: ``sac/WedgeClutch-v1``,
+    ``residual/WedgeClutch-v0``) or a policy folder / ``policy.json`` path as it is; a bare env
+    id is the controller's own variant's (``WedgeClutch-v0`` for ``ppo-residual``:
+    ``residual/WedgeClutch-v0``)."""
+    given = str(given)
+    if "/" in given or Path(given).exists():
+        return given
+    return f"{variant}/{given}"
+
+
+def fit_policy(ctrl: Any, env: gym.Env) -> Controller:
+    """A loaded policy as a controller of ``env``: a decision-level policy (trained on the
+    feature observation of a -v1 id) through :class:`wedge_env.decision.DecisionAdapter` at its
+    own decision period on a 1 ms sensors env; any other as it is. ``ValueError`` naming the
+    policy and the env if they do not fit (:func:`wedge_env.rollout.check_fits`)."""
+    from wedge_env.decision import DecisionAdapter
+    from wedge_env.rollout import check_fits
+
+    cfg = ctrl.spec.training_config()
+    out = ctrl
+    if cfg is not None and cfg.observation == "features":
+        out = DecisionAdapter(ctrl, cfg.decision_steps, cfg.control_dt, cfg.episode_seconds)
+    try:
+        check_fits(env, out)
+    except ValueError as exc:
+        trained = f"trained on {ctrl.env_id}"
+        if cfg is not None:
+            trained += f": {cfg.observation} observation, {cfg.decision_steps} plant step(s)"
+        raise ValueError(f"policy {ctrl.name} ({trained}) does not fit: {exc}") from None
+    return out
+
+
+def _rl(variant: str, policy_of: Callable[[Scenario], str], prior_only: bool = False):
+    """The factory of an RL controller: the policy ``policy_of(scenario)`` (the scenario's
+    ``ppo_policy`` if set, else the automatic choice), fitted to the env (:func:`fit_policy`);
+    with ``prior_only`` its physics prior alone. The controller's ``policy_name`` names the
+    policy."""
 
     def factory(b: Build) -> Controller:
         try:
             import agents
         except ImportError as exc:
             raise Unavailable(f"agents package not importable ({exc})") from exc
-        from wedge_env.decision import DecisionAdapter
-
         try:
-            name = from_scratch_policy_for(b.scenario, variant)
+            name = policy_of(b.scenario)
             ctrl = agents.load_policy(name)
         except (FileNotFoundError, KeyError, ValueError, OSError) as exc:
-            raise Unavailable(f"no usable shipped {variant} policy ({exc})") from exc
-        return DecisionAdapter.for_env(ctrl, ctrl.env_id)
-
-    return factory
-
-
-def _policy(policy_of: Callable[[Scenario], str], prior_only: bool = False):
-    def factory(b: Build) -> Controller:
+            raise Unavailable(f"no usable {variant} policy ({exc})") from exc
         try:
-            import agents
-        except ImportError as exc:
-            raise Unavailable(f"agents package not importable ({exc})") from exc
-        name = policy_of(b.scenario)
-        try:
-            ctrl = agents.load_policy(name)
-        except (FileNotFoundError, KeyError, ValueError, OSError) as exc:
-            raise Unavailable(f"no usable shipped PPO policy {name} ({exc})") from exc
-        need = getattr(getattr(ctrl, "spec", None), "obs_dim", None)
-        have = b.env.observation_space.shape[0]
-        if need is not None and need != have:
-            raise Unavailable(
-                f"PPO policy {name} expects {need} observations, the env gives {have}"
-            )
-        if prior_only:
-            try:
-                return PriorOnly(ctrl)
-            except ValueError as exc:
-                raise Unavailable(str(exc)) from exc
-        return ctrl
+            out = fit_policy(ctrl, b.env)
+            if prior_only:
+                out = PriorOnly(ctrl)
+        except ValueError as exc:
+            raise Unavailable(str(exc)) from exc
+        out.policy_name = ctrl.name
+        return out
 
+    factory.variant = variant
     return factory
 
 
@@ -251,6 +275,12 @@ class ControllerSpec:
             raise ValueError(f"observes must be one of {OBSERVES}, got {self.observes!r}")
         if self.knows not in KNOWS:
             raise ValueError(f"knows must be one of {KNOWS}, got {self.knows!r}")
+
+    @property
+    def variant(self) -> str | None:
+        """The policy variant of an RL controller (``agents.policy.VARIANTS``: what a bare env
+        id of ``evaluate --policy`` means), else None (the controller takes no policy)."""
+        return getattr(self.factory, "variant", None)
 
     @property
     def oracle(self) -> bool:
@@ -293,7 +323,7 @@ def _specs() -> dict[str, ControllerSpec]:
         ),
         ControllerSpec(
             "ppo",
-            _from_scratch("plain"),
+            _rl("plain", partial(from_scratch_policy_for, variant="plain")),
             s,
             n,
             "PPO from scratch (no prior, no feedforward, no plant-derived gain), trained on the "
@@ -302,28 +332,28 @@ def _specs() -> dict[str, ControllerSpec]:
         ),
         ControllerSpec(
             "sac",
-            _from_scratch("sac"),
+            _rl("sac", partial(from_scratch_policy_for, variant="sac")),
             s,
             n,
             "SAC from scratch on the -v1 design (as ppo; where a policy is shipped)",
         ),
         ControllerSpec(
             "tqc",
-            _from_scratch("tqc"),
+            _rl("tqc", partial(from_scratch_policy_for, variant="tqc")),
             s,
             n,
             "TQC from scratch on the -v1 design (as ppo; where a policy is shipped)",
         ),
         ControllerSpec(
             "recurrentppo",
-            _from_scratch("recurrentppo"),
+            _rl("recurrentppo", partial(from_scratch_policy_for, variant="recurrentppo")),
             s,
             n,
             "RecurrentPPO (LSTM) from scratch on the -v1 design (as ppo; where shipped)",
         ),
         ControllerSpec(
             "ppo-1ms",
-            _policy(plain_policy_for),
+            _rl("ppo-1ms", plain_policy_for),
             s,
             n,
             "PPO from scratch on the raw 1 ms observation and reward of the v0 env (the earlier "
@@ -332,7 +362,7 @@ def _specs() -> dict[str, ControllerSpec]:
         ),
         ControllerSpec(
             "ppo-residual",
-            _policy(residual_policy_for),
+            _rl("residual", residual_policy_for),
             s,
             n,
             "residual PPO on a physics prior: the shipped policy of the scenario's id where the "
@@ -340,7 +370,7 @@ def _specs() -> dict[str, ControllerSpec]:
         ),
         ControllerSpec(
             "prior",
-            _policy(residual_policy_for, prior_only=True),
+            _rl("residual", residual_policy_for, prior_only=True),
             s,
             n,
             "the physics prior of the ppo-residual policy alone (its learned residual set to 0)",
@@ -407,8 +437,9 @@ def make_controller(
     information contract (``observes``, ``knows``).
 
     ``model``: fields of the nominal model that differ from the plant's (friction mismatch);
-    ``policy``: the residual policy of ``ppo-residual``/``prior`` (a shipped env id or a policy
-    folder). Raises :class:`Unavailable` when the controller cannot run here, ``ValueError``
+    ``policy``: the policy of an RL controller (:func:`policy_name`: a shipped
+    ``"<variant>/<env-id>"``, a bare env id of the controller's variant, or a policy folder).
+    Raises :class:`Unavailable` when the controller cannot run here, ``ValueError``
     for an unknown name.
     """
     spec_of(name)

@@ -23,9 +23,11 @@ class Scenario:
     ``model``: ``None`` = the nominal model is the plant as ``env_id`` and ``env_kwargs`` set it
     (known geometry and friction), with randomised fields at the centre of their ranges; a dict
     = that model with these fields replaced (model mismatch; ``mu_s`` is raised to ``mu_c`` if
-    needed). Controllers that know the true parameters ignore it. ``ppo_policy``: the residual
-    policy of ``ppo-residual``/``prior`` (a shipped env id or a policy directory); ``None`` =
-    automatic (:func:`experiments.controllers.residual_policy_for`).
+    needed). Controllers that know the true parameters ignore it. ``ppo_policy``: the policy of
+    every RL controller (``evaluate --policy``: a shipped ``"<variant>/<env-id>"``, a bare env
+    id of the controller's own variant, or a policy folder;
+    :func:`experiments.controllers.policy_name`); ``None`` = each controller's automatic choice
+    (:func:`experiments.controllers.residual_policy_for` and its siblings).
     """
 
     name: str
@@ -181,6 +183,7 @@ def grid_params(alpha_deg: float, mu_c: float) -> WedgeClutchParams:
 
 def grid_scenario(alpha_deg: float, mu_c: float) -> Scenario:
     """A success-map cell: the plant at ``(alpha_deg, mu_c)``, known to model-based controllers;
-    ``ppo`` uses the randomised-scenario policy (the one trained over the angle range)."""
+    the RL controllers use their randomised-scenario policies (the ones trained over the angle
+    range: the automatic choice for a plant whose angle is set)."""
     kwargs = _grid_kwargs(alpha_deg, mu_c)
-    return Scenario(f"map:{alpha_deg:g},{mu_c:g}", "WedgeClutch-v0", kwargs, None, RANDOM_POLICY)
+    return Scenario(f"map:{alpha_deg:g},{mu_c:g}", "WedgeClutch-v0", kwargs, None, None)

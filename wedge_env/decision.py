@@ -50,11 +50,15 @@ class DecisionAdapter:
         control_dt: the plant step [s] (the env's).
         episode_seconds: the episode length [s] (the time feature is ``t / episode_seconds``).
 
-    ``last_features`` holds the features of the last decision.
+    ``last_features`` holds the features of the last decision. It runs on a 1 ms sensors env
+    only (``env_observation_shape``, ``env_decision_steps``: :func:`wedge_env.rollout.check_fits`);
+    ``name`` names the policy (its own ``name`` if it has one).
     """
 
     observes = "sensors"
     knows = "nominal"
+    env_observation_shape = (len(SENSOR_OBS),)
+    env_decision_steps = 1
 
     def __init__(
         self,
@@ -66,6 +70,7 @@ class DecisionAdapter:
         if not (callable(policy) or hasattr(policy, "act")):
             raise ValueError(f"policy must be callable or have act(), got {policy!r}")
         self.policy = policy
+        self.name = f"DecisionAdapter({getattr(policy, 'name', None) or type(policy).__name__})"
         self.config = make_config(
             observation="features",
             decision_steps=decision_steps,

@@ -23,6 +23,11 @@ current ``"current"`` (also in the observation), the episode flags ``"terminatio
 info dict that raises a ``KeyError`` naming the field and the contract for anything else. A
 controller that declares nothing is treated as the strictest contract, ``sensors`` +
 ``nominal``.
+
+**Interface.** A controller made for one kind of env (a policy: its training env's observation
+and decision period) may declare ``env_observation_shape`` (the observation shape it reads) and
+``env_decision_steps`` (plant steps per env step it was made for); :func:`check_fits` refuses an
+env that differs, before the first step, naming both (``name``, if the controller has one).
 """
 
 from __future__ import annotations
@@ -135,6 +140,34 @@ def restrict(info: Mapping[str, Any], controller: Any) -> InfoView:
     return InfoView(info, *contract_of(controller))
 
 
+def _env_interface(env) -> tuple[tuple[int, ...], int]:
+    """(observation shape, plant steps per env step) of ``env``."""
+    config = getattr(env.unwrapped, "config", None)
+    return tuple(env.observation_space.shape), int(getattr(config, "decision_steps", 1))
+
+
+def check_fits(env, controller: Any) -> None:
+    """``ValueError`` naming the controller and the env (one line) if ``controller`` declares
+    an ``env_observation_shape`` or ``env_decision_steps`` (module docstring) that ``env`` does
+    not have."""
+    want_shape = getattr(controller, "env_observation_shape", None)
+    want_steps = getattr(controller, "env_decision_steps", None)
+    if want_shape is None and want_steps is None:
+        return
+    shape, steps = _env_interface(env)
+    want_shape = shape if want_shape is None else tuple(want_shape)
+    want_steps = steps if want_steps is None else int(want_steps)
+    if (want_shape, want_steps) == (shape, steps):
+        return
+    name = getattr(controller, "name", None) or type(controller).__name__
+    spec = getattr(env, "spec", None)
+    env_name = spec.id if spec is not None else type(env.unwrapped).__name__
+    raise ValueError(
+        f"{name} needs observation {want_shape} at {want_steps} plant step(s) per env step; "
+        f"env {env_name} gives observation {shape} at {steps} plant step(s) per env step"
+    )
+
+
 @runtime_checkable
 class Controller(Protocol):
     """What the benchmark needs of a controller (plus, optionally, the contract attributes
@@ -175,8 +208,10 @@ def run_episode(env, controller: Controller, seed: int | None = None) -> Episode
     ``act`` gets the observation and the info restricted to the controller's contract
     (:func:`restrict`); reading a field outside it raises ``KeyError``. The metrics are those
     of docs/task.md at the plant step (1 ms): from the plant samples of the info
-    (``"plant_t"``, ``"plant_F_n"``, ``"plant_current"``) when the env has them."""
+    (``"plant_t"``, ``"plant_F_n"``, ``"plant_current"``) when the env has them. A controller
+    that does not fit the env (:func:`check_fits`) raises ``ValueError`` before the reset."""
     contract = contract_of(controller)
+    check_fits(env, controller)
     obs, info = env.reset(seed=seed)
     controller.reset(seed)
     base = env.unwrapped
