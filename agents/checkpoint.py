@@ -17,6 +17,7 @@ weights are loaded into it, so a checkpoint must match its run's architecture.
 
 from __future__ import annotations
 
+import inspect
 import json
 import math
 import sys
@@ -187,9 +188,14 @@ def build_model(record: dict[str, Any], venv, seed: int = 0):
     algo = get_algo(record.get("algo", "ppo"))
     hp = record["hyperparams"]
     kw = algo_kwargs(algo, hp, record.get("algo_kwargs") or {})
+    cls = algo.load()
     if not algo.on_policy:
         kw["buffer_size"] = 1  # a loaded model is not trained further from its buffer
-    return algo.load()(policy_name(algo, hp), venv, seed=seed, device="cpu", **kw)
+    else:  # nor from its rollouts: one mini-batch of the whole buffer of this (smaller) venv,
+        # which SB3 does not warn about as it does for a batch_size the buffer does not divide
+        n_steps = kw.get("n_steps", inspect.signature(cls).parameters["n_steps"].default)
+        kw["batch_size"] = int(n_steps) * venv.num_envs
+    return cls(policy_name(algo, hp), venv, seed=seed, device="cpu", **kw)
 
 
 def _eval_venv(record: dict[str, Any]):

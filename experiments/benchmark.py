@@ -59,7 +59,15 @@ from .controllers import (  # noqa: F401  (re-exported: the benchmark's public n
 from .executors import EXECUTORS, ExecutorUnavailable, execute, import_ray
 from .presets import PRESETS, BenchmarkConfig
 from .provenance import git_commit, package_versions
-from .report import _markdown, _skipped, aggregate, benchmark_tables, controller_rows, write_csv
+from .report import (
+    _markdown,
+    _skipped,
+    aggregate,
+    benchmark_tables,
+    controller_rows,
+    skip_line,
+    write_csv,
+)
 from .report import success_cells as _success_map
 from .run_folder import FolderInUse, RunFolder
 from .runner import Result, TaskResult, make_tasks, run_sweep  # noqa: F401
@@ -393,8 +401,12 @@ def main(argv: Sequence[str] | None = None, prog: str = "wedge-env benchmark") -
     except (FolderInUse, ExecutorUnavailable) as exc:
         return _fail(prog, str(exc))
     wall = time.perf_counter() - t0
-    for key, reason in res.meta["skipped"].items():
-        print(f"NOTE: skipped {key}: {reason}")
+    line = skip_line(
+        {k: v for k, v in res.notes.items() if not v.startswith(ERROR)},
+        str(res.out_dir / "benchmark.md"),
+    )
+    if line is not None:  # one line, however many cells lack a policy or package
+        print(line)
     for key, reason in res.meta["sensor_notes"].items():
         print(f"NOTE: sensor setting {key} {reason}")
     for key, reason in res.meta["errors"].items():

@@ -223,10 +223,8 @@ def fit_policy(ctrl: Any, env: gym.Env) -> Controller:
     try:
         check_fits(env, out)
     except ValueError as exc:
-        trained = f"trained on {ctrl.env_id}"
-        if cfg is not None:
-            trained += f": {cfg.observation} observation, {cfg.decision_steps} plant step(s)"
-        raise ValueError(f"policy {ctrl.name} ({trained}) does not fit: {exc}") from None
+        trained = "" if cfg is None else f" ({cfg.observation} observation)"
+        raise ValueError(f"policy {exc} (trained on {ctrl.env_id}{trained})") from None
     return out
 
 

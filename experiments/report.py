@@ -272,6 +272,23 @@ def _skipped(notes: dict[str, str]) -> dict[str, str]:
     return out
 
 
+def skip_line(notes: dict[str, str], where: str = "benchmark.md") -> str | None:
+    """One line for every skipped ``controller@scenario`` cell of ``notes`` (map cells counted):
+    how many, per controller, and the reason if they share one (else: see ``where``); None if
+    nothing was skipped."""
+    if not notes:
+        return None
+    per: dict[str, int] = {}
+    for key in notes:
+        ctrl = key.split("@", 1)[0]
+        per[ctrl] = per.get(ctrl, 0) + 1
+    reasons = set(notes.values())
+    why = reasons.pop() if len(reasons) == 1 else f"the reasons per cell are in {where}"
+    counts = ", ".join(f"{c} {n}" for c, n in per.items())
+    n = len(notes)
+    return f"NOTE: skipped {n} controller-scenario cell{'s' * (n != 1)} ({counts}): {why}"
+
+
 def _markdown(cfg, agg, summary, skipped, meta) -> str:
     seeds = meta["seeds"]
     lines = [

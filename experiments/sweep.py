@@ -242,11 +242,11 @@ def build_parser(prog: str = "wedge-env sweep") -> argparse.ArgumentParser:
 
 def _check(args: argparse.Namespace) -> None:
     import wedge_env
+    from agents.train import check_requirements
 
-    if args.env not in wedge_env.SCENARIOS:
-        raise ValueError(
-            f"--env: not a wedge-env id {args.env!r}; choose from {list(wedge_env.SCENARIOS)}"
-        )
+    ids = [*wedge_env.SCENARIOS, *wedge_env.SCENARIOS_V1]
+    if args.env not in ids:
+        raise ValueError(f"--env: not a wedge-env id {args.env!r}; choose from {ids}")
     try:
         args.seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
     except ValueError:
@@ -267,6 +267,7 @@ def _check(args: argparse.Namespace) -> None:
     busy = out.is_dir() and any(out.iterdir())
     if busy and not (args.overwrite or args.resume):
         raise ValueError(f"--out {out} is not empty; pass --overwrite or --resume")
+    check_requirements()  # the rl extra: 'pip install "wedge-env[rl]"', before --out is made
 
 
 def main(argv: Sequence[str] | None = None, prog: str = "wedge-env sweep") -> int:
@@ -281,7 +282,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "wedge-env sweep") -> in
         if executor == "ray":
             import_ray()
     except (ValueError, ExecutorUnavailable) as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
+        print(f"{prog}: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     out = Path(args.out)
     if args.overwrite:

@@ -236,3 +236,23 @@ def test_model_round_trip_predict_equal_after_reload(tiny_run, tmp_path):
         model.policy.state_dict().items(), again.policy.state_dict().values(), strict=True
     ):
         assert torch.equal(a, b), k
+
+
+@pytest.mark.parametrize("algo", ["ppo", "recurrentppo"])
+def test_a_loaded_model_is_built_without_the_mini_batch_warning(algo):
+    """Issue 23: the model a checkpoint is loaded into (one env) does not warn about a
+    batch_size its training's n_steps * n_envs divided (train and sweep ended with it)."""
+    import warnings
+
+    from agents.checkpoint import build_model
+    from agents.envs import make_base_vec
+
+    if algo == "recurrentppo":
+        pytest.importorskip("sb3_contrib")
+    record = {"algo": algo, "hyperparams": {"n_steps": 64, "batch_size": 512, "n_envs": 8}}
+    venv = make_base_vec("WedgeClutch-v1", 1, 0, {}, "dummy")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # any warning fails the build
+        model = build_model(record, venv)
+    assert model.n_steps == 64 and model.batch_size == 64
+    venv.close()

@@ -182,10 +182,31 @@ def test_unavailable_controller_is_noted(monkeypatch, capsys, tmp_path):
     )
     assert code == 0
     out = capsys.readouterr().out
-    assert "NOTE: skipped ghost" in out and "package xyz not installed" in out
+    assert "NOTE: skipped 1 controller-scenario cell (ghost 1): package xyz not installed" in out
     rows = list(csv.DictReader((tmp_path / "benchmark.csv").open()))
     assert {r["controller"] for r in rows} == {"feedforward"}
     assert "ghost" in (tmp_path / "benchmark.md").read_text()
+
+
+def test_skipped_cells_are_one_line_however_many(monkeypatch, capsys, tmp_path):
+    """Issue 23: one NOTE line, not one per (controller, scenario) cell without a policy."""
+
+    def missing(build):
+        raise bm.Unavailable(f"no policy for {build.scenario.name}")  # a reason per cell
+
+    for name in ("ghost", "wraith"):
+        spec = bm.ControllerSpec(name, missing, "sensors", "nominal", "test")
+        monkeypatch.setitem(bm.CONTROLLERS, name, spec)
+    argv = ["--tiny", "--executor", "serial", "--controllers", "ghost,wraith,feedforward"]
+    argv += ["--scenarios", "alpha=10,alpha=6.5", "--map-seeds", "0", "--no-plots"]
+    assert bm.main([*argv, "--no-progress", "--out", str(tmp_path)]) == 0
+    notes = [line for line in capsys.readouterr().out.splitlines() if line.startswith("NOTE")]
+    assert notes == [
+        "NOTE: skipped 4 controller-scenario cells (ghost 2, wraith 2): the reasons per cell "
+        f"are in {tmp_path / 'benchmark.md'}"
+    ]
+    md = (tmp_path / "benchmark.md").read_text()
+    assert "no policy for alpha=6.5" in md and "no policy for alpha=10" in md
 
 
 def test_aggregate_mean_and_spread():

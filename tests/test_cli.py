@@ -6,13 +6,14 @@ import csv
 import importlib.util
 import json
 import math
+import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
-from experiments.cli import main
+from experiments.cli import build_parser, main
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -168,6 +169,37 @@ BAD_ARGUMENTS = [
     (["train"], "--env"),
     (["train", "--env", "WedgeClutch-v0", "--out", "{tmp}/r", "--algo", "nope"], "--algo"),
     (["train", "--env", "WedgeClutch-v0", "--out", "{tmp}/r", "--seed", "x"], "--seed"),
+    # issue 23: --policy for every RL controller, any id, a policy that does not fit is refused
+    (["evaluate", "--controller", "pi", "--policy", "WedgeClutch-v1"], "pi takes no policy"),
+    (["evaluate", "--controller", "ppo-residual", "--policy", "NoSuch-v0"], "residual/NoSuch-v0"),
+    (["evaluate", "--controller", "sac", "--policy", "sac/NoSuch-v1"], "sac/NoSuch-v1"),
+    (["evaluate", "--controller", "ppo", "--policy", "{tmp}/v1sensors"], "v1sensors"),
+    (
+        [
+            "evaluate",
+            "--controller",
+            "ppo",
+            "--env",
+            "WedgeClutch-v1",
+            "--env-kwarg",
+            "observation=sensors",
+        ],
+        "--env-kwarg observation",
+    ),
+    (
+        [
+            "evaluate",
+            "--controller",
+            "pi",
+            "--env",
+            "WedgeClutch-v1",
+            "--env-kwarg",
+            "decision_steps=5",
+        ],
+        "--env-kwarg decision_steps",
+    ),
+    (["evaluate", "--controller", "tqc", "--env", "WedgeClutch-v1"], "no usable tqc policy"),
+    (["sweep", "--env", "CartPole-v1", "--out", "{tmp}/s"], "WedgeClutchRandom-v1"),
 ]
 #: train arguments that are checked once the rl extra is importable
 BAD_TRAIN_ARGUMENTS = [
@@ -203,6 +235,7 @@ def _one_line_error(argv, tmp_path, capsys):
     (tmp_path / "file.txt").write_text("x")
     (tmp_path / "full").mkdir()
     (tmp_path / "full" / "notes.txt").write_text("mine")
+    _v1_sensors_policy(tmp_path / "v1sensors")
     argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
     try:
         code = main(argv)
@@ -330,3 +363,201 @@ def test_train_subcommand_runs_a_tiny_training(tmp_path):
     assert "trained WedgeClutch-v0" in res.stdout
     assert (tmp_path / "final" / "policy.pt").exists()
     assert json.loads((tmp_path / "run.json").read_text())["status"] == "complete"
+
+
+# --------------------------------------------------------------------------- issue 23
+def _v1_sensors_policy(folder: Path) -> Path:
+    """A policy that fits no 1 ms env: the 9-entry sensor observation at 10 ms decisions (the
+    1 ms ppo-1ms policy, relabelled as trained on WedgeClutch-v1 with observation="sensors")."""
+    from agents.policy import POLICY_ROOT
+
+    shutil.copytree(POLICY_ROOT / "ppo-1ms" / "WedgeClutch-v0", folder)
+    meta = json.loads((folder / "policy.json").read_text())
+    meta.update(env_id="WedgeClutch-v1", env_kwargs={"observation": "sensors"})
+    (folder / "policy.json").write_text(json.dumps(meta))
+    return folder
+
+
+def _expected_rmse(policy: str, env_id: str, seed: int) -> float:
+    """The policy's RMSE on ``env_id`` run by hand: a -v1 design policy on a -v1 id as it is,
+    on a 1 ms id through the DecisionAdapter; a 1 ms policy as it is."""
+    import gymnasium as gym
+
+    from agents import load_policy
+    from wedge_env.decision import DecisionAdapter
+    from wedge_env.rollout import run_episode
+
+    ctrl = load_policy(policy)
+    v1_policy = ctrl.spec.obs_dim == 13
+    if v1_policy and env_id.endswith("-v0"):
+        ctrl = DecisionAdapter.for_env(ctrl, ctrl.env_id)
+    env = gym.make(env_id)
+    try:
+        return run_episode(env, ctrl, seed).metrics.rmse_pct
+    finally:
+        env.close()
+
+
+#: (controller, --env, --policy or None, the policy that must run)
+POLICY_CASES = [
+    ("ppo", "WedgeClutch-v0", "plain/WedgeClutchRandom-v1", "plain/WedgeClutchRandom-v1"),
+    ("ppo", "WedgeClutch-v0", "WedgeClutchUnstable-v1", "plain/WedgeClutchUnstable-v1"),
+    ("ppo", "WedgeClutch-v1", "sac/WedgeClutch-v1", "sac/WedgeClutch-v1"),
+    ("ppo", "WedgeClutchUnstable-v1", None, "plain/WedgeClutchUnstable-v1"),
+    ("sac", "WedgeClutch-v1", "WedgeClutch-v1", "sac/WedgeClutch-v1"),
+    ("recurrentppo", "WedgeClutch-v1", None, "recurrentppo/WedgeClutch-v1"),
+    (
+        "ppo-1ms",
+        "WedgeClutch-v0",
+        "ppo-1ms/WedgeClutchUnstable-v0",
+        "ppo-1ms/WedgeClutchUnstable-v0",
+    ),
+    ("ppo-residual", "WedgeClutch-v0", "WedgeClutchUnstable-v0", "residual/WedgeClutchUnstable-v0"),
+    (
+        "ppo-residual",
+        "WedgeClutch-v0",
+        "residual/WedgeClutchUnstable-v0",
+        "residual/WedgeClutchUnstable-v0",
+    ),
+    (
+        "ppo-residual",
+        "WedgeClutch-v0",
+        "{root}/residual/WedgeClutchUnstable-v0",
+        "residual/WedgeClutchUnstable-v0",
+    ),
+]
+
+
+@pytest.mark.parametrize(("controller", "env_id", "policy", "used"), POLICY_CASES)
+def test_evaluate_runs_the_policy_it_is_given_and_names_it(
+    controller, env_id, policy, used, tmp_path, capsys
+):
+    from agents.policy import POLICY_ROOT
+
+    path = tmp_path / "ev.csv"
+    argv = ["evaluate", "--controller", controller, "--env", env_id, "--seeds", "1"]
+    if policy is not None:
+        argv += ["--policy", policy.replace("{root}", str(POLICY_ROOT))]
+    assert main([*argv, "--csv", str(path)]) == 0
+    header = capsys.readouterr().out.splitlines()[0]
+    assert header.startswith(f"{controller} (policy {used}) on {env_id}"), header
+    (row,) = list(csv.DictReader(path.open()))
+    assert float(row["rmse_pct"]) == pytest.approx(_expected_rmse(used, env_id, 4_000_000))
+
+
+#: every registered id with a model-based and an RL controller, and every controller on a -v1 id
+ANY_ON_ANY = [
+    (c, e) for e in ("WedgeClutchNearCritical-v1", "WedgeClutchRandom-v1") for c in ("pi", "ppo")
+] + [
+    (c, "WedgeClutch-v1")
+    for c in (
+        "feedforward",
+        "pi",
+        "gs-pi",
+        "mpc",
+        "ppo",
+        "sac",
+        "recurrentppo",
+        "ppo-1ms",
+        "ppo-residual",
+        "prior",
+        "mpc-oracle",
+        "pi-oracle",
+    )
+]
+
+
+@pytest.mark.parametrize(("controller", "env_id"), ANY_ON_ANY)
+def test_evaluate_runs_any_controller_on_a_v1_id(controller, env_id, tmp_path, capsys):
+    if controller.startswith("mpc"):
+        pytest.importorskip("casadi")
+    path = tmp_path / "ev.csv"
+    argv = ["evaluate", "--controller", controller, "--env", env_id, "--seeds", "1"]
+    assert main([*argv, "--csv", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert f"on {env_id} (its 1 ms sensors plant: {env_id.replace('-v1', '-v0')}" in out
+    (row,) = list(csv.DictReader(path.open()))
+    assert math.isfinite(float(row["rmse_pct"]))
+    used = out.split("(policy ", 1)[1].split(")")[0] if "(policy " in out else None
+    if used is not None and "-v1" in used:  # a -v1 policy: exactly its episode on the id itself
+        import gymnasium as gym
+
+        from agents import load_policy
+        from wedge_env.rollout import run_episode
+
+        with gym.make(env_id) as env:
+            want = run_episode(env, load_policy(used), 4_000_000).metrics.rmse_pct
+        assert float(row["rmse_pct"]) == pytest.approx(want)
+
+
+def test_evaluate_refuses_a_policy_that_does_not_fit_naming_both(tmp_path, capsys):
+    folder = tmp_path / "v1sensors"  # made by _one_line_error
+    code, err, out = _one_line_error(
+        ["evaluate", "--controller", "ppo", "--policy", "{tmp}/v1sensors"], tmp_path, capsys
+    )
+    assert code == 2 and len(err) == 1, err
+    assert str(folder) in err[0] and "WedgeClutch-v1" in err[0] and "WedgeClutch-v0" in err[0]
+    assert "10 plant step(s)" in err[0] and "| seed |" not in out
+
+
+def test_run_episode_refuses_a_v1_policy_on_a_v0_env_naming_both():
+    import gymnasium as gym
+
+    from agents import load_policy
+    from wedge_env.rollout import run_episode
+
+    env = gym.make("WedgeClutch-v0")
+    with pytest.raises(ValueError, match=r"plain/WedgeClutch-v1 needs observation \(13,\)") as e:
+        run_episode(env, load_policy("plain/WedgeClutch-v1"), seed=0)
+    assert "env WedgeClutch-v0 gives observation (9,)" in str(e.value)
+    assert env.unwrapped.episode is None  # refused before the reset, let alone a step
+    env.close()
+
+
+def test_evaluate_help_lists_every_controller_of_the_registry():
+    from experiments.controllers import CONTROLLERS
+
+    sub = next(a for a in build_parser()._subparsers._group_actions if a.dest == "command")
+    action = next(a for a in sub.choices["evaluate"]._actions if "--controller" in a.option_strings)
+    assert all(name in action.help.split(": ", 1)[1] for name in CONTROLLERS), action.help
+    assert len(CONTROLLERS) >= 13
+
+
+def _without(modules: tuple[str, ...], argv: list[str]) -> subprocess.CompletedProcess:
+    """``main(argv)`` in a subprocess where ``modules`` cannot be imported."""
+    probe = (
+        "import sys\n"
+        f"for name in {modules!r}:\n"
+        "    sys.modules[name] = None\n"
+        "from experiments.cli import main\n"
+        f"sys.exit(main({argv!r}))\n"
+    )
+    return subprocess.run(
+        [sys.executable, "-c", probe], cwd=ROOT, capture_output=True, text=True, timeout=300
+    )
+
+
+def test_evaluate_mpc_without_casadi_names_the_install_command():
+    res = _without(("casadi",), ["evaluate", "--controller", "mpc", "--seeds", "1"])
+    assert res.returncode == 2, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and 'pip install "wedge-env[mpc]"' in lines[0], lines
+
+
+def test_sweep_without_the_rl_extra_fails_like_train(tmp_path):
+    out = tmp_path / "sweep"
+    argv = ["sweep", "--env", "WedgeClutch-v1", "--out", str(out), "--executor", "serial"]
+    res = _without(("yaml", "torch", "stable_baselines3"), argv)
+    assert res.returncode == 2, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and 'pip install "wedge-env[rl]"' in lines[0], lines
+    assert lines[0].startswith("wedge-env sweep: error:") and not out.exists()
+
+
+@pytest.mark.parametrize("env_id", sorted(__import__("wedge_env").SCENARIOS_V1))
+def test_sweep_accepts_every_registered_id(env_id, tmp_path):
+    from experiments import sweep
+
+    args = sweep.build_parser().parse_args(["--env", env_id, "--out", str(tmp_path / "s")])
+    sweep._check(args)  # raised "choose from [...-v0]" for the -v1 ids
+    assert {t.env_id for t in sweep.make_trials(args)} == {env_id}
