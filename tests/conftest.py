@@ -1,7 +1,8 @@
 """Shared pytest configuration: headless plotting; on CI, missing optional dependencies fail.
 
-Tests of the MPC, the agents and the property tests skip themselves (``pytest.importorskip``)
-when casadi, torch, stable-baselines3, PyYAML or hypothesis are not installed, so that a user
+Tests of the MPC, the agents, the Ray executor and the property tests skip themselves
+(``pytest.importorskip``) when casadi, torch, stable-baselines3, PyYAML, Ray or hypothesis are
+not installed, so that a user
 with only the core package can run the rest. With ``CI=true`` (as ``.ci/run`` runs) such a
 skip is an error instead: the session stops at the start if one of them is missing, and any
 skip for a module that could not be imported is reported as a failure.
@@ -16,8 +17,17 @@ import pytest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
-#: the optional dependencies the test suite needs on CI (extras ``mpc``, ``rl``, ``dev``)
-OPTIONAL = ("casadi", "torch", "stable_baselines3", "yaml", "hypothesis")
+#: the optional dependencies the test suite needs on CI (extras ``mpc``, ``rl``, ``dev``, ``ray``)
+OPTIONAL = (
+    "casadi",
+    "torch",
+    "stable_baselines3",
+    "sb3_contrib",
+    "yaml",
+    "hypothesis",
+    "rl_zoo3",
+    "ray",
+)
 
 
 def _ci() -> bool:
@@ -40,7 +50,7 @@ def pytest_sessionstart(session) -> None:
     if missing:
         raise pytest.UsageError(
             f"CI=true but optional test dependencies are missing: {', '.join(missing)} "
-            '(install them with pip install -e ".[all]")'
+            '(install them with pip install -e ".[all,ray]")'
         )
 
 

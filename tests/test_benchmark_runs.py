@@ -248,3 +248,24 @@ def test_tiny_preset_same_csv_serial_process_ray(tmp_path):
         bm.run_benchmark(cfg, tmp_path / name, executor=name, **kw)
         texts[name] = _no_timing(tmp_path / name / "benchmark.csv")
     assert texts["serial"] == texts["process"] == texts["ray"]
+
+
+def test_serial_process_and_ray_give_the_same_csv(tmp_path):
+    """Issue 23: the Ray executor runs in CI (``make test``; the ray extra is installed there and
+    tests/conftest.py requires it): a small run, map cells included, gives the same CSVs on the
+    three executors. The whole tiny preset on each is the slow test above."""
+    pytest.importorskip("ray")
+    cfg = replace(
+        bm.PRESETS["tiny"],
+        controllers=("feedforward", "pi", "ppo"),
+        map_controllers=("pi",),
+        plots=False,
+    )
+    texts = {}
+    for name, kw in (("serial", {}), ("process", {"workers": 2}), ("ray", {"workers": 2})):
+        res = bm.run_benchmark(cfg, tmp_path / name, executor=name, **kw)
+        assert res.meta["executor"] == name and res.meta["map_episodes"] == 2
+        texts[name] = _no_timing(tmp_path / name / "benchmark.csv")
+        texts[name] += (tmp_path / name / "success_map.csv").read_text()
+    assert texts["serial"] == texts["process"] == texts["ray"]
+    assert texts["serial"].count("\n") > 6  # 3 controllers x 2 scenarios, 2 map cells

@@ -65,3 +65,56 @@ def test_import_skips_fail_only_on_ci(tmp_path, ci):
     else:
         assert out.returncode == 0, out.stdout
         assert "1 passed" in last and "3 skipped" in last, last
+
+
+ROOT = Path(__file__).resolve().parents[1]
+#: the distribution of each module a test may skip on (``pytest.importorskip``)
+DISTRIBUTIONS = {
+    "casadi": "casadi",
+    "torch": "torch",
+    "stable_baselines3": "stable-baselines3",
+    "sb3_contrib": "sb3-contrib",
+    "yaml": "pyyaml",
+    "hypothesis": "hypothesis",
+    "rl_zoo3": "rl-zoo3",
+    "ray": "ray",
+}
+
+
+def _extra_packages(extras: set[str]) -> set[str]:
+    """The distribution names the extras install (``all`` and its nested extras expanded)."""
+    import re
+    import tomllib
+
+    table = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    opt = table["optional-dependencies"]
+    names, todo = set(), list(extras)
+    while todo:
+        for req in opt[todo.pop()]:
+            name = re.split(r"[\[=<>!~ ;]", req, maxsplit=1)[0].lower()
+            if name == "wedge-env":
+                todo += re.search(r"\[(.*)\]", req).group(1).split(",")
+            else:
+                names.add(name)
+    names |= {re.split(r"[\[=<>!~ ;]", r, maxsplit=1)[0].lower() for r in table["dependencies"]}
+    return names
+
+
+def test_ci_installs_and_requires_every_module_a_test_skips_on():
+    """Issue 23: the Ray test was skipped on CI (``[all]`` lacks ``[ray]``). Every third-party
+    module a test skips on is required by conftest on CI and installed by the Makefile."""
+    import re
+
+    from conftest import OPTIONAL
+
+    skipped = set()
+    for path in (ROOT / "tests").glob("*.py"):
+        skipped |= set(re.findall(r'importorskip\("([A-Za-z_0-9]+)', path.read_text()))
+    skipped -= {"agents", "mpc", "wedge_env", "experiments", "no_such_module_for_wedge_env_tests"}
+    skipped -= {"matplotlib"}  # a core dependency
+    assert "ray" in skipped and skipped <= set(OPTIONAL), sorted(skipped - set(OPTIONAL))
+    (line,) = re.findall(
+        r'pip install --quiet -e "\.\[([a-z,]+)\]"', (ROOT / "Makefile").read_text()
+    )
+    installed = _extra_packages(set(line.split(",")))
+    assert {DISTRIBUTIONS[m] for m in OPTIONAL} <= installed, sorted(installed)
