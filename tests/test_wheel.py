@@ -1,5 +1,6 @@
 """The wheel is complete: built from the sources, installed in a fresh venv outside the repository,
-it loads every shipped policy (the repository is not on ``sys.path`` there)."""
+it loads every shipped policy (the repository is not on ``sys.path`` there); installed with its
+``[all,ray]`` extras, the console script works as a user calls it (issue 23)."""
 
 from __future__ import annotations
 
@@ -42,17 +43,27 @@ print(json.dumps({
 """
 
 
-@pytest.mark.slow
-def test_wheel_installs_outside_the_repo_with_every_shipped_policy(tmp_path):
-    # no PYTHONPATH: pip would take the repository's metadata for an installed wedge-env
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    src = tmp_path / "src"
+#: no PYTHONPATH: pip would take the repository's metadata for an installed wedge-env
+ENV = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+PIP = [sys.executable, "-m", "pip"]
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory) -> Path:
+    """The wheel built from a copy of the sources."""
+    tmp = tmp_path_factory.mktemp("wheel")
+    src = tmp / "src"
     shutil.copytree(ROOT, src, ignore=SKIP)
-    wheels = tmp_path / "wheels"
-    pip = [sys.executable, "-m", "pip"]
-    build = [*pip, "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(wheels), str(src)]
-    subprocess.run(build, check=True, cwd=tmp_path, capture_output=True, timeout=600, env=env)
-    (wheel,) = wheels.glob("wedge_env-*.whl")
+    wheels = tmp / "wheels"
+    build = [*PIP, "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(wheels), str(src)]
+    subprocess.run(build, check=True, cwd=tmp, capture_output=True, timeout=600, env=ENV)
+    (path,) = wheels.glob("wedge_env-*.whl")
+    return path
+
+
+@pytest.mark.slow
+def test_wheel_installs_outside_the_repo_with_every_shipped_policy(tmp_path, wheel):
+    env, pip = ENV, PIP
     with zipfile.ZipFile(wheel) as zf:
         names = zf.namelist()
     assert any(n.endswith("dist-info/licenses/LICENSE") for n in names)
@@ -94,3 +105,120 @@ def test_wheel_installs_outside_the_repo_with_every_shipped_policy(tmp_path):
     n_shipped = len([p for p in shipped if p.endswith("policy.json")])
     assert len(info["loaded"]) == n_shipped and "ppo-1ms/WedgeClutch-v0" in info["loaded"]
     assert "plain/WedgeClutchUnstable-v1" in info["loaded"]
+
+
+def _user(venv: Path, tmp_path: Path, *argv: str, timeout: float = 600):
+    """``wedge-env argv`` of the venv, run from a folder outside the repository."""
+    return subprocess.run(
+        [str(venv / "bin" / "wedge-env"), *argv],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env={**ENV, "MPLBACKEND": "Agg"},
+    )
+
+
+@pytest.mark.slow
+def test_wheel_with_all_extras_works_as_users_call_it(tmp_path, wheel):
+    """Issue 23 items 2-4 from the installed wheel (``pip install "wedge-env[all,ray]"`` in a
+    fresh venv, the dependencies installed by pip, not borrowed): ``evaluate --policy`` on a -v1
+    id, a policy that does not fit refused in one line, ``run_episode`` refusing a -v1 policy on
+    a -v0 env, and a sweep on a -v1 id with the Ray executor that ends without SB3's warning.
+    About 3-5 min, most of it pip installing torch and ray from its cache."""
+    venv = tmp_path / "venv"
+    subprocess.run([sys._base_executable, "-m", "venv", "--without-pip", str(venv)], check=True)
+    py = venv / "bin" / "python"
+    install = [*PIP, "--python", str(py), "install", "-q", f"{wheel}[all,ray]"]
+    res = subprocess.run(
+        install, cwd=tmp_path, capture_output=True, text=True, timeout=1800, env=ENV
+    )
+    assert res.returncode == 0, res.stderr[-3000:]
+
+    # 2 + 3: a SAC policy under --controller ppo on a -v1 id, named in the output
+    res = _user(
+        venv,
+        tmp_path,
+        "evaluate",
+        "--env",
+        "WedgeClutch-v1",
+        "--controller",
+        "ppo",
+        "--policy",
+        "sac/WedgeClutch-v1",
+        "--seeds",
+        "2",
+    )
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert res.stdout.startswith("ppo (policy sac/WedgeClutch-v1) on WedgeClutch-v1"), res.stdout
+    assert "success 100%" in res.stdout
+    # 2: a bare id is the residual controller's own variant
+    res = _user(
+        venv,
+        tmp_path,
+        "evaluate",
+        "--env",
+        "WedgeClutchUnstable-v1",
+        "--controller",
+        "ppo-residual",
+        "--policy",
+        "WedgeClutchUnstable-v0",
+        "--seeds",
+        "1",
+    )
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert "(policy residual/WedgeClutchUnstable-v0)" in res.stdout
+    # 3: a mismatch refused before the first step, one line naming both
+    res = _user(
+        venv,
+        tmp_path,
+        "evaluate",
+        "--env",
+        "WedgeClutch-v1",
+        "--controller",
+        "pi",
+        "--env-kwarg",
+        "observation=sensors",
+    )
+    assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
+    probe = (
+        "import gymnasium as gym, wedge_env\n"
+        "from agents import load_policy\n"
+        "from wedge_env.rollout import run_episode\n"
+        "try:\n"
+        "    run_episode(gym.make('WedgeClutch-v0'), load_policy('plain/WedgeClutch-v1'), 0)\n"
+        "except ValueError as exc:\n"
+        "    print(exc)\n"
+    )
+    res = subprocess.run(
+        [str(py), "-c", probe], cwd=tmp_path, capture_output=True, text=True, timeout=300, env=ENV
+    )
+    assert "plain/WedgeClutch-v1 needs observation (13,)" in res.stdout, res.stderr[-3000:]
+    assert "env WedgeClutch-v0 gives observation (9,)" in res.stdout
+
+    # 4: a short sweep on a -v1 id on Ray
+    out = tmp_path / "sweep"
+    res = _user(
+        venv,
+        tmp_path,
+        "sweep",
+        "--env",
+        "WedgeClutch-v1",
+        "--seeds",
+        "0",
+        "--timesteps",
+        "2048",
+        "--eval-episodes",
+        "1",
+        "--executor",
+        "ray",
+        "--workers",
+        "1",
+        "--no-progress",
+        "--out",
+        str(out),
+        timeout=900,
+    )
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert "1 trials (1 run now, ray)" in res.stdout and (out / "sweep.csv").is_file()
+    assert "mini-batch" not in res.stderr, res.stderr[-3000:]
