@@ -27,6 +27,8 @@ from typing import Any
 import numpy as np
 
 from wedge_env.atomic import atomic_dir, write_text
+from wedge_env.files import read_json
+from wedge_env.registration import checked_env_id
 
 RUN_JSON = "run.json"
 WEIGHTS = "policy.pt"
@@ -152,18 +154,13 @@ def load_weights(path: str | Path) -> dict[str, Any]:
 
 def read_record(run_dir: str | Path) -> dict[str, Any]:
     """The checked ``run.json`` of a run directory (JSON only)."""
+    from .hyperparams import check_policy_kwargs
+
     path = Path(run_dir) / RUN_JSON
     if not path.is_file():
         raise FileNotFoundError(f"not a training run (no {RUN_JSON}): {run_dir}")
-    try:
-        rec = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{path}: not valid JSON ({exc})") from None
-    if not isinstance(rec, dict):
-        raise ValueError(f"{path}: not a JSON object")
-    env_id = rec.get("env_id")
-    if not isinstance(env_id, str) or not env_id.startswith("WedgeClutch"):
-        raise ValueError(f"{path}: env_id must be a WedgeClutch env id, got {env_id!r}")
+    rec = read_json(path, "training run record")
+    checked_env_id(rec.get("env_id"), f"training run record {path}")
     fs = rec.get("frame_stack")
     if isinstance(fs, bool) or not isinstance(fs, int) or not 1 <= fs <= 64:
         raise ValueError(f"{path}: frame_stack must be an integer in [1, 64], got {fs!r}")
@@ -171,6 +168,7 @@ def read_record(run_dir: str | Path) -> dict[str, Any]:
         raise ValueError(f"{path}: hyperparams must be an object")
     if not isinstance(rec.get("env_kwargs") or {}, dict):
         raise ValueError(f"{path}: env_kwargs must be an object")
+    check_policy_kwargs(rec["hyperparams"].get("policy_kwargs"), f"{path}: field 'hyperparams'")
     return rec
 
 
@@ -202,10 +200,7 @@ def _load_safe(record: dict[str, Any], sub: Path):
     from stable_baselines3.common.vec_env import VecFrameStack
 
     vpath = sub / VECNORM_JSON
-    try:
-        data = json.loads(vpath.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{vpath}: not valid JSON ({exc})") from None
+    data = read_json(vpath, "normalisation file")
     sd = load_weights(sub / WEIGHTS)
     vn = vecnorm_from_dict(data, _eval_venv(record), str(vpath))
     fs = record["frame_stack"]

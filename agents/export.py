@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from wedge_env.atomic import atomic_path, write_text
+from wedge_env.files import read_json
 
 from .checkpoint import CHECKPOINTS, is_complete, load_run
 from .policy import FORMAT_VERSION, JSON_NAME, NPZ_NAME, load_policy
@@ -199,7 +200,7 @@ def evaluate_export(out_dir: str | Path, n_episodes: int = N_TEST_EPISODES) -> d
     summary["reference"] = "engagement"
     summary["rmse_pct_per_episode"] = [round(m.rmse_pct, 3) for m in metrics]
     path = Path(out_dir) / JSON_NAME
-    meta = json.loads(path.read_text())
+    meta = read_json(path, "policy metadata file")
     meta["evaluation"] = summary
     if ctrl.spec.prior is not None:
         meta["prior_alone_evaluation"] = evaluate_prior_alone(ctrl, seeds)

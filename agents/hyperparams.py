@@ -99,6 +99,53 @@ _ALL_ALGO_KEYS = tuple(dict.fromkeys(k for keys in ALGO_KEYS.values() for k in k
 _KEY = re.compile(r"^(?P<env>.+?-v\d+)(?:-(?P<variant>[A-Za-z0-9_-]+))?$")
 
 
+#: network size limit (for ``--hyperparams``, hyperparameter files and ``run.json`` alike): at
+#: most this many hidden layers of at most this many units per network, and this many LSTM
+#: units. A 1024 x 1024 layer is 8 MiB of float64 weights, within what the policy loader reads
+#: per array (16 MiB); 16 such layers, their gradients and Adam moments, for SAC's actor and
+#: two critics with their targets, stay below 2 GiB (a laptop's share)
+MAX_NET_LAYERS = 16
+MAX_NET_UNITS = 1024
+MAX_LSTM_UNITS = 512
+#: the ``net_arch`` keys of SB3's actor-critic (``pi``, ``vf``) and SAC / TQC (``pi``, ``qf``)
+NET_ARCH_KEYS = ("pi", "vf", "qf")
+
+
+def check_policy_kwargs(policy_kwargs: Any, source: str) -> None:
+    """``ValueError`` naming ``source`` if ``policy_kwargs``' ``net_arch`` (a list of widths or a
+    mapping of :data:`NET_ARCH_KEYS` to lists) or ``lstm_hidden_size`` exceeds the network size
+    limit (:data:`MAX_NET_LAYERS`, :data:`MAX_NET_UNITS`, :data:`MAX_LSTM_UNITS`), checked before
+    any network is built. The one check of ``--hyperparams``, hyperparameter files and the
+    ``run.json`` of a run read back."""
+    if policy_kwargs is None:
+        return
+    if not isinstance(policy_kwargs, dict):
+        raise ValueError(f"{source}: policy_kwargs must be a mapping, got {policy_kwargs!r}")
+    limit = f"at most {MAX_NET_LAYERS} layers of 1 to {MAX_NET_UNITS} units"
+    arch = policy_kwargs.get("net_arch")
+    if arch is not None:
+        nets = arch if isinstance(arch, dict) else {"": arch}
+        for key, widths in nets.items():
+            name = f"net_arch.{key}" if key else "net_arch"
+            if key and key not in NET_ARCH_KEYS:
+                raise ValueError(f"{source}: policy_kwargs.{name}: unknown network {key!r}")
+            ok = isinstance(widths, list) and len(widths) <= MAX_NET_LAYERS
+            ok = ok and all(
+                isinstance(w, int) and not isinstance(w, bool) and 1 <= w <= MAX_NET_UNITS
+                for w in widths
+            )
+            if not ok:
+                raise ValueError(f"{source}: policy_kwargs.{name} must be {limit}, got {widths!r}")
+    hidden = policy_kwargs.get("lstm_hidden_size")
+    if hidden is not None and (
+        isinstance(hidden, bool) or not isinstance(hidden, int) or not 1 <= hidden <= MAX_LSTM_UNITS
+    ):
+        raise ValueError(
+            f"{source}: policy_kwargs.lstm_hidden_size must be an integer in "
+            f"[1, {MAX_LSTM_UNITS}], got {hidden!r}"
+        )
+
+
 def parse_python_literal(text: str) -> Any:
     """Parse ``dict(...)``, lists, numbers, strings, bools and ``nn.<Activation>`` names.
 
@@ -200,6 +247,16 @@ def project_settings(path: str | Path | None = None) -> dict[str, Any]:
     return section
 
 
+def _check_keys(table: dict, source: str) -> None:
+    """Every key of ``table`` is ``<id>`` or ``<id>-<variant>`` with ``<id>`` registered by
+    wedge_env without a module part (:func:`wedge_env.registration.checked_env_id`; rl-zoo3
+    imports the module of ``"module:Name-v0"``), else ``ValueError`` naming ``source``."""
+    from wedge_env.registration import checked_env_id
+
+    for key in table:
+        checked_env_id(split_key(key)[0] if isinstance(key, str) else key, source, str(key))
+
+
 def _entry(key: str, path: Path) -> tuple[dict[str, Any], bool]:
     """The raw entry of ``key`` and whether project keys are allowed in it.
 
@@ -210,7 +267,11 @@ def _entry(key: str, path: Path) -> tuple[dict[str, Any], bool]:
     table = _read_yaml(path, "hyperparameter file")
     if not isinstance(table, dict):
         raise ValueError(f"hyperparameter file {path} must map env ids to entries")
+    _check_keys(table, f"hyperparameter file {path}")
     section = project_settings(path)
+    for name, entries in (section.get("variants") or {}).items():
+        if isinstance(entries, dict):
+            _check_keys(entries, f"{path.with_name(PROJECT_NAME)}: variant {name!r}")
     env_id, variant = split_key(key)
     if section:
         chosen = variant or section.get("default_variant") or PLAIN
@@ -272,6 +333,7 @@ def load_hyperparams(
     for key in ("policy_kwargs", "normalize", "env_kwargs", "prior"):
         if isinstance(hp.get(key), str):
             hp[key] = parse_python_literal(hp[key])
+    check_policy_kwargs(hp.get("policy_kwargs"), f"hyperparameters of {env_id!r}")
     if hp.get("normalize") is True:
         hp["normalize"] = {}
     if "n_timesteps" in hp:

@@ -19,16 +19,16 @@ of the user's own.
 
 from __future__ import annotations
 
-import json
 import math
-import re
-import zipfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
+
+from wedge_env import files
+from wedge_env.registration import checked_env_id
 
 #: where the shipped policies live (one sub-directory per env id)
 POLICY_ROOT = Path(__file__).with_name("policies")
@@ -219,57 +219,30 @@ def shipped_policies(variant: str | None = None) -> list[str]:
 
 #: size bounds checked before anything is decompressed or parsed (shipped files: < 50 kB)
 MAX_JSON_BYTES = 4 << 20
-MAX_NPZ_BYTES = 64 << 20
-MAX_ARRAY_BYTES = 16 << 20
+MAX_NPZ_BYTES = files.MAX_NPZ_BYTES
+MAX_ARRAY_BYTES = files.MAX_ARRAY_BYTES
 MAX_LAYERS = 64
 MAX_FRAME_STACK = 64
 MAX_LSTM_HIDDEN = 4096
+#: largest bound of the network's pre-activations accepted at load (interval arithmetic over
+#: the clipped normalised inputs, :func:`_output_bound`): weights that could overflow to
+#: inf / nan in ``act`` are refused when the policy is read
+MAX_PREACTIVATION = 1e100
 #: policy outputs: the Gaussian mean (PPO, RecurrentPPO) or its tanh (SAC, TQC)
 OUTPUTS = ("identity", "tanh")
 #: the LSTM arrays of a recurrent policy (``lstm_<name>`` in the npz; PyTorch's names)
 LSTM_ARRAYS = ("weight_ih", "weight_hh", "bias_ih", "bias_hh")
-_ENV_ID = re.compile(r"^[A-Za-z0-9_.:/-]+-v[0-9]+$")
 
 
 def _read_json(path: Path) -> dict[str, Any]:
-    if not path.is_file():
-        raise FileNotFoundError(f"policy metadata file not found: {path}")
-    if path.stat().st_size > MAX_JSON_BYTES:
-        raise ValueError(f"{path}: larger than {MAX_JSON_BYTES} bytes")
-    try:
-        meta = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"corrupt policy metadata file {path}: {exc}") from exc
-    if not isinstance(meta, dict):
-        raise ValueError(f"corrupt policy metadata file {path}: not a JSON object")
-    return meta
+    """``policy.json`` through the project's one loader (:func:`wedge_env.files.read_json`)."""
+    return files.read_json(path, "policy metadata file", MAX_JSON_BYTES)
 
 
 def _read_npz(path: Path, names: Sequence[str]) -> dict[str, np.ndarray]:
-    """The arrays ``names`` of ``path`` (other members are not read), each size-checked in the
-    zip directory before it is decompressed; plain numeric arrays only (no pickle)."""
-    if not path.is_file():
-        raise FileNotFoundError(f"policy weights file not found: {path}")
-    if path.stat().st_size > MAX_NPZ_BYTES:
-        raise ValueError(f"corrupt policy weights file {path}: larger than {MAX_NPZ_BYTES} bytes")
-    arrays = {}
-    try:
-        with zipfile.ZipFile(path) as zf:
-            members = {info.filename: info for info in zf.infolist()}
-            for name in names:
-                info = members.get(f"{name}.npy")
-                if info is None:
-                    raise ValueError(f"missing array {name!r}")
-                if info.file_size > MAX_ARRAY_BYTES:
-                    raise ValueError(f"array {name!r} of {info.file_size} bytes is too large")
-                with zf.open(info) as fh:
-                    arrays[name] = np.lib.format.read_array(fh, allow_pickle=False)
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile, KeyError) as exc:
-        raise ValueError(f"corrupt policy weights file {path}: {exc}") from exc
-    for k, a in arrays.items():
-        if a.dtype.kind != "f" or not np.all(np.isfinite(a)):
-            raise ValueError(f"corrupt policy weights file {path}: array {k!r} not finite floats")
-    return arrays
+    """The arrays ``names`` of ``path`` (:func:`wedge_env.files.read_npz`: sizes checked in the zip
+    directory and the ``.npy`` headers before anything is read; finite floats only)."""
+    return files.read_npz(path, names, "policy weights file", MAX_NPZ_BYTES, MAX_ARRAY_BYTES)
 
 
 def _need(meta: dict[str, Any], key: str, path: Path) -> Any:
@@ -299,9 +272,7 @@ def _check_meta(meta: dict[str, Any], jpath: Path) -> tuple[int, int, str, str]:
     version = _need(meta, "format_version", jpath)
     if isinstance(version, bool) or version != FORMAT_VERSION:
         raise ValueError(f"{jpath}: unsupported format_version {version!r}")
-    env_id = _need(meta, "env_id", jpath)
-    if not isinstance(env_id, str) or not _ENV_ID.match(env_id):
-        raise ValueError(f"{jpath}: field 'env_id' must be an env id string, got {env_id!r}")
+    checked_env_id(_need(meta, "env_id", jpath), str(jpath))
     kwargs = meta.get("env_kwargs")
     if kwargs is not None and (
         not isinstance(kwargs, dict) or not all(isinstance(k, str) for k in kwargs)
@@ -321,6 +292,38 @@ def _check_meta(meta: dict[str, Any], jpath: Path) -> tuple[int, int, str, str]:
     if meta.get("lstm_hidden") is not None:
         _int_field(meta, "lstm_hidden", jpath, MAX_LSTM_HIDDEN)
     return frame_stack, n_layers, activation, mode
+
+
+def _output_bound(
+    weights: list[np.ndarray],
+    biases: list[np.ndarray],
+    lstm: tuple[np.ndarray, ...] | None,
+    activation: str,
+    clip_obs: float,
+    width: int,
+) -> float:
+    """Largest magnitude any pre-activation of :meth:`PolicyController.forward` (and of the LSTM
+    gates) can take for inputs in ``[-clip_obs, clip_obs]``: interval arithmetic
+    ``|W| u + |b|`` layer by layer (tanh and the LSTM state are bounded by 1; relu, elu and
+    leaky relu by their input). ``inf`` if it overflows."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        u = np.full(width, clip_obs)
+        worst = 0.0
+        if lstm is not None:
+            w_ih, w_hh, b_ih, b_hh = lstm
+            g = np.abs(w_ih) @ u + np.abs(b_ih) + np.abs(w_hh).sum(axis=1) + np.abs(b_hh)
+            if not np.all(np.isfinite(g)):
+                return float("inf")
+            worst = float(np.max(g))
+            u = np.ones(w_hh.shape[1])
+        for i, (w, b) in enumerate(zip(weights, biases, strict=True)):
+            u = np.abs(w) @ u + np.abs(b)
+            if not np.all(np.isfinite(u)):
+                return float("inf")
+            worst = max(worst, float(np.max(u)))
+            if activation == "tanh" and i < len(weights) - 1:
+                u = np.minimum(u, 1.0)
+    return worst
 
 
 def load_policy_spec(path_or_env_id: str | Path, variant: str | None = None) -> PolicySpec:
@@ -369,6 +372,12 @@ def load_policy_spec(path_or_env_id: str | Path, variant: str | None = None) -> 
         width = w.shape[0]
     if width != 1:
         raise ValueError(f"corrupt policy weights file {npath}: action head has {width} outputs")
+    bound = _output_bound(weights, biases, lstm, activation, clip_obs, frame_stack * mean.shape[0])
+    if not bound <= MAX_PREACTIVATION:
+        raise ValueError(
+            f"corrupt policy weights file {npath}: weights too large (a pre-activation could "
+            f"reach {bound:.3g} > {MAX_PREACTIVATION:g}: act() would overflow to inf / nan)"
+        )
     return PolicySpec(
         meta=meta,
         weights=weights,
@@ -403,4 +412,5 @@ def make_env(spec_or_controller: PolicySpec | PolicyController, **overrides: Any
     import wedge_env  # noqa: F401
 
     spec = getattr(spec_or_controller, "spec", spec_or_controller)
-    return gym.make(spec.env_id, **{**spec.env_kwargs, **overrides})
+    env_id = checked_env_id(spec.env_id, f"policy {spec.source or '(in memory)'}")
+    return gym.make(env_id, **{**spec.env_kwargs, **overrides})

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from wedge_env.params import WedgeClutchParams, check_current
+from wedge_env.params import CURRENT_LIMIT, WedgeClutchParams, check_current
 
 #: clamp force [N] above which contact is assumed
 CONTACT_FORCE = 1.0
@@ -104,6 +104,30 @@ def ramp_feedforward(p: WedgeClutchParams, s: int | None = None) -> tuple[float,
     return float(1.0 / g0), float(-g1 / g0**2)
 
 
+#: accepted range of each number of a :class:`PriorSpec` read from a file (SI units): about
+#: 100 times the shipped and any physical value, so that ``action`` stays finite for any finite
+#: observation (a ``creep_speed`` of 1e308 would overflow in ``creep_speed**2``)
+PRIOR_RANGES: dict[str, tuple[float, float]] = {
+    "i0": (-CURRENT_LIMIT, CURRENT_LIMIT),  # [A]
+    "k_force": (-1.0, 1.0),  # [A/N]
+    "theta_target": (-1e4, 1e4),  # [rad]
+    "decel": (0.0, 1e7),  # [rad/s^2]
+    "speed_gain": (0.0, 1e3),  # [A/(rad/s)]
+    "max_current": (0.0, CURRENT_LIMIT),  # [A]
+    "force_scale": (0.0, 1e7),  # [N]
+    "theta_scale": (0.0, 1e4),  # [rad]
+    "omega_scale": (0.0, 1e5),  # [rad/s]
+    "contact_force": (0.0, 1e6),  # [N]
+    "k_rate": (-1.0, 1.0),  # [A/(N/s)]
+    "k_p": (-10.0, 10.0),  # [A/N]
+    "k_d": (-1.0, 1.0),  # [A/(N/s)]
+    "force_per_rad": (0.0, 1e7),  # [N/rad]
+    "creep_speed": (0.0, 1e4),  # [rad/s]
+}
+#: fields that must be > 0 (their range starts at 0, excluded)
+POSITIVE_FIELDS = ("max_current", "force_scale", "theta_scale", "omega_scale")
+
+
 @dataclass(frozen=True)
 class PriorSpec:
     """Numbers of the prior (SI units) and the sensor-observation scales."""
@@ -137,9 +161,11 @@ class PriorSpec:
                 raise ValueError(f"ref_index must be 5, 6 or 7, got {spec.ref_index}")
         except (TypeError, ValueError) as exc:
             raise ValueError(f"bad prior spec {d!r}: {exc}") from exc
-        vals = np.array([v for k, v in asdict(spec).items() if k != "ref_index"], dtype=float)
-        if not np.all(np.isfinite(vals)) or spec.max_current <= 0:
-            raise ValueError(f"bad prior spec {d!r}: non-finite or non-positive values")
+        for key, (lo, hi) in PRIOR_RANGES.items():
+            v = getattr(spec, key)
+            if not (lo <= v <= hi) or (lo == 0.0 and key in POSITIVE_FIELDS and v == 0.0):
+                low = "(0" if key in POSITIVE_FIELDS else f"[{lo:g}"
+                raise ValueError(f"field {key!r} must lie in {low}, {hi:g}], got {v!r}")
         return spec
 
     @classmethod

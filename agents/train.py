@@ -174,7 +174,7 @@ def check_args(args: argparse.Namespace) -> None:
     import wedge_env  # noqa: F401
 
     from .algos import get_algo
-    from .checkpoint import CHECKPOINTS, LEGACY_PICKLES, SB3_MODEL, WEIGHTS
+    from .checkpoint import CHECKPOINTS, LEGACY_PICKLES, SB3_MODEL, WEIGHTS, read_record
     from .envs import MAX_TRAIN_SEED
 
     get_algo(args.algo)
@@ -215,6 +215,10 @@ def check_args(args: argparse.Namespace) -> None:
             raise ValueError(f"--init-from: checkpoint must be one of {tuple(CHECKPOINTS)}")
         if not (run_dir / "run.json").is_file():
             raise ValueError(f"--init-from {args.init_from}: not a training run (no run.json)")
+        try:
+            read_record(run_dir)  # before anything is built: its env id, sizes, fields
+        except (ValueError, FileNotFoundError) as exc:
+            raise ValueError(f"--init-from {args.init_from}: {exc}") from None
         sub = run_dir / CHECKPOINTS[which]
         safe = (sub / WEIGHTS).is_file()
         pickled = (sub / SB3_MODEL).is_file() or (run_dir / LEGACY_PICKLES[which][0]).is_file()

@@ -16,7 +16,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -135,7 +134,9 @@ def main(argv: list[str] | None = None) -> str:
     ]
     metas = {}
     for env_id in shipped_policies("residual"):
-        meta = json.loads((POLICY_ROOT / "residual" / env_id / "policy.json").read_text())
+        from wedge_env.files import read_json
+
+        meta = read_json(POLICY_ROOT / "residual" / env_id / "policy.json", "policy metadata file")
         metas[env_id] = meta
         hit = time_to_target(meta)
         cell = f"{hit[0]:.0f} | {hit[1]}" if hit else "not reached | -"

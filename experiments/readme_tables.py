@@ -21,13 +21,14 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import re
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
+
+from wedge_env.files import read_json
 
 from .report import benchmark_tables, summary_table  # noqa: F401  (summary_table: docs)
 
@@ -76,7 +77,7 @@ def _aggregates(rows: Sequence[dict[str, str]]) -> list[dict]:
 def benchmark_block(folder: Path = RESULTS / "benchmark") -> str:
     """The main, upper-bound and per-controller tables of the committed benchmark run, with
     one line saying which run it is."""
-    meta = json.loads((folder / "benchmark_meta.json").read_text())
+    meta = read_json(folder / "benchmark_meta.json", "benchmark metadata file")
     if not meta.get("complete"):
         raise ValueError(f"{folder}: the run is not complete (benchmark_meta.json)")
     rows = _read_csv(folder / "benchmark.csv")

@@ -27,6 +27,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from wedge_env.files import read_json
+
 ROOT = Path(__file__).resolve().parents[1]
 RL_RESULTS = ROOT / "docs" / "results" / "rl"
 #: issue 10's targets on the 20 held-out seeds, rmse_pct (mean, max); 0 terminations always
@@ -151,7 +153,7 @@ def collect(run_dir: str | Path, ship: bool = False, results: Path = RL_RESULTS)
     if summary["shipped"]:  # the policy folder now holds this run: no other run claims it
         for other in out.glob("*.json"):
             if other.stem != stem:
-                rec = json.loads(other.read_text())
+                rec = read_json(other, "RL result")
                 if rec.get("shipped") == summary["shipped"]:
                     rec["shipped"] = None
                     other.write_text(json.dumps(rec, indent=1) + "\n")
@@ -184,7 +186,7 @@ def _free_stem(out: Path, stem: str, summary: dict) -> str:
     k = 1
     name = stem
     while (out / f"{name}.json").exists():
-        old = json.loads((out / f"{name}.json").read_text())
+        old = read_json(out / f"{name}.json", "RL result")
         if old.get("wall_s") == summary.get("wall_s"):  # the same run collected again
             return name
         k += 1
@@ -213,7 +215,7 @@ def plot(results: Path = RL_RESULTS) -> list[Path]:
         curves = {}
         for c in sorted(env_dir.glob("*.csv")):
             js = c.with_suffix(".json")
-            tags = settings_of(json.loads(js.read_text())) if js.exists() else []
+            tags = settings_of(read_json(js, "RL result")) if js.exists() else []
             curves[c.stem + (f" ({', '.join(tags)})" if tags else "")] = read_curve(c)
         curves = {k: v for k, v in curves.items() if v["plant_steps"]}
         if not curves:
@@ -244,7 +246,7 @@ def plot(results: Path = RL_RESULTS) -> list[Path]:
 
 def summaries(results: Path = RL_RESULTS) -> list[dict[str, Any]]:
     """Every ``<env>/<algo>.json`` of ``results``."""
-    return [json.loads(p.read_text()) for p in sorted(results.glob("*/*.json"))]
+    return [read_json(p, "RL result") for p in sorted(results.glob("*/*.json"))]
 
 
 def main(argv: Sequence[str] | None = None) -> int:

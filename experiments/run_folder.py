@@ -5,8 +5,8 @@ Layout: ``benchmark_meta.json`` (written first with ``"complete": false``, rewri
 its rows and notes, its compute times and trace; the json is written last, so it marks the task
 done), then ``benchmark.csv`` (rewritten as tasks arrive), the tables and the plots. Every file
 is written to a temporary name and renamed, so an interrupted run never leaves a half-written
-file, and ``resume`` skips the tasks whose files exist. Nothing here is unpickled: the arrays
-are read with ``allow_pickle=False``.
+file, and ``resume`` skips the tasks whose files exist. Files are read back with the project's
+bounded loaders (:mod:`wedge_env.files`): nothing is unpickled, env ids are checked.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ import numpy as np
 
 from wedge_env.atomic import write_atomic
 from wedge_env.atomic import write_text as write_text_atomic
+from wedge_env.files import read_json, read_npz
 
 from .runner import Result, Task, TaskResult, Trace
 
@@ -78,10 +79,15 @@ class RunFolder:
         self.path.mkdir(parents=True, exist_ok=True)
 
     def read_meta(self) -> dict[str, Any] | None:
-        try:
-            return json.loads((self.path / META).read_text())
-        except (OSError, ValueError):
+        """The run's metadata, ``None`` if there is none; a file that is not a safe JSON object
+        (:func:`wedge_env.files.read_json`) raises :class:`FolderInUse` naming it."""
+        path = self.path / META
+        if not path.is_file():
             return None
+        try:
+            return read_json(path, "benchmark metadata file")
+        except ValueError as exc:
+            raise FolderInUse(str(exc)) from None
 
     def write_meta(self, meta: dict[str, Any]) -> Path:
         path = self.path / META
@@ -114,14 +120,18 @@ class RunFolder:
     def load(self, task: Task) -> TaskResult | None:
         """The stored result of ``task``, ``None`` if it has not finished."""
         stem = _file_stem(task)
+        path = self.episodes / f"{stem}.json"
+        if not path.is_file():
+            return None
         try:
-            doc = json.loads((self.episodes / f"{stem}.json").read_text())
-        except (OSError, ValueError):
-            return None
-        if doc.get("key") != task.key:
-            return None
-        with np.load(self.episodes / f"{stem}.npz", allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
+            doc = read_json(path, "benchmark episode file")
+            if doc.get("key") != task.key:
+                return None
+            arrays = read_npz(
+                path.with_suffix(".npz"), None, "benchmark episode file", finite=False
+            )
+        except (ValueError, FileNotFoundError) as exc:
+            raise FolderInUse(f"--resume: {exc}") from None
         results = []
         for k, (row, term) in enumerate(zip(doc["rows"], doc["terminations"], strict=True)):
             trace = None

@@ -29,6 +29,8 @@ from typing import Any
 import numpy as np
 
 from wedge_env.atomic import write_text as write_text_atomic
+from wedge_env.files import read_json
+from wedge_env.registration import checked_env_id
 
 from .executors import EXECUTORS, ExecutorUnavailable, execute, import_ray
 from .report import write_csv
@@ -146,12 +148,39 @@ def run_trial(trial: Trial) -> dict[str, Any]:
     return doc
 
 
+#: fields of a trial record read back by ``--resume`` and their types
+TRIAL_FIELDS = {
+    "group": str,
+    "seed": int,
+    "timesteps": int,
+    "train_s": float,
+    "heldout_rmse_pct_mean": float,
+    "heldout_rmse_pct_max": float,
+    "heldout_terminations": int,
+    "heldout_seeds": list,
+    "curve": list,
+}
+
+
 def load_trial(trial: Trial) -> dict[str, Any] | None:
-    try:
-        doc = json.loads((Path(trial.out) / "trial.json").read_text())
-    except (OSError, ValueError):
+    """The finished record of ``trial`` (``None``: none, or one of another configuration);
+    ``ValueError`` naming the file and the field for a record that is not a safe trial record
+    (:func:`wedge_env.files.read_json`: bounded, env ids registered by wedge_env)."""
+    path = Path(trial.out) / "trial.json"
+    if not path.is_file():
         return None
-    return doc if doc.get("trial") == json.loads(json.dumps(asdict(trial))) else None
+    doc = read_json(path, "sweep trial record")
+    if not isinstance(doc.get("trial"), dict):
+        raise ValueError(f"sweep trial record {path}: field 'trial' must be an object")
+    checked_env_id(doc["trial"].get("env_id"), f"sweep trial record {path}", "trial.env_id")
+    if doc["trial"] != json.loads(json.dumps(asdict(trial))):
+        return None
+    for key, kind in TRIAL_FIELDS.items():
+        v = doc.get(key)
+        ok = isinstance(v, int | float) if kind is float else isinstance(v, kind)
+        if isinstance(v, bool) or not ok:
+            raise ValueError(f"sweep trial record {path}: field {key!r} must be {kind.__name__}")
+    return doc
 
 
 def summary(docs: Sequence[dict[str, Any]]) -> str:
@@ -288,7 +317,11 @@ def main(argv: Sequence[str] | None = None, prog: str = "wedge-env sweep") -> in
         shutil.rmtree(out / "trials", ignore_errors=True)
     out.mkdir(parents=True, exist_ok=True)
     trials = make_trials(args)
-    docs = {t.name: load_trial(t) for t in trials} if args.resume else {}
+    try:
+        docs = {t.name: load_trial(t) for t in trials} if args.resume else {}
+    except ValueError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2
     todo = [t for t in trials if docs.get(t.name) is None]
     bar = None
     if not args.no_progress:

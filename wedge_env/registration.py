@@ -79,3 +79,23 @@ def register_envs() -> None:
             max_episode_steps=max_episode_steps(kwargs),
             kwargs=kwargs,
         )
+
+
+def registered_ids() -> tuple[str, ...]:
+    """Every id :mod:`wedge_env` registers (:data:`SCENARIOS` and :data:`SCENARIOS_V1`)."""
+    return (*SCENARIOS, *SCENARIOS_V1)
+
+
+def checked_env_id(value: Any, source: str, field: str = "env_id") -> str:
+    """``value`` if it is an id :mod:`wedge_env` registers, written without a module part;
+    else ``ValueError`` naming ``source`` (the file) and ``field``.
+
+    For env ids read from files: gymnasium imports the part before ``:`` of
+    ``"module:Name-v0"`` (``"this:WedgeClutch-v1"`` would run ``this``), and an id registered by
+    another package runs that package's code."""
+    if isinstance(value, str) and value in registered_ids():
+        return value
+    raise ValueError(
+        f"{source}: field {field!r} must be an env id registered by wedge_env, without a module "
+        f"part ({', '.join(registered_ids())}), got {value!r}"
+    )

@@ -19,16 +19,26 @@ Every contract may read the time ``"t"``, the reference ``"reference"`` and its 
 current ``"current"`` (also in the observation), the episode flags ``"termination"`` and
 ``"zeno"``, and of an env step of several plant steps (``decision_steps`` > 1) the plant times
 ``"plant_t"`` and currents ``"plant_current"``; its noise-free plant forces ``"plant_F_n"`` are
-``observes="state"`` fields. :func:`run_episode` hands ``act`` an :class:`InfoView` of the env's
-info dict that raises a ``KeyError`` naming the field and the contract for anything else. A
-controller that declares nothing is treated as the strictest contract, ``sensors`` +
-``nominal``.
+``observes="state"`` fields. :func:`run_episode` hands ``act`` an :class:`InfoView`: a plain
+dict of copies of the contract's fields of the env's info (no reference to the info dict
+itself), which raises a ``KeyError`` naming the field and the contract for anything else, and
+hands ``reset`` a seed derived from the episode's (:func:`controller_seed`), so that a twin env
+reset with it does not replay the episode's draw. A controller that declares nothing is treated
+as the strictest contract, ``sensors`` + ``nominal``.
+
+**Not a sandbox.** The contract keeps an honest controller honest and makes a slip (reading
+``info["params"]`` by mistake) an error. It cannot stop a controller that sets out to cheat
+inside the same process: frame inspection (``sys._getframe(1).f_locals["env"]``), ``gc``
+(``gc.get_objects()`` finds the env and its true parameters), or a search over the episode
+seeds for the one whose derived seed it was given (the benchmark's seeds are public). Only a
+controller in another process, fed observations over a pipe, would be isolated; run code you
+do not trust as you would any other program.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
@@ -88,18 +98,19 @@ def allowed_fields(observes: str, knows: str) -> tuple[str, ...]:
     return out
 
 
-class InfoView(Mapping):
-    """Read-only view of an env's info dict restricted to a contract (module docstring).
+class InfoView(dict):
+    """A plain ``dict`` holding only the info fields of a contract (module docstring): copies
+    of them (arrays read-only), no reference to the env's info dict.
 
     Reading a field outside the contract (``view[key]``, ``view.get(key)``) raises a
     ``KeyError`` naming the field and the contract; ``key in view`` is False for it."""
 
-    __slots__ = ("_info", "_allowed", "observes", "knows")
+    __slots__ = ("observes", "knows", "_allowed")
 
     def __init__(self, info: Mapping[str, Any], observes: str, knows: str) -> None:
-        self._allowed = frozenset(allowed_fields(observes, knows))
-        self._info = info
-        self.observes, self.knows = observes, knows
+        allowed = allowed_fields(observes, knows)
+        super().__init__((k, _frozen(info[k])) for k in allowed if k in info)
+        self.observes, self.knows, self._allowed = observes, knows, frozenset(allowed)
 
     def _deny(self, key: Any) -> KeyError:
         return KeyError(
@@ -107,27 +118,42 @@ class InfoView(Mapping):
             f"observes={self.observes!r}, knows={self.knows!r} (allowed: {sorted(self._allowed)})"
         )
 
-    def __getitem__(self, key: Any) -> Any:
-        if key not in self._allowed:
-            raise self._deny(key)
-        return self._info[key]
+    def __missing__(self, key: Any) -> Any:
+        if key in self._allowed:
+            raise KeyError(key)
+        raise self._deny(key)
 
     def get(self, key: Any, default: Any = None) -> Any:
         if key not in self._allowed:
             raise self._deny(key)
-        return self._info.get(key, default)
-
-    def __contains__(self, key: object) -> bool:
-        return key in self._allowed and key in self._info
-
-    def __iter__(self) -> Iterator[str]:
-        return (k for k in self._info if k in self._allowed)
-
-    def __len__(self) -> int:
-        return sum(1 for _ in self)
+        return super().get(key, default)
 
     def __repr__(self) -> str:
         return f"InfoView(observes={self.observes!r}, knows={self.knows!r}, keys={list(self)})"
+
+
+def _frozen(value: Any) -> Any:
+    """``value``, a numpy array as a read-only copy (a controller cannot write into the env)."""
+    if isinstance(value, np.ndarray):
+        value = value.copy()
+        value.flags.writeable = False
+    return value
+
+
+#: the stream of :func:`controller_seed` (any fixed number: the controller's seeds are not the
+#: episodes')
+CONTROLLER_SEED_STREAM = 0x5EED_C7A1
+
+
+def controller_seed(seed: int | None) -> int | None:
+    """The seed :func:`run_episode` hands the controller for the episode seed ``seed``: derived
+    by ``numpy.random.SeedSequence`` (a hash), not equal to it, so resetting a twin env with it
+    does not replay the episode's plant and reference draw. Deterministic (a controller that
+    draws from it is reproducible), hence no secret: see the module docstring."""
+    if seed is None:
+        return None
+    state = np.random.SeedSequence(int(seed), spawn_key=(CONTROLLER_SEED_STREAM,))
+    return int(state.generate_state(1, np.uint64)[0] >> np.uint64(1))
 
 
 def restrict(info: Mapping[str, Any], controller: Any) -> InfoView:
@@ -178,15 +204,16 @@ def run_episode(env, controller: Controller, seed: int | None = None) -> Episode
     (``"plant_t"``, ``"plant_F_n"``, ``"plant_current"``) when the env has them."""
     contract = contract_of(controller)
     obs, info = env.reset(seed=seed)
-    controller.reset(seed)
+    controller.reset(controller_seed(seed))
     base = env.unwrapped
     ts, fs, refs, cur, modes, states, comp, stats = [], [], [], [], [], [], [], []
     plant: list[tuple] = []
     total = 0.0
     termination = ""
     while True:
+        view = InfoView(info, *contract)
         t0 = time.perf_counter()
-        action = controller.act(obs, InfoView(info, *contract))
+        action = controller.act(obs, view)
         comp.append(time.perf_counter() - t0)
         st = getattr(controller, "last_stats", None)
         if st is not None:
