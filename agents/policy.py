@@ -9,10 +9,12 @@ A policy directory holds two files:
   pair is the action head) and the normalisation arrays ``obs_mean``, ``obs_var``.
 
 What the loader trusts: nothing but JSON text and the expected ``.npz`` members read with
-``allow_pickle=False``; no pickle, no code. File and array sizes are bounded before anything is
-decompressed, every field's type and range and every array's shape, dtype and values are checked,
-and a missing or malformed file raises ``FileNotFoundError`` / ``ValueError`` naming the file and
-the field. SB3
+``allow_pickle=False`` (:mod:`wedge_env.files`); no pickle, no code. File, array and nesting
+sizes are bounded before anything is decompressed or allocated, the env id must be one
+:mod:`wedge_env` registers (no ``module:`` part), every field's type and range, every array's
+shape, dtype and values and the prior's numbers are checked, weights whose pre-activations
+could overflow (:data:`MAX_PREACTIVATION`) are refused, and a missing or malformed file raises
+``FileNotFoundError`` / ``ValueError`` naming the file and the field. SB3
 ``.zip`` checkpoints (which unpickle) are only read by :mod:`agents.export` from a training run
 of the user's own.
 """
