@@ -165,7 +165,7 @@ class PriorSpec:
             v = getattr(spec, key)
             if not (lo <= v <= hi) or (lo == 0.0 and key in POSITIVE_FIELDS and v == 0.0):
                 low = "(0" if key in POSITIVE_FIELDS else f"[{lo:g}"
-                raise ValueError(f"field {key!r} must lie in {low}, {hi:g}], got {v!r}")
+                raise ValueError(f"{key!r} must lie in {low}, {hi:g}], got {v!r}")
         return spec
 
     @classmethod
