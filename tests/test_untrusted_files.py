@@ -203,6 +203,17 @@ def _read_benchmark_meta(tmp: Path):
     return RunFolder(tmp).read_meta()
 
 
+def _read_benchmark_episode(tmp: Path):
+    from experiments.run_folder import RunFolder, _file_stem
+    from experiments.runner import make_tasks
+    from experiments.scenarios import SCENARIOS
+
+    task = make_tasks("main", [SCENARIOS["alpha=10"]], ("pi",), [0])[0]
+    doc = {"key": task.key, "note": None, "rows": [{"env_id": BAD_ID}], "terminations": [None]}
+    _write(tmp / "episodes" / f"{_file_stem(task)}.json", doc)
+    return RunFolder(tmp).load(task)
+
+
 def _read_sweep_record(tmp: Path):
     from experiments.sweep import Trial, load_trial
 
@@ -232,6 +243,7 @@ READERS = {
     "run.json": (_read_run, "run.json"),
     "vecnormalize.json": (_read_vecnormalize, "vecnormalize.json"),
     "benchmark meta": (_read_benchmark_meta, "benchmark_meta.json"),
+    "benchmark episode": (_read_benchmark_episode, "episodes/"),
     "sweep record": (_read_sweep_record, "trial.json"),
     "yml key": (_read_yml, "mine.yml"),
     "project.yml variant key": (_read_project_yml, "project.yml"),
