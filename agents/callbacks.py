@@ -20,7 +20,7 @@ from wedge_env.atomic import write_text
 
 from .checkpoint import save_checkpoint
 from .envs import find_vec_normalize, native_available
-from .evaluate import rollout_batch, rollout_vector, summarize
+from .evaluate import rollout, summarize
 
 
 class SaveCheckpointCallback(BaseCallback):
@@ -42,7 +42,7 @@ class SaveCheckpointCallback(BaseCallback):
 
 
 def batch_policy(model, n_episodes: int):
-    """``policy(obs, idx)`` for :func:`agents.evaluate.rollout_batch`: the model's deterministic
+    """``policy(obs, idx)`` for :func:`agents.evaluate.rollout`: the model's deterministic
     action; for a recurrent policy with the LSTM state of episode ``idx[j]`` carried along."""
     if not hasattr(model.policy, "lstm_actor"):
         return lambda x, idx: model.predict(x.astype(np.float32), deterministic=True)[0]
@@ -149,17 +149,16 @@ class TrackingEvalCallback(BaseCallback):
     def _rollout(self, model, vn, seeds: Sequence[int]):
         """Deterministic episodes on ``seeds``: on the native vector env where nothing but the
         observation is needed (no frame stack, no prior), else one single env each."""
-        policy = batch_policy(model, len(seeds))
-        if self.frame_stack == 1 and self.prior is None and native_available():
-            return rollout_vector(self.env_id, seeds, policy, vn.normalize_obs, self.env_kwargs)
-        return rollout_batch(
+        native = self.frame_stack == 1 and self.prior is None and native_available()
+        return rollout(
             self.env_id,
             seeds,
-            policy,
+            batch_policy(model, len(seeds)),
             vn.normalize_obs,
             self.frame_stack,
             self.env_kwargs,
             self.prior,
+            native,
         )
 
     def _curve(self, model, vn) -> dict[str, Any]:

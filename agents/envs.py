@@ -14,7 +14,6 @@ from __future__ import annotations
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
 from stable_baselines3.common.vec_env import (
     DummyVecEnv,
     VecEnv,
@@ -35,45 +34,6 @@ SEED_BLOCKS = {
     "test": 3_000_000,  # the shipped policies' evaluation numbers and the tests
 }
 BACKENDS = ("auto", "native", "dummy", "sync")
-
-
-class ZenoGuard(gym.Wrapper):
-    """Ends an episode (truncated) if the simulator raises ``ZenoError`` inside a step.
-
-    A workaround for rare chattering-switch failures of the integrator during training (the
-    random exploration of PPO finds them); the case is printed once so it can be reproduced.
-    ``info["zeno"] = True`` marks such a step.
-    """
-
-    def __init__(self, env: gym.Env) -> None:
-        super().__init__(env)
-        self.n_zeno = 0
-        self._last = None
-
-    def reset(self, **kwargs):
-        obs, info = self.env.reset(**kwargs)
-        self._last = (obs, info)
-        return obs, info
-
-    def step(self, action):
-        from wedge_env.integrator import ZenoError
-
-        base = self.env.unwrapped
-        try:
-            out = self.env.step(action)
-        except ZenoError as exc:
-            self.n_zeno += 1
-            if self.n_zeno == 1:
-                print(
-                    f"ZenoError caught ({exc}); state={base.state.tolist()} mode={base.mode} "
-                    f"action={np.asarray(action).tolist()} params={base.params}",
-                    flush=True,
-                )
-            obs, info = self._last
-            info = dict(info, zeno=True)
-            return obs, 0.0, False, True, info
-        self._last = (out[0], out[4])
-        return out
 
 
 class VecResidual(VecEnvWrapper):
@@ -121,8 +81,9 @@ def make_base_vec(
 
     ``backend``: ``"native"`` (the batched ``gymnasium.make_vec`` env through
     :mod:`agents.sb3_vec`), ``"sync"`` (gymnasium ``SyncVectorEnv`` of the single env through
-    the same adapter), ``"dummy"`` (SB3 ``DummyVecEnv`` of single envs) or ``"auto"`` (native if
-    available, else dummy). ``prior``: a :class:`agents.prior.PriorSpec` for residual actions.
+    the same adapter), ``"dummy"`` (SB3 ``DummyVecEnv`` of single envs, ``on_zeno="truncate"``
+    unless ``env_kwargs`` says otherwise) or ``"auto"`` (native if available, else dummy).
+    ``prior``: a :class:`agents.prior.PriorSpec` for residual actions.
     """
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
@@ -132,9 +93,8 @@ def make_base_vec(
     if backend == "auto":
         backend = "native" if native_available() else "dummy"
     if backend == "dummy":
-        venv: VecEnv = DummyVecEnv(
-            [lambda: ZenoGuard(gym.make(env_id, **kwargs)) for _ in range(n_envs)]
-        )
+        single = {"on_zeno": "truncate", **kwargs}
+        venv: VecEnv = DummyVecEnv([lambda: gym.make(env_id, **single) for _ in range(n_envs)])
     else:
         if not native_available():
             raise ValueError(f"backend {backend!r} needs wedge_env.vector_env")

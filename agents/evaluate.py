@@ -9,8 +9,8 @@ import gymnasium as gym
 import numpy as np
 
 import wedge_env  # noqa: F401
-from wedge_env.metrics import EpisodeMetrics, episode_metrics
-from wedge_env.rollout import run_episode
+from wedge_env.metrics import EpisodeMetrics
+from wedge_env.rollout import run_batch, run_episode
 
 
 def summarize(metrics: Sequence[EpisodeMetrics]) -> dict[str, Any]:
@@ -45,7 +45,39 @@ def evaluate_controller(
     return summarize(metrics), metrics
 
 
-def rollout_batch(
+def policy_actions(
+    policy: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    normalize: Callable[[np.ndarray], np.ndarray],
+    n_episodes: int,
+    frame_stack: int = 1,
+    prior=None,
+) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """``act(obs, idx)`` for :func:`wedge_env.rollout.run_batch` from an SB3-style policy.
+
+    ``normalize`` maps raw observations ``(k, d)`` to normalised ones; ``policy`` maps the
+    stacked normalised observations ``(k, frame_stack*d)`` of the episodes ``idx`` (indices into
+    the ``n_episodes`` seeds, ``policy(obs, idx)``) to actions ``(k, 1)``, clipped to
+    ``[-1, 1]``. The stack is ``VecFrameStack``'s (oldest first, zeros before the first
+    observation). With a ``prior`` (:class:`agents.prior.PriorSpec`) the policy's action is a
+    residual on top of it."""
+    from .prior import residual_action
+
+    stack: list[np.ndarray] = []
+
+    def act(obs: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        d = obs.shape[1]
+        if not stack:
+            stack.append(np.zeros((n_episodes, frame_stack * d)))
+        s = stack[0]
+        s[idx, :-d] = s[idx, d:]
+        s[idx, -d:] = normalize(obs)
+        a = np.clip(np.asarray(policy(s[idx], idx), dtype=np.float32), -1.0, 1.0)
+        return a if prior is None else residual_action(prior, obs, a)
+
+    return act
+
+
+def rollout(
     env_id: str,
     seeds: Sequence[int],
     policy: Callable[[np.ndarray, np.ndarray], np.ndarray],
@@ -53,122 +85,10 @@ def rollout_batch(
     frame_stack: int = 1,
     env_kwargs: dict[str, Any] | None = None,
     prior=None,
+    native: bool = False,
 ) -> list[EpisodeMetrics]:
-    """Episodes on ``seeds`` in lock-step, the policy called once per step on the whole batch.
-
-    ``normalize`` maps raw observations ``(k, d)`` to normalised ones; ``policy`` maps the
-    stacked normalised observations ``(k, frame_stack*d)`` of the episodes ``idx`` (indices into
-    ``seeds``, ``policy(obs, idx)``) to actions ``(k, 1)``. The same
-    samples as ``run_episode`` are recorded (every 1 ms plant step, also where an env step holds
-    the action for several), so the metrics are the same. With a ``prior``
-    (:class:`agents.prior.PriorSpec`) the policy's action is a residual on top of it.
-    """
-    from .prior import residual_action
-
-    envs = [gym.make(env_id, **(env_kwargs or {})) for _ in seeds]
-    first = [e.reset(seed=int(s))[0] for e, s in zip(envs, seeds, strict=True)]
-    k, d = len(envs), first[0].shape[0]
-    stack = np.zeros((k, frame_stack * d))
-    raw = np.stack(first)
-    stack[:, -d:] = normalize(raw)
-    rec: list[dict[str, list]] = [{"t": [], "F": [], "I": []} for _ in envs]
-    term = [""] * k
-    alive = list(range(k))
-    obs = np.zeros((k, d), np.float32)
-    while alive:
-        actions = np.asarray(policy(stack[alive], np.asarray(alive)), dtype=np.float32)
-        actions = np.clip(actions, -1.0, 1.0)
-        if prior is not None:
-            actions = residual_action(prior, raw[alive], actions)
-        still = []
-        for j, i in enumerate(alive):
-            o, _, terminated, truncated, info = envs[i].step(actions[j])
-            obs[i] = o
-            raw[i] = o
-            if "plant_t" in info:  # an env step of several 1 ms plant steps (-v1 ids)
-                rec[i]["t"].extend(np.asarray(info["plant_t"], dtype=float).tolist())
-                rec[i]["F"].extend(np.asarray(info["plant_F_n"], dtype=float).tolist())
-                rec[i]["I"].extend(np.asarray(info["plant_current"], dtype=float).tolist())
-            else:
-                rec[i]["t"].append(info["t"])
-                rec[i]["F"].append(info["F_n"])
-                rec[i]["I"].append(info["current"])
-            if terminated:
-                term[i] = info.get("termination", "")
-            if not (terminated or truncated):
-                still.append(i)
-        if still:
-            z = normalize(obs[still])
-            stack[still, :-d] = stack[still, d:]
-            stack[still, -d:] = z
-        alive = still
-    out = []
-    for i, e in enumerate(envs):
-        base = e.unwrapped
-        r = rec[i]
-        out.append(
-            episode_metrics(
-                np.asarray(r["t"]),
-                np.asarray(r["F"]),
-                np.asarray(r["I"]),
-                base.reference,
-                base.episode_seconds,
-                term[i],
-            )
-        )
-        e.close()
-    return out
-
-
-def rollout_vector(
-    env_id: str,
-    seeds: Sequence[int],
-    policy: Callable[[np.ndarray, np.ndarray], np.ndarray],
-    normalize: Callable[[np.ndarray], np.ndarray],
-    env_kwargs: dict[str, Any] | None = None,
-) -> list[EpisodeMetrics]:
-    """:func:`rollout_batch` on the native vector env (one batched step for all episodes; no
-    frame stack, no prior): the same episodes and metrics, seeded per env, much faster for the
-    -v1 ids. Each env's first episode is recorded; the steps after its end are ignored."""
-    import gymnasium as gym
-
-    k = len(seeds)
-    kwargs = {"blas_threads": None, **(env_kwargs or {})}  # the caller's thread limits stand
-    venv = gym.make_vec(env_id, num_envs=k, vectorization_mode="vector_entry_point", **kwargs)
-    base = venv.unwrapped
-    obs, info = venv.reset(seed=[int(s) for s in seeds])
-    refs = list(base.references)
-    rec: list[dict[str, list]] = [{"t": [], "F": [], "I": []} for _ in range(k)]
-    term = [""] * k
-    alive = np.ones(k, dtype=bool)
-    while alive.any():
-        idx = np.flatnonzero(alive)
-        actions = np.zeros((k, 1), np.float32)
-        actions[idx] = np.clip(np.asarray(policy(normalize(obs[idx]), idx)), -1.0, 1.0)
-        obs, _, terminated, truncated, info = venv.step(actions)
-        traces = "plant_t" in info
-        for i in idx.tolist():
-            if traces:
-                ok = np.isfinite(info["plant_t"][i])
-                rec[i]["t"].extend(info["plant_t"][i][ok].tolist())
-                rec[i]["F"].extend(info["plant_F_n"][i][ok].tolist())
-                rec[i]["I"].extend(info["plant_current"][i][ok].tolist())
-            else:
-                rec[i]["t"].append(float(info["t"][i]))
-                rec[i]["F"].append(float(info["F_n"][i]))
-                rec[i]["I"].append(float(info["current"][i]))
-            if terminated[i]:
-                term[i] = str(info["termination"][i])
-        alive &= ~(terminated | truncated)
-    venv.close()
-    return [
-        episode_metrics(
-            np.asarray(r["t"]),
-            np.asarray(r["F"]),
-            np.asarray(r["I"]),
-            refs[i],
-            base.episode_seconds,
-            term[i],
-        )
-        for i, r in enumerate(rec)
-    ]
+    """Deterministic episodes of ``policy`` on ``seeds`` (:func:`policy_actions`), scored by
+    :func:`wedge_env.rollout.run_batch` (``native``: on the native vector env, else one single
+    env per seed: the numbers of ``run_episode``)."""
+    act = policy_actions(policy, normalize, len(seeds), frame_stack, prior)
+    return run_batch(env_id, seeds, act, env_kwargs, native)

@@ -103,3 +103,55 @@ def episode_metrics(
         compute_us_median=med,
         compute_us_p99=p99,
     )
+
+
+class PlantTrace:
+    """The samples one episode is scored on, collected from the env's step infos.
+
+    :meth:`add` takes the info of an env step: of a step of several plant steps
+    (``decision_steps`` > 1) its 1 ms samples ``plant_t``, ``plant_F_n``, ``plant_current``,
+    else the step's ``t``, ``F_n``, ``current``. ``i`` picks env ``i`` of a vector env's info
+    (its NaN padding after an early end dropped). :meth:`metrics` scores them
+    (:func:`episode_metrics`)."""
+
+    __slots__ = ("_t", "_f", "_c", "plant")
+
+    def __init__(self) -> None:
+        self._t: list = []
+        self._f: list = []
+        self._c: list = []
+        #: whether the samples are plant samples of multi-step env steps
+        self.plant = False
+
+    def add(self, info, i: int | None = None) -> None:
+        """Append the samples of one env step (``info``; row ``i`` of a vector env's info)."""
+        if "plant_t" in info:
+            t, f, c = info["plant_t"], info["plant_F_n"], info["plant_current"]
+            if i is not None:
+                t, f, c = t[i], f[i], c[i]
+                ok = np.isfinite(t)
+                t, f, c = t[ok], f[ok], c[ok]
+            self.plant = True
+            self._t.append(np.asarray(t, dtype=float))
+            self._f.append(np.asarray(f, dtype=float))
+            self._c.append(np.asarray(c, dtype=float))
+        elif i is None:
+            self._t.append(info["t"])
+            self._f.append(info["F_n"])
+            self._c.append(info["current"])
+        else:
+            self._t.append(float(info["t"][i]))
+            self._f.append(float(info["F_n"][i]))
+            self._c.append(float(info["current"][i]))
+
+    def samples(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(t [s], F_n [N], current [A])`` of the samples so far (float64)."""
+        if self.plant:
+            return tuple(np.concatenate(x) for x in (self._t, self._f, self._c))
+        return tuple(np.asarray(x, dtype=float) for x in (self._t, self._f, self._c))
+
+    def metrics(
+        self, reference, t_end: float, termination: str = "", compute_s=None
+    ) -> EpisodeMetrics:
+        """:func:`episode_metrics` of the samples (arguments as there)."""
+        return episode_metrics(*self.samples(), reference, t_end, termination, compute_s)

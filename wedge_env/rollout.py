@@ -1,5 +1,7 @@
 """The controller interface shared by every controller of the benchmark, the information
-contract, and episode rollouts.
+contract, and episode rollouts: :func:`run_episode` (one controller, one env) and
+:func:`run_batch` (a batched policy on many episodes in lock-step), both scored on the samples
+of :class:`wedge_env.metrics.PlantTrace`.
 
 A controller (feedforward, PI, MPC, PPO, ...) implements :class:`Controller`: ``reset(seed)``
 before an episode and ``act(observation, info) -> action`` each control step, where
@@ -28,13 +30,13 @@ controller that declares nothing is treated as the strictest contract, ``sensors
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from .metrics import EpisodeMetrics, episode_metrics
+from .metrics import EpisodeMetrics, PlantTrace
 
 #: values of a controller's ``observes`` attribute
 OBSERVES = ("sensors", "state")
@@ -181,7 +183,7 @@ def run_episode(env, controller: Controller, seed: int | None = None) -> Episode
     controller.reset(seed)
     base = env.unwrapped
     ts, fs, refs, cur, modes, states, comp, stats = [], [], [], [], [], [], [], []
-    plant: list[tuple] = []
+    trace = PlantTrace()
     total = 0.0
     termination = ""
     while True:
@@ -199,31 +201,17 @@ def run_episode(env, controller: Controller, seed: int | None = None) -> Episode
         cur.append(info["current"])
         modes.append(info["mode"])
         states.append(info["state"])
-        if "plant_t" in info:
-            plant.append((info["plant_t"], info["plant_F_n"], info["plant_current"]))
+        trace.add(info)
         if terminated or truncated:
             termination = info.get("termination", "") if terminated else ""
             break
-    t = np.asarray(ts)
-    force = np.asarray(fs)
-    current = np.asarray(cur)
-    pt = pf = pc = None
-    if plant:
-        pt, pf, pc = (np.concatenate(x) for x in zip(*plant, strict=True))
-    metrics = episode_metrics(
-        t if pt is None else pt,
-        force if pf is None else pf,
-        current if pc is None else pc,
-        base.reference,
-        base.episode_seconds,
-        termination,
-        np.asarray(comp),
-    )
+    metrics = trace.metrics(base.reference, base.episode_seconds, termination, np.asarray(comp))
+    pt, pf, pc = trace.samples() if trace.plant else (None, None, None)
     return EpisodeRecord(
-        t,
-        force,
+        np.asarray(ts),
+        np.asarray(fs),
         np.asarray(refs),
-        current,
+        np.asarray(cur),
         modes,
         np.asarray(states),
         np.asarray(comp),
@@ -235,3 +223,63 @@ def run_episode(env, controller: Controller, seed: int | None = None) -> Episode
         pf,
         pc,
     )
+
+
+def run_batch(
+    env_id: str,
+    seeds: Sequence[int],
+    act: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    env_kwargs: Mapping[str, Any] | None = None,
+    native: bool = True,
+) -> list[EpisodeMetrics]:
+    """One episode of ``env_id`` per seed in lock-step, scored as :func:`run_episode` scores.
+
+    ``act(obs, idx)`` maps the observations ``(k, d)`` of the episodes still running (``idx``,
+    indices into ``seeds``) to their actions ``(k, 1)``; it sees no info (a batched policy that
+    reads the observation only). ``native``: one batched step of the native vector env
+    (``gymnasium.make_vec``; ``blas_threads=None`` unless ``env_kwargs`` sets it, so the caller's
+    thread limits stand), which agrees with the single env to rounding; else one single env
+    (``gymnasium.make``) per seed, stepped in turn: the episodes of :func:`run_episode`, bit for
+    bit. Each env's first episode is scored; a vector env's steps after its end are ignored."""
+    import gymnasium as gym
+
+    k = len(seeds)
+    traces = [PlantTrace() for _ in range(k)]
+    term = [""] * k
+    alive = np.ones(k, dtype=bool)
+    if native:
+        kwargs = {"blas_threads": None, **(env_kwargs or {})}
+        venv = gym.make_vec(env_id, num_envs=k, vectorization_mode="vector_entry_point", **kwargs)
+        base = venv.unwrapped
+        obs, _ = venv.reset(seed=[int(s) for s in seeds])
+        refs = list(base.references)
+        actions = np.zeros((k, 1), np.float32)
+        while alive.any():
+            idx = np.flatnonzero(alive)
+            actions[:] = 0.0
+            actions[idx] = act(obs[idx], idx)
+            obs, _, terminated, truncated, info = venv.step(actions)
+            for i in idx.tolist():
+                traces[i].add(info, i)
+                if terminated[i]:
+                    term[i] = str(info["termination"][i])
+            alive &= ~(terminated | truncated)
+        t_end = base.episode_seconds
+        venv.close()
+        return [tr.metrics(refs[i], t_end, term[i]) for i, tr in enumerate(traces)]
+    envs = [gym.make(env_id, **(env_kwargs or {})) for _ in seeds]
+    obs = np.stack([e.reset(seed=int(s))[0] for e, s in zip(envs, seeds, strict=True)])
+    while alive.any():
+        idx = np.flatnonzero(alive)
+        a = act(obs[idx], idx)
+        for j, i in enumerate(idx.tolist()):
+            obs[i], _, terminated, truncated, info = envs[i].step(a[j])
+            traces[i].add(info)
+            if terminated:
+                term[i] = info.get("termination", "")
+            alive[i] = not (terminated or truncated)
+    out = []
+    for tr, e, s in zip(traces, envs, term, strict=True):
+        out.append(tr.metrics(e.unwrapped.reference, e.unwrapped.episode_seconds, s))
+        e.close()
+    return out
