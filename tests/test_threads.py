@@ -14,8 +14,9 @@ _PROBE = """
 import json, sys
 import numpy, scipy.linalg, gymnasium as gym
 import wedge_env
-from threadpoolctl import threadpool_limits
-from wedge_env.threads import blas_thread_counts
+from threadpoolctl import threadpool_info, threadpool_limits
+def blas_thread_counts():  # {library file: threads} of every loaded BLAS library
+    return {i["filepath"]: i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"}
 threadpool_limits(2, user_api="blas")  # as on a machine with two cores
 before = blas_thread_counts()
 env = gym.make("WedgeClutch-v0", **json.loads(sys.argv[1]))

@@ -237,11 +237,6 @@ class WedgeClutchEnv(gym.Env):
         return engine
 
     @property
-    def discretisation(self) -> Discretisation:
-        """The exact discretisation of the episode's parameters."""
-        return self._engine.disc(0)
-
-    @property
     def state(self) -> np.ndarray:
         """Current true state (6,) [SI] (a copy)."""
         return self._z[:6].copy()

@@ -6,13 +6,12 @@ Split like gymnasium's functional envs. :class:`TaskConfig` (built from the env 
 * :func:`initial`: an episode's draws (parameters, reference, initial state, sensor noise);
 * :func:`transition`: the exact hybrid step of one clutch or of ``N`` (the stepping engine
   :class:`wedge_env.batch.BatchKernel`: one kernel product, located switches);
-* :func:`observation`, :func:`reward`, :func:`terminal`, :func:`info`: what the agent sees and
-  gets after a step;
-* the decision level (``decision_steps`` plant steps per env step): :func:`plant_cost` per plant
-  step and :func:`decision_reward` per env step, and the feature observation (:data:`FEATURE_OBS`)
-  from the sensor readings with its memory :class:`FeatureMemory` (:func:`force_reading`,
-  :func:`feature_add`, :func:`features`), also used by :class:`wedge_env.decision.DecisionAdapter`
-  on a 1 ms env.
+* :func:`observation`, :func:`terminal`, :func:`info`: what the agent sees after a step;
+* the reward and the decision level (``decision_steps`` plant steps per env step, 1 for the -v0
+  ids): :func:`plant_cost` per plant step and :func:`decision_reward` per env step, the feature
+  observation (:data:`FEATURE_OBS`) from the sensor readings with its memory
+  :class:`FeatureMemory` (:func:`force_reading`, :func:`feature_add`, :func:`features`), also
+  used by :class:`wedge_env.decision.DecisionAdapter` on a 1 ms env.
 
 Every function takes Python floats (one env) or numpy arrays over envs (the vector env) alike;
 the envs only keep their state (scalars, or columns over envs) and call these. New observation
@@ -628,21 +627,6 @@ def _clip_obs(out: np.ndarray) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- reward, end
-def reward(config: TaskConfig, force, f_ref, inv_scale, u, u_prev, terminated, steps_left):
-    """Reward of a single plant step (:func:`step_reward`), less :func:`termination_penalty`
-    where the step ``terminated`` (``steps_left``: control steps left in the episode). Floats
-    or arrays. (Env steps of several plant steps: :func:`decision_reward`.)"""
-    r = step_reward(force, f_ref, inv_scale, u, u_prev, config.weights)
-    if terminated is True or (terminated is not False and terminated.any()):
-        r = r - termination_penalty(steps_left, config.weights) * terminated
-    return r
-
-
-def step_reward(force, f_ref, inv_scale, u, u_prev, w: RewardWeights):
-    """Per-step reward in ``[-w.clip, 0]`` (see :class:`RewardWeights`); floats or arrays."""
-    return _clipped(plant_cost(force, f_ref, inv_scale, u, w), u, u_prev, w)
-
-
 def plant_cost(force, f_ref, inv_scale, u, w: RewardWeights, pre=False):
     """``cost_k`` of one plant step (see :class:`RewardWeights`): the clamp force ``force`` [N]
     after it, the reference ``f_ref`` [N] then, ``inv_scale = 1 / max(F_final, 500 N)``, the
@@ -672,8 +656,7 @@ def decision_reward(
     (``cost_sum`` the sum of :func:`plant_cost` over the ``count`` plant steps of the decision),
     less :func:`termination_penalty` where it ``terminated`` (``plant_steps_left``: plant steps
     left in the episode, over ``decision_steps`` = env steps left), plus ``shaping`` (None: no
-    term). Floats or arrays; with ``count = 1`` and one plant step per env step this is
-    :func:`reward` bit for bit."""
+    term). Floats or arrays; ``count = 1``: the reward of one plant step (the -v0 ids)."""
     w = config.weights
     cost = cost_sum if type(count) is int and count == 1 else cost_sum / count
     du = u - u_prev
@@ -690,15 +673,6 @@ def decision_reward(
     if shaping is not None:
         r = r + shaping
     return r
-
-
-def _clipped(cost, u, u_prev, w: RewardWeights):
-    """``-min(cost + w.rate (u - u_prev)^2, w.clip)``; floats or arrays."""
-    du = u - u_prev
-    cost = cost + w.rate * du * du
-    if isinstance(cost, float):
-        return -(cost if cost < w.clip else w.clip)
-    return -np.minimum(cost, w.clip)
 
 
 def termination_penalty(steps_left, w: RewardWeights):
@@ -837,11 +811,6 @@ def info(t, x, mode, force, reference, preview, current, params, termination) ->
     }
 
 
-def config_dict(config: TaskConfig) -> dict[str, Any]:
-    """The config as a plain dict (for logs and results)."""
-    return {f.name: getattr(config, f.name) for f in dataclasses.fields(config)}
-
-
 __all__ = [
     "ENGAGEMENT_RANGES",
     "FEATURE_OBS",
@@ -876,8 +845,6 @@ __all__ = [
     "observe_sensors",
     "observe_state",
     "plant_cost",
-    "reward",
-    "step_reward",
     "terminal",
     "termination_kind",
     "termination_penalty",

@@ -37,14 +37,3 @@ def limit_blas_threads(n: int = 1) -> Any:
     from threadpoolctl import threadpool_limits
 
     return threadpool_limits(limits=n, user_api="blas")
-
-
-def blas_thread_counts() -> dict[str, int]:
-    """``{library file: threads}`` of every BLAS library loaded in the process (for checks)."""
-    from threadpoolctl import threadpool_info
-
-    return {
-        info["filepath"]: int(info["num_threads"])
-        for info in threadpool_info()
-        if info["user_api"] == "blas"
-    }
