@@ -27,7 +27,7 @@ redone by ``advance``. With per-env parameters the kernels are stacked per env a
 in one batch at reset (:func:`stacked_kernels`: the integrator's Pade-13 ``expm_pade`` on the
 stack of all modes of all envs); an env's ``Discretisation`` is built only if ``advance`` is
 needed for it. The screens use the integrator's one screen law (``may_cross``) and its switch
-laws (:func:`wedge_env.modes.transition`).
+laws (:func:`wedge_env.modes.switch_mode`).
 """
 
 from __future__ import annotations
@@ -56,7 +56,7 @@ from .modes import (
     AffineMode,
     build_modes,
     output_force,
-    transition,
+    switch_mode,
 )
 from .params import WedgeClutchParams
 
@@ -538,7 +538,7 @@ class EventLocator:
     samples, rates and local Taylor flows): the first sub-interval where a guard passes the
     integrator's screen, the root of that guard on the local flow by the same safeguarded
     Newton iteration (batched; the same root to ``EVENT_TOL``), the transition law
-    (``modes.transition``, per env: cheap), then the integrator's screens of the rest of
+    (``modes.switch_mode``, per env: cheap), then the integrator's screens of the rest of
     that sub-interval and of the remaining ones in the new mode. Envs for which ``advance``
     would do anything else (several candidate guards in the sub-interval, a guard falling
     first or grazing, a second switch, a switch within ``EVENT_TOL`` of the sub-interval's
@@ -586,7 +586,7 @@ class EventLocator:
         return self.rows[modes]
 
     def _transition(self, env: int, mode: int, kind: int, x: np.ndarray):
-        return transition(self.disc.params, self.disc.modes, mode, kind, x)[:2]
+        return switch_mode(self.disc.params, self.disc.modes, mode, kind, x)[:2]
 
     def advance(
         self, Z: np.ndarray, modes: np.ndarray, envs: np.ndarray | None = None
@@ -742,7 +742,7 @@ class PerEnvLocator(EventLocator):
         return self.rows_env[envs, modes]
 
     def _transition(self, env, mode, kind, x):
-        return transition(self.params[env], self.modes_env[env], mode, kind, x)[:2]
+        return switch_mode(self.params[env], self.modes_env[env], mode, kind, x)[:2]
 
 
 _EMPTY = np.empty(0, dtype=np.intp)

@@ -39,7 +39,7 @@ from .modes import (
     output_force,
     output_force_raw,
     stick_or_slip,
-    transition,
+    switch_mode,
 )
 from .params import WedgeClutchParams
 
@@ -520,7 +520,7 @@ def advance(
         z = loc.state(tau)
         # ---- switch(es), then the rest of this sub-interval in the new mode(s)
         while True:
-            mode, xn, names = transition(p, modes, mode, modes[mode].guard_kinds[jg], z[:6])
+            mode, xn, names = switch_mode(p, modes, mode, modes[mode].guard_kinds[jg], z[:6])
             n_events += 1
             if n_events > MAX_EVENTS_PER_STEP:
                 raise ZenoError(
@@ -567,5 +567,4 @@ __all__ = [
     "output_force",
     "output_force_raw",
     "stick_or_slip",
-    "transition",
 ]

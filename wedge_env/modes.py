@@ -6,7 +6,7 @@ input the motor current ``I`` [A]. In every mode ``x' = A x + B I + c``. Outputs
 ``F_n`` [N], friction torque ``T_f`` [N m]) and switching guards are affine in ``x`` and never
 depend on ``I``. The simulator, the vectorised env and the MPC all use :func:`build_modes`.
 
-Switch laws (what happens when a guard rises through zero): :func:`transition` dispatches on
+Switch laws (what happens when a guard rises through zero): :func:`switch_mode` dispatches on
 the guard kind to :func:`home_stop`, :func:`impact` (via :func:`enter_contact`),
 :func:`stick_or_slip` and :func:`project_contact` (separation, slip). :func:`initial_state`
 gives the initial states. The stepping engine is :mod:`wedge_env.integrator`.
@@ -187,7 +187,7 @@ def slip_model_4state(
 # What happens when a guard of a mode rises through zero (docs/model.md): release from the home
 # stop, contact (plastic impact with a Coulomb friction impulse), separation, stick/slip and
 # the home stop. The stepping engine (:mod:`wedge_env.integrator`) locates the switches and
-# calls :func:`transition`; the batched locator of the vector env calls the same function.
+# calls :func:`switch_mode`; the batched locator of the vector env calls the same function.
 
 #: a guard maximum between samples counts as a crossing only above this many roundings
 GRAZE_ROUNDING = 64.0 * np.finfo(float).eps
@@ -311,7 +311,7 @@ def home_stop(modes: tuple[AffineMode, ...], x: np.ndarray) -> tuple[int, np.nda
     return (OPEN if net > noise else HOME), y
 
 
-def transition(
+def switch_mode(
     p: WedgeClutchParams, modes: tuple[AffineMode, ...], mode: int, kind: int, x: np.ndarray
 ) -> tuple[int, np.ndarray, list[str]]:
     """New mode, state and event names when guard ``kind`` of ``mode`` fires at state ``x``."""
