@@ -20,7 +20,7 @@ from wedge_env.atomic import write_text
 
 from .checkpoint import save_checkpoint
 from .envs import find_vec_normalize, native_available
-from .evaluate import rollout, summarize
+from .evaluate import rollout_policy, summarize
 
 
 class SaveCheckpointCallback(BaseCallback):
@@ -42,7 +42,7 @@ class SaveCheckpointCallback(BaseCallback):
 
 
 def batch_policy(model, n_episodes: int):
-    """``policy(obs, idx)`` for :func:`agents.evaluate.rollout`: the model's deterministic
+    """``policy(obs, idx)`` for :func:`agents.evaluate.rollout_policy`: the model's deterministic
     action; for a recurrent policy with the LSTM state of episode ``idx[j]`` carried along."""
     if not hasattr(model.policy, "lstm_actor"):
         return lambda x, idx: model.predict(x.astype(np.float32), deterministic=True)[0]
@@ -150,7 +150,7 @@ class TrackingEvalCallback(BaseCallback):
         """Deterministic episodes on ``seeds``: on the native vector env where nothing but the
         observation is needed (no frame stack, no prior), else one single env each."""
         native = self.frame_stack == 1 and self.prior is None and native_available()
-        return rollout(
+        return rollout_policy(
             self.env_id,
             seeds,
             batch_policy(model, len(seeds)),

@@ -77,7 +77,7 @@ def policy_actions(
     return act
 
 
-def rollout(
+def rollout_policy(
     env_id: str,
     seeds: Sequence[int],
     policy: Callable[[np.ndarray, np.ndarray], np.ndarray],

@@ -171,9 +171,9 @@ def describe_prior(prior: dict[str, Any]) -> str:
 
 def evaluate_prior_alone(ctrl, seeds) -> dict[str, Any]:
     """The residual policy's prior without the PPO residual, on the same seeds (for honesty)."""
-    from .evaluate import rollout, summarize
+    from .evaluate import rollout_policy, summarize
 
-    metrics = rollout(
+    metrics = rollout_policy(
         ctrl.env_id,
         seeds,
         lambda x, idx: np.zeros((len(x), 1)),
