@@ -29,12 +29,10 @@ from typing import Any
 
 import numpy as np
 
+from wedge_env.baselines import CONTACT_FORCE, braked_fill, fill_decel, fill_target
 from wedge_env.params import WedgeClutchParams, check_current
+from wedge_env.registration import nominal_params
 
-#: clamp force [N] above which contact is assumed
-CONTACT_FORCE = 1.0
-#: preload [N] the fill aims at beyond the contact angle
-FILL_PRELOAD = 50.0
 #: share of the maximum motor deceleration used for braking in the fill
 BRAKE_FRACTION = 0.5
 #: preview spacing of the reference at t and t + 10 ms used for the rate [s]
@@ -53,27 +51,6 @@ PRIOR_OPTIONS = (
     "k_p",
     "k_d",
 )
-
-
-def nominal_params(
-    env_id: str, env_kwargs: dict[str, Any] | None = None
-) -> tuple[WedgeClutchParams, float]:
-    """Nominal parameters (``randomize`` ranges at their centre) and current limit [A] of a
-    registered wedge-clutch id with ``env_kwargs``, from its registered kwargs (no env built)."""
-    import gymnasium as gym
-
-    import wedge_env  # noqa: F401  (registers the ids)
-    from wedge_env.task import make_config
-
-    kwargs = {**gym.spec(env_id).kwargs, **(env_kwargs or {})}
-    for key in ("render_mode", "blas_threads"):  # env options that are not task settings
-        kwargs.pop(key, None)
-    config = make_config(**kwargs)
-    p = config.params
-    centre = {name: 0.5 * (lo + hi) for name, lo, hi in config.randomize}
-    if centre:
-        p = p.replace(**centre)
-    return p, float(config.max_current)
 
 
 def ramp_feedforward(p: WedgeClutchParams, s: int | None = None) -> tuple[float, float]:
@@ -180,7 +157,7 @@ class PriorSpec:
             k_force = 0.0
         k_rate = ramp_feedforward(p)[1] if opt.get("rate_feedforward", False) else 0.0
         pf = p.replace(alpha_deg=float(opt["fill_alpha_deg"])) if "fill_alpha_deg" in opt else p
-        target = pf.n * pf.wedge_angle_at_force(FILL_PRELOAD)
+        target = fill_target(pf)
         brake = float(opt.get("brake_fraction", BRAKE_FRACTION))
         if not 0.0 < brake <= 1.0:
             raise ValueError(f"brake_fraction must be in (0, 1], got {brake}")
@@ -188,7 +165,7 @@ class PriorSpec:
             i0=float(i0),
             k_force=float(k_force),
             theta_target=float(target),
-            decel=float(brake * p.K_t * max_current / p.J_m),
+            decel=float(fill_decel(p, brake, max_current)),
             speed_gain=SPEED_GAIN,
             max_current=max_current,
             force_scale=float(FORCE_SCALE),
@@ -220,11 +197,9 @@ class PriorSpec:
         theta = obs[..., 1] * self.theta_scale
         omega = obs[..., 2] * self.omega_scale
         f_ref = obs[..., self.ref_index] * self.force_scale
-        d = self.theta_target - theta
-        v_des = np.sign(d) * np.sqrt(2.0 * self.decel * np.abs(d))
-        if self.creep_speed > 0.0:  # brake towards the creep speed, then keep it
-            v_des = np.sqrt(self.creep_speed**2 + 2.0 * self.decel * np.maximum(d, 0.0))
-        i_fill = self.i0 + self.speed_gain * (v_des - omega)
+        i_fill = braked_fill(
+            self.theta_target - theta, omega, self.decel, self.i0, self.speed_gain, self.creep_speed
+        )
         i_track = self.i0 + self.k_force * f_ref
         # reference slope at t + 5 ms from the preview at t and t + 10 ms [N/s]
         rate = (obs[..., 6] - obs[..., 4]) * (self.force_scale / PREVIEW_STEP)

@@ -101,9 +101,7 @@ def _params(args: argparse.Namespace):
         changes["alpha_deg"] = args.alpha
     if args.mu_c is not None:
         changes["mu_c"] = args.mu_c
-        if "mu_s" not in changes:
-            changes["mu_s"] = max(WedgeClutchParams().mu_s, args.mu_c)
-    return WedgeClutchParams().replace(**changes)
+    return WedgeClutchParams().with_changes(**changes)
 
 
 def _current_spec(text: str):

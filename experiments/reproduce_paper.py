@@ -101,10 +101,7 @@ def fig4(out: Path, plt: Any, quick: bool) -> dict[str, float]:
     fig.savefig(out / "fig4_stability_region.png", dpi=110)
     plt.close(fig)
     mismatch = int(np.sum(grid != slip_stable(alpha[None, :], mu[:, None])))
-    err = max(
-        abs(v - P.replace(mu_c=k, mu_s=max(P.mu_s, k)).critical_angle_deg)
-        for k, v in crossings.items()
-    )
+    err = max(abs(v - P.with_changes(mu_c=k).critical_angle_deg) for k, v in crossings.items())
     return {"fig4_grid_mismatch": mismatch, "crossing_max_error_deg": err}
 
 

@@ -10,6 +10,7 @@ import gymnasium as gym
 
 import wedge_env
 from wedge_env.params import WedgeClutchParams
+from wedge_env.registration import nominal_params
 
 #: the shipped policy trained over the whole (alpha, mu_c) range of the randomised scenario
 RANDOM_POLICY = "WedgeClutchRandom-v0"
@@ -63,24 +64,17 @@ class Scenario:
 
     def nominal_params(self) -> WedgeClutchParams:
         """The controllers' nominal model (class docstring)."""
-        env = self.make_env()
-        try:
-            plant = env.unwrapped.params  # before any reset: the env's nominal parameters
-        finally:
-            env.close()
-        centre = {k: (lo + hi) / 2 for k, (lo, hi) in self.ranges.items()}
-        return override(override(plant, centre), self.model or {})
+        plant, _ = nominal_params(self.env_id, self.env_kwargs)
+        return plant.with_changes(**(self.model or {}))
 
     def make_env(self) -> gym.Env:
         return gym.make(self.env_id, **self.env_kwargs)
 
 
 def override(p: WedgeClutchParams, changes: dict[str, float]) -> WedgeClutchParams:
-    """``p`` with ``changes``; ``mu_s`` raised to a new ``mu_c`` unless given."""
-    changes = dict(changes)
-    if "mu_c" in changes and "mu_s" not in changes:
-        changes["mu_s"] = max(p.mu_s, changes["mu_c"])
-    return p.replace(**changes)
+    """``p`` with ``changes``; ``mu_s`` raised to a new ``mu_c`` unless given
+    (:meth:`~wedge_env.params.WedgeClutchParams.with_changes`)."""
+    return p.with_changes(**changes)
 
 
 def _angle(alpha: float) -> Scenario:
@@ -170,7 +164,7 @@ HIGHLIGHTS = ("alpha=10", "alpha=6.84", "alpha=6.5", "mu0.14/model0.12@7")
 
 
 def _grid_kwargs(alpha_deg: float, mu_c: float) -> dict[str, float]:
-    mu_s = max(WedgeClutchParams().mu_s, mu_c)
+    mu_s = WedgeClutchParams().with_changes(mu_c=mu_c).mu_s
     return {"alpha_deg": float(alpha_deg), "mu_c": float(mu_c), "mu_s": mu_s}
 
 

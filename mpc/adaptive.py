@@ -97,18 +97,11 @@ class AdaptiveMPC(MPCController):
     def for_env(cls, env_id: str, **options: Any) -> AdaptiveMPC:
         """The adaptive MPC for a registered env id: its nominal parameters are the id's, with
         randomised fields at the centre of their ranges; limits from the id's defaults."""
-        from wedge_env.registration import SCENARIOS
+        from wedge_env.registration import SCENARIOS, nominal_params
 
         if env_id not in SCENARIOS:
             raise ValueError(f"unknown env id {env_id!r}; choose from {sorted(SCENARIOS)}")
-        kw = dict(SCENARIOS[env_id])
-        ranges = kw.pop("randomize", None) or {}
-        fields = set(WedgeClutchParams.field_names())
-        base = WedgeClutchParams(**{k: v for k, v in kw.items() if k in fields})
-        centre = {k: 0.5 * (lo + hi) for k, (lo, hi) in ranges.items()}
-        if "mu_c" in centre:
-            centre["mu_s"] = max(base.mu_s, centre["mu_c"])
-        return cls(params=base.replace(**centre) if centre else base, **options)
+        return cls(params=nominal_params(env_id)[0], **options)
 
     # ------------------------------------------------------------------ protocol
     def reset(self, seed: int | None = None) -> None:
@@ -143,7 +136,7 @@ class AdaptiveMPC(MPCController):
             return self.params
         a = self.params.alpha_deg + key[0] * self.grid[0]
         mu = self.params.mu_c + key[1] * self.grid[1]
-        return self.params.replace(alpha_deg=a, mu_c=mu, mu_s=max(self.params.mu_s, mu))
+        return self.params.with_changes(alpha_deg=a, mu_c=mu)
 
     def _maybe_switch(self) -> None:
         if self._kf is None:

@@ -178,9 +178,7 @@ class ParameterEKF:
     def params(self) -> WedgeClutchParams:
         """The nominal parameters with the estimated angle and friction."""
         mu = self.mu_c
-        return self.nominal.replace(
-            alpha_deg=self.alpha_deg, mu_c=mu, mu_s=max(self.nominal.mu_s, mu)
-        )
+        return self.nominal.with_changes(alpha_deg=self.alpha_deg, mu_c=mu)
 
     def step(self, y: np.ndarray, contact: bool, current: float, mode: int | None = None) -> None:
         """Measurement update with ``y = [F_n, theta_m, omega_m]`` (``contact``: the plate is
@@ -257,9 +255,7 @@ class ParameterEKF:
         hit = self._modes.get(key)
         if hit is None:
             mu = key[1] * gm
-            p = self.nominal.replace(
-                alpha_deg=key[0] * ga, mu_c=mu, mu_s=max(self.nominal.mu_s, mu)
-            )
+            p = self.nominal.with_changes(alpha_deg=key[0] * ga, mu_c=mu)
             hit = self._modes[key] = (p, build_modes(p))
             if len(self._modes) > _CACHE_SIZE:
                 self._modes.popitem(last=False)
@@ -284,7 +280,7 @@ class ParameterEKF:
         pts = [(a0, m0), (a0 + da, m0), (a0, m0 + dm)]
         packs = []
         for a, m in pts:
-            p = base.replace(alpha_deg=a, mu_c=m, mu_s=max(base.mu_s, m))
+            p = base.with_changes(alpha_deg=a, mu_c=m)
             packs.append(_pack(*_reduced(p, self.dt, (mode,))[mode]))
         v0, va, vm = packs
         lin = np.concatenate([v0, (va - v0) / da, (vm - v0) / dm, [a0, m0]])

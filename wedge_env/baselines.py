@@ -27,7 +27,7 @@ import numpy as np
 
 from .modes import OM_M, TH_M
 from .params import WedgeClutchParams
-from .task import FORCE_SCALE, SENSOR_OBS, STATE_SCALE
+from .sensing import decode_sensors
 
 #: clamp force [N] above which the noise-free force reports contact (oracle information)
 CONTACT_FORCE = 1.0
@@ -38,10 +38,33 @@ SENSOR_CONTACT_FORCE = 30.0
 SENSOR_CONTACT_SAMPLES = 3
 #: ``information`` values: what the baselines read (module docstring)
 INFORMATION = ("sensors", "oracle")
-_I_F, _I_TH, _I_OM = (SENSOR_OBS.index(k) for k in ("F_n", "theta_m", "omega_m"))
 #: preload [N] that the braked fill aims at beyond the contact angle
 FILL_PRELOAD = 50.0
 FILLS = ("brake", "full")
+
+
+def fill_target(p: WedgeClutchParams) -> float:
+    """Motor angle [rad] the braked fill aims at: the contact of ``p`` plus
+    :data:`FILL_PRELOAD`."""
+    return p.n * p.wedge_angle_at_force(FILL_PRELOAD)
+
+
+def fill_decel(p: WedgeClutchParams, brake_fraction: float, max_current: float) -> float:
+    """Braking deceleration [rad/s^2] of the fill: ``brake_fraction`` of the motor's at
+    ``max_current`` [A]."""
+    return brake_fraction * p.K_t * max_current / p.J_m
+
+
+def braked_fill(dist, omega, decel, hold, speed_gain, creep_speed=0.0):
+    """The braked fill's current [A] (floats or arrays): the speed loop ``hold + speed_gain
+    (v_des - omega)`` towards ``v_des = sign(dist) sqrt(2 decel |dist|)`` (``dist`` [rad] to
+    the target, ``omega`` [rad/s] the motor speed); with ``creep_speed > 0``, ``v_des =
+    sqrt(creep_speed^2 + 2 decel max(dist, 0))`` (braking to the creep speed, then keeping it)."""
+    if creep_speed > 0.0:
+        v_des = np.sqrt(creep_speed**2 + 2.0 * decel * np.maximum(dist, 0.0))
+    else:
+        v_des = np.sign(dist) * np.sqrt(2.0 * decel * np.abs(dist))
+    return hold + speed_gain * (v_des - omega)
 
 
 class FeedforwardController:
@@ -109,17 +132,7 @@ class FeedforwardController:
         if self.observes == "state":
             x = info["state"]
             return float(info["F_n"]), float(x[TH_M]), float(x[OM_M])
-        obs = np.asarray(observation, dtype=float).reshape(-1)
-        if obs.size != len(SENSOR_OBS):
-            raise ValueError(
-                f"observation must be the {len(SENSOR_OBS)}-entry 'sensors' observation, got "
-                f"{obs.size} entries (make the env with observation='sensors')"
-            )
-        return (
-            obs[_I_F] * FORCE_SCALE,
-            obs[_I_TH] * STATE_SCALE[0],
-            obs[_I_OM] * STATE_SCALE[1],
-        )
+        return decode_sensors(observation)
 
     def _action(self, current: float) -> np.ndarray:
         u = min(max(current / self.max_current, -1.0), 1.0)
@@ -140,11 +153,8 @@ class FeedforwardController:
             return None
         if self.fill == "full":
             return self.max_current if force <= self.contact_force else self._hold(p)
-        target = p.n * p.wedge_angle_at_force(FILL_PRELOAD)
-        dist = target - theta_m
-        decel = self.brake_fraction * p.K_t * self.max_current / p.J_m  # [rad/s^2]
-        speed = math.copysign(math.sqrt(2.0 * decel * abs(dist)), dist)
-        return self._hold(p) + self.speed_gain * (speed - omega_m)
+        decel = fill_decel(p, self.brake_fraction, self.max_current)
+        return braked_fill(fill_target(p) - theta_m, omega_m, decel, self._hold(p), self.speed_gain)
 
     def _hold(self, p: WedgeClutchParams) -> float:
         return p.equilibrium_current(0.0, p.slip_sign)

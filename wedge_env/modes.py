@@ -122,14 +122,14 @@ def build_modes(p: WedgeClutchParams) -> tuple[AffineMode, ...]:
 
     # slip with sign s: plate rigidly follows the wedge, F_n eliminated
     for s in (1, -1):
-        e = t - s * p.mu_c
-        J = J_w + e * t * R**2 * p.M_cp
+        e = p.e(s)
+        J = p.slip_inertia(s)
         A, B, c = np.zeros((6, 6)), np.zeros(6), np.zeros(6)
         _motor_rows(p, A, B)
         A[TH_WB, OM_WB] = 1.0
         A[OM_WB, TH_M] = n * k / J
-        A[OM_WB, TH_WB] = -(n**2 * k + e * t * R**2 * p.k_wp) / J
-        A[OM_WB, OM_WB] = -(c_w + e * t * R**2 * p.c_wp) / J
+        A[OM_WB, TH_WB] = -p.slip_stiffness(s) / J
+        A[OM_WB, OM_WB] = -p.slip_damping(s) / J
         c[OM_WB] = (-R * t * p.F_rs + e * R * p.k_wp * p.S_wb0) / J
         A[S_CP, OM_WB] = R * t  # S_cp = R t theta_wb - S_wb0
         A[V_CP] = R * t * A[OM_WB]  # v_cp = R t omega_wb
@@ -217,10 +217,8 @@ def project_contact(p: WedgeClutchParams, x: np.ndarray) -> None:
 
 def impact_state(p: WedgeClutchParams, x: np.ndarray, s: int) -> np.ndarray:
     """Plastic, momentum-consistent impact of the plate on the wedge for slip sign ``s``."""
-    t, R = p.tan_alpha, p.R_cp
-    e = t - s * p.mu_c
     y = x.copy()
-    y[OM_WB] = (p.J_w * x[OM_WB] + e * R * p.M_cp * x[V_CP]) / (p.J_w + e * t * R**2 * p.M_cp)
+    y[OM_WB] = (p.J_w * x[OM_WB] + p.e(s) * p.R_cp * p.M_cp * x[V_CP]) / p.slip_inertia(s)
     project_contact(p, y)
     return y
 

@@ -193,6 +193,13 @@ class WedgeClutchParams:
             raise ValueError(f"unknown WedgeClutchParams field(s): {sorted(unknown)}")
         return dataclasses.replace(self, **changes)
 
+    def with_changes(self, **changes: Any) -> WedgeClutchParams:
+        """:meth:`replace` with the friction rule: a new ``mu_c`` raises ``mu_s`` to
+        ``max(mu_s, mu_c)`` unless ``mu_s`` is given (static friction is never below sliding)."""
+        if "mu_c" in changes and "mu_s" not in changes:
+            changes["mu_s"] = max(self.mu_s, changes["mu_c"])
+        return self.replace(**changes)
+
     def to_dict(self) -> dict[str, float]:
         """All fields as a plain dict."""
         return dataclasses.asdict(self)

@@ -7,6 +7,8 @@ from typing import Any
 
 import gymnasium as gym
 
+from .params import WedgeClutchParams
+
 ENTRY_POINT = "wedge_env.env:WedgeClutchEnv"
 VECTOR_ENTRY_POINT = "wedge_env.vector_env:WedgeClutchVectorEnv"
 #: control steps per episode (1.5 s at 1 ms)
@@ -56,6 +58,27 @@ def max_episode_steps(kwargs: dict[str, Any]) -> int:
     """Env steps per episode of ids with ``kwargs``: ``ceil(1500 / decision_steps)``."""
     d = int(kwargs.get("decision_steps", 1))
     return -(-MAX_EPISODE_STEPS // d)
+
+
+def nominal_params(
+    env_id: str, env_kwargs: dict[str, Any] | None = None
+) -> tuple[WedgeClutchParams, float]:
+    """Nominal parameters and current limit [A] of the registered id ``env_id`` made with
+    ``env_kwargs`` (no env built): its parameters with the ``randomize`` ranges at their centre.
+    The one definition of an id's nominal model (the prior, the adaptive MPC, the benchmark)."""
+    from .task import make_config
+
+    if env_id not in gym.registry or gym.spec(env_id).entry_point != ENTRY_POINT:
+        raise ValueError(f"{env_id!r} is not a registered wedge-clutch id")
+    kwargs = {**gym.spec(env_id).kwargs, **(env_kwargs or {})}
+    for key in ("render_mode", "blas_threads"):  # env options that are not task settings
+        kwargs.pop(key, None)
+    config = make_config(**kwargs)
+    p = config.params
+    centre = {name: 0.5 * (lo + hi) for name, lo, hi in config.randomize}
+    if centre:
+        p = p.replace(**centre)
+    return p, float(config.max_current)
 
 
 def register_envs() -> None:

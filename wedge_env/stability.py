@@ -209,7 +209,7 @@ def critical_angle(
     """
     base = base if base is not None else WedgeClutchParams()
     if mu_c is not None:
-        base = base.replace(mu_c=mu_c, mu_s=max(base.mu_s, mu_c))
+        base = base.with_changes(mu_c=mu_c)
 
     def f(alpha_deg: float) -> float:
         return max_real_part(base.replace(alpha_deg=alpha_deg), 1)
@@ -236,7 +236,7 @@ def stability_map(
     base = base if base is not None else WedgeClutchParams()
     out = np.zeros((len(mu_c), len(alpha_deg)), dtype=bool)
     for i, mu in enumerate(mu_c):
-        p_mu = base.replace(mu_c=float(mu), mu_s=max(base.mu_s, float(mu)))
+        p_mu = base.with_changes(mu_c=float(mu))
         for j, a in enumerate(alpha_deg):
             out[i, j] = stable(p_mu.replace(alpha_deg=float(a)), 1)
     return out
