@@ -56,7 +56,7 @@ class ZenoGuard(gym.Wrapper):
         return obs, info
 
     def step(self, action):
-        from wedge_env.integrator import ZenoError
+        from wedge_env.stepping import ZenoError
 
         base = self.env.unwrapped
         try:

@@ -142,17 +142,17 @@ def main(argv: list[str] | None = None) -> str:
     lines += [
         "",
         "Targets (issue 3): single env >= 1x Pendulum-v1; vector env >= 1x CartPoleVectorEnv at "
-        "1024 envs and >= 2e6 env-steps/s at 4096 envs. Random actions are uniform in [-1, 1] "
-        "(the wedge chatters between its home stop and free motion: about 1 % of env-steps "
-        "switch mode); 'engaging policy' is a noisy force P controller (contact, tracking, "
-        "separations; 'ratio' always to CartPoleVectorEnv at the same size). 'flagged': "
-        "env-steps whose kernel screen saw a possible switch; 'located': those whose switch the "
-        "batched event locator (`wedge_env.batch.EventLocator`, all flagged envs of a step at "
-        "once) located; 'advance': those left to the exact scalar integrator (`advance`, one "
-        "env at a time: several switches in a step, grazes). 'no info': full_info=False "
-        "(only info['termination'], what the SB3 adapter uses); the other column builds every "
-        "key of the single env's info. 'no switches': zero current from home (the clutch stays "
-        "on its stop: the kernel product alone, no event). Only env.step() is timed (not the "
+        "1024 envs and >= 2e6 env-steps/s at 4096 envs. Random actions are uniform in [-1, 1] (the "
+        "wedge chatters between its home stop and free motion: about 1 % of env-steps switch "
+        "mode); 'engaging policy' is a noisy force P controller (contact, tracking, separations; "
+        "'ratio' always to CartPoleVectorEnv at the same size). 'flagged': env-steps whose kernel "
+        "screen saw a possible switch; 'located': those whose switch the batched event locator "
+        "(`wedge_env.stepping.locator.EventLocator`, all flagged envs of a step at once) located; "
+        "'advance': those left to the exact scalar integrator (`advance`, one env at a time: "
+        "several switches in a step, grazes). 'no info': full_info=False (only "
+        "info['termination'], what the SB3 adapter uses); the other column builds every key of the "
+        "single env's info. 'no switches': zero current from home (the clutch stays on its stop: "
+        "the kernel product alone, no event). Only env.step() is timed (not the "
         "policy).",
     ]
     text = "\n".join(lines) + "\n"

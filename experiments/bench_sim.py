@@ -33,7 +33,7 @@ from experiments.radau_reference import (  # noqa: E402
     reference_simulate,
 )
 from wedge_env import WedgeClutchParams, simulate  # noqa: E402
-from wedge_env.integrator import Discretisation  # noqa: E402
+from wedge_env.stepping import Discretisation  # noqa: E402
 
 P = WedgeClutchParams()
 CASES = {

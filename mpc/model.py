@@ -1,7 +1,7 @@
 """Prediction models of the MPC: the simulator's own mode matrices, reduced and discretised.
 
 Every matrix here comes from :func:`wedge_env.modes.build_modes` through
-:class:`wedge_env.integrator.Discretisation` (exact zero-order hold): there is no second copy of
+:class:`wedge_env.stepping.Discretisation` (exact zero-order hold): there is no second copy of
 the equations. The MPC works on the 4 states ``xr = [theta_m, omega_m, theta_wb, omega_wb]``
 (rad, rad/s, rad, rad/s). The reduction is exact in every mode: in ``home`` and ``open`` the
 rows of these four states do not depend on the plate states ``S_cp, v_cp`` (the plate does not
@@ -19,7 +19,6 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
-from wedge_env.integrator import Discretisation
 from wedge_env.modes import (
     HOME,
     OM_M,
@@ -35,6 +34,7 @@ from wedge_env.modes import (
     stick_or_slip,
 )
 from wedge_env.params import WedgeClutchParams
+from wedge_env.stepping import Discretisation
 
 #: indices of the reduced state in the full 6-state
 REDUCED = (TH_M, OM_M, TH_WB, OM_WB)

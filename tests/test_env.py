@@ -276,8 +276,8 @@ def test_render_rgb_array():
 def test_grazing_contact_is_located_not_zeno():
     """Regression: an impact whose contact force is slightly negative separates, and the
     re-contact a few microseconds later is located (it used to loop at zero time: ZenoError)."""
-    from wedge_env.integrator import Discretisation, advance
     from wedge_env.modes import OPEN
+    from wedge_env.stepping import Discretisation, advance
 
     x = np.array(
         [17.713227868771106, 6.842029682179228, 0.10799904438264761]

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from wedge_env import Discretisation, WedgeClutchParams
-from wedge_env.batch import DISMISSED, FALLBACK, HEAD, LOCATED, EventLocator, mode_kernels
-from wedge_env.integrator import advance, initial_state
-from wedge_env.modes import MODE_KEYS
+from wedge_env.modes import MODE_KEYS, initial_state
+from wedge_env.stepping import advance
+from wedge_env.stepping.kernels import HEAD, mode_kernels
+from wedge_env.stepping.locator import DISMISSED, FALLBACK, LOCATED, EventLocator
 
 H = 1e-3
 
@@ -99,7 +100,7 @@ def test_vector_env_locates_most_switches_batched():
 def test_per_env_locator_equals_advance():
     """With per-env parameters (randomised envs) the locator uses each env's own batched
     discretisation and agrees with ``advance`` on that env's ``Discretisation``."""
-    from wedge_env.batch import BatchKernel
+    from wedge_env.stepping import BatchKernel
 
     rng = np.random.default_rng(11)
     params = [

@@ -26,8 +26,7 @@ from mpc.model import (  # noqa: E402
 )
 from mpc.qp import CondensedQP, QPWeights  # noqa: E402
 from wedge_env import Discretisation, WedgeClutchParams, advance  # noqa: E402
-from wedge_env.integrator import output_force  # noqa: E402
-from wedge_env.modes import OPEN, SLIP_POS  # noqa: E402
+from wedge_env.modes import OPEN, SLIP_POS, output_force  # noqa: E402
 
 
 def test_mpc_does_not_import_agents_and_wedge_env_stays_casadi_free():

@@ -24,12 +24,12 @@ from mpc.model import (  # noqa: E402
 )
 from mpc.qp import CondensedQP, QPWeights  # noqa: E402
 from wedge_env import Discretisation, WedgeClutchParams, advance  # noqa: E402
-from wedge_env.integrator import output_force  # noqa: E402
 from wedge_env.modes import (  # noqa: E402
     OM_WB,
     SLIP_NEG,
     SLIP_POS,
     STICK,
+    output_force,
     project_contact,
     stick_or_slip,
 )

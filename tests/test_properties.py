@@ -15,8 +15,8 @@ from hypothesis import strategies as st
 from scipy.linalg import expm
 
 from wedge_env import WedgeClutchParams, simulate
-from wedge_env.integrator import Discretisation, advance
 from wedge_env.modes import HOME, MODE_KEYS, OPEN, SLIP_NEG, SLIP_POS, STICK
+from wedge_env.stepping import Discretisation, advance
 
 SETTINGS = settings(
     max_examples=30,

@@ -9,9 +9,11 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from wedge_env import WedgeClutchParams, simulate
-from wedge_env import integrator as ig
+from wedge_env import WedgeClutchParams, build_modes, simulate
+from wedge_env import modes as hybrid
+from wedge_env import stepping as ig
 from wedge_env.modes import HOME, MODE_KEYS, N_GUARDS, OPEN, SLIP_POS, STICK, TH_WB
+from wedge_env.stepping import scalar
 
 P = WedgeClutchParams()
 I_STAR = -0.660419  # docs/model.md: holds 21,617 N at 6.5 deg
@@ -155,10 +157,10 @@ def test_stop_force_overload():
 
 
 def test_start_contact_and_bad_start():
-    x, mode = ig.initial_state(P, "contact")
+    x, mode = hybrid.initial_state(P, "contact")
     assert x[TH_WB] == pytest.approx(P.theta_contact)
     assert mode == OPEN  # the return spring pulls the wedge off with zero current
-    x, mode = ig.initial_state(P, "home")
+    x, mode = hybrid.initial_state(P, "home")
     assert mode == HOME and not x.any()
     with pytest.raises(ValueError, match="start"):
         simulate(P, [(0.0, 1.0)], 0.1, start="middle")
@@ -225,11 +227,51 @@ def test_the_work_of_one_step_is_bounded():
     assert np.isfinite(traj.normal_force).all() and traj.normal_force[-1] > 0
 
 
+#: parameter sets whose slip modes a home-made batched balancing (before issue 20) scaled
+#: otherwise than LAPACK's gebal: the batched flows then differed from the Discretisation's
+BALANCE_CASES = [
+    {"K_t": 0.15548771057150415, "c_swb": 179.66519229470532, "k_wp": 14955970.591481611,
+     "slip_speed": 118.55419844806947},
+    {"J_wg": 0.0046667673730342585, "R_cp": 0.07671743194434348, "mu_c": 0.06624255612772915,
+     "mu_s": 0.14255090499739304},
+    {"J_m": 0.0005365269118449532, "J_wg": 0.002040084031561565, "K_t": 0.05943866215602785,
+     "mu_s": 0.21436563311955092},
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "case",
+    [
+        "clutch modes",
+        "random sparse, wide range",
+    ],
+)
+def test_batched_balance_is_lapacks(case):
+    """``balance`` on a stack is LAPACK's gebal (scipy's ``matrix_balance``) bit for bit."""
+    from scipy.linalg import matrix_balance
+
+    rng = np.random.default_rng(1)
+    if case == "clutch modes":
+        ps = [P.replace(**c) for c in BALANCE_CASES]
+        ps += [P.replace(alpha_deg=a, mu_c=m) for a in (6.0, 8.0, 10.0) for m in (0.10, 0.13)]
+        A = np.array([[m.augmented for m in build_modes(p)] for p in ps]).reshape(-1, 8, 8)
+    else:
+        A = rng.standard_normal((300, 8, 8)) * np.exp(rng.uniform(-20, 20, (300, 8, 1)))
+        A *= np.exp(rng.uniform(-20, 20, (300, 1, 8))) * (rng.random((300, 8, 8)) < 0.5)
+    Mb, d = ig.balance(A)
+    for k in range(len(A)):
+        Mb_k, (d_k, _) = matrix_balance(A[k], permute=False, separate=True)
+        np.testing.assert_array_equal(d[k], d_k)
+        np.testing.assert_array_equal(Mb[k], Mb_k)
+
+
 def test_batched_flows_equal_the_discretisation():
-    """The vector env's batched expm (balanced Pade-13) is the Discretisation's, bit for bit."""
-    from wedge_env.batch import _flows
+    """The vector env's batched expm (balanced Pade-13) is the Discretisation's, bit for bit
+    (the same balancing, the same exponential, the same held rows)."""
+    from wedge_env.stepping import flows as _flows
 
     ps = [P.replace(alpha_deg=a, mu_c=m) for a, m in [(6.2, 0.13), (9.5, 0.10), (10.0, 0.12)]]
+    ps += [P.replace(**changes) for changes in BALANCE_CASES]
     discs = [ig.Discretisation(p) for p in ps]
     aug = np.stack([[m.augmented for m in d.modes] for d in discs])
     for h in (1e-3, 1e-3 / 8):
@@ -255,7 +297,7 @@ def test_local_taylor_flow_matches_the_kernel():
     disc = ig.Discretisation(P)
     kern = disc.kernel(SLIP_POS, 1e-3)
     z = np.r_[np.array(P.equilibrium_state(5000.0)[0]) * 1.01, 2.0, 1.0]
-    loc = ig._Local(kern, z)
+    loc = scalar._Local(kern, z)
     scale = np.array([100.0, 1e3, 1.0, 10.0, 1e-3, 0.1, 1.0, 1.0])
     for tau in np.linspace(0.0, kern.delta, 7):
         exact = disc.flow(SLIP_POS, tau) @ z
@@ -291,7 +333,7 @@ def test_first_crossing():
 
 def test_zeno_guard(monkeypatch):
     q = P.replace(slip_speed=0.0)
-    monkeypatch.setattr(ig, "MAX_EVENTS_PER_STEP", 1)
+    monkeypatch.setattr(scalar, "MAX_EVENTS_PER_STEP", 1)
     with pytest.raises(ig.ZenoError, match="mode switches"):
         simulate(q, BENCH_STEPS, 0.4)
 
@@ -303,7 +345,7 @@ def test_transition_rules():
     x = np.zeros(6)
     x[TH_WB] = P.theta_contact
     x[3] = 0.5
-    mode, y = ig.impact(P, modes, x)
+    mode, y = hybrid.impact(P, modes, x)
     assert mode == SLIP_POS
     assert y[3] == pytest.approx(
         P.J_w * 0.5 / (P.J_w + P.e(1) * P.tan_alpha * P.R_cp**2 * P.M_cp), rel=1e-14
@@ -312,7 +354,7 @@ def test_transition_rules():
     # bench: impact while the wedge moves on a still plate -> weakening slip (s = -1)
     qb = P.replace(slip_speed=0.0)
     mb = ig.Discretisation(qb).modes
-    assert ig.impact(qb, mb, x)[0] == 3
+    assert hybrid.impact(qb, mb, x)[0] == 3
     # a wedge at zero speed against a still plate, no drive: static friction holds it
     x0 = x.copy()
     x0[3] = 0.0
@@ -320,7 +362,7 @@ def test_transition_rules():
     force = qb.k_wp * qb.R_cp * qb.tan_alpha * 1e-4
     rt = qb.R_cp * qb.tan_alpha
     x0[0] = qb.n * x0[TH_WB] + rt * (force + qb.F_rs) / (qb.n * qb.k_sc)  # drive balances it
-    mode, y = ig.stick_or_slip(qb, mb, x0)
+    mode, y = hybrid.stick_or_slip(qb, mb, x0)
     assert mode == STICK and y[3] == 0.0
     assert MODE_KEYS[mode] == "stick"
 

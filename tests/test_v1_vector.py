@@ -55,9 +55,9 @@ def _check_info(vinfo, i, sinfo, plant=True):
     ],
 )
 def test_vector_v1_equals_single_envs(env_id, mode, extra, monkeypatch):
-    import wedge_env.batch
+    import wedge_env.stepping.batched
 
-    monkeypatch.setattr(wedge_env.batch, "SCALAR_UP_TO", 0)  # every switch batched
+    monkeypatch.setattr(wedge_env.stepping.batched, "SCALAR_UP_TO", 0)  # every switch batched
     n = 4
     vec = gym.make_vec(env_id, num_envs=n, autoreset_mode=mode, **extra)
     assert isinstance(vec, WedgeClutchVectorEnv) and vec.autoreset_mode == mode

@@ -11,7 +11,7 @@ from gymnasium.vector import AutoresetMode
 
 import wedge_env
 from wedge_env import Discretisation, WedgeClutchParams
-from wedge_env.batch import HEAD, mode_kernels, stacked_kernels
+from wedge_env.stepping.kernels import HEAD, mode_kernels, stacked_kernels
 from wedge_env.vector_env import INFO_KEYS, WedgeClutchVectorEnv
 
 IDS = list(wedge_env.SCENARIOS)
@@ -46,10 +46,10 @@ def _actions(rng, n):
 )
 def test_vector_equals_single_envs(env_id, mode, monkeypatch):
     """The native env equals SyncVectorEnv of single envs with seeds seed + i (to rounding)."""
-    import wedge_env.batch
+    import wedge_env.stepping.batched
 
     # every flagged env through the batched event locator (not only steps with many)
-    monkeypatch.setattr(wedge_env.batch, "SCALAR_UP_TO", 0)
+    monkeypatch.setattr(wedge_env.stepping.batched, "SCALAR_UP_TO", 0)
     n = 4
     native = gym.make_vec(env_id, num_envs=n, autoreset_mode=mode, sensor_noise=10.0)
     sync = gym.make_vec(
@@ -138,8 +138,9 @@ def test_batched_discretisation_equals_single():
 def test_fast_path_screens_agree_with_advance(alpha, start):
     """Where the kernel does not flag, or flags but may_switch dismisses the step, advance
     finds no switch and returns the kernel's end state; every switch was flagged and kept."""
-    from wedge_env.batch import guard_screens, may_switch
-    from wedge_env.integrator import advance, initial_state
+    from wedge_env.modes import initial_state
+    from wedge_env.stepping import advance
+    from wedge_env.stepping.kernels import guard_screens, may_switch
 
     p = WedgeClutchParams(alpha_deg=alpha)
     disc = Discretisation(p)
@@ -230,8 +231,8 @@ def test_pickle_and_async_vector_env():
 
 def test_zeno_error_raises_or_truncates(monkeypatch):
     """on_zeno="truncate" ends the episode (truncated, info["zeno"]) instead of raising."""
-    import wedge_env.batch as batch
-    from wedge_env.integrator import ZenoError
+    import wedge_env.stepping.batched as batch
+    from wedge_env.stepping import ZenoError
 
     def zeno(*args, **kwargs):
         raise ZenoError("forced")

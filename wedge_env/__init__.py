@@ -1,10 +1,10 @@
 """wedge-env: exact hybrid simulation and Gymnasium envs of a self-reinforcing wedge clutch."""
 
-from .integrator import Discretisation, advance, initial_state
-from .modes import MODE_KEYS, MODE_NAMES, STATE_NAMES, build_modes
+from .modes import MODE_KEYS, MODE_NAMES, STATE_NAMES, build_modes, initial_state
 from .params import WedgeClutchParams
 from .registration import DESIGN_V1, SCENARIOS, SCENARIOS_V1, register_envs
 from .simulate import Trajectory, simulate
+from .stepping import Discretisation, advance
 
 register_envs()
 

@@ -10,10 +10,9 @@ import numpy as np
 from gymnasium import spaces
 
 from . import task
-from .batch import BatchKernel
-from .integrator import Discretisation
 from .modes import MODE_KEYS, output_force
 from .params import WedgeClutchParams
+from .stepping import BatchKernel, Discretisation
 from .task import INFO_PREVIEW_STEPS, Episode, TaskConfig, make_config, observation_space
 from .threads import limit_blas_threads
 

@@ -9,7 +9,7 @@ depend on ``I``. The simulator, the vectorised env and the MPC all use :func:`bu
 Switch laws (what happens when a guard rises through zero): :func:`transition` dispatches on
 the guard kind to :func:`home_stop`, :func:`impact` (via :func:`enter_contact`),
 :func:`stick_or_slip` and :func:`project_contact` (separation, slip). :func:`initial_state`
-gives the initial states. The stepping engine is :mod:`wedge_env.integrator`.
+gives the initial states. The stepping engine is :mod:`wedge_env.stepping`.
 """
 
 from __future__ import annotations
@@ -186,7 +186,7 @@ def slip_model_4state(
 # ----------------------------------------------------------------------------- switch laws
 # What happens when a guard of a mode rises through zero (docs/model.md): release from the home
 # stop, contact (plastic impact with a Coulomb friction impulse), separation, stick/slip and
-# the home stop. The stepping engine (:mod:`wedge_env.integrator`) locates the switches and
+# the home stop. The stepping engine (:mod:`wedge_env.stepping`) locates the switches and
 # calls :func:`transition`; the batched locator of the vector env calls the same function.
 
 #: a guard maximum between samples counts as a crossing only above this many roundings

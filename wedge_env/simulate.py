@@ -8,9 +8,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .integrator import Discretisation, advance
 from .modes import IN_CONTACT, MODE_NAMES, initial_state
 from .params import WedgeClutchParams
+from .stepping import Discretisation, advance
 
 CurrentSpec = Sequence[tuple[float, float]] | Callable[[float], float]
 
@@ -161,7 +161,7 @@ def simulate(
         start: ``"home"`` or ``"contact"`` (docs/model.md initial states).
         stop_force: optional clamp force [N]; the run stops (event ``overload``) once ``F_n``
             exceeds it at a grid point.
-        disc: optional :class:`~wedge_env.integrator.Discretisation` of ``params`` to reuse
+        disc: optional :class:`~wedge_env.stepping.Discretisation` of ``params`` to reuse
             (its kernels are cached per step size: repeated runs skip the setup).
     """
     if not isinstance(params, WedgeClutchParams):

@@ -5,7 +5,7 @@ Split like gymnasium's functional envs. :class:`TaskConfig` (built from the env 
 
 * :func:`initial`: an episode's draws (parameters, reference, initial state, sensor noise);
 * :func:`transition`: the exact hybrid step of one clutch or of ``N`` (the stepping engine
-  :class:`wedge_env.batch.BatchKernel`: one kernel product, located switches);
+  :class:`wedge_env.stepping.BatchKernel`: one kernel product, located switches);
 * :func:`observation`, :func:`reward`, :func:`terminal`, :func:`info`: what the agent sees and
   gets after a step;
 * the decision level (``decision_steps`` plant steps per env step): :func:`plant_cost` per plant
@@ -31,7 +31,6 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from .integrator import ZenoError
 from .modes import MODE_KEYS, build_modes, enter_contact, initial_state, output_force
 from .params import WedgeClutchParams
 from .reference import (
@@ -42,6 +41,7 @@ from .reference import (
     draw_random,
     draw_step,
 )
+from .stepping import ZenoError
 
 # ----------------------------------------------------------------------------- observation
 #: force scale of the observation [N] (the sensors' range is 0.5-6 kN)
@@ -548,9 +548,9 @@ def transition(engine, z: np.ndarray, mode, t0: float = 0.0, on_zeno: str = "rai
     One clutch: ``z = [x, I, 1]`` (8,) and an int ``mode``: returns ``(x, mode, F_n, zeno)``
     with ``zeno`` True if the engine raised ``ZenoError`` and ``on_zeno="truncate"`` (the
     state is then held). ``N`` clutches: ``z`` (8, N) columns and ``mode`` (N,) (updated in
-    place); ``batch`` goes to :meth:`~wedge_env.batch.BatchKernel.step` (``uniform``,
+    place); ``batch`` goes to :meth:`~wedge_env.stepping.BatchKernel.step` (``uniform``,
     ``skip``); returns ``(Z, mode, F_n, zeno_envs)``. ``engine`` is the
-    :class:`~wedge_env.batch.BatchKernel` of the episode's parameters and step."""
+    :class:`~wedge_env.stepping.BatchKernel` of the episode's parameters and step."""
     if z.ndim == 2:
         Z, F = engine.step(z, mode, **batch)
         return Z, mode, F, engine.last_zeno

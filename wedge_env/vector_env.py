@@ -2,9 +2,10 @@
 
 The native vector env of every registered id (``gymnasium.make_vec(id, num_envs=N)``). It runs
 the same task functions (:mod:`wedge_env.task`) and the same exact integrator as the single
-env: one kernel product per mode group and step (:class:`wedge_env.batch.BatchKernel`), the
-switches of the flagged envs located in one batch (:class:`wedge_env.batch.EventLocator`, the
-integrator's screens, roots and transition law) and the rare hard steps redone by
+env: one kernel product per mode group and step (:class:`wedge_env.stepping.BatchKernel`), the
+switches of the flagged envs located in one batch
+(:class:`wedge_env.stepping.locator.EventLocator`, the integrator's screens, roots and
+transition law) and the rare hard steps redone by
 ``advance``. Per-env parameters (``randomize``) are discretised in one batch at reset.
 Sub-env ``i`` reset with seed ``s + i`` gives the same episodes as a single env reset with that
 seed (to rounding of the matrix products, about 1e-12 relative), so ``make_vec(id, N)`` and
@@ -46,10 +47,9 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import task
-from .batch import BatchKernel
 from .env import REAL_KINDS
-from .integrator import Discretisation
 from .modes import MODE_KEYS, output_force
+from .stepping import BatchKernel, Discretisation
 from .task import INFO_KEYS, INFO_PREVIEW_STEPS, make_config, observation_space, ref_obs_values
 from .threads import limit_blas_threads
 
