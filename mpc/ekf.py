@@ -27,13 +27,12 @@ from collections import OrderedDict
 
 import casadi as ca
 import numpy as np
-from scipy.linalg import expm
 
-from wedge_env.modes import HOME, IN_CONTACT, OM_WB, OPEN, SLIP_NEG, SLIP_POS, STICK, build_modes
+from wedge_env.modes import HOME, IN_CONTACT, OM_WB, OPEN, STICK, build_modes
 from wedge_env.params import WedgeClutchParams
 
 from .buffered import BufferedFunction
-from .model import NX, REDUCED, contact_mode, reduce_flow
+from .model import NX, REDUCED, contact_mode, reduced_model
 
 #: grid steps of the cached linearisations: (alpha [deg], mu_c [-])
 GRID = (0.05, 0.002)
@@ -44,21 +43,11 @@ _CACHE_SIZE = 4096
 _I_OMWB = REDUCED.index(OM_WB)
 
 
-def _reduced(p: WedgeClutchParams, h: float, modes_ids=(HOME, OPEN, SLIP_POS, SLIP_NEG, STICK)):
-    """Exact ZOH ``(A, B, c, C, f0)`` of each mode over ``h`` [s], reduced to the 4 states
-    (:func:`mpc.model.reduce_flow`)."""
-    modes = build_modes(p)
-    idx = list(REDUCED)
-    out = {}
-    for k in modes_ids:
-        m = modes[k]
-        A, B, c = reduce_flow(k, expm(m.augmented * h), m, p.slip_speed)
-        out[k] = (A, B, c, np.asarray(m.F)[idx], float(m.f0))
-    return out
-
-
-def _pack(A, B, c, C, f0) -> np.ndarray:
-    return np.concatenate([A.ravel(), B, c, C, [f0]])
+def _packed(p: WedgeClutchParams, h: float, mode: int) -> np.ndarray:
+    """The exact ZOH model of ``mode`` over ``h`` [s] reduced to the 4 states
+    (:func:`mpc.model.reduced_model`), packed ``[A (row-major), B, c, C, f0]``."""
+    m = reduced_model(build_modes(p)[mode], mode, h, p.slip_speed)
+    return np.concatenate([m.A.ravel(), m.B, m.c, m.C, [m.f0]])
 
 
 _NPACK = NX * NX + 3 * NX + 1
@@ -281,7 +270,7 @@ class ParameterEKF:
         packs = []
         for a, m in pts:
             p = base.with_changes(alpha_deg=a, mu_c=m)
-            packs.append(_pack(*_reduced(p, self.dt, (mode,))[mode]))
+            packs.append(_packed(p, self.dt, mode))
         v0, va, vm = packs
         lin = np.concatenate([v0, (va - v0) / da, (vm - v0) / dm, [a0, m0]])
         self._lin[key] = lin

@@ -34,7 +34,7 @@ from wedge_env.modes import (
     stick_or_slip,
 )
 from wedge_env.params import WedgeClutchParams
-from wedge_env.stepping import Discretisation
+from wedge_env.stepping import Discretisation, flows
 
 #: indices of the reduced state in the full 6-state
 REDUCED = (TH_M, OM_M, TH_WB, OM_WB)
@@ -111,10 +111,20 @@ def discrete_model(disc: Discretisation, mode: int, h: float) -> DiscreteModel:
         raise ValueError(f"mode must be one of {MODES} (home..stick), got {mode!r}")
     if not h > 0:
         raise ValueError(f"step h must be > 0, got {h!r}")
-    m = disc.modes[mode]
-    A, B, c = reduce_flow(mode, disc.flow(mode, h), m, disc.params.slip_speed)
+    return reduced_model(disc.modes[mode], mode, h, disc.params.slip_speed, disc.flow(mode, h))
+
+
+def reduced_model(
+    am: AffineMode, mode: int, h: float, slip_speed: float, Phi: np.ndarray | None = None
+) -> DiscreteModel:
+    """:func:`discrete_model` of the mode ``mode`` with matrices ``am`` (from
+    :func:`wedge_env.modes.build_modes`) from its flow ``Phi`` over ``h`` [s] (default: the
+    engine's, :func:`wedge_env.stepping.flows`, as ``Discretisation.flow`` gives it)."""
+    if Phi is None:
+        Phi = flows(am.augmented, h)
+    A, B, c = reduce_flow(mode, Phi, am, slip_speed)
     idx = list(REDUCED)
-    return DiscreteModel(mode=mode, h=float(h), A=A, B=B, c=c, C=m.F[idx].copy(), f0=float(m.f0))
+    return DiscreteModel(mode=mode, h=float(h), A=A, B=B, c=c, C=am.F[idx].copy(), f0=float(am.f0))
 
 
 def contact_mode(

@@ -96,7 +96,7 @@ def build_modes(p: WedgeClutchParams) -> tuple[AffineMode, ...]:
     # net torque on the wedge from the shaft and the return spring (no contact)
     T_drive = np.zeros(6)
     T_drive[TH_M], T_drive[TH_WB] = n * k, -(n**2) * k
-    T_drive0 = -R * t * p.F_rs
+    T_drive0 = -p.release_torque
 
     # home: wedge held on its end stop, motor and plate free
     A, B, c = np.zeros((6, 6)), np.zeros(6), np.zeros(6)
@@ -130,14 +130,14 @@ def build_modes(p: WedgeClutchParams) -> tuple[AffineMode, ...]:
         A[OM_WB, TH_M] = n * k / J
         A[OM_WB, TH_WB] = -p.slip_stiffness(s) / J
         A[OM_WB, OM_WB] = -p.slip_damping(s) / J
-        c[OM_WB] = (-R * t * p.F_rs + e * R * p.k_wp * p.S_wb0) / J
+        c[OM_WB] = (-p.release_torque + e * R * p.k_wp * p.S_wb0) / J
         A[S_CP, OM_WB] = R * t  # S_cp = R t theta_wb - S_wb0
         A[V_CP] = R * t * A[OM_WB]  # v_cp = R t omega_wb
         c[V_CP] = R * t * c[OM_WB]
         # F_n = M_cp v_cp' + c_wp v_cp + k_wp S_cp, written in the wedge coordinates
         F = p.M_cp * A[V_CP].copy()
         F[OM_WB] += p.c_wp * R * t
-        F[TH_WB] += p.k_wp * R * t
+        F[TH_WB] += p.force_per_wedge_rad
         f0 = p.M_cp * c[V_CP] - p.k_wp * p.S_wb0
         rel = np.zeros(6)
         rel[OM_WB] = float(s)  # relative speed slip_speed - omega_wb changes sign
@@ -152,7 +152,7 @@ def build_modes(p: WedgeClutchParams) -> tuple[AffineMode, ...]:
     c[TH_WB] = ss
     c[S_CP] = R * t * ss
     F = np.zeros(6)
-    F[TH_WB] = p.k_wp * R * t
+    F[TH_WB] = p.force_per_wedge_rad
     f0 = p.c_wp * R * t * ss - p.k_wp * p.S_wb0
     # T_c = R t (F_n + F_rs) + c_w slip_speed - n k_sc (theta_m - n theta_wb)
     T = R * t * F - T_drive
