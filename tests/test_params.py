@@ -261,3 +261,57 @@ def test_vectorised_ratio_and_stability_line_match_the_methods():
         P.replace(alpha_deg=float(a), mu_c=float(m)).slip_stable
         for a, m in zip(alpha, mu, strict=True)
     ]
+
+
+@pytest.mark.parametrize(
+    ("changes", "mu_c", "mu_s"),
+    [
+        ({"mu_c": 0.10}, 0.10, 0.15),  # below mu_s: mu_s kept
+        ({"mu_c": 0.20}, 0.20, 0.20),  # above: mu_s raised to it
+        ({"mu_c": 0.20, "mu_s": 0.30}, 0.20, 0.30),  # mu_s given: taken as given
+        ({"alpha_deg": 7.0}, 0.12, 0.15),  # no new mu_c: friction untouched
+    ],
+)
+def test_with_changes_raises_mu_s_to_a_new_mu_c(changes, mu_c, mu_s):
+    q = P.with_changes(**changes)
+    assert (q.mu_c, q.mu_s) == (mu_c, mu_s)
+    assert q == P.replace(**{**changes, "mu_c": mu_c, "mu_s": mu_s})
+
+
+def test_with_changes_names_a_bad_field():
+    with pytest.raises(ValueError, match="no_such"):
+        P.with_changes(no_such=1.0)
+    with pytest.raises(ValueError, match="mu_s"):
+        P.with_changes(mu_c=0.2, mu_s=0.1)  # mu_s given below mu_c: refused, not raised
+
+
+@pytest.mark.parametrize(
+    ("env_id", "env_kwargs", "expect"),
+    [
+        ("WedgeClutch-v0", None, {"alpha_deg": 10.0}),
+        ("WedgeClutchUnstable-v1", None, {"alpha_deg": 6.5}),
+        ("WedgeClutchRandom-v0", None, {"alpha_deg": 8.0, "mu_c": 0.12}),
+        ("WedgeClutchRandom-v1", None, {"alpha_deg": 8.0, "mu_c": 0.12}),
+        (
+            "WedgeClutch-v0",
+            {"randomize": {"k_wp": [1e7, 2e7]}, "max_current": 4.0},
+            {"k_wp": 1.5e7},
+        ),
+    ],
+)
+def test_nominal_params_centre_the_randomised_ranges(env_id, env_kwargs, expect):
+    from wedge_env.registration import nominal_params
+
+    p, max_current = nominal_params(env_id, env_kwargs)
+    for name, value in expect.items():
+        assert getattr(p, name) == pytest.approx(value, rel=1e-15), name
+    assert max_current == (env_kwargs or {}).get("max_current", 5.0)
+
+
+def test_nominal_params_refuse_an_unknown_id():
+    from wedge_env.registration import nominal_params
+
+    with pytest.raises(ValueError, match="CartPole-v1"):
+        nominal_params("CartPole-v1")
+    with pytest.raises(ValueError, match="NoSuch-v0"):
+        nominal_params("NoSuch-v0")

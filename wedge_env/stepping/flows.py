@@ -199,8 +199,8 @@ def balanced_flow(Mb: np.ndarray, d: np.ndarray, held: np.ndarray, h: float) -> 
 
 
 def flows(aug: np.ndarray, h: float) -> np.ndarray:
-    """``expm(M h)`` of a stack of augmented mode matrices ``M`` (``(..., 8, 8)``), as
-    :meth:`Discretisation.flow` does it for one: :func:`balance`, then :func:`balanced_flow`."""
+    """``expm(M h)`` of an augmented mode matrix ``M`` (8, 8) or a stack ``(..., 8, 8)``, as
+    :meth:`Discretisation.flow` does it: :func:`balance`, then :func:`balanced_flow`."""
     Mb, d = balance(aug)
     return balanced_flow(Mb, d, ~aug.any(axis=-1), h)
 
