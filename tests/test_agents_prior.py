@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import gymnasium as gym
 import numpy as np
@@ -105,3 +106,25 @@ def test_prior_is_built_from_a_parameter_object_without_making_an_env(monkeypatc
         PriorSpec.from_params({"alpha_deg": 8.0})
     with pytest.raises(ValueError, match="max_current"):
         PriorSpec.from_params(nominal, 1e300)
+
+
+@pytest.mark.parametrize(
+    ("dist", "omega", "creep", "v_des"),
+    [
+        (2.0, 0.0, 0.0, math.sqrt(2.0 * 50.0 * 2.0)),  # far from the target: full approach speed
+        (-2.0, 0.0, 0.0, -math.sqrt(2.0 * 50.0 * 2.0)),  # beyond it: back
+        (0.0, 3.0, 0.0, 0.0),  # on it: the speed loop brakes the motion to rest
+        (0.0, 0.0, 4.0, 4.0),  # with a creep speed: keep creeping
+        (-1.0, 0.0, 4.0, 4.0),  # ... also beyond the (unknown) contact
+        (2.0, 0.0, 4.0, math.sqrt(16.0 + 2.0 * 50.0 * 2.0)),
+    ],
+)
+def test_braked_fill_is_one_law_for_the_baselines_and_the_prior(dist, omega, creep, v_des):
+    """wedge_env.baselines.braked_fill: the speed loop towards sign(d) sqrt(2 a d) (or the creep
+    speed), the same for a float (the baselines) and an array (the prior, batched)."""
+    from wedge_env.baselines import braked_fill
+
+    i = braked_fill(dist, omega, 50.0, 0.25, 2.0, creep)
+    assert i == pytest.approx(0.25 + 2.0 * (v_des - omega), rel=1e-15)
+    arr = braked_fill(np.array([dist, dist]), np.array([omega, omega]), 50.0, 0.25, 2.0, creep)
+    assert np.array_equal(arr, [i, i])
