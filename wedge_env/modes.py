@@ -9,7 +9,7 @@ depend on ``I``. The simulator, the vectorised env and the MPC all use :func:`bu
 Switch laws (what happens when a guard rises through zero): :func:`switch_mode` dispatches on
 the guard kind to :func:`home_stop`, :func:`impact` (via :func:`enter_contact`),
 :func:`stick_or_slip` and :func:`project_contact` (separation, slip). :func:`initial_state`
-gives the initial states. The stepping engine is :mod:`wedge_env.integrator`.
+gives the initial states. The stepping engine is :mod:`wedge_env.stepping`.
 """
 
 from __future__ import annotations
@@ -96,7 +96,7 @@ def build_modes(p: WedgeClutchParams) -> tuple[AffineMode, ...]:
     # net torque on the wedge from the shaft and the return spring (no contact)
     T_drive = np.zeros(6)
     T_drive[TH_M], T_drive[TH_WB] = n * k, -(n**2) * k
-    T_drive0 = -R * t * p.F_rs
+    T_drive0 = -p.release_torque
 
     # home: wedge held on its end stop, motor and plate free
     A, B, c = np.zeros((6, 6)), np.zeros(6), np.zeros(6)
@@ -122,22 +122,22 @@ def build_modes(p: WedgeClutchParams) -> tuple[AffineMode, ...]:
 
     # slip with sign s: plate rigidly follows the wedge, F_n eliminated
     for s in (1, -1):
-        e = t - s * p.mu_c
-        J = J_w + e * t * R**2 * p.M_cp
+        e = p.e(s)
+        J = p.slip_inertia(s)
         A, B, c = np.zeros((6, 6)), np.zeros(6), np.zeros(6)
         _motor_rows(p, A, B)
         A[TH_WB, OM_WB] = 1.0
         A[OM_WB, TH_M] = n * k / J
-        A[OM_WB, TH_WB] = -(n**2 * k + e * t * R**2 * p.k_wp) / J
-        A[OM_WB, OM_WB] = -(c_w + e * t * R**2 * p.c_wp) / J
-        c[OM_WB] = (-R * t * p.F_rs + e * R * p.k_wp * p.S_wb0) / J
+        A[OM_WB, TH_WB] = -p.slip_stiffness(s) / J
+        A[OM_WB, OM_WB] = -p.slip_damping(s) / J
+        c[OM_WB] = (-p.release_torque + e * R * p.k_wp * p.S_wb0) / J
         A[S_CP, OM_WB] = R * t  # S_cp = R t theta_wb - S_wb0
         A[V_CP] = R * t * A[OM_WB]  # v_cp = R t omega_wb
         c[V_CP] = R * t * c[OM_WB]
         # F_n = M_cp v_cp' + c_wp v_cp + k_wp S_cp, written in the wedge coordinates
         F = p.M_cp * A[V_CP].copy()
         F[OM_WB] += p.c_wp * R * t
-        F[TH_WB] += p.k_wp * R * t
+        F[TH_WB] += p.force_per_wedge_rad
         f0 = p.M_cp * c[V_CP] - p.k_wp * p.S_wb0
         rel = np.zeros(6)
         rel[OM_WB] = float(s)  # relative speed slip_speed - omega_wb changes sign
@@ -152,7 +152,7 @@ def build_modes(p: WedgeClutchParams) -> tuple[AffineMode, ...]:
     c[TH_WB] = ss
     c[S_CP] = R * t * ss
     F = np.zeros(6)
-    F[TH_WB] = p.k_wp * R * t
+    F[TH_WB] = p.force_per_wedge_rad
     f0 = p.c_wp * R * t * ss - p.k_wp * p.S_wb0
     # T_c = R t (F_n + F_rs) + c_w slip_speed - n k_sc (theta_m - n theta_wb)
     T = R * t * F - T_drive
@@ -186,7 +186,7 @@ def slip_model_4state(
 # ----------------------------------------------------------------------------- switch laws
 # What happens when a guard of a mode rises through zero (docs/model.md): release from the home
 # stop, contact (plastic impact with a Coulomb friction impulse), separation, stick/slip and
-# the home stop. The stepping engine (:mod:`wedge_env.integrator`) locates the switches and
+# the home stop. The stepping engine (:mod:`wedge_env.stepping`) locates the switches and
 # calls :func:`switch_mode`; the batched locator of the vector env calls the same function.
 
 #: a guard maximum between samples counts as a crossing only above this many roundings
@@ -217,10 +217,8 @@ def project_contact(p: WedgeClutchParams, x: np.ndarray) -> None:
 
 def impact_state(p: WedgeClutchParams, x: np.ndarray, s: int) -> np.ndarray:
     """Plastic, momentum-consistent impact of the plate on the wedge for slip sign ``s``."""
-    t, R = p.tan_alpha, p.R_cp
-    e = t - s * p.mu_c
     y = x.copy()
-    y[OM_WB] = (p.J_w * x[OM_WB] + e * R * p.M_cp * x[V_CP]) / (p.J_w + e * t * R**2 * p.M_cp)
+    y[OM_WB] = (p.J_w * x[OM_WB] + p.e(s) * p.R_cp * p.M_cp * x[V_CP]) / p.slip_inertia(s)
     project_contact(p, y)
     return y
 

@@ -8,9 +8,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .integrator import Discretisation, advance
 from .modes import IN_CONTACT, MODE_NAMES, initial_state
 from .params import CURRENT_LIMIT, WedgeClutchParams, check_current
+from .stepping import Discretisation, advance
 
 CurrentSpec = Sequence[tuple[float, float]] | Callable[[float], float]
 
@@ -179,7 +179,7 @@ def simulate(
         start: ``"home"`` or ``"contact"`` (docs/model.md initial states).
         stop_force: optional clamp force [N]; the run stops (event ``overload``) once ``F_n``
             exceeds it at a grid point.
-        disc: optional :class:`~wedge_env.integrator.Discretisation` of ``params`` to reuse
+        disc: optional :class:`~wedge_env.stepping.Discretisation` of ``params`` to reuse
             (its kernels are cached per step size: repeated runs skip the setup).
         max_current: bound [A] of ``|I|`` (default and largest: the envs' limit
             :data:`~wedge_env.params.CURRENT_LIMIT`, 1 kA); a current beyond it, not finite or
