@@ -121,11 +121,15 @@ class AdaptiveMPC(MPCController):
 
     def act(self, observation: np.ndarray, info: Any) -> np.ndarray:
         action = super().act(observation, info)
-        from .measure import from_observation
+        from .measure import from_observation, plausible
 
-        y = (self.measure or from_observation)(observation, info)
+        y = np.asarray((self.measure or from_observation)(observation, info), dtype=float)
+        y = np.where(plausible(y), y, np.nan)  # the EKF skips an out-of-range entry
         contact = self._kf is not None and IN_CONTACT[self._kf.mode]
-        self.ekf.step(y, contact, float(self._u_prev), self._kf.mode if contact else None)
+        try:
+            self.ekf.step(y, contact, float(self._u_prev), self._kf.mode if contact else None)
+        except (np.linalg.LinAlgError, FloatingPointError):  # keep the last good estimate
+            self.last_stats["rejected"] = (*self.last_stats["rejected"], "ekf")
         self._maybe_switch()
         self.last_stats["alpha_hat"] = self.ekf.alpha_deg
         self.last_stats["mu_hat"] = self.ekf.mu_c

@@ -119,6 +119,13 @@ def _oracle_sample(info: dict[str, Any]) -> tuple[np.ndarray, int, float] | None
     return x, mode, force
 
 
+def _keys(info: Any) -> list[str]:
+    try:
+        return [str(k) for k in info]
+    except TypeError:
+        return []
+
+
 def _default_con_steps(N: int) -> tuple[int, ...]:
     steps, k = [], 1
     while k < N:
@@ -418,8 +425,9 @@ class MPCController:
     ``mode`` (the plant's mode: true in the oracle setting, estimated from the sensors),
     ``qp_mode`` (the mode of the model the QP predicted with: "open" in the fill, "slip+" or
     "slip-" in tracking, "stick" for a held stick without a QP), ``current`` [A], ``solver``,
-    ``rejected`` (names of the inputs rejected as non-finite at this call: ``"state"``,
-    ``"observation"``, ``"reference_preview"``).
+    ``rejected`` (names of the inputs rejected as non-finite, or out of range
+    (:data:`mpc.measure.MEASUREMENT_LIMITS`), at this call: ``"state"``, ``"observation"``,
+    ``"reference_preview"``).
 
     In the sensors setting ``measure(observation, info) -> [F_n, theta_m, omega_m]`` extracts
     the measurements (default: :func:`mpc.measure.from_observation`).
@@ -673,11 +681,11 @@ class MPCController:
             self._held = (x.copy(), mode, force)
             self._observer.update(x, mode, force)
             return x, mode, force
-        from .measure import from_observation
+        from .measure import from_observation, plausible
 
         measure = self.measure or from_observation
         y = np.asarray(measure(observation, info), dtype=float)
-        if y.shape == (3,) and np.all(np.isfinite(y)):
+        if y.shape == (3,) and np.all(plausible(y)):  # finite and in range
             mode = self._kf.update(y, self._contact_hint())
         else:  # hold: the filter keeps its prediction from the last good sample
             rejected.append("observation")
@@ -692,9 +700,17 @@ class MPCController:
         return None
 
     def _preview(self, info: dict[str, Any], rejected: list[str]) -> np.ndarray:
-        """The reference preview [N]; a non-finite one is rejected (the last good one held)."""
+        """The reference preview [N]; a non-finite one is rejected (the last good one held).
+        ValueError naming the field if ``info`` has none (not an env of this project's)."""
         try:
-            preview = np.asarray(info["reference_preview"], dtype=float).ravel()
+            field = info["reference_preview"]
+        except (KeyError, TypeError, IndexError):
+            raise ValueError(
+                "info has no 'reference_preview' field (the MPC needs the reference preview "
+                f"[N] of a wedge-clutch env; got fields {sorted(_keys(info))})"
+            ) from None
+        try:
+            preview = np.asarray(field, dtype=float).ravel()
             good = preview.size > 0 and bool(np.all(np.isfinite(preview)))
         except (TypeError, ValueError):
             good = False

@@ -11,6 +11,18 @@ from wedge_env.task import FORCE_SCALE, SENSOR_OBS, STATE_SCALE
 _I_F = SENSOR_OBS.index("F_n")
 _I_TH = SENSOR_OBS.index("theta_m")
 _I_OM = SENSOR_OBS.index("omega_m")
+#: the largest plausible magnitudes of ``[F_n [N], theta_m [rad], omega_m [rad/s]]``: 100 times
+#: the observation scales (500 kN, 2000 rad, 20000 rad/s, far beyond any force limit and motor);
+#: a finite sample beyond them is rejected like a non-finite one (:func:`plausible`)
+MEASUREMENT_LIMITS = np.array([100.0 * FORCE_SCALE, 100.0 * STATE_SCALE[0], 100.0 * STATE_SCALE[1]])
+
+
+def plausible(y: np.ndarray) -> np.ndarray:
+    """Per entry of a measurement ``y`` (:func:`from_observation`): finite and within
+    :data:`MEASUREMENT_LIMITS`."""
+    y = np.asarray(y, dtype=float)
+    with np.errstate(invalid="ignore"):
+        return np.isfinite(y) & (np.abs(y) <= MEASUREMENT_LIMITS[: y.size])
 
 
 def from_observation(observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:

@@ -100,3 +100,46 @@ def test_ekf_skips_non_finite_samples_and_keeps_bounds():
     assert 6.0 <= ekf.alpha_deg <= 10.0 and 0.1 <= ekf.mu_c <= 0.14
     p = ekf.params()
     assert p.alpha_deg == ekf.alpha_deg and p.mu_s >= p.mu_c
+
+
+#: (observation entry, value) fed at a few steps (float64: 1e300 stays finite): out-of-range
+#: finite samples are rejected like non-finite ones (issue 19.14)
+BAD_SAMPLES = [
+    (0, 1e5),
+    (1, 1e5),
+    (2, -1e5),
+    (0, 1e300),
+    (1, -1e300),
+    (2, 1e300),
+    (0, np.nan),
+    (1, np.inf),
+]
+BAD_STEPS = (0, 3, 450, 451, 470)
+
+
+@pytest.mark.parametrize(("entry", "value"), BAD_SAMPLES)
+def test_out_of_range_observations_are_held_and_flagged(entry, value):
+    env = gym.make("WedgeClutchRandom-v0", observation="sensors", sensor_noise=20.0)
+    ctrl = AdaptiveMPC.for_env("WedgeClutchRandom-v0")
+    obs, info = env.reset(seed=HELD_OUT[0])
+    ctrl.reset(HELD_OUT[0])
+    for k in range(520):
+        o = obs.astype(float)
+        if k in BAD_STEPS:
+            o[entry] = value
+        action = ctrl.act(o, info)  # never raises
+        assert np.all(np.isfinite(action)), k
+        assert ("observation" in ctrl.last_stats["rejected"]) == (k in BAD_STEPS), k
+        obs, _, term, _, info = env.step(action)
+        assert not term, k
+    assert abs(info["F_n"] - info["reference"]) < 0.05 * info["reference"]
+
+
+def test_an_info_without_the_reference_preview_names_the_field():
+    env = gym.make("WedgeClutchRandom-v0", observation="sensors")
+    ctrl = AdaptiveMPC.for_env("WedgeClutchRandom-v0")
+    obs, info = env.reset(seed=0)
+    ctrl.reset(0)
+    info = {k: v for k, v in info.items() if k != "reference_preview"}
+    with pytest.raises(ValueError, match="reference_preview"):
+        ctrl.act(obs, info)
