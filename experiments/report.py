@@ -272,14 +272,20 @@ def _skipped(notes: dict[str, str]) -> dict[str, str]:
     return out
 
 
+def _provenance(git: dict[str, Any]) -> str:
+    """``git <commit> (dirty)`` from a wedge-env checkout, else the installed version."""
+    if git.get("commit"):
+        return f"git {git['commit']}{' (dirty)' if git.get('dirty') else ''}"
+    return f"wedge-env {git.get('version') or 'unknown version'} (installed, no git checkout)"
+
+
 def _markdown(cfg, agg, summary, skipped, meta) -> str:
     seeds = meta["seeds"]
     lines = [
         f"# Benchmark ({cfg.name})",
         "",
         f"Seeds {seeds[0]}..{seeds[-1]} ({len(seeds)} per scenario), identical for every "
-        f"controller. Started {meta['started_utc']}, git {meta['git']['commit']}"
-        f"{' (dirty)' if meta['git']['dirty'] else ''}.",
+        f"controller. Started {meta['started_utc']}, {_provenance(meta['git'])}.",
         "",
         "## Summary: tracking RMSE after the fill, % of the final reference force (mean over "
         "seeds)",
