@@ -172,6 +172,7 @@ def check_args(args: argparse.Namespace) -> None:
     import gymnasium as gym
 
     import wedge_env  # noqa: F401
+    from wedge_env.atomic import folder_entries
 
     from .algos import get_algo
     from .checkpoint import CHECKPOINTS, LEGACY_PICKLES, SB3_MODEL, WEIGHTS
@@ -198,7 +199,7 @@ def check_args(args: argparse.Namespace) -> None:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out}: exists and is not a directory")
-    if out.is_dir() and any(out.iterdir()):
+    if folder_entries(out):  # a running training's claim marker alone does not count
         if not args.overwrite:
             raise ValueError(f"--out {out}: not empty; pass --overwrite to replace the run there")
         if not (out / "run.json").is_file():
@@ -246,10 +247,29 @@ FLOAT_KEYS = ("gamma", "gae_lambda", "ent_coef", "vf_coef", "max_grad_norm")
 OPTIONAL_FLOAT_KEYS = ("target_kl", "clip_range_vf")
 INT_KEYS = ("n_steps", "batch_size", "n_epochs", "sde_sample_freq")
 SCHEDULE_KEYS = ("learning_rate", "clip_range")
+_INF = float("inf")
+#: value ranges (low, low excluded, high) of the numeric hyperparameters (a schedule's start)
+RANGES: dict[str, tuple[float, bool, float]] = {
+    "gamma": (0.0, True, 1.0),
+    "gae_lambda": (0.0, True, 1.0),
+    "tau": (0.0, True, 1.0),
+    "learning_rate": (0.0, True, _INF),
+    "clip_range": (0.0, True, _INF),
+    "clip_range_vf": (0.0, True, _INF),
+    "target_kl": (0.0, True, _INF),
+    "max_grad_norm": (0.0, True, _INF),
+    "ent_coef": (0.0, False, _INF),
+    "vf_coef": (0.0, False, _INF),
+    "n_steps": (1, False, _INF),
+    "batch_size": (1, False, _INF),
+    "n_epochs": (1, False, _INF),
+    "sde_sample_freq": (-1, False, _INF),
+}
 
 
 def check_numbers(hp: dict[str, Any]) -> None:
-    """ValueError naming the first hyperparameter whose value has the wrong type."""
+    """ValueError naming the first hyperparameter whose value has the wrong type or lies outside
+    its range (:data:`RANGES`)."""
     import math
 
     def number(v: Any) -> bool:
@@ -265,6 +285,11 @@ def check_numbers(hp: dict[str, Any]) -> None:
             raise ValueError(f"hyperparameter {key} must be a number, got {given!r}")
         if key in OPTIONAL_FLOAT_KEYS and not (value is None or number(value)):
             raise ValueError(f"hyperparameter {key} must be a number or null, got {given!r}")
+        if key in RANGES and number(value):
+            lo, lo_open, hi = RANGES[key]
+            if not ((lo < value if lo_open else lo <= value) and value <= hi):
+                where = f"{'(' if lo_open else '['}{lo:g}, {hi:g}]".replace("inf]", "inf)")
+                raise ValueError(f"hyperparameter {key} must lie in {where}, got {given!r}")
 
 
 def _float_or_none(text: str) -> float | None:
@@ -435,10 +460,16 @@ def make_callbacks(cfg: RunConfig, args: argparse.Namespace, out: Path, eval_env
 
 
 def prepare_out(args: argparse.Namespace) -> Path:
-    """Create ``--out`` (emptied if ``--overwrite`` replaces an earlier run: checked before)."""
+    """Create ``--out`` (emptied if ``--overwrite`` replaces an earlier run: checked before;
+    the run's claim marker stays)."""
+    from wedge_env.atomic import folder_entries
+
     out = Path(args.out)
-    if out.is_dir() and any(out.iterdir()):
-        shutil.rmtree(out)
+    for entry in folder_entries(out):
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry)
+        else:
+            entry.unlink()
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -515,14 +546,18 @@ def train(args: argparse.Namespace | None = None, **options: Any) -> TrainingRun
     check_args(args)
     import torch
 
+    from wedge_env.atomic import claim_folder
+
     from .checkpoint import save_checkpoint
     from .envs import find_vec_normalize
 
     torch.set_num_threads(1)
     cfg = load_config(args)
     venv, eval_env = make_envs(cfg, args)
+    claim = None  # --out is held by this run (wedge_env.atomic.claim_folder) until the end
     try:
         model = make_model(cfg, args, venv)
+        claim = claim_folder(args.out)
         out = prepare_out(args)
         record = start_record(args, cfg)
         write_record(out, record)
@@ -547,13 +582,18 @@ def train(args: argparse.Namespace | None = None, **options: Any) -> TrainingRun
             best_tracking_score=tracking.best,
         )
         write_record(out, record)
+    except BaseException:
+        if claim is not None:
+            claim.release()
+        raise
     finally:
         venv.close()
         eval_env.close()
-    if args.export:
-        from .export import export_run
+    with claim:
+        if args.export:
+            from .export import export_run
 
-        export_run(out, args.export, which="best_rmse")
+            export_run(out, args.export, which="best_rmse")
     return TrainingRun(model, vn, record, out)
 
 

@@ -46,6 +46,7 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from wedge_env.atomic import FolderError, claim_folder
 from wedge_env.atomic import write_text as write_text_atomic
 
 from .controllers import (  # noqa: F401  (re-exported: the benchmark's public names)
@@ -56,7 +57,7 @@ from .controllers import (  # noqa: F401  (re-exported: the benchmark's public n
     Unavailable,
     make_controller,
 )
-from .executors import EXECUTORS, ExecutorUnavailable, execute, import_ray
+from .executors import EXECUTORS, ExecutorUnavailable, check_ray_address, execute, import_ray
 from .presets import PRESETS, BenchmarkConfig
 from .provenance import git_commit, package_versions
 from .report import _markdown, _skipped, aggregate, benchmark_tables, controller_rows, write_csv
@@ -100,7 +101,16 @@ def run_benchmark(
     """Run the sweep and the success map with ``executor`` (:mod:`experiments.executors`) and
     write every output into ``out_dir`` (:mod:`experiments.run_folder`: metadata first, results
     as they arrive, ``complete`` at the end). A non-empty ``out_dir`` needs ``overwrite`` or
-    ``resume`` (which skips the tasks finished there)."""
+    ``resume`` (which skips the tasks finished there). The run claims ``out_dir`` for its
+    duration (:func:`wedge_env.atomic.claim_folder`: :class:`~wedge_env.atomic.FolderBusy` if
+    another run holds it)."""
+    if resume and not (Path(out_dir) / "benchmark_meta.json").is_file():
+        raise FolderInUse(f"--resume: {out_dir} holds no run to resume (no benchmark_meta.json)")
+    with claim_folder(out_dir):
+        return _run_benchmark(cfg, out_dir, executor, workers, ray_address, overwrite, resume)
+
+
+def _run_benchmark(cfg, out_dir, executor, workers, ray_address, overwrite, resume):
     t_start = time.perf_counter()
     started = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
     folder = RunFolder(out_dir)
@@ -326,20 +336,20 @@ def config_from_args(args: argparse.Namespace) -> BenchmarkConfig:
         if args.seed0 < 0:
             raise ValueError(f"--seed0 must be >= 0, got {args.seed0}")
         changes["seed0"] = args.seed0
-    if args.controllers:
+    if args.controllers is not None:  # an empty list is an error, not the default
         changes["controllers"] = _csv_list(args.controllers, "--controllers")
         _check_names(changes["controllers"], CONTROLLERS, "--controllers")
         if cfg.map_controllers is not None:
             keep = tuple(c for c in cfg.map_controllers if c in changes["controllers"])
             changes["map_controllers"] = keep or None
-    if args.scenarios:
+    if args.scenarios is not None:
         changes["scenarios"] = _csv_list(args.scenarios, "--scenarios")
         _check_names(changes["scenarios"], SCENARIOS, "--scenarios")
-    if args.map_alpha:
+    if args.map_alpha is not None:
         changes["map_alpha_deg"] = _csv_list(args.map_alpha, "--map-alpha", float)
         if not all(0.0 < a < 90.0 for a in changes["map_alpha_deg"]):
             raise ValueError(f"--map-alpha: angles must lie in (0, 90) deg, got {args.map_alpha!r}")
-    if args.map_mu:
+    if args.map_mu is not None:
         changes["map_mu_c"] = _csv_list(args.map_mu, "--map-mu", float)
         if not all(0.0 <= mu < 10.0 for mu in changes["map_mu_c"]):
             raise ValueError(f"--map-mu: values must lie in [0, 10), got {args.map_mu!r}")
@@ -383,6 +393,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "wedge-env benchmark") -
         cfg = config_from_args(args)
         if executor == "ray":
             import_ray()
+            check_ray_address(args.ray_address)
     except (ValueError, ExecutorUnavailable) as exc:
         return _fail(prog, str(exc))
     t0 = time.perf_counter()
@@ -390,7 +401,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "wedge-env benchmark") -
         res = run_benchmark(
             cfg, args.out, executor, args.workers, args.ray_address, args.overwrite, args.resume
         )
-    except (FolderInUse, ExecutorUnavailable) as exc:
+    except (FolderInUse, FolderError, ExecutorUnavailable) as exc:
         return _fail(prog, str(exc))
     wall = time.perf_counter() - t0
     for key, reason in res.meta["skipped"].items():

@@ -401,7 +401,7 @@ def _delegate(name: str, argv: Sequence[str]) -> int:
         print(f"{PROG} {name}: {module} is not available ({exc}){hint}", file=sys.stderr)
         return 2 if hint else 1
     func: Callable = mod.main
-    kwargs = {"prog": f"{PROG} {name}"} if name in ("benchmark", "sweep", "train") else {}
+    kwargs = {"prog": f"{PROG} {name}"}
     try:
         ret = func(list(argv), **kwargs)
     except SystemExit as exc:  # argparse inside the delegate

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import socket
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any
@@ -45,6 +46,31 @@ def import_ray() -> Any:
     return ray
 
 
+#: seconds :func:`check_ray_address` waits for a cluster's port to answer
+RAY_CONNECT_TIMEOUT = 5.0
+
+
+def check_ray_address(address: str | None, timeout: float = RAY_CONNECT_TIMEOUT) -> None:
+    """:class:`ExecutorUnavailable` naming ``--ray-address`` unless ``address`` is ``None``,
+    ``auto``, ``local`` or a ``[ray://]HOST:PORT`` that accepts a TCP connection within
+    ``timeout`` seconds (``ray.init`` would otherwise wait for an unreachable cluster for
+    minutes)."""
+    if address is None or address in ("auto", "local"):
+        return
+    host, sep, port = address.split("://", 1)[-1].rpartition(":")
+    host = host.strip("[]")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ExecutorUnavailable(f"--ray-address {address!r}: expected auto or HOST:PORT")
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout).close()
+    except OSError as exc:
+        why = exc.strerror or str(exc) or type(exc).__name__
+        raise ExecutorUnavailable(
+            f"--ray-address {address}: no Ray cluster answers at {host}:{port} within "
+            f"{timeout:g} s ({why})"
+        ) from None
+
+
 def execute(
     tasks: Sequence[Any],
     on_result: Callable[[Any], None],
@@ -75,11 +101,39 @@ def execute(
         _ray(fn, tasks, on_result, workers, ray_address)
 
 
+#: seconds between a worker's checks that the process that started it is still alive
+PARENT_POLL_S = 0.5
+
+
+def _watch_parent(owner: int) -> None:
+    """Worker initializer: a daemon thread ends the worker as soon as ``owner`` (the process
+    running :func:`execute`) is gone or the worker's own parent changes (its parent, the
+    forkserver, ends with the owner), so a killed run (``kill -9``) leaves no worker behind."""
+    import threading
+    import time
+
+    from wedge_env.atomic import pid_alive
+
+    parent = os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent and pid_alive(owner):
+            time.sleep(PARENT_POLL_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="wedge-env-parent-watch", daemon=True).start()
+
+
 def _process(fn, tasks: Sequence[Any], on_result, workers: int) -> None:
     # forkserver: workers start from a clean process, safe when the caller holds threads
     method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
     ctx = multiprocessing.get_context(method)
-    with ProcessPoolExecutor(max_workers=min(workers, max(len(tasks), 1)), mp_context=ctx) as pool:
+    with ProcessPoolExecutor(
+        max_workers=min(workers, max(len(tasks), 1)),
+        mp_context=ctx,
+        initializer=_watch_parent,
+        initargs=(os.getpid(),),
+    ) as pool:
         pending = {pool.submit(fn, t) for t in tasks}
         try:
             while pending:
@@ -94,6 +148,7 @@ def _process(fn, tasks: Sequence[Any], on_result, workers: int) -> None:
 
 def _ray(fn, tasks: Sequence[Any], on_result, workers: int | None, address: str | None) -> None:
     ray = import_ray()
+    check_ray_address(address)
     started = False
     if not ray.is_initialized():
         kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}

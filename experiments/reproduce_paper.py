@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -491,8 +492,10 @@ def table(num: dict[str, float], quick: bool) -> str:
     return intro + head + body
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description="Reproduce the paper's figures (docs/model.md model)")
+def main(argv: Sequence[str] | None = None, prog: str = "reproduce_paper") -> int:
+    ap = argparse.ArgumentParser(
+        prog=prog, description="Reproduce the paper's figures (docs/model.md model)"
+    )
     ap.add_argument("--out", type=Path, default=Path("results/paper"), help="output folder")
     ap.add_argument("--quick", action="store_true", help="coarse grids and short runs")
     args = ap.parse_args(argv)
@@ -503,7 +506,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     from tqdm import tqdm
 
     out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:  # a file in the way, or a place that cannot hold a folder
+        print(f"{prog}: error: --out {out}: cannot create ({exc.strerror or exc})", file=sys.stderr)
+        return 2
     steps = [
         ("Fig. 2", lambda: fig2(out, plt)),
         ("Fig. 4", lambda: fig4(out, plt, args.quick)),

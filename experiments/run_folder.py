@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from wedge_env.atomic import write_atomic
+from wedge_env.atomic import folder_entries, write_atomic
 from wedge_env.atomic import write_text as write_text_atomic
 
 from .runner import Result, Task, TaskResult, Trace
@@ -54,7 +54,9 @@ class RunFolder:
             raise ValueError("--overwrite and --resume exclude each other")
         if self.path.exists() and not self.path.is_dir():
             raise ValueError(f"--out {self.path}: not a directory")
-        busy = self.path.is_dir() and any(self.path.iterdir())
+        busy = bool(folder_entries(self.path))  # the run's own claim marker does not count
+        if resume and not busy:
+            raise FolderInUse(f"--resume: {self.path} holds no run to resume (no {META})")
         if busy and resume:
             old = self.read_meta()
             if old is None:

@@ -28,9 +28,10 @@ from typing import Any
 
 import numpy as np
 
+from wedge_env.atomic import FolderError, claim_folder, folder_entries
 from wedge_env.atomic import write_text as write_text_atomic
 
-from .executors import EXECUTORS, ExecutorUnavailable, execute, import_ray
+from .executors import EXECUTORS, ExecutorUnavailable, check_ray_address, execute, import_ray
 from .report import write_csv
 
 #: first held-out evaluation seed: the benchmark's, above every training and evaluation block
@@ -253,6 +254,9 @@ def _check(args: argparse.Namespace) -> None:
         raise ValueError(f"--seeds: expected integers like 0,1, got {args.seeds!r}") from None
     if not args.seeds or min(args.seeds) < 0:
         raise ValueError(f"--seeds: need seeds >= 0, got {args.seeds}")
+    twice = sorted({s for s in args.seeds if args.seeds.count(s) > 1})
+    if twice:
+        raise ValueError(f"--seeds: seed(s) {twice} given twice (each trial needs its own seed)")
     for flag, v, lo in (
         ("--timesteps", args.timesteps, 1),
         ("--eval-episodes", args.eval_episodes, 1),
@@ -262,11 +266,31 @@ def _check(args: argparse.Namespace) -> None:
             raise ValueError(f"{flag} must be >= {lo}, got {v}")
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
-    parse_grid(args.grid)
+    for combo in parse_grid(args.grid):
+        check_hyperparams(args.env, args.variant, combo)
     out = Path(args.out)
-    busy = out.is_dir() and any(out.iterdir())
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out}: exists and is not a directory")
+    busy = bool(folder_entries(out))  # a run's claim marker does not count
     if busy and not (args.overwrite or args.resume):
         raise ValueError(f"--out {out} is not empty; pass --overwrite or --resume")
+    if args.resume and not (out / "trials").is_dir():
+        raise ValueError(f"--resume: {out} holds no sweep to resume (no trials/)")
+
+
+def check_hyperparams(env_id: str, variant: str | None, combo: tuple[tuple[str, str], ...]):
+    """ValueError naming ``--grid`` if ``wedge-env train`` would refuse these hyperparameters
+    (unknown key, wrong type, out of range): checked before any trial starts."""
+    from agents.train import build_parser, load_config
+
+    argv = ["--env", env_id, "--out", "unused", "--timesteps", "1"]
+    argv += ["--variant", variant] if variant else []
+    argv += ["--hyperparams", *(f"{k}={v}" for k, v in combo)] if combo else []
+    try:
+        load_config(build_parser(raise_errors=True).parse_args(argv))
+    except ValueError as exc:
+        given = ",".join(f"{k}={v}" for k, v in combo) or "(no overrides)"
+        raise ValueError(f"--grid {given}: {' '.join(str(exc).split())}") from None
 
 
 def main(argv: Sequence[str] | None = None, prog: str = "wedge-env sweep") -> int:
@@ -280,13 +304,23 @@ def main(argv: Sequence[str] | None = None, prog: str = "wedge-env sweep") -> in
         _check(args)
         if executor == "ray":
             import_ray()
+            check_ray_address(args.ray_address)
     except (ValueError, ExecutorUnavailable) as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
+    try:
+        claim = claim_folder(args.out)
+    except FolderError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2
+    with claim:
+        return _run(args, executor, prog)
+
+
+def _run(args: argparse.Namespace, executor: str, prog: str) -> int:
     out = Path(args.out)
     if args.overwrite:
         shutil.rmtree(out / "trials", ignore_errors=True)
-    out.mkdir(parents=True, exist_ok=True)
     trials = make_trials(args)
     docs = {t.name: load_trial(t) for t in trials} if args.resume else {}
     todo = [t for t in trials if docs.get(t.name) is None]

@@ -165,6 +165,15 @@ BAD_ARGUMENTS = [
     (["benchmark", "--seeds", "0"], "seeds"),
     (["benchmark", "--controllers", "nope"], "nope"),
     (["benchmark", "--seed0", "-5"], "seed0"),
+    (["benchmark", "--out", "{tmp}/file.txt"], "--out {tmp}/file.txt"),
+    (["benchmark", "--out", "{tmp}/file.txt/sub"], "--out {tmp}/file.txt/sub"),
+    (["benchmark", "--out", "/proc/wedge-env-probe/out"], "--out /proc/wedge-env-probe"),
+    (["benchmark", "--controllers", ""], "--controllers"),
+    (["benchmark", "--scenarios", ""], "--scenarios"),
+    (["benchmark", "--resume", "--out", "{tmp}/missing"], "--resume"),
+    (["reproduce", "--out", "{tmp}/file.txt"], "--out {tmp}/file.txt"),
+    (["reproduce", "--out", "{tmp}/file.txt/x"], "--out {tmp}/file.txt/x"),
+    (["reproduce", "--out", "/proc/wedge-env-probe"], "--out /proc/wedge-env-probe"),
     (["train"], "--env"),
     (["train", "--env", "WedgeClutch-v0", "--out", "{tmp}/r", "--algo", "nope"], "--algo"),
     (["train", "--env", "WedgeClutch-v0", "--out", "{tmp}/r", "--seed", "x"], "--seed"),
@@ -195,6 +204,35 @@ BAD_TRAIN_ARGUMENTS = [
     (["--export", "{tmp}/file.txt/policy"], "--export"),
     (["--out", "{tmp}/full"], "--overwrite"),
     (["--out", "{tmp}/full", "--overwrite"], "not a training run"),
+    (["--out", "/proc/wedge-env-probe"], "--out /proc/wedge-env-probe"),
+    (["--hyperparams", "gamma=2"], "gamma"),
+    (["--hyperparams", "gamma=0"], "gamma"),
+    (["--hyperparams", "gae_lambda=1.5"], "gae_lambda"),
+    (["--hyperparams", "learning_rate=-0.001"], "learning_rate"),
+    (["--hyperparams", "learning_rate=lin_0"], "learning_rate"),
+    (["--hyperparams", "clip_range=0"], "clip_range"),
+    (["--hyperparams", "ent_coef=-0.1"], "ent_coef"),
+    (["--hyperparams", "n_epochs=0"], "n_epochs"),
+    (["--hyperparams", "batch_size=0"], "batch_size"),
+]
+SWEEP = ["sweep", "--out", "{tmp}/s", "--timesteps", "64", "--no-progress"]
+#: sweep arguments (the rl extra checks the grid): refused before any trial starts
+BAD_SWEEP_ARGUMENTS = [
+    (["--out", "{tmp}/file.txt"], "--out {tmp}/file.txt"),
+    (["--out", "{tmp}/file.txt/sub"], "--out {tmp}/file.txt/sub"),
+    (["--out", "/proc/wedge-env-probe"], "--out /proc/wedge-env-probe"),
+    (["--grid", "nokey=1,2"], "--grid nokey=1"),
+    (["--grid", "gamma=abc,1"], "--grid gamma=abc"),
+    (["--grid", "gamma=0.99,2"], "--grid gamma=2"),
+    (["--seeds", "1,1"], "--seeds"),
+    (["--resume"], "--resume"),
+]
+HAS_RAY = importlib.util.find_spec("ray") is not None
+#: an unreachable Ray cluster: a clear message within seconds, not a hang
+BAD_RAY_ARGUMENTS = [
+    (["benchmark", "--tiny", "--ray-address", "127.0.0.1:1"], "--ray-address 127.0.0.1:1"),
+    (["benchmark", "--tiny", "--ray-address", "nowhere"], "--ray-address 'nowhere'"),
+    ([*SWEEP, "--ray-address", "127.0.0.1:1"], "--ray-address 127.0.0.1:1"),
 ]
 
 
@@ -217,8 +255,9 @@ def test_bad_arguments_exit_2_with_one_line(args, message, tmp_path, capsys):
     code, err, out = _one_line_error(args, tmp_path, capsys)
     assert code == 2, (err, out)
     assert len(err) == 1, err
-    assert message in err[0] and "Traceback" not in err[0]
+    assert message.replace("{tmp}", str(tmp_path)) in err[0] and "Traceback" not in err[0]
     assert "| seed |" not in out  # failed before any episode ran
+    assert not (tmp_path / "missing").exists()
 
 
 @needs_rl
@@ -228,9 +267,28 @@ def test_bad_train_arguments_exit_2_with_one_line(args, message, tmp_path, capsy
     code, err, out = _one_line_error(argv, tmp_path, capsys)
     assert code == 2, (err, out)
     assert len(err) == 1 and err[0].startswith("wedge-env train: error:"), err
-    assert message in err[0]
+    assert message.replace("{tmp}", str(tmp_path)) in err[0]
     assert not (tmp_path / "run").exists()  # nothing written
     assert (tmp_path / "full" / "notes.txt").read_text() == "mine"
+
+
+@needs_rl
+@pytest.mark.parametrize(("args", "message"), BAD_SWEEP_ARGUMENTS)
+def test_bad_sweep_arguments_exit_2_before_any_trial(args, message, tmp_path, capsys):
+    code, err, out = _one_line_error([*SWEEP, *args], tmp_path, capsys)
+    assert code == 2, (err, out)
+    assert len(err) == 1 and err[0].startswith("wedge-env sweep: error:"), err
+    assert message.replace("{tmp}", str(tmp_path)) in err[0]
+    assert not (tmp_path / "s").exists()  # no trial started, nothing written
+
+
+@pytest.mark.skipif(not (HAS_RAY and HAS_RL), reason="ray or the rl extra missing")
+@pytest.mark.parametrize(("args", "message"), BAD_RAY_ARGUMENTS)
+def test_an_unreachable_ray_cluster_exits_2_naming_the_address(args, message, tmp_path, capsys):
+    code, err, out = _one_line_error([*args, "--out", "{tmp}/r"], tmp_path, capsys)
+    assert code == 2, (err, out)
+    assert len(err) == 1 and message in err[0], err
+    assert not (tmp_path / "r").exists()
 
 
 @needs_rl
