@@ -2,7 +2,8 @@
 
 ``python -m agents.train --env WedgeClutchUnstable-v0 --timesteps 1000000 --seed 0 --out runs/u``
 
-``--out`` must be new or empty (``--overwrite`` replaces an earlier training run there). It gets,
+``--out`` must be new or empty (``--overwrite`` replaces an earlier training run there); the run
+holds it (``.wedge-env.lock``, :func:`wedge_env.atomic.claim_folder`) until it ends. It gets,
 in this order: ``run.json`` (command, seeds, hyperparameters; ``"status": "running"``); the
 checkpoints ``best/`` (EvalCallback's best mean reward), ``best_rmse/`` (lowest tracking rmse_pct
 without terminations) and ``final/``, each written atomically (:mod:`agents.checkpoint`:

@@ -24,6 +24,8 @@ for all controllers. Metrics are those of docs/task.md (:mod:`wedge_env.metrics`
 * ``benchmark_meta.json``: written first (``"complete": false``) and at the end; configuration,
   seeds, sensors, package versions, git commit, skipped controllers and why, wall times.
 * ``episodes/``: every finished task, for ``--resume``.
+* ``.wedge-env.lock`` while the run holds the folder (:func:`wedge_env.atomic.claim_folder`):
+  a second run on the same ``--out`` exits with code 2 naming the folder.
 
 Controllers whose package or policy is missing (MPC needs casadi, PPO needs ``agents`` and a
 shipped policy) are skipped with a printed note, never silently.
