@@ -6,6 +6,7 @@ import csv
 import importlib.util
 import json
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -84,6 +85,9 @@ def test_evaluate_prints_a_metrics_table(capsys, tmp_path):
     assert "| seed |" in out and "mean RMSE" in out and "success 100%" in out
     rows = list(csv.DictReader(path.open()))
     assert [int(r["seed"]) for r in rows] == [4_000_000, 4_000_001]
+    umask = os.umask(0)
+    os.umask(umask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~umask  # as any new file (was 0600)
 
 
 def test_benchmark_subcommand_delegates(tmp_path, capsys):
