@@ -66,13 +66,15 @@ def batch_policy(model, n_episodes: int):
 
 
 class TrackingEvalCallback(BaseCallback):
-    """Scores the deterministic policy on fixed held-out seeds with the docs/task.md metrics.
+    """Scores the deterministic policy on fixed validation seeds with the docs/task.md metrics.
 
     Use as ``EvalCallback(callback_after_eval=...)``. Adds a row (timesteps, wall time since
     training start, rmse_pct mean/max, terminations on the validation ``seeds``) to ``log_path``
     (CSV, rewritten atomically) and keeps the checkpoint with the lowest mean rmse_pct among those
-    without terminations in ``best_dir``. With ``curve_seeds`` (the held-out block) each row also
-    gets their numbers, for the learning curve only: they never choose a checkpoint.
+    without terminations in ``best_dir``. With ``curve_seeds`` (the curve block of
+    :mod:`agents.seeds`; the CSV columns keep their old ``heldout_`` names) each row also gets
+    their numbers, for the learning curve only: they never choose a checkpoint. Seeds of the test
+    block are refused (ValueError): no training reads it.
     ``plant_steps`` = timesteps x ``decision_steps`` (1 ms plant steps per env step).
     """
 
@@ -106,6 +108,14 @@ class TrackingEvalCallback(BaseCallback):
         decision_steps: int = 1,
     ) -> None:
         super().__init__(verbose)
+        from .seeds import SEEDS
+
+        for name, given in (("seeds", seeds), ("curve_seeds", curve_seeds)):
+            for s in given:
+                if SEEDS.block_of(int(s)).use not in ("validation" if name == "seeds" else "curve"):
+                    raise ValueError(
+                        f"{name}: seed {s} is in the {SEEDS.block_of(int(s)).name} block"
+                    )
         self.curve_seeds = list(curve_seeds)
         self.decision_steps = int(decision_steps)
         self.env_id = env_id
@@ -163,7 +173,7 @@ class TrackingEvalCallback(BaseCallback):
         )
 
     def _curve(self, model, vn) -> dict[str, Any]:
-        """Held-out numbers for the learning curve only (never used to choose a checkpoint)."""
+        """Curve-block numbers for the learning curve only (never used to choose a checkpoint)."""
         if not self.curve_seeds:
             return {k: "" for k in self.FIELDS[8:]}
         h = summarize(self._rollout(model, vn, self.curve_seeds))

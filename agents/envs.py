@@ -6,7 +6,7 @@ observation is normalised first and the last ``frame_stack`` normalised observat
 concatenated (oldest first; zeros before the first observation, as ``VecFrameStack`` does).
 
 Seeds: the training envs of a run with ``--seed S`` are seeded ``S .. S+n_envs-1`` once (later
-episodes continue their generators); evaluation uses disjoint seed blocks (:data:`SEED_BLOCKS`).
+episodes continue their generators); evaluation uses disjoint seed blocks (:mod:`agents.seeds`).
 """
 
 from __future__ import annotations
@@ -26,14 +26,6 @@ from stable_baselines3.common.vec_env import (
 
 import wedge_env  # noqa: F401  (registers the ids)
 
-#: training seeds must lie below this; the blocks above are reserved for evaluation
-MAX_TRAIN_SEED = 900_000
-#: first seed of each evaluation use (never used in training)
-SEED_BLOCKS = {
-    "eval_callback": 1_000_000,  # SB3 EvalCallback env (reward, best model)
-    "tracking": 2_000_000,  # rmse_pct log during training, best-by-rmse model
-    "test": 3_000_000,  # the shipped policies' evaluation numbers and the tests
-}
 BACKENDS = ("auto", "native", "dummy", "sync")
 
 

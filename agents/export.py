@@ -187,15 +187,21 @@ def evaluate_prior_alone(ctrl, seeds) -> dict[str, Any]:
     return {k: s[k] for k in keys} | {"seeds": [seeds[0], seeds[-1]]}
 
 
-def evaluate_export(out_dir: str | Path, n_episodes: int = N_TEST_EPISODES) -> dict[str, Any]:
-    """Score the exported policy on the test seed block; store the numbers in policy.json."""
-    from .envs import SEED_BLOCKS
+def evaluate_export(
+    out_dir: str | Path, n_episodes: int = N_TEST_EPISODES, seeds: Sequence[int] | None = None
+) -> dict[str, Any]:
+    """Score the exported policy on ``seeds`` (default: the first ``n_episodes`` of the shared
+    validation block, :meth:`agents.seeds.SeedProtocol.select`; never the test block unless a
+    report opened it and passes its seeds); store the numbers in policy.json (``evaluation``,
+    with ``block`` naming the seeds)."""
     from .evaluate import evaluate_controller
+    from .seeds import SEEDS
 
     ctrl = load_policy(out_dir)
-    seeds = [SEED_BLOCKS["test"] + i for i in range(n_episodes)]
+    seeds = SEEDS.select(n_episodes) if seeds is None else [int(s) for s in seeds]
     summary, metrics = evaluate_controller(ctrl, ctrl.env_id, seeds, ctrl.spec.env_kwargs)
     summary["seeds"] = [seeds[0], seeds[-1]]
+    summary["block"] = SEEDS.label(seeds)
     summary["reference"] = "engagement"
     summary["rmse_pct_per_episode"] = [round(m.rmse_pct, 3) for m in metrics]
     path = Path(out_dir) / JSON_NAME
@@ -214,10 +220,11 @@ def export_run(
     evaluate: bool = True,
     notes: str = "",
     trust_pickle: bool = False,
+    n_episodes: int = N_TEST_EPISODES,
 ) -> dict[str, Any]:
     """Export a complete run's checkpoint (PPO, SAC, TQC or RecurrentPPO) and (optionally)
-    evaluate it; returns the metadata written. ``ValueError`` for an unfinished run or unsafe
-    files."""
+    evaluate it on ``n_episodes`` of the shared validation block (:func:`evaluate_export`);
+    returns the metadata written. ``ValueError`` for an unfinished run or unsafe files."""
     import stable_baselines3
     import torch
 
@@ -257,7 +264,7 @@ def export_run(
     }
     export_policy(model, vn, out_dir, rec["frame_stack"], meta)
     if evaluate:
-        meta["evaluation"] = evaluate_export(out_dir)
+        meta["evaluation"] = evaluate_export(out_dir, n_episodes)
     return meta
 
 

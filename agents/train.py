@@ -63,7 +63,13 @@ def build_parser(prog: str = "agents.train", raise_errors: bool = False) -> argp
     ap.add_argument("--env", required=True, help="registered env id, e.g. WedgeClutch-v0")
     ap.add_argument("--algo", default="ppo", choices=tuple(ALGOS), help="default: ppo")
     ap.add_argument("--timesteps", type=int, default=None, help="default: n_timesteps of the yml")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="run seed in [0, 1000): training envs S..S+n_envs-1, its own validation seeds "
+        "(agents.seeds)",
+    )
     ap.add_argument("--out", required=True, help="output directory (new or empty)")
     ap.add_argument(
         "--overwrite", action="store_true", help="replace an earlier training run in --out"
@@ -95,7 +101,8 @@ def build_parser(prog: str = "agents.train", raise_errors: bool = False) -> argp
         "--curve-episodes",
         type=int,
         default=20,
-        help="held-out episodes scored every evaluation for the learning curve only (0: none)",
+        help="curve-block episodes scored every evaluation for the learning curve only "
+        "(0: none; agents.seeds)",
     )
     ap.add_argument("--tensorboard", default=None, help="TensorBoard log dir (if installed)")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -149,6 +156,7 @@ class RunConfig:
     eval_kwargs: dict[str, Any]  # of every evaluation: without the training-only kwargs
     gamma: float
     prior: Any
+    train_seeds: list[int]  # first-reset seeds of the training envs (agents.seeds)
     eval_seed: int
     track_seeds: list[int]
     curve_seeds: list[int]
@@ -175,24 +183,29 @@ def check_args(args: argparse.Namespace) -> None:
 
     from .algos import get_algo
     from .checkpoint import CHECKPOINTS, LEGACY_PICKLES, SB3_MODEL, WEIGHTS
-    from .envs import MAX_TRAIN_SEED
+    from .seeds import MAX_EPISODES, SEEDS
 
     get_algo(args.algo)
     if args.env not in gym.registry or not args.env.startswith("WedgeClutch"):
         ids = sorted(k for k in gym.registry if k.startswith("WedgeClutch"))
         raise ValueError(f"--env: unknown env id {args.env!r}; registered: {', '.join(ids)}")
-    if not 0 <= args.seed < MAX_TRAIN_SEED:
-        raise ValueError(f"--seed must be in [0, {MAX_TRAIN_SEED}), got {args.seed}")
+    SEEDS.check_seed(args.seed)  # the per-run validation blocks hold 1000 runs (agents.seeds)
     if args.timesteps is not None and args.timesteps < 1:
         raise ValueError(f"--timesteps must be >= 1, got {args.timesteps}")
     if args.eval_freq is None:
         d = decision_steps(args.env, {})
         args.eval_freq = DEFAULT_EVAL_FREQ if d == 1 else DEFAULT_EVAL_FREQ_DECISIONS
-    for name in ("eval_freq", "eval_episodes", "track_episodes"):
-        if getattr(args, name) < 1:
-            raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
-    if not 0 <= args.curve_episodes <= 1000:
-        raise ValueError(f"--curve-episodes must be in [0, 1000], got {args.curve_episodes}")
+    if args.eval_freq < 1:
+        raise ValueError(f"--eval-freq must be >= 1, got {args.eval_freq}")
+    for name in ("eval_episodes", "track_episodes"):
+        if not 1 <= getattr(args, name) <= MAX_EPISODES:
+            value = getattr(args, name)
+            flag = f"--{name.replace('_', '-')}"
+            raise ValueError(f"{flag} must be in [1, {MAX_EPISODES}], got {value}")
+    if not 0 <= args.curve_episodes <= MAX_EPISODES:
+        raise ValueError(
+            f"--curve-episodes must be in [0, {MAX_EPISODES}], got {args.curve_episodes}"
+        )
     if args.hyperparams_file is not None and not Path(args.hyperparams_file).is_file():
         raise ValueError(f"--hyperparams-file: no such file {args.hyperparams_file!r}")
     out = Path(args.out)
@@ -310,8 +323,8 @@ def hyperparams_file_for(args: argparse.Namespace) -> Path:
 def load_config(args: argparse.Namespace) -> RunConfig:
     """Hyperparameters (yml entry + overrides), seeds and the prior of a training."""
     from .algos import get_algo, split_overrides
-    from .envs import SEED_BLOCKS
     from .hyperparams import load_hyperparams, parse_overrides
+    from .seeds import MAX_ENVS, SEEDS
 
     algo = get_algo(args.algo)
     hp_key = hyperparams_key(args.env, args.variant)
@@ -322,7 +335,7 @@ def load_config(args: argparse.Namespace) -> RunConfig:
         hp_key, parse_overrides(own), hp_file, algo=algo.name if own_file else None
     )
     check_numbers(hp)
-    n_envs = _int_setting(hp, "n_envs", 1, 4096)
+    n_envs = _int_setting(hp, "n_envs", 1, MAX_ENVS)
     frame_stack = _int_setting(hp, "frame_stack", 1, 64)
     if args.timesteps is not None:
         timesteps = args.timesteps
@@ -340,8 +353,7 @@ def load_config(args: argparse.Namespace) -> RunConfig:
         from .prior import PriorSpec
 
         prior = PriorSpec.for_env(args.env, env_kwargs, hp["prior"])
-    eval_seed = SEED_BLOCKS["eval_callback"] + 1000 * args.seed
-    track0 = SEED_BLOCKS["tracking"] + 1000 * args.seed
+    eval_seeds = SEEDS.eval_callback(args.seed, args.eval_episodes)
     return RunConfig(
         algo=algo,
         hp_key=hp_key,
@@ -355,9 +367,10 @@ def load_config(args: argparse.Namespace) -> RunConfig:
         eval_kwargs=evaluation_kwargs(env_kwargs),
         gamma=float(hp.get("gamma", 0.99)),
         prior=prior,
-        eval_seed=eval_seed,
-        track_seeds=[track0 + i for i in range(args.track_episodes)],
-        curve_seeds=[SEED_BLOCKS["test"] + i for i in range(args.curve_episodes)],
+        train_seeds=SEEDS.train(args.seed, n_envs),
+        eval_seed=eval_seeds[0],
+        track_seeds=SEEDS.tracking(args.seed, args.track_episodes),
+        curve_seeds=SEEDS.curve(args.curve_episodes),
     )
 
 
@@ -370,7 +383,8 @@ def make_envs(cfg: RunConfig, args: argparse.Namespace):
         base = make_base_vec(args.env, n, seed, kwargs, args.backend, cfg.prior)
         return wrap(base, cfg.hp["normalize"], cfg.frame_stack, cfg.gamma, training=training)
 
-    return stack(cfg.n_envs, args.seed, True), stack(args.eval_episodes, cfg.eval_seed, False)
+    train_env = stack(cfg.n_envs, cfg.train_seeds[0], True)
+    return train_env, stack(args.eval_episodes, cfg.eval_seed, False)
 
 
 def make_model(cfg: RunConfig, args: argparse.Namespace, venv):
@@ -458,7 +472,7 @@ def start_record(args: argparse.Namespace, cfg: RunConfig) -> dict[str, Any]:
         "hyperparams_file": cfg.hp_file,
         "variant": args.variant,
         "init_from": args.init_from,
-        "train_seeds": [args.seed, args.seed + cfg.n_envs - 1],
+        "train_seeds": [cfg.train_seeds[0], cfg.train_seeds[-1]],
         "eval_callback_seeds": [cfg.eval_seed, cfg.eval_seed + args.eval_episodes - 1],
         "tracking_seeds": [cfg.track_seeds[0], cfg.track_seeds[-1]],
         "curve_seeds": [cfg.curve_seeds[0], cfg.curve_seeds[-1]] if cfg.curve_seeds else None,

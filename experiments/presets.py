@@ -41,7 +41,7 @@ class BenchmarkConfig:
     controllers: tuple[str, ...] = DEFAULT_CONTROLLERS
     scenarios: tuple[str, ...] = tuple(SCENARIOS)
     n_seeds: int = 3
-    seed0: int = 4_000_000  #: above agents.envs.MAX_TRAIN_SEED and its evaluation blocks
+    seed0: int = 4_000_000  #: the benchmark block of agents.seeds
     map_alpha_deg: tuple[float, ...] = (3.0, 4.5, 6.0, 7.0, 8.0, 10.0)
     map_mu_c: tuple[float, ...] = (0.08, 0.10, 0.12, 0.14, 0.16)
     map_seeds: int = 1

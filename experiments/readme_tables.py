@@ -141,15 +141,19 @@ def rl_block(folder: Path = RESULTS / "rl", shipped_only: bool = False) -> str:
     for m in summaries(folder):
         if shipped_only and not m.get("shipped"):
             continue
-        h, t, first = m["heldout"], m["target"], m.get("first_heldout_mean_le_5pct")
+        # before issue 22: "heldout" (3,000,000+, now the curve block); since: "test" once
+        # ``rl_results report`` ran, else the select (validation) numbers
+        h = m.get("test") or m.get("heldout") or m["select"]
+        t, first = m["target"], m.get("first_heldout_mean_le_5pct")
         v = m["validation"]
         extra = settings_of(m)
         algo = m["algo"] + (f" ({', '.join(extra)})" if extra else "")
         lines.append(
             f"| {m['env_id']} | {algo} | {m['seed']} "
-            f"| {h['rmse_pct_mean']:.2f} / {h['rmse_pct_max']:.2f} "
-            f"| {h['terminations']} | {t['rmse_pct_mean']:g} / {t['rmse_pct_max']:g} "
-            f"| {'yes' if m['target_met'] else 'no'} "
+            f"| {h['rmse_pct_mean']:.2f} / {h['rmse_pct_max']:.2f}"
+            + (f" ({h['block']}) " if "heldout" not in m else " ")
+            + f"| {h['terminations']} | {t['rmse_pct_mean']:g} / {t['rmse_pct_max']:g} "
+            f"| {'yes' if h.get('target_met', m['target_met']) else 'no'} "
             f"| {v['rmse_pct_mean']:.2f} / {v['rmse_pct_max']:.2f} "
             f"| {m['plant_steps'] / 1e6:.1f} M "
             f"| {m['wall_s'] / 60:.1f} min | "

@@ -1,18 +1,29 @@
-"""RL results from training runs: held-out scores, learning curves, shipped policies.
+"""RL results from training runs: validation scores, learning curves, shipped policies, and
+the test-block report.
+
+Seeds follow :mod:`agents.seeds`: a run's ``best_rmse`` checkpoint is chosen on its own tracking
+seeds (validation), its learning curve is scored on the curve block, the shipping rule reads the
+shared validation block (``select``) only, and the test block is read by ``report`` only.
 
 ``python -m experiments.rl_results collect RUN_DIR [RUN_DIR ...] [--ship]`` scores each complete
-:mod:`agents.train` run's ``best_rmse`` checkpoint (chosen on the validation seeds) on the 20
-held-out seeds (``agents.envs.SEED_BLOCKS["test"]``), and writes ``docs/results/rl/<env-id>/
-<algo>-s<seed>.json`` (command, seed, steps, wall time, throughput, validation and held-out
-numbers, target met) and ``<algo>-s<seed>.csv`` (the run's ``eval_log.csv``: validation and
-held-out rmse over env-steps and wall time). Every run is listed, the ones that miss too. With
-``--ship`` a run that meets its target is exported to ``agents/policies/<variant>/<env-id>``
-(variant ``plain`` for PPO, else the algorithm's name); of several runs of one algorithm and id,
-ship the one with the best validation score (``validation`` in the json), never choose by the
-held-out numbers.
+:mod:`agents.train` run's ``best_rmse`` checkpoint on the first ``--episodes`` (100) seeds of the
+``select`` block, and writes ``docs/results/rl/<env-id>/<algo>-s<seed>-<k>k.json`` (command,
+seed, steps, wall time, throughput, the chosen checkpoint's tracking numbers ``validation``, the
+``select`` numbers, target met on ``select``) and the same stem ``.csv`` (the run's
+``eval_log.csv``: validation and curve-block rmse over env-steps and wall time; the columns keep
+their old names ``heldout_*``). Every run is listed, the ones that miss too. With ``--ship`` a
+run is exported to ``agents/policies/<variant>/<env-id>`` (variant ``plain`` for PPO, else the
+algorithm's name) if it meets its target on ``select`` and beats the policy shipped there on the
+same ``select`` seeds (:func:`ship_decision`): never by a test or curve number.
+
+``python -m experiments.rl_results report RUN_DIR [RUN_DIR ...] [--episodes 100]`` is the final
+report: it scores each run's ``best_rmse`` checkpoint on the test block and adds ``test`` to its
+result file (the only command that opens the test block). Result files written before issue 22
+hold ``heldout`` numbers on 3,000,000+, which is now the curve block: they keep them, labelled
+``curve block (old held-out)`` (it was seen by the shipping rule then).
 
 ``python -m experiments.rl_results plot`` draws ``docs/results/rl/<env-id>.png`` per env: the
-held-out mean of every algorithm against plant steps and against wall time.
+curve-block mean of every algorithm against plant steps and against wall time.
 """
 
 from __future__ import annotations
@@ -29,7 +40,7 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 RL_RESULTS = ROOT / "docs" / "results" / "rl"
-#: issue 10's targets on the 20 held-out seeds, rmse_pct (mean, max); 0 terminations always
+#: issue 10's targets, rmse_pct (mean, max); 0 terminations always
 TARGETS = {"WedgeClutchRandom": (5.0, 10.0)}
 DEFAULT_TARGET = (2.0, 5.0)
 #: the policy variant directory of an algorithm (agents.policy.VARIANTS)
@@ -51,7 +62,8 @@ def _float(row: dict[str, Any], key: str) -> float | None:
 
 
 def first_reached(history: Sequence[dict[str, Any]], level: float = FIRST_LEVEL) -> dict | None:
-    """The first evaluation whose held-out mean is <= ``level`` (plant steps, wall s), or None."""
+    """The first evaluation whose curve-block mean is <= ``level`` (plant steps, wall s), or
+    None."""
     for row in history:
         v = _float(row, "heldout_rmse_pct_mean")
         if v is not None and v <= level:
@@ -80,19 +92,48 @@ def _repo_path(path: str | None) -> str | None:
     return f"agents/hyperparams/{p.name}" if p.parent.name == "hyperparams" else str(p)
 
 
-def summarize_run(run_dir: Path, policy_dir: Path) -> dict[str, Any]:
-    """Export ``run_dir``'s best_rmse checkpoint into ``policy_dir`` and score it (held out)."""
+#: episodes of the shared validation block that score a run for the shipping rule
+N_SELECT = 100
+#: episodes of the test block in the final report (issue 22: at least 100)
+N_TEST = 100
+
+
+def _scores(ev: dict[str, Any]) -> dict[str, Any]:
+    """An evaluation summary as stored in a result file (block named)."""
+    return {
+        "block": ev["block"],
+        "seeds": ev["seeds"],
+        "rmse_pct_mean": round(ev["rmse_pct_mean"], 3),
+        "rmse_pct_max": round(ev["rmse_pct_max"], 3),
+        "terminations": int(ev["self_lock"]) + int(ev["overload"]),
+        "rmse_pct_per_episode": ev["rmse_pct_per_episode"],
+    }
+
+
+def meets(scores: dict[str, Any], env_id: str) -> bool:
+    """Whether ``scores`` (mean, max, terminations) meet ``env_id``'s target."""
+    tm, tx = target_of(env_id)
+    return bool(
+        scores["rmse_pct_mean"] <= tm
+        and scores["rmse_pct_max"] <= tx
+        and scores["terminations"] == 0
+    )
+
+
+def summarize_run(run_dir: Path, policy_dir: Path, n_select: int = N_SELECT) -> dict[str, Any]:
+    """Export ``run_dir``'s best_rmse checkpoint into ``policy_dir`` and score it on the shared
+    validation block (``select``): never on the test block."""
     from agents.checkpoint import read_record
     from agents.export import export_run
 
     rec = read_record(run_dir)
-    meta = export_run(run_dir, policy_dir, which="best_rmse", evaluate=True)
-    ev = meta["evaluation"]
+    meta = export_run(run_dir, policy_dir, which="best_rmse", evaluate=True, n_episodes=n_select)
+    select = _scores(meta["evaluation"])
     hist = rec.get("tracking_history") or []
     chosen = chosen_row(hist) or {}
     tm, tx = target_of(rec["env_id"])
-    terminations = int(ev["self_lock"]) + int(ev["overload"])
     d = int(rec.get("decision_steps", 1))
+    track = rec.get("tracking_seeds")
     return {
         "env_id": rec["env_id"],
         "algo": rec["algo"],
@@ -111,43 +152,82 @@ def summarize_run(run_dir: Path, policy_dir: Path) -> dict[str, Any]:
             "wall_s": round(float(chosen.get("wall_s") or 0.0), 1),
         },
         "validation": {
+            "block": f"tracking block {track[0]}-{track[1]}" if track else "tracking block",
             "rmse_pct_mean": round(float(chosen.get("rmse_pct_mean", "nan")), 3),
             "rmse_pct_max": round(float(chosen.get("rmse_pct_max", "nan")), 3),
         },
         "first_heldout_mean_le_5pct": first_reached(hist),
-        "heldout": {
-            "seeds": ev["seeds"],
-            "rmse_pct_mean": round(ev["rmse_pct_mean"], 3),
-            "rmse_pct_max": round(ev["rmse_pct_max"], 3),
-            "terminations": terminations,
-            "rmse_pct_per_episode": ev["rmse_pct_per_episode"],
-        },
+        "select": select,
         "target": {"rmse_pct_mean": tm, "rmse_pct_max": tx, "terminations": 0},
-        "target_met": bool(
-            ev["rmse_pct_mean"] <= tm and ev["rmse_pct_max"] <= tx and terminations == 0
-        ),
+        "target_block": "select",
+        "target_met": meets(select, rec["env_id"]),
     }
 
 
-def collect(run_dir: str | Path, ship: bool = False, results: Path = RL_RESULTS) -> dict:
-    """Write ``<results>/<env>/<algo>.json`` + ``.csv`` for a run; export if ``ship`` and met."""
+def incumbent_select(dest: Path, seeds: Sequence[int]) -> dict[str, Any] | None:
+    """The policy shipped at ``dest`` scored on the same ``select`` seeds (None if none)."""
+    if not (dest / "policy.json").is_file():
+        return None
+    from agents.evaluate import evaluate_controller
+    from agents.policy import load_policy
+    from agents.seeds import SEEDS
+
+    ctrl = load_policy(dest)
+    summary, metrics = evaluate_controller(ctrl, ctrl.env_id, seeds, ctrl.spec.env_kwargs)
+    summary["seeds"] = [seeds[0], seeds[-1]]
+    summary["block"] = SEEDS.label(list(seeds))
+    summary["rmse_pct_per_episode"] = [round(m.rmse_pct, 3) for m in metrics]
+    return _scores(summary)
+
+
+def _select_score(scores: dict[str, Any]) -> float:
+    return float(scores["rmse_pct_mean"]) + 1000.0 * int(scores["terminations"])
+
+
+def ship_decision(summary: dict[str, Any], incumbent: dict[str, Any] | None) -> tuple[bool, str]:
+    """(ship?, why): a run ships if it meets its target on ``select`` and scores better there
+    than the incumbent on the same seeds. Reads only validation numbers (``select``)."""
+    cand = summary["select"]
+    if not summary["target_met"]:
+        return False, "misses its target on the select block"
+    if incumbent is None:
+        return True, "meets its target on the select block; nothing shipped there"
+    if incumbent["seeds"] != cand["seeds"]:
+        raise ValueError("the incumbent was scored on other select seeds")
+    if _select_score(cand) < _select_score(incumbent):
+        return True, (
+            f"select mean {cand['rmse_pct_mean']:.3f} < shipped {incumbent['rmse_pct_mean']:.3f}"
+        )
+    return False, (
+        f"select mean {cand['rmse_pct_mean']:.3f} >= shipped {incumbent['rmse_pct_mean']:.3f}"
+    )
+
+
+def collect(
+    run_dir: str | Path, ship: bool = False, results: Path = RL_RESULTS, n_select: int = N_SELECT
+) -> dict:
+    """Write ``<results>/<env>/<stem>.json`` + ``.csv`` for a run; with ``ship`` export it if
+    :func:`ship_decision` says so (validation numbers only)."""
     from agents.policy import POLICY_ROOT
 
     run_dir = Path(run_dir)
     with tempfile.TemporaryDirectory() as tmp:
-        summary = summarize_run(run_dir, Path(tmp) / "policy")
+        summary = summarize_run(run_dir, Path(tmp) / "policy", n_select)
         out = results / summary["env_id"]
         out.mkdir(parents=True, exist_ok=True)
         summary["shipped"] = None
-        if ship and summary["target_met"]:
-            dest = POLICY_ROOT / VARIANT[summary["algo"]] / summary["env_id"]
-            if dest.exists():
-                shutil.rmtree(dest)
-            shutil.copytree(Path(tmp) / "policy", dest)
-            summary["shipped"] = f"{VARIANT[summary['algo']]}/{summary['env_id']}"
-    stem = _free_stem(
-        out, f"{summary['algo']}-s{summary['seed']}-{round(summary['env_steps'] / 1e3)}k", summary
-    )
+        dest = POLICY_ROOT / VARIANT[summary["algo"]] / summary["env_id"]
+        if ship:
+            seeds = range(summary["select"]["seeds"][0], summary["select"]["seeds"][1] + 1)
+            inc = incumbent_select(dest, list(seeds)) if summary["target_met"] else None
+            go, why = ship_decision(summary, inc)
+            summary["ship_decision"] = why
+            if go:
+                if dest.exists():
+                    shutil.rmtree(dest)
+                shutil.copytree(Path(tmp) / "policy", dest)
+                summary["shipped"] = f"{VARIANT[summary['algo']]}/{summary['env_id']}"
+    stem = _free_stem(out, _stem(summary), summary)
     if summary["shipped"]:  # the policy folder now holds this run: no other run claims it
         for other in out.glob("*.json"):
             if other.stem != stem:
@@ -155,8 +235,43 @@ def collect(run_dir: str | Path, ship: bool = False, results: Path = RL_RESULTS)
                 if rec.get("shipped") == summary["shipped"]:
                     rec["shipped"] = None
                     other.write_text(json.dumps(rec, indent=1) + "\n")
+    old = out / f"{stem}.json"
+    if old.exists() and "test" in (prev := json.loads(old.read_text())):
+        summary["test"] = prev["test"]  # collected again: the report stays
     (out / f"{stem}.json").write_text(json.dumps(summary, indent=1) + "\n")
     shutil.copyfile(run_dir / "eval_log.csv", out / f"{stem}.csv")
+    return summary
+
+
+def _stem(summary: dict[str, Any]) -> str:
+    return f"{summary['algo']}-s{summary['seed']}-{round(summary['env_steps'] / 1e3)}k"
+
+
+def report(run_dir: str | Path, results: Path = RL_RESULTS, n_test: int = N_TEST) -> dict:
+    """The final report of a collected run: its best_rmse checkpoint on the test block, added as
+    ``test`` to its result file (the only reader of the test block)."""
+    from agents.checkpoint import read_record
+    from agents.export import evaluate_export, export_run
+    from agents.seeds import SEEDS
+
+    run_dir = Path(run_dir)
+    rec = read_record(run_dir)
+    out = results / rec["env_id"]
+    probe = {"algo": rec["algo"], "seed": rec["seed"], "env_steps": int(rec["timesteps"])}
+    probe["wall_s"] = round(float(rec["wall_s"]), 1)
+    stem = _free_stem(out, _stem(probe), probe)
+    path = out / f"{stem}.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"{run_dir}: not collected yet (no {path}); run collect first")
+    summary = json.loads(path.read_text())
+    with tempfile.TemporaryDirectory() as tmp:
+        export_run(run_dir, Path(tmp) / "policy", which="best_rmse", evaluate=False)
+        with SEEDS.open_test("rl_results report"):
+            seeds = SEEDS.test(n_test)
+            ev = evaluate_export(Path(tmp) / "policy", seeds=seeds)
+    summary["test"] = _scores(ev)
+    summary["test"]["target_met"] = meets(summary["test"], rec["env_id"])
+    path.write_text(json.dumps(summary, indent=1) + "\n")
     return summary
 
 
@@ -202,7 +317,8 @@ def read_curve(path: Path) -> dict[str, list[float]]:
 
 
 def plot(results: Path = RL_RESULTS) -> list[Path]:
-    """One PNG per env folder of ``results``: every algorithm's held-out curve."""
+    """One PNG per env folder of ``results``: every algorithm's curve-block curve (3,000,000+:
+    the held-out block before issue 22)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -231,7 +347,7 @@ def plot(results: Path = RL_RESULTS) -> list[Path]:
             ax.axhline(tx, color="k", ls="--", lw=0.7)
             ax.set_xlabel(label)
             ax.grid(True, which="both", alpha=0.3)
-        axes[0].set_ylabel("rmse_pct, 20 held-out seeds (dotted: max)")
+        axes[0].set_ylabel("rmse_pct, 20 curve-block seeds (dotted: max)")
         axes[0].legend(fontsize=8)
         fig.suptitle(f"{env_dir.name}: from scratch (targets dash-dot mean, dashed max)")
         fig.tight_layout()
@@ -250,23 +366,43 @@ def summaries(results: Path = RL_RESULTS) -> list[dict[str, Any]]:
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m experiments.rl_results", description=__doc__)
     sub = ap.add_subparsers(dest="cmd", required=True)
-    c = sub.add_parser("collect", help="score runs on the held-out seeds, write the results")
+    c = sub.add_parser("collect", help="score runs on the select (validation) block")
     c.add_argument("runs", nargs="+")
-    c.add_argument("--ship", action="store_true", help="export the runs that meet the target")
+    c.add_argument("--ship", action="store_true", help="export the runs the shipping rule picks")
+    c.add_argument("--episodes", type=int, default=N_SELECT, help="select-block episodes")
+    r = sub.add_parser("report", help="the final report: collected runs on the test block")
+    r.add_argument("runs", nargs="+")
+    r.add_argument("--episodes", type=int, default=N_TEST, help="test-block episodes")
     sub.add_parser("plot", help="learning-curve PNGs from docs/results/rl")
     args = ap.parse_args(argv)
+    if args.cmd in ("collect", "report") and not 1 <= args.episodes <= 1000:
+        print(f"--episodes must be in [1, 1000], got {args.episodes}", file=sys.stderr)
+        return 2
     if args.cmd == "collect":
         for run in args.runs:
             try:
-                s = collect(run, args.ship)
+                s = collect(run, args.ship, n_select=args.episodes)
             except (ValueError, FileNotFoundError) as exc:
                 print(f"{run}: {exc}", file=sys.stderr)
                 return 2
-            h = s["heldout"]
+            h = s["select"]
             print(
-                f"{s['env_id']} {s['algo']}: {h['rmse_pct_mean']:.2f} / {h['rmse_pct_max']:.2f} % "
-                f"({h['terminations']} terminations), target met: {s['target_met']}, "
-                f"shipped: {s['shipped']}"
+                f"{s['env_id']} {s['algo']} seed {s['seed']}: {h['rmse_pct_mean']:.2f} / "
+                f"{h['rmse_pct_max']:.2f} % ({h['terminations']} terminations) on the "
+                f"{h['block']}, target met: {s['target_met']}, shipped: {s['shipped']}"
+            )
+    elif args.cmd == "report":
+        for run in args.runs:
+            try:
+                s = report(run, n_test=args.episodes)
+            except (ValueError, FileNotFoundError) as exc:
+                print(f"{run}: {exc}", file=sys.stderr)
+                return 2
+            h = s["test"]
+            print(
+                f"{s['env_id']} {s['algo']} seed {s['seed']}: {h['rmse_pct_mean']:.2f} / "
+                f"{h['rmse_pct_max']:.2f} % ({h['terminations']} terminations) on the "
+                f"{h['block']}, target met: {h['target_met']}"
             )
     else:
         for p in plot():

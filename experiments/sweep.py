@@ -1,15 +1,16 @@
 """``wedge-env sweep``: PPO training over seeds and a small hyperparameter grid, one trial per
 task on an executor (``serial``, ``process`` or ``ray``, as the benchmark), each trial scored on
-held-out episodes.
+validation episodes (the ``select`` block of :mod:`agents.seeds`; never the test block).
 
 A trial trains with :func:`agents.train.run` (the ``wedge-env train`` command line:
 ``--env``, ``--variant``, ``--seed``, ``--timesteps``, ``--hyperparams K=V ...``,
 ``--export``), then runs its exported policy on ``--eval-episodes`` seeded episodes from
-``--eval-seed0`` (never used in training) and reports their ``rmse_pct`` (docs/task.md). Outputs in
-``--out``: ``trials/<trial>/`` (the training run, ``policy/``, ``trial.json`` written last: the
-trial is done), ``sweep.csv`` (one row per trial), ``sweep.md`` (mean and spread over seeds
-per hyperparameter group) and ``curve_<group>.png`` (the training-time tracking RMSE of every
-seed of the group against the steps). ``--resume`` skips finished trials.
+``--eval-seed0`` (default 5,000,000; never the training or test block) and reports their
+``rmse_pct`` (docs/task.md). Outputs in ``--out``: ``trials/<trial>/`` (the training run,
+``policy/``, ``trial.json`` written last: the trial is done), ``sweep.csv`` (one row per trial),
+``sweep.md`` (mean and spread over seeds per hyperparameter group) and ``curve_<group>.png``
+(the training-time tracking RMSE of every seed of the group against the steps). ``--resume``
+skips finished trials.
 """
 
 from __future__ import annotations
@@ -33,8 +34,9 @@ from wedge_env.atomic import write_text as write_text_atomic
 from .executors import EXECUTORS, ExecutorUnavailable, execute, import_ray
 from .report import write_csv
 
-#: first held-out evaluation seed: the benchmark's, above every training and evaluation block
-EVAL_SEED0 = 4_000_000
+#: first evaluation seed: the shared validation block (agents.seeds ``select``): a sweep
+#: compares hyperparameters, a choice, so it never reads the test block
+EVAL_SEED0 = 5_000_000
 #: training-time tracking evaluations per trial (the learning curve's points)
 EVALS_PER_TRIAL = 4
 #: episodes of each of those evaluations
@@ -160,7 +162,7 @@ def summary(docs: Sequence[dict[str, Any]]) -> str:
     for d in docs:
         groups.setdefault(d["group"], []).append(d)
     lines = [
-        "| hyperparameters | seeds | held-out RMSE % mean over seeds ± std | worst seed mean "
+        "| hyperparameters | seeds | validation RMSE % mean over seeds ± std | worst seed mean "
         "| worst episode | terminations | steps |",
         "|---|---:|---|---:|---:|---:|---:|",
     ]
@@ -228,7 +230,9 @@ def build_parser(prog: str = "wedge-env sweep") -> argparse.ArgumentParser:
     )
     ap.add_argument("--timesteps", type=int, default=50_000, help="steps per trial")
     ap.add_argument("--eval-episodes", type=int, default=10, help="held-out episodes per trial")
-    ap.add_argument("--eval-seed0", type=int, default=EVAL_SEED0, help="first held-out seed")
+    ap.add_argument(
+        "--eval-seed0", type=int, default=EVAL_SEED0, help="first validation seed (agents.seeds)"
+    )
     ap.add_argument("--out", default="runs/sweep", help="output folder")
     g = ap.add_mutually_exclusive_group()
     g.add_argument("--overwrite", action="store_true", help="replace the sweep in --out")
@@ -260,6 +264,18 @@ def _check(args: argparse.Namespace) -> None:
     ):
         if v < lo:
             raise ValueError(f"{flag} must be >= {lo}, got {v}")
+    from agents.seeds import MAX_SEED, SEEDS
+
+    if max(args.seeds) >= MAX_SEED:
+        raise ValueError(f"--seeds: need seeds < {MAX_SEED} (agents.seeds), got {args.seeds}")
+    last = args.eval_seed0 + args.eval_episodes - 1
+    for s in (args.eval_seed0, last):
+        if SEEDS.blocks["test"].start <= s or s < SEEDS.blocks["eval_cb"].start:
+            raise ValueError(
+                f"--eval-seed0/--eval-episodes: seeds {args.eval_seed0}-{last} must lie in "
+                f"[{SEEDS.blocks['eval_cb'].start}, {SEEDS.blocks['test'].start}) (agents.seeds: "
+                "not the training or the test block)"
+            )
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
     parse_grid(args.grid)
@@ -318,10 +334,13 @@ def main(argv: Sequence[str] | None = None, prog: str = "wedge-env sweep") -> in
     write_csv(out / "sweep.csv", rows)
     table = summary(ordered)
     seeds = ordered[0]["heldout_seeds"]
+    from agents.seeds import SEEDS
+
     write_text_atomic(
         out / "sweep.md",
         f"# Sweep: {args.env}{' (' + args.variant + ')' if args.variant else ''}\n\n"
-        f"Held-out episodes: seeds {seeds[0]}-{seeds[1]} per trial.\n\n{table}\n",
+        f"Validation episodes: seeds {seeds[0]}-{seeds[1]} "
+        f"({SEEDS.block_of(seeds[0]).name} block, agents.seeds) per trial.\n\n{table}\n",
     )
     files = curves(ordered, out)
     print(table)

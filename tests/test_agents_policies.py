@@ -10,15 +10,16 @@ import pytest
 
 import wedge_env  # noqa: F401
 from agents import PolicyController, load_policy, shipped_policies
-from agents.envs import MAX_TRAIN_SEED, SEED_BLOCKS
 from agents.evaluate import evaluate_controller
+from agents.seeds import SEEDS as PROTOCOL
 from wedge_env.rollout import Controller
 
 #: the issue's target (rmse_pct below 5 on every held-out episode)
 TARGET = 5.0
 REQUIRED = ("WedgeClutch-v0", "WedgeClutchUnstable-v0", "WedgeClutchRandom-v0")
 N_EPISODES = 20
-SEEDS = [SEED_BLOCKS["test"] + i for i in range(N_EPISODES)]
+SEEDS = PROTOCOL.curve(N_EPISODES)  # the old held-out block the policies were scored on
+MAX_TRAIN_SEED = PROTOCOL.blocks["train"].stop
 
 
 @functools.cache

@@ -1,6 +1,7 @@
 """Every shipped from-scratch policy (PPO, SAC, TQC, RecurrentPPO on a -v1 id) reproduces its
-recorded numbers on its 20 held-out seeds (3 000 000 + i, never used in training or to choose a
-checkpoint) and meets issue 10's target; through the DecisionAdapter it is the same controller on
+recorded numbers on its 20 held-out seeds (3 000 000 + i: the held-out block of its time, now the
+curve block of agents.seeds; never used in training or to choose a checkpoint, but it chose which
+run to ship) and meets issue 10's target; through the DecisionAdapter it is the same controller on
 the 1 ms sensors env of the benchmark."""
 
 from __future__ import annotations
@@ -11,13 +12,13 @@ import pytest
 
 import wedge_env  # noqa: F401
 from agents import load_policy, shipped_policies
-from agents.envs import SEED_BLOCKS
+from agents.seeds import SEEDS as PROTOCOL
 from wedge_env.decision import DecisionAdapter, plant_env
 from wedge_env.rollout import run_episode
 
 FROM_SCRATCH = ("plain", "sac", "tqc", "recurrentppo")
 SHIPPED = [(v, e) for v in FROM_SCRATCH for e in shipped_policies(v)]
-SEEDS = [SEED_BLOCKS["test"] + i for i in range(20)]
+SEEDS = PROTOCOL.curve(20)  # the old held-out block the policies were shipped on
 #: (mean, max) rmse_pct targets of issue 10 per env family; 0 terminations everywhere
 TARGETS = {"WedgeClutchRandom": (5.0, 10.0)}
 DEFAULT_TARGET = (2.0, 5.0)
