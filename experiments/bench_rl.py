@@ -11,9 +11,12 @@ algorithms run one after the other on the same machine, so their ratios are comp
 absolute numbers depend on the load (printed).
 
 ``ppo-batched`` is PPO with the yml entry and :data:`BATCHED` on top (more envs per rollout,
-larger minibatches: the same 10 epochs over each rollout, fewer and larger gradient steps), the
-settings for sweeps (issue 22): other hyperparameters, so other results than the shipped
-policies' entry (``ppo`` row, the "before"). The ``settings`` column names the overrides.
+larger minibatches: the same 10 epochs over each rollout, 4x fewer gradient steps per decision):
+other hyperparameters, so other results than the shipped policies' entry (the ``ppo`` row, the
+"before"). The ``settings`` column names the overrides. More decisions per second is not more
+learning per second: in 35-55 s runs on WedgeClutch-v1 (issue 22) the batched settings reached a
+validation mean of 36 % where the yml entry reached 5-7 % in the same wall time; after batching
+the PPO update (compute-bound MLP gradients), not the env, takes most of the time.
 """
 
 from __future__ import annotations
