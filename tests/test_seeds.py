@@ -3,7 +3,9 @@ the test block opens for reports only."""
 
 from __future__ import annotations
 
+import ast
 import itertools
+from pathlib import Path
 
 import pytest
 from hypothesis import given
@@ -143,3 +145,44 @@ def test_train_refuses_a_seed_beyond_the_protocol(seed, tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--seed" in err[0] and "1000" in err[0]
     assert not (tmp_path / "r").exists()
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _test_block_readers() -> set[tuple[str, str]]:
+    """(file, function) of every ``SEEDS.test(...)`` / ``SEEDS.open_test(...)`` call and every
+    integer literal inside the test block, in the packages' source."""
+    lo, hi = SEEDS.blocks["test"].start, SEEDS.blocks["test"].stop
+    found = set()
+    for pkg in ("agents", "experiments", "mpc", "wedge_env"):
+        for path in sorted((ROOT / pkg).rglob("*.py")):
+            rel = str(path.relative_to(ROOT))
+            if rel == "agents/seeds.py":
+                continue
+            tree = ast.parse(path.read_text())
+            for fn in [tree, *(n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef))]:
+                name = getattr(fn, "name", "<module>")
+                for node in ast.walk(fn):
+                    call = (
+                        isinstance(node, ast.Call)
+                        and isinstance(node.func, ast.Attribute)
+                        and node.func.attr in ("test", "open_test")
+                        and isinstance(node.func.value, ast.Name)
+                        and node.func.value.id == "SEEDS"
+                    )
+                    literal = (
+                        isinstance(node, ast.Constant)
+                        and type(node.value) is int
+                        and lo <= node.value < hi
+                    )
+                    if call or literal:
+                        found.add((rel, name))
+    return found
+
+
+def test_only_the_report_command_reads_the_test_block():
+    """A static guard beside the run-time one (test_rl_results): no training, callback, sweep,
+    export or shipping code names the test block; experiments.rl_results.report does."""
+    readers = {(f, n) for f, n in _test_block_readers() if n != "<module>"}
+    assert readers == {("experiments/rl_results.py", "report")}
