@@ -26,6 +26,11 @@ from stable_baselines3.common.vec_env import (
 
 import wedge_env  # noqa: F401  (registers the ids)
 
+from .seeds import MAX_SEED
+
+#: ``--seed`` must lie below this (agents.seeds: each run owns 1000 seeds of the validation blocks)
+MAX_TRAIN_SEED = MAX_SEED
+
 BACKENDS = ("auto", "native", "dummy", "sync")
 
 

@@ -183,13 +183,14 @@ def check_args(args: argparse.Namespace) -> None:
 
     from .algos import get_algo
     from .checkpoint import CHECKPOINTS, LEGACY_PICKLES, SB3_MODEL, WEIGHTS
-    from .seeds import MAX_EPISODES, SEEDS
+    from .envs import MAX_TRAIN_SEED
 
     get_algo(args.algo)
     if args.env not in gym.registry or not args.env.startswith("WedgeClutch"):
         ids = sorted(k for k in gym.registry if k.startswith("WedgeClutch"))
         raise ValueError(f"--env: unknown env id {args.env!r}; registered: {', '.join(ids)}")
-    SEEDS.check_seed(args.seed)  # the per-run validation blocks hold 1000 runs (agents.seeds)
+    if not 0 <= args.seed < MAX_TRAIN_SEED:
+        raise ValueError(f"--seed must be in [0, {MAX_TRAIN_SEED}), got {args.seed}")
     if args.timesteps is not None and args.timesteps < 1:
         raise ValueError(f"--timesteps must be >= 1, got {args.timesteps}")
     if args.eval_freq is None:
@@ -197,6 +198,8 @@ def check_args(args: argparse.Namespace) -> None:
         args.eval_freq = DEFAULT_EVAL_FREQ if d == 1 else DEFAULT_EVAL_FREQ_DECISIONS
     if args.eval_freq < 1:
         raise ValueError(f"--eval-freq must be >= 1, got {args.eval_freq}")
+    from .seeds import MAX_EPISODES
+
     for name in ("eval_episodes", "track_episodes"):
         if not 1 <= getattr(args, name) <= MAX_EPISODES:
             value = getattr(args, name)
