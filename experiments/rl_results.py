@@ -243,38 +243,6 @@ def collect(
     return summary
 
 
-def _stem(summary: dict[str, Any]) -> str:
-    return f"{summary['algo']}-s{summary['seed']}-{round(summary['env_steps'] / 1e3)}k"
-
-
-def report(run_dir: str | Path, results: Path = RL_RESULTS, n_test: int = N_TEST) -> dict:
-    """The final report of a collected run: its best_rmse checkpoint on the test block, added as
-    ``test`` to its result file (the only reader of the test block)."""
-    from agents.checkpoint import read_record
-    from agents.export import evaluate_export, export_run
-    from agents.seeds import SEEDS
-
-    run_dir = Path(run_dir)
-    rec = read_record(run_dir)
-    out = results / rec["env_id"]
-    probe = {"algo": rec["algo"], "seed": rec["seed"], "env_steps": int(rec["timesteps"])}
-    probe["wall_s"] = round(float(rec["wall_s"]), 1)
-    stem = _free_stem(out, _stem(probe), probe)
-    path = out / f"{stem}.json"
-    if not path.is_file():
-        raise FileNotFoundError(f"{run_dir}: not collected yet (no {path}); run collect first")
-    summary = json.loads(path.read_text())
-    with tempfile.TemporaryDirectory() as tmp:
-        export_run(run_dir, Path(tmp) / "policy", which="best_rmse", evaluate=False)
-        with SEEDS.open_test("rl_results report"):
-            seeds = SEEDS.test(n_test)
-            ev = evaluate_export(Path(tmp) / "policy", seeds=seeds)
-    summary["test"] = _scores(ev)
-    summary["test"]["target_met"] = meets(summary["test"], rec["env_id"])
-    path.write_text(json.dumps(summary, indent=1) + "\n")
-    return summary
-
-
 #: training env kwargs every -v1 entry shares (not named in the tables and legends)
 COMMON_TRAIN_KWARGS = ("contact_start_prob",)
 
@@ -361,6 +329,38 @@ def plot(results: Path = RL_RESULTS) -> list[Path]:
 def summaries(results: Path = RL_RESULTS) -> list[dict[str, Any]]:
     """Every ``<env>/<algo>.json`` of ``results``."""
     return [json.loads(p.read_text()) for p in sorted(results.glob("*/*.json"))]
+
+
+def _stem(summary: dict[str, Any]) -> str:
+    return f"{summary['algo']}-s{summary['seed']}-{round(summary['env_steps'] / 1e3)}k"
+
+
+def report(run_dir: str | Path, results: Path = RL_RESULTS, n_test: int = N_TEST) -> dict:
+    """The final report of a collected run: its best_rmse checkpoint on the test block, added as
+    ``test`` to its result file (the only reader of the test block)."""
+    from agents.checkpoint import read_record
+    from agents.export import evaluate_export, export_run
+    from agents.seeds import SEEDS
+
+    run_dir = Path(run_dir)
+    rec = read_record(run_dir)
+    out = results / rec["env_id"]
+    probe = {"algo": rec["algo"], "seed": rec["seed"], "env_steps": int(rec["timesteps"])}
+    probe["wall_s"] = round(float(rec["wall_s"]), 1)
+    stem = _free_stem(out, _stem(probe), probe)
+    path = out / f"{stem}.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"{run_dir}: not collected yet (no {path}); run collect first")
+    summary = json.loads(path.read_text())
+    with tempfile.TemporaryDirectory() as tmp:
+        export_run(run_dir, Path(tmp) / "policy", which="best_rmse", evaluate=False)
+        with SEEDS.open_test("rl_results report"):
+            seeds = SEEDS.test(n_test)
+            ev = evaluate_export(Path(tmp) / "policy", seeds=seeds)
+    summary["test"] = _scores(ev)
+    summary["test"]["target_met"] = meets(summary["test"], rec["env_id"])
+    path.write_text(json.dumps(summary, indent=1) + "\n")
+    return summary
 
 
 def main(argv: Sequence[str] | None = None) -> int:
