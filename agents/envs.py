@@ -5,7 +5,7 @@ Wrapper order (training, evaluation and the exported numpy controller all follow
 observation is normalised first and the last ``frame_stack`` normalised observations are
 concatenated (oldest first; zeros before the first observation, as ``VecFrameStack`` does).
 
-Seeds: the training envs of a run with ``--seed S`` are seeded ``S .. S+n_envs-1`` once (later
+Seeds: the training envs of a run with ``--seed S`` are seeded ``1000 S + i`` once (later
 episodes continue their generators); evaluation uses disjoint seed blocks (:mod:`agents.seeds`).
 """
 

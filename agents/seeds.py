@@ -5,7 +5,9 @@ of :data:`SEEDS` (a :class:`SeedProtocol`); the blocks are disjoint ranges and n
 move a seed out of its block (:meth:`SeedProtocol.train` and the per-run blocks check ``--seed``
 < :data:`MAX_SEED`, the episode counts <= :data:`MAX_EPISODES`, ``n_envs`` <= :data:`MAX_ENVS`).
 
-- ``train`` 0 .. 999,999 (train): the training envs of ``--seed S``, S .. S+n_envs-1.
+- ``train`` 0 .. 999,999 (train): the training envs of ``--seed S``, 1000 S + i (i < n_envs):
+  every run its own 1000 (until issue 22 run S used S .. S+n_envs-1, so runs S and S+1 shared
+  n_envs-1 of their env streams; seed 0 is unchanged).
 - ``eval_cb`` 1,000,000 .. 1,999,999 (validation): SB3 EvalCallback of run S, 1,000,000+1000 S+i.
 - ``tracking`` 2,000,000 .. 2,999,999 (validation): run S's best_rmse choice, 2,000,000+1000 S+i.
 - ``curve`` 3,000,000 .. 3,999,999 (curve): learning curves only, never a choice. Until issue 22
@@ -34,7 +36,7 @@ MAX_SEED = 1000
 #: most episodes of one per-run validation use (EvalCallback, tracking) and of the shared ones
 MAX_EPISODES = 1000
 #: most training envs of a run (``n_envs``)
-MAX_ENVS = 4096
+MAX_ENVS = 1000
 
 
 class TestBlockError(RuntimeError):
@@ -61,7 +63,7 @@ class SeedProtocol:
     """The seed blocks (module docstring) and the only functions that hand out their seeds."""
 
     BLOCKS = (
-        Block("train", 0, 1_000_000, "train", "training envs: --seed S gives S .. S+n_envs-1"),
+        Block("train", 0, 1_000_000, "train", "training envs, 1000 per run"),
         Block("eval_cb", 1_000_000, 2_000_000, "validation", "EvalCallback, 1000 per run"),
         Block("tracking", 2_000_000, 3_000_000, "validation", "best_rmse choice, 1000 per run"),
         Block("curve", 3_000_000, 4_000_000, "curve", "learning curves (the old held-out block)"),
@@ -104,10 +106,10 @@ class SeedProtocol:
 
     # ------------------------------------------------------------------ per run
     def train(self, seed: int, n_envs: int) -> list[int]:
-        """The first-reset seeds of run ``seed``'s ``n_envs`` training envs."""
+        """The first-reset seeds of run ``seed``'s ``n_envs`` training envs (its own 1000)."""
         self.check_seed(seed)
         self._check_int("n_envs", n_envs, 1, MAX_ENVS + 1)
-        return list(range(seed, seed + n_envs))
+        return list(range(1000 * seed, 1000 * seed + n_envs))
 
     def eval_callback(self, seed: int, n: int) -> list[int]:
         """Run ``seed``'s SB3 EvalCallback episodes (validation)."""

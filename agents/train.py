@@ -67,7 +67,7 @@ def build_parser(prog: str = "agents.train", raise_errors: bool = False) -> argp
         "--seed",
         type=int,
         default=0,
-        help="run seed in [0, 1000): training envs S..S+n_envs-1, its own validation seeds "
+        help="run seed in [0, 1000): its own training env seeds (1000 S + i) and validation seeds "
         "(agents.seeds)",
     )
     ap.add_argument("--out", required=True, help="output directory (new or empty)")

@@ -39,9 +39,9 @@ def _interval(seeds: list[int]) -> tuple[int, int]:
 
 def test_every_allowed_seed_keeps_every_use_in_its_block():
     """Exhaustive over --seed 0..999 at the largest n_envs and episode counts: each use stays in
-    its block, and no two runs share a validation seed."""
+    its block, and no two runs share a training or validation seed."""
     fresh = SeedProtocol()
-    owner: dict[str, list[tuple[int, int]]] = {"eval_cb": [], "tracking": []}
+    owner: dict[str, list[tuple[int, int]]] = {"train": [], "eval_cb": [], "tracking": []}
     for s in range(MAX_SEED):
         uses = {
             "train": fresh.train(s, MAX_ENVS),
@@ -56,7 +56,7 @@ def test_every_allowed_seed_keeps_every_use_in_its_block():
     for name, spans in owner.items():
         spans.sort()
         for (_, hi), (lo, _) in itertools.pairwise(spans):
-            assert hi < lo, name  # run k's validation seeds are its own
+            assert hi < lo, name  # run k's training and validation seeds are its own
     for name in ("curve", "select"):
         lo, hi = _interval(getattr(fresh, name)(MAX_EPISODES))
         assert lo in fresh.blocks[name] and hi in fresh.blocks[name]
