@@ -18,7 +18,8 @@ same ``select`` seeds (:func:`ship_decision`): never by a test or curve number.
 
 ``python -m experiments.rl_results report RUN_DIR [RUN_DIR ...] [--episodes 100]`` is the final
 report: it scores each run's ``best_rmse`` checkpoint on the test block and adds ``test`` to its
-result file (the only command that opens the test block). Result files written before issue 22
+result file (the only command that opens the test block); ``report --shipped`` prints the shipped
+from-scratch -v1 policies' numbers there. Result files written before issue 22
 hold ``heldout`` numbers on 3,000,000+, which is now the curve block: they keep them, labelled
 ``curve block (old held-out)`` (it was seen by the shipping rule then).
 
@@ -363,6 +364,32 @@ def report(run_dir: str | Path, results: Path = RL_RESULTS, n_test: int = N_TEST
     return summary
 
 
+#: the from-scratch policy variants whose -v1 policies the shipped report scores
+FROM_SCRATCH = ("plain", "sac", "tqc", "recurrentppo")
+
+
+def report_shipped(n_test: int = N_TEST) -> list[dict[str, Any]]:
+    """The final report of the shipped from-scratch -v1 policies: each on the first ``n_test``
+    seeds of the test block (their own env kwargs, as exported); one row each."""
+    from agents.evaluate import evaluate_controller
+    from agents.policy import load_policy, shipped_policies
+    from agents.seeds import SEEDS
+
+    rows = []
+    with SEEDS.open_test("rl_results report --shipped"):
+        seeds = SEEDS.test(n_test)
+        for variant in FROM_SCRATCH:
+            for env_id in (e for e in shipped_policies(variant) if e.endswith("-v1")):
+                ctrl = load_policy(f"{variant}/{env_id}")
+                ev, metrics = evaluate_controller(ctrl, env_id, seeds, ctrl.spec.env_kwargs)
+                ev |= {"seeds": [seeds[0], seeds[-1]], "block": SEEDS.label(seeds)}
+                ev["rmse_pct_per_episode"] = [round(m.rmse_pct, 3) for m in metrics]
+                row = {"policy": f"{variant}/{env_id}", **_scores(ev)}
+                row["target_met"] = meets(row, env_id)
+                rows.append(row)
+    return rows
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m experiments.rl_results", description=__doc__)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -371,8 +398,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     c.add_argument("--ship", action="store_true", help="export the runs the shipping rule picks")
     c.add_argument("--episodes", type=int, default=N_SELECT, help="select-block episodes")
     r = sub.add_parser("report", help="the final report: collected runs on the test block")
-    r.add_argument("runs", nargs="+")
+    r.add_argument("runs", nargs="*")
     r.add_argument("--episodes", type=int, default=N_TEST, help="test-block episodes")
+    r.add_argument(
+        "--shipped", action="store_true", help="score the shipped -v1 policies (no runs needed)"
+    )
     sub.add_parser("plot", help="learning-curve PNGs from docs/results/rl")
     args = ap.parse_args(argv)
     if args.cmd in ("collect", "report") and not 1 <= args.episodes <= 1000:
@@ -392,6 +422,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                 f"{h['block']}, target met: {s['target_met']}, shipped: {s['shipped']}"
             )
     elif args.cmd == "report":
+        if not args.runs and not args.shipped:
+            print("report: give RUN_DIRs or --shipped", file=sys.stderr)
+            return 2
+        for row in report_shipped(args.episodes) if args.shipped else []:
+            print(
+                f"{row['policy']}: {row['rmse_pct_mean']:.2f} / {row['rmse_pct_max']:.2f} % "
+                f"({row['terminations']} terminations) on the {row['block']}, "
+                f"target met: {row['target_met']}"
+            )
         for run in args.runs:
             try:
                 s = report(run, n_test=args.episodes)

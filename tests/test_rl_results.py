@@ -252,3 +252,17 @@ def test_the_callback_refuses_test_block_seeds(tmp_path):
         TrackingEvalCallback(seeds=[2_000_000], curve_seeds=[6_000_001], **kw)
     with pytest.raises(ValueError, match="curve_seeds: seed 5000000 is in the select block"):
         TrackingEvalCallback(seeds=[2_000_000], curve_seeds=[5_000_000], **kw)
+
+
+def test_report_shipped_scores_every_shipped_v1_policy_on_the_test_block():
+    from agents.policy import shipped_policies
+    from agents.seeds import SEEDS
+
+    before = len(SEEDS.test_reads)
+    rows = rl_results.report_shipped(n_test=2)
+    want = [f"{v}/{e}" for v in rl_results.FROM_SCRATCH for e in shipped_policies(v) if "-v1" in e]
+    assert [r["policy"] for r in rows] == want and len(want) >= 4
+    assert {r["block"] for r in rows} == {"test block 6000000-6000001"}
+    assert all(len(r["rmse_pct_per_episode"]) == 2 for r in rows)
+    assert SEEDS.test_reads[before:] == [("rl_results report --shipped", 2)]
+    assert rl_results.main(["report"]) == 2  # neither runs nor --shipped
