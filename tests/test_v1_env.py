@@ -207,7 +207,7 @@ def test_features_from_an_independent_computation():
             expect[:4] = (f_avg / 5000.0, e, e - e_prev, integral)
             expect[4:8] = o0[1:5]
             expect[8:12] = (o0[5:9] - o0[4]) * np.float32(5.0)
-            expect[12] = v0._k * 1e-3 / 1.5
+            expect[12] = v0._s.k * 1e-3 / 1.5
             np.testing.assert_array_equal(f1, expect, err_msg=f"decision {step}")
             if ended:
                 break

@@ -11,6 +11,7 @@ from gymnasium import spaces
 
 from . import task
 from .batch import BatchKernel
+from .decide import Plant, at, decide, observe, potential, sensor_observation
 from .integrator import Discretisation
 from .modes import MODE_KEYS, output_force
 from .params import WedgeClutchParams
@@ -215,11 +216,8 @@ class WedgeClutchEnv(gym.Env):
         self.episode: Episode | None = None
         self._discs: OrderedDict = OrderedDict()
         self._engine_for(cfg.params)  # the nominal discretisation: bad step sizes fail here
-        self._z = np.zeros(8)
-        self._z[7] = 1.0
+        self._s = Plant(np.array([0.0] * 7 + [1.0]), 0, n_ref=cfg.n_steps)
         self._features = cfg.observation == "features"
-        self._mem: task.FeatureMemory | None = None
-        self._phi = 0.0
         self._history: dict[str, list] = {}
         self._renderer = None  # wedge_env.render.EpisodeRenderer, made by the first render()
 
@@ -244,12 +242,12 @@ class WedgeClutchEnv(gym.Env):
     @property
     def state(self) -> np.ndarray:
         """Current true state (6,) [SI] (a copy)."""
-        return self._z[:6].copy()
+        return self._s.z[:6].copy()
 
     @property
     def mode(self) -> str:
         """Current mode key."""
-        return MODE_KEYS[self._mode]
+        return MODE_KEYS[self._s.mode]
 
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -260,34 +258,34 @@ class WedgeClutchEnv(gym.Env):
         self.params = ep.params
         self.reference = ep.reference
         self._engine = self._engine_for(ep.params)
-        self._z[:6] = ep.x0
-        self._z[6] = 0.0
-        self._mode = ep.mode0
-        self._k = 0
-        self._u = 0.0
+        z = np.zeros(8)
+        z[:6] = ep.x0
+        z[7] = 1.0
+        s = self._s = Plant(
+            z,
+            ep.mode0,
+            grid=ep.grid.tolist(),
+            noise=None if ep.noise is None else ep.noise.tolist(),
+            inv_scale=ep.inv_scale,
+            t_fill=float(ep.reference.t_fill),
+            n_ref=cfg.n_steps,
+        )
+        s.force = output_force(self._engine.modes(0), ep.mode0, ep.x0)
+        if cfg.encoder_counts is not None:
+            s.enc = task.encoder_angle(cfg, z[0])  # no earlier reading: speed 0
+        if self._features:
+            s.mem = task.FeatureMemory.zeros()
         self._done = False
         self._grid = ep.grid
-        self._grid_list = ep.grid.tolist()
         self._ref_obs = ep.ref_obs
-        self._noise = None if ep.noise is None else ep.noise.tolist()
-        self._inv_scale = ep.inv_scale
         self._term_kind = ep.termination
-        self._t_fill = float(ep.reference.t_fill)
-        x = ep.x0.copy()
-        force = output_force(self._engine.modes(0), self._mode, x)
-        encoder = None
-        if cfg.encoder_counts is not None:
-            self._enc = task.encoder_angle(cfg, x[0])
-            encoder = (self._enc, 0.0)  # no earlier reading: speed 0
-        if self._features:
-            self._mem = task.FeatureMemory.zeros()
-        obs, sens = self._observe(force, x, 0.0, 0, encoder)
         if cfg.weights.fill > 0:
-            self._phi = self._potential(sens)
-        info = self._info(0.0, 0, x, force, 0.0, "")
+            s.phi = potential(cfg, sensor_observation(cfg, s, 0.0, ep.ref_obs[0]))
+        obs = self._observe()
+        info = self._info(0.0, 0, ep.x0.copy(), s.force, 0.0, "")
         if self.render_mode is not None:
-            self._history = {"t": [0.0], "F": [force], "ref": [info["reference"]], "I": [0.0]}
-            self._history["mode"] = [self._mode]
+            self._history = {"t": [0.0], "F": [s.force], "ref": [info["reference"]], "I": [0.0]}
+            self._history["mode"] = [s.mode]
         return obs, info
 
     def step(self, action: Any):
@@ -296,96 +294,49 @@ class WedgeClutchEnv(gym.Env):
         if self._done:
             raise RuntimeError("the episode terminated: call reset() before step()")
         cfg = self.config
-        w = cfg.weights
         a = action_to_unit(action)
         current = a * self.max_current
-        k = self._k
-        self._z[6] = current
-        n = self.n_steps
-        dt = self.control_dt
+        s = self._s
+        s.z[6] = current
         d = cfg.decision_steps
-        fill = w.fill_force > 0
-        mem = self._mem if self._features else None
-        trace = [] if d > 1 else None
-        h = self._history if self.render_mode is not None else None
-        encoder = None
-        cost = 0.0
-        for j in range(d):  # the plant steps of the decision, the action held
-            x, self._mode, force, zeno = task.transition(
-                self._engine, self._z, self._mode, k * dt, cfg.on_zeno
-            )
-            k += 1
-            kr = k if k <= n else n
-            terminated = task.terminal(cfg, force)
-            pre = fill and task.before_fill(k * dt, self._t_fill)
-            c = task.plant_cost(force, self._grid_list[kr], self._inv_scale, a, w, pre)
-            cost = c if j == 0 else cost + c
-            if cfg.encoder_counts is not None:
-                encoder = task.encoder_reading(cfg, x[0], self._enc)
-                self._enc = encoder[0]
-            if mem is not None:
-                task.feature_add(mem, task.force_reading(self._measured(force, kr)))
-            if trace is not None:
-                trace.append((k * dt, force, current))
-            if h is not None:
-                h["t"].append(k * dt)
-                h["F"].append(force)
-                h["ref"].append(self._grid_list[kr])
-                h["I"].append(current)
-                h["mode"].append(self._mode)
-            if terminated or zeno or k >= n:
-                break
-        self._k = k
-        obs, sens = self._observe(force, x, a, kr, encoder)
-        shaping = None
-        if w.fill > 0:
-            phi = self._potential(sens)
-            shaping = task.fill_shaping(w, self._phi, phi, terminated)
-            self._phi = phi
-        reward = task.decision_reward(
-            cfg, cost, j + 1, a, self._u, terminated, max(n - k, 0), shaping
-        )
-        self._u = a
+        trace = np.full((3, d), np.nan) if d > 1 else None
+        record = self._record if self.render_mode is not None else None
+        dec = decide(cfg, self._engine, s, a, self.n_steps, traces=trace, record=record)
+        obs = self._observe()
         termination = ""
-        if terminated:
+        if dec.terminated:
             termination = self._term_kind
             self._done = True
-        info = self._info(k * dt, kr, x, force, current, termination)
+        k = s.k
+        info = self._info(
+            k * self.control_dt, min(k, s.n_ref), s.z[:6].copy(), s.force, current, termination
+        )
         if trace is not None:
-            info["plant_t"], info["plant_F_n"], info["plant_current"] = np.array(trace).T
-        if zeno:
+            info["plant_t"], info["plant_F_n"], info["plant_current"] = trace[:, : dec.count]
+        if dec.zeno:
             info["zeno"] = True
-        return obs, float(reward), bool(terminated), zeno or k >= n, info
+        return obs, float(dec.reward), bool(dec.terminated), bool(dec.truncated), info
 
     # ------------------------------------------------------------------ views of the task core
-    def _measured(self, force: float, k: int) -> float:
-        """The force [N] the sensor measures after ``k`` steps (noise added)."""
-        return force if self._noise is None else force + self._noise[k]
-
-    def _observe(self, force: float, x: np.ndarray, u: float, k: int, encoder):
-        """``(observation, sensor observation or None)`` after ``k`` plant steps; the sensor
-        observation when the features or the shaping need it."""
-        cfg = self.config
-        force = self._measured(force, k)
-        sens = None
-        if self._features or cfg.weights.fill > 0:
-            th, om = (x[0], x[1]) if encoder is None else encoder
-            sens = np.empty(len(task.SENSOR_OBS), np.float32)
-            task.observe_sensors(sens, force, th, om, u, self._ref_obs[k])
+    def _observe(self) -> np.ndarray:
+        """The observation now (after ``k`` plant steps)."""
+        s = self._s
         out = np.empty(self.observation_space.shape, np.float32)
-        if self._features:
-            return task.features(cfg, out, self._mem, sens, k * self.control_dt), sens
-        return task.observation(cfg, out, force, x, u, self._ref_obs[k], encoder), sens
+        return observe(self.config, s, self._ref_obs[min(s.k, s.n_ref)], out)
 
-    def _potential(self, sens: np.ndarray) -> float:
-        """The shaping potential of the observed motor angle (sensor entry 1, over 20 rad)."""
-        theta = float(sens[1]) * task.STATE_SCALE[0]
-        return float(task.fill_potential(self.config.weights, theta))
+    def _record(self, s: Plant) -> None:
+        """Add a plant step to the render history."""
+        h = self._history
+        h["t"].append(s.k * self.control_dt)
+        h["F"].append(s.force)
+        h["ref"].append(at(s, s.grid))
+        h["I"].append(float(s.z[6]))
+        h["mode"].append(s.mode)
 
     def _info(self, t: float, k: int, x: np.ndarray, force: float, current: float, term: str):
         preview = self._grid[k + 1 : k + 1 + INFO_PREVIEW_STEPS].copy()
-        mode = MODE_KEYS[self._mode]
-        return task.info(t, x, mode, force, self._grid_list[k], preview, current, self.params, term)
+        mode = MODE_KEYS[self._s.mode]
+        return task.info(t, x, mode, force, self._s.grid[k], preview, current, self.params, term)
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:

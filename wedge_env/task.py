@@ -42,16 +42,43 @@ from .reference import (
     draw_random,
     draw_step,
 )
+from .rewards import (
+    T_FILL_TOL,
+    RewardWeights,
+    before_fill,
+    decision_reward,
+    plant_cost,
+    reward,
+    step_reward,
+    termination_penalty,
+)
+from .sensors import (
+    ERROR_SCALE,
+    FEATURE_OBS,
+    FILL_ANGLE,
+    FORCE_SCALE,
+    INT_CLIP,
+    OBS_BOUND,
+    OBSERVATIONS,
+    PREVIEW_S,
+    SENSOR_OBS,
+    STATE_OBS,
+    STATE_SCALE,
+    FeatureMemory,
+    encoder_angle,
+    encoder_reading,
+    feature_add,
+    features,
+    fill_potential,
+    fill_shaping,
+    force_reading,
+    observation,
+    observe_sensors,
+    observe_state,
+    ref_obs_values,
+)
 
 # ----------------------------------------------------------------------------- observation
-#: force scale of the observation [N] (the sensors' range is 0.5-6 kN)
-FORCE_SCALE = 5000.0
-#: scales of the state ``[theta_m, omega_m, theta_wb, omega_wb, S_cp, v_cp]`` in the observation
-#: [rad, rad/s, rad, rad/s, m, m/s]: contact is at theta_m ~ 18-30 rad, theta_wb ~ 0.1-0.2 rad;
-#: S_cp = 5e-4 m is 6.5 kN of plate force at the default k_wp
-STATE_SCALE = (20.0, 200.0, 0.2, 2.0, 5e-4, 0.05)
-#: reference preview offsets of the observation [s] (besides the reference at t itself)
-PREVIEW_S = (0.005, 0.010, 0.020, 0.050)
 #: number of future reference values in ``info["reference_preview"]``
 INFO_PREVIEW_STEPS = 50
 #: keys of ``info`` after reset and every step (see :func:`info`)
@@ -66,48 +93,6 @@ INFO_KEYS = (
     "params",
     "termination",
 )
-#: every observation entry is clipped to [-OBS_BOUND, OBS_BOUND] (the Box bounds)
-OBS_BOUND = 100.0
-#: observation layouts, by name
-SENSOR_OBS = ("F_n", "theta_m", "omega_m", "current", "F_ref") + tuple(
-    f"F_ref+{int(round(s * 1e3))}ms" for s in PREVIEW_S
-)
-STATE_OBS = (
-    "theta_m",
-    "omega_m",
-    "theta_wb",
-    "omega_wb",
-    "S_cp",
-    "v_cp",
-    "current",
-    "F_ref",
-) + SENSOR_OBS[5:]
-#: the decision-level feature observation (``observation="features"``), built from the sensor
-#: readings of the decision's plant steps by :func:`features`
-FEATURE_OBS = (
-    (
-        "F_avg/5kN",
-        "e/1kN",
-        "de/1kN",
-        "int_e/(1kN s)",
-        "theta_m/20rad",
-        "omega_m/200rad/s",
-        "u_prev",
-        "F_ref/5kN",
-    )
-    + tuple(f"dF_ref+{int(round(s * 1e3))}ms/1kN" for s in PREVIEW_S)
-    + ("t/1.5s",)
-)
-OBSERVATIONS = {"sensors": SENSOR_OBS, "state": STATE_OBS, "features": FEATURE_OBS}
-#: force scale of the tracking error in the features [N]
-ERROR_SCALE = 1000.0
-#: the integral of the error in the features is clipped to +-INT_CLIP [kN s]
-INT_CLIP = 0.5
-#: motor angle [rad] at which the fill potential of the shaping saturates (a round scale below
-#: the contact angles of 18-30 rad, not a plant-derived gain)
-FILL_ANGLE = 15.0
-#: tolerance [s] of "before t_fill" (as the tracking window of the metrics)
-T_FILL_TOL = 1e-12
 #: reference kinds drawn per episode
 REFERENCES = ("engagement", "step", "random")
 STARTS = ("home", "contact")
@@ -117,11 +102,6 @@ MAX_FORCE_LIMIT = 1e7
 MAX_EPISODE_SECONDS = 3600.0
 #: smallest force used to normalise the tracking error [N]
 MIN_FORCE_SCALE = 500.0
-
-_INV_F = 1.0 / FORCE_SCALE
-_INV_TH = 1.0 / STATE_SCALE[0]
-_INV_OM = 1.0 / STATE_SCALE[1]
-_INV_STATE = 1.0 / np.array(STATE_SCALE)
 
 _TASK_KWARGS = (
     "params",
@@ -152,34 +132,6 @@ _TASK_KWARGS = (
 )
 #: what the envs do when the integrator raises ZenoError (too many switches in one step)
 ON_ZENO = ("raise", "truncate")
-
-
-@dataclass(frozen=True)
-class RewardWeights:
-    """Reward per env step ``-min(mean_k cost_k + w_rate (u - u_prev)^2, clip) + shaping`` over
-    the decision's plant steps ``k`` with ``cost_k = w_abs |e_k| + w_track e_k^2 + w_current
-    u^2``, ``e_k = (F_n - F_ref) / max(F_final, 500 N)`` (true force) and ``u`` the action
-    (current / max_current); with one plant step per env step and ``w_abs = 0`` the v0 reward
-    ``-min(w_track e^2 + w_current u^2 + w_rate (u - u_prev)^2, clip)``.
-
-    ``fill_force`` > 0 [N]: before ``t_fill`` (where ``F_ref = 0``) ``cost_k = w_pre
-    min(|F_n - fill_force| / fill_force, 1)`` instead (arrive at contact with a light preload).
-    ``fill`` > 0: potential-based shaping ``shaping_gamma Phi(s') - Phi(s)`` with ``Phi = fill
-    min(max(theta_m, 0) / FILL_ANGLE, 1)`` of the observed motor angle, ``Phi = 0`` after a
-    termination (a potential: the optimal policy is unchanged). On termination
-    ``termination_penalty`` is subtracted; ``None`` means ``clip`` times the env steps left (a
-    crash costs as much as the worst reward for the rest of the episode, so it never pays)."""
-
-    track: float = 1.0
-    current: float = 1e-3
-    rate: float = 1e-2
-    clip: float = 4.0
-    termination_penalty: float | None = None
-    abs: float = 0.0
-    fill_force: float = 0.0
-    pre: float = 1.0
-    fill: float = 0.0
-    shaping_gamma: float = 0.99
 
 
 @dataclass(frozen=True)
@@ -465,11 +417,6 @@ def reference_observation(config: TaskConfig, grid: np.ndarray) -> np.ndarray:
     return block
 
 
-def ref_obs_values(forces: np.ndarray) -> np.ndarray:
-    """Reference forces [N] as observation entries (over 5 kN, clipped, float32)."""
-    return np.clip(forces * _INV_F, -OBS_BOUND, OBS_BOUND).astype(np.float32)
-
-
 def initial_condition(
     params: WedgeClutchParams, start: str, options: Mapping[str, Any] | None = None
 ) -> tuple[np.ndarray, int]:
@@ -564,250 +511,6 @@ def transition(engine, z: np.ndarray, mode, t0: float = 0.0, on_zeno: str = "rai
     return x, mode, force, False
 
 
-# ----------------------------------------------------------------------------- observation
-def observation(config: TaskConfig, out: np.ndarray, force, x, u, ref_obs, encoder=None):
-    """Fill ``out`` (``(d,)`` or ``(N, d)`` float32) with the configured observation.
-
-    ``force`` [N] (as measured: noise added), ``x`` the state ((6,) or (N, 6)), ``u`` the
-    last action, ``ref_obs`` the reference part (:func:`ref_obs_values`). ``encoder``:
-    ``(theta_m, omega_m)`` as the encoder measures them (:func:`encoder_reading`) when
-    ``config.encoder_counts`` is set. ``observation="features"`` has a memory: see
-    :func:`features` (from this function's sensor observation)."""
-    if config.observation == "features":
-        raise ValueError("observation='features' is built by task.features(), not observation()")
-    if config.observation == "sensors":
-        xt = x.T  # (6,) or (6, N): state i is xt[i]
-        th, om = (xt[0], xt[1]) if encoder is None else encoder
-        return observe_sensors(out, force, th, om, u, ref_obs)
-    return observe_state(out, x, u, ref_obs)
-
-
-def encoder_angle(config: TaskConfig, theta_m):
-    """The motor angle [rad] an incremental encoder of ``config.encoder_counts`` counts per
-    revolution reports: ``theta_m`` floored to the count grid (floats or arrays)."""
-    pitch = 2.0 * math.pi / config.encoder_counts
-    return np.floor(theta_m / pitch) * pitch
-
-
-def encoder_reading(config: TaskConfig, theta_m, theta_prev):
-    """``(angle, speed)`` from the encoder: the quantised angle [rad] and the speed [rad/s]
-    from the quantised angle difference to ``theta_prev`` (the last reading) over the control
-    step."""
-    q = encoder_angle(config, theta_m)
-    return q, (q - theta_prev) / config.control_dt
-
-
-def observe_sensors(out: np.ndarray, force, theta_m, omega_m, u, ref_obs) -> np.ndarray:
-    """Fill ``out`` (``(..., 9)`` float32) with the sensor observation :data:`SENSOR_OBS`:
-    ``F_n / 5 kN``, ``theta_m / 20 rad``, ``omega_m / 200 rad/s``, ``I / max_current`` (the
-    clipped action), and the reference at ``t, t+5, +10, +20, +50 ms`` over 5 kN (``ref_obs``,
-    from :func:`ref_obs_values`, already inside the bounds). Clipped to the bounds."""
-    out[..., 0] = force * _INV_F
-    out[..., 1] = theta_m * _INV_TH
-    out[..., 2] = omega_m * _INV_OM
-    _clip_obs(out[..., :3])
-    out[..., 3] = u
-    out[..., 4:] = ref_obs
-    return out
-
-
-def observe_state(out: np.ndarray, x, u, ref_obs) -> np.ndarray:
-    """Fill ``out`` (``(..., 12)`` float32) with :data:`STATE_OBS`: the state over
-    :data:`STATE_SCALE`, ``I / max_current`` and the reference part as in the sensors."""
-    out[..., :6] = x * _INV_STATE
-    _clip_obs(out[..., :6])
-    out[..., 6] = u
-    out[..., 7:] = ref_obs
-    return out
-
-
-def _clip_obs(out: np.ndarray) -> np.ndarray:
-    """Clip to the observation bounds in place (two ufuncs: cheaper than ``np.clip``)."""
-    np.minimum(out, OBS_BOUND, out=out)
-    return np.maximum(out, -OBS_BOUND, out=out)
-
-
-# ----------------------------------------------------------------------------- reward, end
-def reward(config: TaskConfig, force, f_ref, inv_scale, u, u_prev, terminated, steps_left):
-    """Reward of a single plant step (:func:`step_reward`), less :func:`termination_penalty`
-    where the step ``terminated`` (``steps_left``: control steps left in the episode). Floats
-    or arrays. (Env steps of several plant steps: :func:`decision_reward`.)"""
-    r = step_reward(force, f_ref, inv_scale, u, u_prev, config.weights)
-    if terminated is True or (terminated is not False and terminated.any()):
-        r = r - termination_penalty(steps_left, config.weights) * terminated
-    return r
-
-
-def step_reward(force, f_ref, inv_scale, u, u_prev, w: RewardWeights):
-    """Per-step reward in ``[-w.clip, 0]`` (see :class:`RewardWeights`); floats or arrays."""
-    return _clipped(plant_cost(force, f_ref, inv_scale, u, w), u, u_prev, w)
-
-
-def plant_cost(force, f_ref, inv_scale, u, w: RewardWeights, pre=False):
-    """``cost_k`` of one plant step (see :class:`RewardWeights`): the clamp force ``force`` [N]
-    after it, the reference ``f_ref`` [N] then, ``inv_scale = 1 / max(F_final, 500 N)``, the
-    action ``u``; ``pre``: whether the step ends before ``t_fill`` (the fill cost replaces the
-    tracking cost there when ``w.fill_force`` > 0). Floats or arrays."""
-    e = (force - f_ref) * inv_scale
-    cost = w.track * e * e + w.current * u * u
-    if w.abs:
-        cost = cost + w.abs * abs(e)
-    if w.fill_force > 0 and (pre is True or (pre is not False and np.any(pre))):
-        miss = abs(force - w.fill_force) / w.fill_force
-        c_pre = w.pre * np.minimum(miss, 1.0)
-        cost = np.where(pre, c_pre, cost) if np.ndim(cost) else float(c_pre)
-    return cost
-
-
-def before_fill(t, t_fill):
-    """Whether a plant step ending at ``t`` [s] is before the episode's ``t_fill`` [s] (outside
-    the tracking window of the metrics); floats or arrays."""
-    return t < t_fill - T_FILL_TOL
-
-
-def decision_reward(
-    config: TaskConfig, cost_sum, count, u, u_prev, terminated, plant_steps_left, shaping=None
-):
-    """Reward of an env step: ``-min(cost_sum / count + w_rate (u - u_prev)^2, reward_clip)``
-    (``cost_sum`` the sum of :func:`plant_cost` over the ``count`` plant steps of the decision),
-    less :func:`termination_penalty` where it ``terminated`` (``plant_steps_left``: plant steps
-    left in the episode, over ``decision_steps`` = env steps left), plus ``shaping`` (None: no
-    term). Floats or arrays; with ``count = 1`` and one plant step per env step this is
-    :func:`reward` bit for bit."""
-    w = config.weights
-    cost = cost_sum if type(count) is int and count == 1 else cost_sum / count
-    du = u - u_prev
-    cost = cost + w.rate * du * du
-    r = (
-        -(cost if cost < w.clip else w.clip)
-        if isinstance(cost, float)
-        else -np.minimum(cost, w.clip)
-    )
-    if terminated is True or (terminated is not False and terminated.any()):
-        d = config.decision_steps
-        left = plant_steps_left if d == 1 else plant_steps_left / d
-        r = r - termination_penalty(left, w) * terminated
-    if shaping is not None:
-        r = r + shaping
-    return r
-
-
-def _clipped(cost, u, u_prev, w: RewardWeights):
-    """``-min(cost + w.rate (u - u_prev)^2, w.clip)``; floats or arrays."""
-    du = u - u_prev
-    cost = cost + w.rate * du * du
-    if isinstance(cost, float):
-        return -(cost if cost < w.clip else w.clip)
-    return -np.minimum(cost, w.clip)
-
-
-def termination_penalty(steps_left, w: RewardWeights):
-    """Penalty [reward units] subtracted on the terminating step (see :class:`RewardWeights`);
-    ``steps_left`` (env steps left) is a number or an array."""
-    if w.termination_penalty is not None:
-        return w.termination_penalty * np.ones_like(steps_left, dtype=float)
-    return w.clip * steps_left
-
-
-def fill_potential(w: RewardWeights, theta_m):
-    """The shaping potential ``w.fill min(max(theta_m, 0) / FILL_ANGLE, 1)`` of the observed
-    motor angle ``theta_m`` [rad]; floats or arrays."""
-    return w.fill * np.clip(theta_m / FILL_ANGLE, 0.0, 1.0)
-
-
-def fill_shaping(w: RewardWeights, phi_prev, phi, terminated):
-    """``shaping_gamma Phi(s') - Phi(s)`` with ``Phi(s') = 0`` where the step terminated."""
-    return w.shaping_gamma * np.where(terminated, 0.0, phi) - phi_prev
-
-
-# ----------------------------------------------------------------------------- features
-@dataclass
-class FeatureMemory:
-    """What :data:`FEATURE_OBS` remembers between decisions, of one env (floats) or ``N``
-    (arrays): the sum [N] and number of the force readings since the last decision, the last
-    error ``e_prev`` [kN] and the clipped integral of the error [kN s]."""
-
-    f_sum: Any = 0.0
-    count: Any = 0
-    e_prev: Any = 0.0
-    integral: Any = 0.0
-
-    @classmethod
-    def zeros(cls, n: int | None = None) -> FeatureMemory:
-        """A fresh memory (episode start) of one env (``n`` None) or of ``n``."""
-        if n is None:
-            return cls()
-        return cls(np.zeros(n), np.zeros(n, dtype=np.intp), np.zeros(n), np.zeros(n))
-
-    def clear(self, idx) -> None:
-        """Start new episodes in envs ``idx`` (arrays)."""
-        for f in dataclasses.fields(self):
-            getattr(self, f.name)[idx] = 0
-
-    def take(self, idx) -> FeatureMemory:
-        """The memory of envs ``idx`` (copies)."""
-        return FeatureMemory(*(getattr(self, f.name)[idx] for f in dataclasses.fields(self)))
-
-    def put(self, idx, other: FeatureMemory) -> None:
-        """Write ``other`` (from :meth:`take`) back into envs ``idx``."""
-        for f in dataclasses.fields(self):
-            getattr(self, f.name)[idx] = getattr(other, f.name)
-
-
-def force_reading(force):
-    """The clamp force [N] as the sensor observation reports it: entry 0 of :data:`SENSOR_OBS`
-    (``F / 5 kN`` as float32, clipped to the bounds) times 5 kN; ``force`` as measured (noise
-    added). Equals ``float(obs[0]) * 5000`` of the sensor observation. Floats or arrays."""
-    if isinstance(force, float):  # (one env: Python scalars, the per-plant-step hot path)
-        q = float(np.float32(force * _INV_F))
-        return (-OBS_BOUND if q < -OBS_BOUND else (OBS_BOUND if q > OBS_BOUND else q)) * FORCE_SCALE
-    q = np.asarray(force * _INV_F, dtype=np.float32)
-    q = np.minimum(np.maximum(q, -OBS_BOUND), OBS_BOUND).astype(float) * FORCE_SCALE
-    return float(q) if q.ndim == 0 else q
-
-
-def feature_add(mem: FeatureMemory, reading) -> None:
-    """Add one plant step's force reading [N] (:func:`force_reading`) to the decision's sum."""
-    mem.f_sum += reading
-    mem.count += 1
-
-
-def features(config: TaskConfig, out: np.ndarray, mem: FeatureMemory, sensors, t) -> np.ndarray:
-    """Fill ``out`` (``(13,)`` or ``(N, 13)`` float32) with :data:`FEATURE_OBS` at a decision
-    and update ``mem``. ``sensors``: the sensor observation (:data:`SENSOR_OBS`, float32) after
-    the decision's last plant step, ``t`` [s] the time then.
-
-    The force is the mean of the decision's readings (``mem``; at the episode start, the reset
-    reading), ``e = (F_ref - F_avg) / 1 kN``, ``de = e - e_prev``, the integral ``+= e count dt``
-    clipped to :data:`INT_CLIP`, then ``theta_m / 20 rad``, ``omega_m / 200 rad/s``, the last
-    action and ``F_ref / 5 kN`` as in the sensors, the preview as ``(F_ref(t + h) - F_ref(t)) /
-    1 kN`` for the :data:`PREVIEW_S` offsets, and ``t / episode_seconds``; clipped to the bounds.
-    Floats or arrays (``mem`` of one env or of ``N``)."""
-    r = sensors
-    scalar = not isinstance(mem.count, np.ndarray)
-    f_now = np.asarray(r[..., 0], dtype=float) * FORCE_SCALE
-    ref = np.asarray(r[..., 4], dtype=float) * FORCE_SCALE
-    count = mem.count
-    f_avg = np.where(count > 0, mem.f_sum / np.maximum(count, 1), f_now)
-    e = (ref - f_avg) / ERROR_SCALE
-    integral = np.clip(mem.integral + e * count * config.control_dt, -INT_CLIP, INT_CLIP)
-    out[..., 0] = f_avg / FORCE_SCALE
-    out[..., 1] = e
-    out[..., 2] = e - mem.e_prev
-    out[..., 3] = integral
-    out[..., 4:8] = r[..., 1:5]
-    out[..., 8:12] = (r[..., 5:9] - r[..., 4:5]) * np.float32(FORCE_SCALE / ERROR_SCALE)
-    out[..., 12] = t / config.episode_seconds
-    _clip_obs(out)
-    if scalar:
-        mem.e_prev, mem.integral, mem.f_sum, mem.count = float(e), float(integral), 0.0, 0
-    else:
-        mem.e_prev, mem.integral = e, integral
-        mem.f_sum[...] = 0.0
-        mem.count[...] = 0
-    return out
-
-
 def terminal(config: TaskConfig, force):
     """Whether the episode terminates: the clamp force [N] exceeds ``force_limit``."""
     return force > config.force_limit
@@ -844,6 +547,7 @@ def config_dict(config: TaskConfig) -> dict[str, Any]:
 
 __all__ = [
     "ENGAGEMENT_RANGES",
+    "ERROR_SCALE",
     "FEATURE_OBS",
     "FILL_ANGLE",
     "FORCE_SCALE",
@@ -855,6 +559,7 @@ __all__ = [
     "SENSOR_OBS",
     "STATE_OBS",
     "STATE_SCALE",
+    "T_FILL_TOL",
     "Episode",
     "FeatureMemory",
     "RewardWeights",

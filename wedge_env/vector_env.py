@@ -47,6 +47,7 @@ from gymnasium.vector.utils import batch_space
 
 from . import task
 from .batch import BatchKernel
+from .decide import Plant, at, decide, observe, potential, sensor_observation
 from .env import REAL_KINDS
 from .integrator import Discretisation
 from .modes import MODE_KEYS, output_force
@@ -121,7 +122,6 @@ class WedgeClutchVectorEnv(VectorEnv):
         #: truncation [env steps] and [plant steps]
         self.max_episode_steps = -(-plant // d)
         self.max_plant_steps = self._max_plant = plant
-        self._n_ref = cfg.n_steps  # last episode index of the reference grid
         self._obs_dim = self.single_observation_space.shape[0]
         self._offsets = np.array((0, *cfg.preview_steps))
         self._randomized = bool(cfg.randomize)
@@ -129,31 +129,34 @@ class WedgeClutchVectorEnv(VectorEnv):
         self.kernel = BatchKernel(n, cfg.control_dt, shared, cfg.on_zeno)
         self._rngs: list[np.random.Generator | None] = [None] * n
         self._arange = np.arange(n)
-        # per-env state, one column per env
-        self._Zt = np.zeros((8, n))
-        self._Zt[7] = 1.0
-        self._mode = np.zeros(n, dtype=np.intp)
-        self._k = np.zeros(n, dtype=np.intp)
-        self._sync: int | None = 0  # the common step count of all envs, if they share one
-        self._u = np.zeros(n)
-        self._F = np.zeros(n)
-        self._grid_t = np.zeros((cfg.grid_length, n))  # F_ref(k dt) [N], time-major
-        self._uniform = True  # all envs in one mode
+        z = np.zeros((8, n))
+        z[7] = 1.0
+        features = cfg.observation == "features"
+        # the per-env state of the task core, one column per env
+        self._s = Plant(
+            z,
+            np.zeros(n, dtype=np.intp),
+            k=np.zeros(n, dtype=np.intp),
+            force=np.zeros(n),
+            enc=np.zeros(n),
+            enc_speed=np.zeros(n),
+            mem=task.FeatureMemory.zeros(n) if features else None,
+            u=np.zeros(n),
+            phi=np.zeros(n),
+            grid=np.zeros((cfg.grid_length, n)),  # F_ref(k dt) [N], time-major
+            noise=np.zeros((cfg.n_steps + 1, n)) if cfg.sensor_noise > 0 else None,
+            inv_scale=np.ones(n),
+            t_fill=np.zeros(n),
+            n_ref=cfg.n_steps,
+            cols=self._arange,
+        )
         self._grid = np.zeros((n, cfg.grid_length)) if self.full_info else None
-        self._inv_scale = np.ones(n)
         self._self_lock = np.zeros(n, dtype=bool)
-        self._noise_t = np.zeros((cfg.n_steps + 1, n)) if cfg.sensor_noise > 0 else None
         self._blank = np.full(n, "", dtype=object)
         self.params = np.full(n, cfg.params, dtype=object)
         self.references: list[Any] = [None] * n
         self._done = np.zeros(n, dtype=bool)
-        self._enc = np.zeros(n)  # last encoder readings [rad] (encoder_counts set)
-        self._enc_speed = np.zeros(n)  # speeds from them [rad/s]
-        self._t_fill = np.zeros(n)  # the episodes' t_fill [s]
-        features = cfg.observation == "features"
-        self._mem = task.FeatureMemory.zeros(n) if features else None
         self._feat = np.zeros((n, self._obs_dim), np.float32)  # the last features
-        self._phi = np.zeros(n)  # shaping potentials of the last observations
         self._started = False
 
     # ------------------------------------------------------------------ episodes
@@ -179,35 +182,36 @@ class WedgeClutchVectorEnv(VectorEnv):
             return
         if self._randomized:
             self.kernel.set_envs(idx, [ep.params for ep in eps])
+        s = self._s
         grids = np.array([ep.grid for ep in eps])  # (n, L): written column-wise in one go
-        self._grid_t[:, idx] = grids.T
+        s.grid[:, idx] = grids.T
         if self._grid is not None:
             self._grid[idx] = grids
-        if self._noise_t is not None:
-            self._noise_t[:, idx] = np.array([ep.noise for ep in eps]).T
-        self._Zt[:6, idx] = np.array([ep.x0 for ep in eps]).T
+        if s.noise is not None:
+            s.noise[:, idx] = np.array([ep.noise for ep in eps]).T
+        s.z[:6, idx] = np.array([ep.x0 for ep in eps]).T
         for i, ep in zip(idx.tolist(), eps, strict=True):
-            self._mode[i] = ep.mode0
-            self._inv_scale[i] = ep.inv_scale
+            s.mode[i] = ep.mode0
+            s.inv_scale[i] = ep.inv_scale
             self._self_lock[i] = ep.termination == "self_lock"
             self.params[i] = ep.params
             self.references[i] = ep.reference
-            self._F[i] = output_force(self.kernel.modes(i), ep.mode0, ep.x0)
-        self._Zt[6, idx] = 0.0
+            s.force[i] = output_force(self.kernel.modes(i), ep.mode0, ep.x0)
+        s.z[6, idx] = 0.0
         if cfg.encoder_counts is not None:
-            self._enc[idx] = task.encoder_angle(cfg, self._Zt[0, idx])
-            self._enc_speed[idx] = 0.0  # no earlier reading
-        self._k[idx] = 0
-        self._u[idx] = 0.0
+            s.enc[idx] = task.encoder_angle(cfg, s.z[0, idx])
+            s.enc_speed[idx] = 0.0  # no earlier reading
+        s.k[idx] = 0
+        s.u[idx] = 0.0
         self._done[idx] = False
-        k0 = int(self._k[0])
-        self._sync = k0 if (self._k == k0).all() else None
-        self._uniform = bool((self._mode == self._mode[0]).all())
-        self._t_fill[idx] = [float(ep.reference.t_fill) for ep in eps]
-        if self._mem is not None:
-            self._mem.clear(idx)
+        k0 = int(s.k[0])
+        s.sync = k0 if (s.k == k0).all() else None
+        s.uniform = bool((s.mode == s.mode[0]).all())
+        s.t_fill[idx] = [float(ep.reference.t_fill) for ep in eps]
+        if s.mem is not None:
+            s.mem.clear(idx)
         if cfg.weights.fill > 0:
-            self._phi[idx] = self._potential(self._sensors())[idx]
+            s.phi[idx] = potential(cfg, sensor_observation(cfg, s, s.u, None))[idx]
 
     def reset(
         self,
@@ -258,9 +262,7 @@ class WedgeClutchVectorEnv(VectorEnv):
 
     def _refs(self) -> np.ndarray:
         """Reference [N] of every env at its current step (N,), a view or a fresh array."""
-        if self._sync is not None:
-            return self._grid_t[min(self._sync, self._n_ref)]
-        return self._grid_t[np.minimum(self._k, self._n_ref), self._arange]
+        return at(self._s, self._s.grid)
 
     def step(self, actions: Any):
         if not self._started:
@@ -271,33 +273,19 @@ class WedgeClutchVectorEnv(VectorEnv):
             bad = np.flatnonzero(self._done)[:8].tolist()
             raise RuntimeError(f"env(s) {bad} ended: reset them with options['reset_mask']")
         cfg = self.config
-        self._Zt[6] = a * self.max_current
-        w = cfg.weights
-        if cfg.decision_steps == 1:  # (every env's flags; NEXT_STEP overwrites the reset envs')
-            F, truncated, zeno = self._plant_step(
-                self._done if mode_ar == AutoresetMode.NEXT_STEP else None
-            )
-            f_ref = self._refs()
-            pre = self._pre() if w.fill_force > 0 else False
-            cost = task.plant_cost(F, f_ref, self._inv_scale, a, w, pre)
-            terminated = task.terminal(cfg, F)
-            count, traces = 1, None
-        else:
-            terminated, truncated, zeno, cost, count, traces, f_ref = self._decision(a)
-        ended_any = bool(terminated.any())
-        left = np.maximum(self._n_ref - self._k, 0) if ended_any else 0
-        shaping = None
-        if cfg.weights.fill > 0:
-            phi = self._potential(self._sensors())
-            shaping = task.fill_shaping(cfg.weights, self._phi, phi, terminated)
-            self._phi = phi
-        reward = task.decision_reward(cfg, cost, count, a, self._u, terminated, left, shaping)
-        self._u = a
+        s = self._s
+        s.z[6] = a * self.max_current
+        d = cfg.decision_steps
+        traces = np.full((3, self.num_envs, d), np.nan) if self.full_info and d > 1 else None
+        stopped = self._done if mode_ar == AutoresetMode.NEXT_STEP else None
+        dec = decide(cfg, self.kernel, s, a, self._max_plant, stopped, traces)
+        reward, terminated, truncated, zeno = dec.reward, dec.terminated, dec.truncated, dec.zeno
+        f_ref = self._refs()
         term_code = None
-        if ended_any:
+        if terminated.any():
             term_code = terminated * (1 + self._self_lock)
         ended = terminated | truncated
-        current = self._Zt[6].copy()
+        current = s.z[6].copy()
 
         if mode_ar == AutoresetMode.NEXT_STEP:
             redo = np.flatnonzero(self._done)
@@ -344,178 +332,24 @@ class WedgeClutchVectorEnv(VectorEnv):
             info["_zeno"] = info["zeno"].copy()
         return obs, reward, terminated, truncated, info
 
-    def _decision(self, a: np.ndarray):
-        """The plant steps of one env step at the held actions ``a``: every env advances by
-        ``decision_steps`` plant steps in one batch each, an env that ends on the way is left
-        out of the rest (its end state kept). Returns ``(terminated, truncated, zeno envs,
-        cost sums, plant step counts, traces (3, N, d) or None, references now [N])``
-        (``decision_steps`` > 1)."""
-        cfg = self.config
-        w = cfg.weights
-        d = cfg.decision_steps
-        next_step = self.autoreset_mode == AutoresetMode.NEXT_STEP
-        n = self.num_envs
-        # envs whose plant results are discarded: ended before (NEXT_STEP: reset after this
-        # step) or in an earlier plant step of this decision
-        stopped = self._done.copy() if next_step else np.zeros(n, dtype=bool)
-        terminated = np.zeros(n, dtype=bool)
-        truncated = np.zeros(n, dtype=bool)
-        zeno_all: list[int] = []
-        traces = np.full((3, n, d), np.nan) if self.full_info else None
-        k0 = self._k.copy()
-        snaps = []
-        cost = None
-        for j in range(d):
-            F, trunc, zeno = self._plant_step(stopped if next_step or stopped.any() else None)
-            zeno_all += zeno
-            term = task.terminal(cfg, F)
-            c = task.plant_cost(F, self._refs(), self._inv_scale, a, w, self._pre())
-            cost = c if j == 0 else cost + c
-            if traces is not None:
-                traces[0, :, j] = self._k * self.control_dt
-                traces[1, :, j] = F
-                traces[2, :, j] = self._Zt[6]
-            end = (term | trunc) & ~stopped
-            if end.any():
-                terminated |= term & end
-                truncated |= trunc & end
-                if j < d - 1:
-                    snaps.append(self._snapshot(np.flatnonzero(end), cost))
-                stopped |= end
-            if stopped.all():
-                break
-        for idx, snap in snaps:  # the ended envs back to their end
-            cost[idx] = self._restore(idx, snap)
-        if snaps:
-            self._sync = None
-        count = self._k - k0
-        if traces is not None:
-            traces[:, np.arange(d)[None, :] >= count[:, None]] = np.nan
-        count = np.maximum(count, 1)
-        return terminated, truncated, zeno_all, cost, count, traces, self._refs()
-
-    def _plant_step(self, skip: np.ndarray | None):
-        """One plant step of every env (the results of ``skip`` discarded), with its sensor
-        readings (encoder, the features' force sum): returns the clamp forces [N], the
-        truncation flags and the envs the integrator gave up on (zeno)."""
-        self._Zt, _, F, zeno = task.transition(
-            self.kernel, self._Zt, self._mode, uniform=self._uniform, skip=skip
-        )
-        if len(self.kernel.last_slow):
-            self._uniform = bool((self._mode == self._mode[0]).all())
-        self._F = F
-        self._k += 1
-        if self._sync is not None:
-            self._sync += 1
-            truncated = np.full(self.num_envs, self._sync >= self._max_plant)
-        else:
-            truncated = self._k >= self._max_plant
-        if zeno:
-            truncated[zeno] = True  # on_zeno="truncate": the episode ends there
-        cfg = self.config
-        if cfg.encoder_counts is not None:
-            q, self._enc_speed = task.encoder_reading(cfg, self._Zt[0], self._enc)
-            self._enc = q
-        if self._mem is not None:  # the force reading, for the features
-            task.feature_add(self._mem, task.force_reading(self._measured()))
-        return F, truncated, zeno
-
-    def _pre(self):
-        """Whether the plant step just made ended before ``t_fill`` (False without the fill
-        cost)."""
-        if self.config.weights.fill_force > 0:
-            return task.before_fill(self._k * self.control_dt, self._t_fill)
-        return False
-
-    def _snapshot(self, idx: np.ndarray, cost: np.ndarray) -> tuple[np.ndarray, dict]:
-        """The per-env plant state of envs ``idx`` (ended inside a decision)."""
-        snap = {
-            "Z": self._Zt[:, idx].copy(),
-            "F": self._F[idx].copy(),
-            "k": self._k[idx].copy(),
-            "enc": self._enc[idx].copy(),
-            "enc_speed": self._enc_speed[idx].copy(),
-            "cost": cost[idx].copy(),
-        }
-        if self._mem is not None:
-            snap["mem"] = self._mem.take(idx)
-        return idx, snap
-
-    def _restore(self, idx: np.ndarray, snap: dict) -> np.ndarray:
-        """Put envs ``idx`` back to :meth:`_snapshot`; returns their cost sums."""
-        self._Zt[:, idx] = snap["Z"]
-        self._F[idx] = snap["F"]
-        self._k[idx] = snap["k"]
-        self._enc[idx] = snap["enc"]
-        self._enc_speed[idx] = snap["enc_speed"]
-        if self._mem is not None:
-            self._mem.put(idx, snap["mem"])
-        return snap["cost"]
-
     # ------------------------------------------------------------------ pieces
-    def _measured(self) -> np.ndarray:
-        """The clamp forces [N] the sensors measure now (noise added)."""
-        F = self._F
-        if self._noise_t is not None:
-            if self._sync is not None:
-                F = F + self._noise_t[min(self._sync, self._n_ref)]
-            else:
-                F = F + self._noise_t[np.minimum(self._k, self._n_ref), self._arange]
-        return F
-
     def _ref_part(self) -> np.ndarray:
         """The reference part of the observation, (1 + len(PREVIEW_S), N) float32."""
-        if self._sync is not None:
-            return ref_obs_values(self._grid_t[min(self._sync, self._n_ref) + self._offsets])
-        kr = np.minimum(self._k, self._n_ref)
-        return ref_obs_values(self._grid_t[kr[None, :] + self._offsets[:, None], self._arange])
-
-    def _encoder(self):
-        return None if self.config.encoder_counts is None else (self._enc, self._enc_speed)
+        s = self._s
+        if s.sync is not None:
+            return ref_obs_values(s.grid[min(s.sync, s.n_ref) + self._offsets])
+        kr = np.minimum(s.k, s.n_ref)
+        return ref_obs_values(s.grid[kr[None, :] + self._offsets[:, None], self._arange])
 
     def _observe(self, idx: np.ndarray | None = None) -> np.ndarray:
         """Observations (N, d) float32. ``observation="features"``: the features of envs ``idx``
         (default all) are made (their memory updated), the others' are the last ones."""
-        if self._mem is not None:
-            return self._observe_features(idx)
-        # (inline: the 1 ms step's hot path) the reference part, made observation entries
-        # here (not for the whole grid at reset), and the measured force
-        F = self._F
-        if self._sync is not None:
-            kr = min(self._sync, self._n_ref)
-            refo = ref_obs_values(self._grid_t[kr + self._offsets])
-            if self._noise_t is not None:
-                F = F + self._noise_t[kr]
-        else:
-            refo = self._ref_part()
-            F = self._measured()
+        s = self._s
+        refo = self._ref_part().T
+        if s.mem is not None:
+            return observe(self.config, s, refo, self._feat, idx).copy()
         out = np.empty((self._obs_dim, self.num_envs), np.float32).T
-        encoder = None if self.config.encoder_counts is None else (self._enc, self._enc_speed)
-        return task.observation(self.config, out, F, self._Zt[:6].T, self._u, refo.T, encoder)
-
-    def _sensors(self) -> np.ndarray:
-        """The sensor observations (N, 9) float32 (whatever the configured observation)."""
-        out = np.empty((len(task.SENSOR_OBS), self.num_envs), np.float32).T
-        enc = self._encoder()
-        th, om = (self._Zt[0], self._Zt[1]) if enc is None else enc
-        return task.observe_sensors(out, self._measured(), th, om, self._u, self._ref_part().T)
-
-    def _observe_features(self, idx: np.ndarray | None) -> np.ndarray:
-        sens = self._sensors()
-        t = self._k * self.control_dt
-        if idx is None:
-            task.features(self.config, self._feat, self._mem, sens, t)
-        elif idx.size:
-            mem = self._mem.take(idx)
-            out = np.empty((idx.size, self._obs_dim), np.float32)
-            self._feat[idx] = task.features(self.config, out, mem, sens[idx], t[idx])
-            self._mem.put(idx, mem)
-        return self._feat.copy()
-
-    def _potential(self, sens: np.ndarray) -> np.ndarray:
-        """Shaping potentials of the observed motor angles (sensor entry 1, over 20 rad)."""
-        theta = sens[:, 1].astype(float) * task.STATE_SCALE[0]
-        return task.fill_potential(self.config.weights, theta)
+        return observe(self.config, s, refo, out)
 
     def _info(
         self,
@@ -529,19 +363,20 @@ class WedgeClutchVectorEnv(VectorEnv):
         info: dict[str, Any] = {"termination": term, "_termination": np.ones(n, dtype=bool)}
         if not self.full_info:
             return info
-        if self._sync is not None:
-            kr = min(self._sync, self._n_ref)
+        s = self._s
+        if s.sync is not None:
+            kr = min(s.sync, s.n_ref)
             preview = self._grid[:, kr + 1 : kr + 1 + INFO_PREVIEW_STEPS].copy()
         else:
-            kr = np.minimum(self._k, self._n_ref)
+            kr = np.minimum(s.k, s.n_ref)
             cols = kr[:, None] + np.arange(1, INFO_PREVIEW_STEPS + 1)
             preview = self._grid[self._arange[:, None], cols]
         info.update(
             task.info(
-                self._k * self.control_dt,
-                self._Zt[:6].T.copy(),
-                _MODE_ARR[self._mode],
-                self._F.copy(),
+                s.k * self.control_dt,
+                s.z[:6].T.copy(),
+                _MODE_ARR[s.mode],
+                s.force.copy(),
                 np.array(f_ref, dtype=float),
                 preview,
                 np.array(current, dtype=float),
@@ -560,7 +395,7 @@ class WedgeClutchVectorEnv(VectorEnv):
     @property
     def states(self) -> np.ndarray:
         """True states (N, 6) [SI] (a copy)."""
-        return self._Zt[:6].T.copy()
+        return self._s.z[:6].T.copy()
 
     def close_extras(self, **kwargs: Any) -> None:
         self._started = False
