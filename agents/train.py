@@ -275,13 +275,12 @@ def _float_or_none(text: str) -> float | None:
 
 
 # --------------------------------------------------------------------------- pieces
-#: env kwargs that shape training only (a curriculum): evaluations and exported policies use the
-#: id's own value
-TRAINING_ONLY_KWARGS = ("contact_start_prob",)
-
-
 def evaluation_kwargs(env_kwargs: dict[str, Any]) -> dict[str, Any]:
-    """``env_kwargs`` without :data:`TRAINING_ONLY_KWARGS`."""
+    """``env_kwargs`` without the kwargs that shape training only (a curriculum:
+    :data:`wedge_env.task.TRAINING_ONLY_KWARGS`); evaluations and exported policies use the
+    id's own value."""
+    from wedge_env.task import TRAINING_ONLY_KWARGS
+
     return {k: v for k, v in env_kwargs.items() if k not in TRAINING_ONLY_KWARGS}
 
 

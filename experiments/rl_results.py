@@ -160,17 +160,15 @@ def collect(run_dir: str | Path, ship: bool = False, results: Path = RL_RESULTS)
     return summary
 
 
-#: training env kwargs every -v1 entry shares (not named in the tables and legends)
-COMMON_TRAIN_KWARGS = ("contact_start_prob",)
-
-
 def settings_of(summary: dict) -> list[str]:
     """What a run's training differed in from its id's defaults and the common curriculum: its
     training env kwargs (reward weights, ...) and a frame stack, e.g. ``["w_pre 1.0"]``."""
+    from wedge_env.task import TRAINING_ONLY_KWARGS
+
     out = [
         f"{k} {v:g}" if isinstance(v, int | float) else f"{k} {v}"
         for k, v in sorted((summary.get("train_env_kwargs") or {}).items())
-        if k not in COMMON_TRAIN_KWARGS
+        if k not in TRAINING_ONLY_KWARGS  # the curriculum every -v1 entry shares
     ]
     if int(summary.get("frame_stack") or 1) > 1:
         out.append(f"frame_stack {summary['frame_stack']}")

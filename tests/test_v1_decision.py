@@ -7,9 +7,11 @@ import numpy as np
 import pytest
 
 import wedge_env  # noqa: F401
+from wedge_env import task
 from wedge_env.decision import DECISION_KWARGS, DecisionAdapter, plant_env, plant_env_kwargs
-from wedge_env.registration import DESIGN_V1, SCENARIOS
+from wedge_env.registration import DESIGN_V1, SCENARIOS, SCENARIOS_V1
 from wedge_env.rollout import contract_of, run_episode
+from wedge_env.task import TRAINING_ONLY_KWARGS, config_kwargs, make_config
 
 TASK_METRICS = ("rmse_n", "rmse_pct", "overshoot_pct", "settle_s", "effort", "termination")
 
@@ -147,3 +149,16 @@ def test_plant_env_kwargs():
     env = plant_env("WedgeClutch-v1", sensor_noise=5.0)
     assert env.unwrapped.config.sensor_noise == 5.0
     assert env.unwrapped.config.decision_steps == 1
+
+
+@pytest.mark.parametrize("env_id", sorted(SCENARIOS) + sorted(SCENARIOS_V1))
+def test_kwarg_lists_are_the_dataclass_fields(env_id):
+    """The kwarg lists are derived from TaskConfig / RewardWeights: the config of every id is
+    made again from its kwargs (no field left out of the lists), and the decision kwargs are
+    the presentation, reward and curriculum ones."""
+    cfg = make_config(**gym.spec(env_id).kwargs)
+    kw = config_kwargs(cfg)
+    assert set(kw) == set(task._TASK_KWARGS)
+    assert make_config(**kw) == cfg
+    assert set(TRAINING_ONLY_KWARGS) <= set(DECISION_KWARGS) < set(kw)
+    assert {"w_track", "reward_clip", "decision_steps", "observation"} <= set(DECISION_KWARGS)

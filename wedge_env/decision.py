@@ -18,23 +18,14 @@ import gymnasium as gym
 import numpy as np
 
 from . import task
-from .task import FEATURE_OBS, FORCE_SCALE, SENSOR_OBS, FeatureMemory, make_config
-
-#: env kwargs of the decision level (presentation and reward), dropped by :func:`plant_env`
-DECISION_KWARGS = (
-    "decision_steps",
-    "observation",
-    "w_abs",
-    "w_track",
-    "w_current",
-    "w_rate",
-    "reward_clip",
-    "termination_penalty",
-    "fill_force",
-    "w_pre",
-    "w_fill",
-    "shaping_gamma",
-    "contact_start_prob",
+from .decide import read_sensors
+from .task import (
+    DECISION_KWARGS,
+    FEATURE_OBS,
+    SENSOR_OBS,
+    FeatureMemory,
+    config_kwargs,
+    make_config,
 )
 
 
@@ -97,8 +88,8 @@ class DecisionAdapter:
                 f"DecisionAdapter needs the sensor observation ({len(SENSOR_OBS)},), got "
                 f"shape {obs.shape}: make the env with observation='sensors'"
             )
-        if self._k > 0:  # the reading of the plant step just made (task.force_reading)
-            task.feature_add(self._mem, float(obs[0]) * FORCE_SCALE)
+        if self._k > 0:  # the reading of the plant step just made
+            read_sensors(self._mem, obs)
         if self._k % self.decision_steps == 0:
             out = np.empty(len(FEATURE_OBS), np.float32)
             task.features(self.config, out, self._mem, obs, float(info["t"]))
@@ -135,23 +126,7 @@ def plant_env(env_id: str = "WedgeClutch-v1", **overrides: Any) -> gym.Env:
 
 def _plant_defaults() -> dict[str, Any]:
     """The :data:`DECISION_KWARGS` at their defaults (one plant step per env step)."""
-    cfg = make_config()
-    w = cfg.weights
-    return {
-        "decision_steps": 1,
-        "observation": "sensors",
-        "w_abs": w.abs,
-        "w_track": w.track,
-        "w_current": w.current,
-        "w_rate": w.rate,
-        "reward_clip": w.clip,
-        "termination_penalty": w.termination_penalty,
-        "fill_force": w.fill_force,
-        "w_pre": w.pre,
-        "w_fill": w.fill,
-        "shaping_gamma": w.shaping_gamma,
-        "contact_start_prob": cfg.contact_start_prob,
-    }
+    return {k: v for k, v in config_kwargs(make_config()).items() if k in DECISION_KWARGS}
 
 
 __all__ = ["DECISION_KWARGS", "DecisionAdapter", "plant_env", "plant_env_kwargs"]

@@ -7,8 +7,9 @@ arrays over envs alike.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -17,6 +18,11 @@ if TYPE_CHECKING:
 
 #: tolerance [s] of "before t_fill" (as the tracking window of the metrics)
 T_FILL_TOL = 1e-12
+
+
+def _weight(default: float | None, kwarg: str) -> Any:
+    """A :class:`RewardWeights` field of default ``default`` set by the env kwarg ``kwarg``."""
+    return dataclasses.field(default=default, metadata={"kwarg": kwarg})
 
 
 @dataclass(frozen=True)
@@ -35,16 +41,22 @@ class RewardWeights:
     ``termination_penalty`` is subtracted; ``None`` means ``clip`` times the env steps left (a
     crash costs as much as the worst reward for the rest of the episode, so it never pays)."""
 
-    track: float = 1.0
-    current: float = 1e-3
-    rate: float = 1e-2
-    clip: float = 4.0
-    termination_penalty: float | None = None
-    abs: float = 0.0
-    fill_force: float = 0.0
-    pre: float = 1.0
-    fill: float = 0.0
-    shaping_gamma: float = 0.99
+    track: float = _weight(1.0, "w_track")
+    current: float = _weight(1e-3, "w_current")
+    rate: float = _weight(1e-2, "w_rate")
+    clip: float = _weight(4.0, "reward_clip")
+    termination_penalty: float | None = _weight(None, "termination_penalty")
+    abs: float = _weight(0.0, "w_abs")
+    fill_force: float = _weight(0.0, "fill_force")
+    pre: float = _weight(1.0, "w_pre")
+    fill: float = _weight(0.0, "w_fill")
+    shaping_gamma: float = _weight(0.99, "shaping_gamma")
+
+
+#: the env kwarg of every :class:`RewardWeights` field, ``{kwarg: field}``
+REWARD_KWARGS: dict[str, str] = {
+    f.metadata["kwarg"]: f.name for f in dataclasses.fields(RewardWeights)
+}
 
 
 # ----------------------------------------------------------------------------- reward, end

@@ -6,17 +6,20 @@ Split like gymnasium's functional envs. :class:`TaskConfig` (built from the env 
 * :func:`initial`: an episode's draws (parameters, reference, initial state, sensor noise);
 * :func:`transition`: the exact hybrid step of one clutch or of ``N`` (the stepping engine
   :class:`wedge_env.batch.BatchKernel`: one kernel product, located switches);
-* :func:`observation`, :func:`reward`, :func:`terminal`, :func:`info`: what the agent sees and
-  gets after a step;
-* the decision level (``decision_steps`` plant steps per env step): :func:`plant_cost` per plant
-  step and :func:`decision_reward` per env step, and the feature observation (:data:`FEATURE_OBS`)
-  from the sensor readings with its memory :class:`FeatureMemory` (:func:`force_reading`,
-  :func:`feature_add`, :func:`features`), also used by :class:`wedge_env.decision.DecisionAdapter`
-  on a 1 ms env.
+* :func:`wedge_env.decide.decide`: ONE env step (``decision_steps`` plant steps at the held
+  action, the cost summed, the sensors read, the reward), of one env or of ``N``, on the state
+  :class:`wedge_env.decide.Plant`; :func:`wedge_env.decide.observe` the observation after it;
+* :func:`terminal`, :func:`info`; the reward (:mod:`wedge_env.rewards`: :class:`RewardWeights`,
+  :func:`plant_cost` per plant step, :func:`decision_reward` per env step) and what the agent
+  observes (:mod:`wedge_env.sensors`: the layouts, the sensor models, the features
+  :data:`FEATURE_OBS` with their memory :class:`FeatureMemory`, the fill potential), both
+  re-exported here.
 
 Every function takes Python floats (one env) or numpy arrays over envs (the vector env) alike;
-the envs only keep their state (scalars, or columns over envs) and call these. New observation
-terms, reward terms and kwargs go here (and into :data:`_TASK_KWARGS` / :class:`TaskConfig`).
+the envs only keep their state (a :class:`~wedge_env.decide.Plant` of scalars, or of columns
+over envs) and call these. New kwargs are :class:`TaskConfig` or :class:`RewardWeights` fields
+(the kwarg lists :data:`_TASK_KWARGS`, :data:`DECISION_KWARGS` and
+:data:`TRAINING_ONLY_KWARGS` are derived from them) validated in :func:`make_config`.
 """
 
 from __future__ import annotations
@@ -43,6 +46,7 @@ from .reference import (
     draw_step,
 )
 from .rewards import (
+    REWARD_KWARGS,
     T_FILL_TOL,
     RewardWeights,
     before_fill,
@@ -103,33 +107,6 @@ MAX_EPISODE_SECONDS = 3600.0
 #: smallest force used to normalise the tracking error [N]
 MIN_FORCE_SCALE = 500.0
 
-_TASK_KWARGS = (
-    "params",
-    "reference",
-    "reference_ranges",
-    "observation",
-    "max_current",
-    "control_dt",
-    "episode_seconds",
-    "force_limit",
-    "start",
-    "randomize",
-    "w_track",
-    "w_current",
-    "w_rate",
-    "reward_clip",
-    "termination_penalty",
-    "sensor_noise",
-    "on_zeno",
-    "encoder_counts",
-    "decision_steps",
-    "contact_start_prob",
-    "w_abs",
-    "fill_force",
-    "w_pre",
-    "w_fill",
-    "shaping_gamma",
-)
 #: what the envs do when the integrator raises ZenoError (too many switches in one step)
 ON_ZENO = ("raise", "truncate")
 
@@ -141,7 +118,7 @@ class TaskConfig:
     params: WedgeClutchParams
     reference: str | Callable
     reference_ranges: Mapping[str, tuple[float, float]] | None
-    observation: str
+    observation: str = dataclasses.field(metadata={"decision": True})
     max_current: float
     control_dt: float
     episode_seconds: float
@@ -155,9 +132,11 @@ class TaskConfig:
     #: (None: the exact angle and speed)
     encoder_counts: int | None = None
     #: plant steps of ``control_dt`` per env step (the action is held over them)
-    decision_steps: int = 1
+    decision_steps: int = dataclasses.field(default=1, metadata={"decision": True})
     #: fraction of the resets that start at rest at contact instead of ``start``
-    contact_start_prob: float = 0.0
+    contact_start_prob: float = dataclasses.field(
+        default=0.0, metadata={"decision": True, "training_only": True}
+    )
 
     @property
     def n_steps(self) -> int:
@@ -182,6 +161,32 @@ class TaskConfig:
     @property
     def obs_dim(self) -> int:
         return len(OBSERVATIONS[self.observation])
+
+
+#: every env kwarg of the task: the :class:`TaskConfig` fields, the reward weights by their
+#: kwargs (:data:`~wedge_env.rewards.REWARD_KWARGS`)
+_TASK_KWARGS = tuple(f.name for f in dataclasses.fields(TaskConfig) if f.name != "weights") + (
+    tuple(REWARD_KWARGS)
+)
+#: kwargs of the decision level (presentation, reward, curriculum): the fields marked
+#: ``decision`` and the reward weights; the others are the physics, sensors and episode
+DECISION_KWARGS = tuple(
+    f.name for f in dataclasses.fields(TaskConfig) if f.metadata.get("decision")
+) + tuple(REWARD_KWARGS)
+#: kwargs that shape training only (a curriculum): evaluations and exported policies use the
+#: id's own value (the fields marked ``training_only``)
+TRAINING_ONLY_KWARGS = tuple(
+    f.name for f in dataclasses.fields(TaskConfig) if f.metadata.get("training_only")
+)
+
+
+def config_kwargs(config: TaskConfig) -> dict[str, Any]:
+    """The env kwargs (:data:`_TASK_KWARGS`) that make ``config`` (``make_config(**kw)``)."""
+    out = {f.name: getattr(config, f.name) for f in dataclasses.fields(config)}
+    weights = out.pop("weights")
+    out["randomize"] = {name: (lo, hi) for name, lo, hi in config.randomize} or None
+    out.update({kw: getattr(weights, name) for kw, name in REWARD_KWARGS.items()})
+    return out
 
 
 def _real(value: Any) -> bool:
@@ -546,6 +551,9 @@ def config_dict(config: TaskConfig) -> dict[str, Any]:
 
 
 __all__ = [
+    "DECISION_KWARGS",
+    "REWARD_KWARGS",
+    "TRAINING_ONLY_KWARGS",
     "ENGAGEMENT_RANGES",
     "ERROR_SCALE",
     "FEATURE_OBS",
@@ -565,6 +573,7 @@ __all__ = [
     "RewardWeights",
     "TaskConfig",
     "before_fill",
+    "config_kwargs",
     "decision_reward",
     "encoder_angle",
     "encoder_reading",
