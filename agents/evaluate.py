@@ -86,9 +86,10 @@ def rollout_batch(
             obs[i] = o
             raw[i] = o
             if "plant_t" in info:  # an env step of several 1 ms plant steps (-v1 ids)
-                rec[i]["t"].extend(np.asarray(info["plant_t"], dtype=float).tolist())
-                rec[i]["F"].extend(np.asarray(info["plant_F_n"], dtype=float).tolist())
-                rec[i]["I"].extend(np.asarray(info["plant_current"], dtype=float).tolist())
+                made = np.isfinite(info["plant_t"])  # (NaN after an early end)
+                rec[i]["t"].extend(np.asarray(info["plant_t"], dtype=float)[made].tolist())
+                rec[i]["F"].extend(np.asarray(info["plant_F_n"], dtype=float)[made].tolist())
+                rec[i]["I"].extend(np.asarray(info["plant_current"], dtype=float)[made].tolist())
             else:
                 rec[i]["t"].append(info["t"])
                 rec[i]["F"].append(info["F_n"])

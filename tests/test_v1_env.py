@@ -155,8 +155,12 @@ def test_termination_mid_decision_ends_the_step_there():
             break
     k = round(info["t"] * 1e3)
     assert te and not tr and info["termination"] == "overload" and info["F_n"] > 25e3
-    assert k % 10 != 0 and len(info["plant_t"]) == k - 10 * (n - 1) == k % 10
-    np.testing.assert_array_equal(info["plant_t"], (10 * (n - 1) + np.arange(1, k % 10 + 1)) / 1e3)
+    made = np.isfinite(info["plant_t"])  # padded with NaN to decision_steps after the end
+    assert k % 10 != 0 and made.sum() == k - 10 * (n - 1) == k % 10 and made[: k % 10].all()
+    for key in ("plant_t", "plant_F_n", "plant_current"):
+        assert info[key].shape == (10,) and np.isnan(info[key][~made]).all()
+    expect = (10 * (n - 1) + np.arange(1, k % 10 + 1)) / 1e3
+    np.testing.assert_array_equal(info["plant_t"][made], expect)
     assert obs[12] == np.float32(info["t"] / 1.5)
     # before t_fill: the saturated fill cost w_pre; the penalty clip x decisions left (plant
     # steps left / 10); the shaping Phi(terminal) = 0 less the saturated Phi = 2 before
@@ -175,7 +179,8 @@ def test_truncation_when_the_plant_steps_are_used_up():
         if te or tr:
             break
     assert tr and not te and n == 215 and info["t"] == 1.5
-    assert len(info["plant_t"]) == 1500 - 7 * 214  # the last decision is short (2 steps)
+    made = np.isfinite(info["plant_t"])  # the last decision is short (2 steps), NaN-padded
+    assert info["plant_t"].shape == (7,) and made.sum() == 1500 - 7 * 214 and made[:2].all()
 
 
 # ----------------------------------------------------------------------------- features

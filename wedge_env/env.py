@@ -106,8 +106,10 @@ class WedgeClutchEnv(gym.Env):
     reset), ``"params"`` (the episode's ``WedgeClutchParams``), ``"termination"`` (``""``,
     ``"self_lock"`` or ``"overload"``); these at the env step's last plant step. With
     ``decision_steps`` > 1 a step's info also has its plant steps: ``"plant_t"`` [s],
-    ``"plant_F_n"`` [N] (noise-free) and ``"plant_current"`` [A], arrays of length <=
-    ``decision_steps`` (the 1 ms metrics come from these).
+    ``"plant_F_n"`` [N] (noise-free) and ``"plant_current"`` [A], arrays of length
+    ``decision_steps`` on every step (so gymnasium's vector envs can stack them), NaN after the
+    step's last plant step (a step that ends the episode early): ``np.isfinite(info["plant_t"])``
+    marks the plant steps made (the 1 ms metrics come from these).
 
     ## Rewards
 
@@ -312,7 +314,7 @@ class WedgeClutchEnv(gym.Env):
             k * self.control_dt, min(k, s.n_ref), s.z[:6].copy(), s.force, current, termination
         )
         if trace is not None:
-            info["plant_t"], info["plant_F_n"], info["plant_current"] = trace[:, : dec.count]
+            info["plant_t"], info["plant_F_n"], info["plant_current"] = trace
         if dec.zeno:
             info["zeno"] = True
         return obs, float(dec.reward), bool(dec.terminated), bool(dec.truncated), info

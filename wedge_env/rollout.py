@@ -199,8 +199,9 @@ def run_episode(env, controller: Controller, seed: int | None = None) -> Episode
         cur.append(info["current"])
         modes.append(info["mode"])
         states.append(info["state"])
-        if "plant_t" in info:
-            plant.append((info["plant_t"], info["plant_F_n"], info["plant_current"]))
+        if "plant_t" in info:  # (NaN after the last plant step of an env step that ended early)
+            made = np.isfinite(info["plant_t"])
+            plant.append(tuple(info[k][made] for k in ("plant_t", "plant_F_n", "plant_current")))
         if terminated or truncated:
             termination = info.get("termination", "") if terminated else ""
             break
