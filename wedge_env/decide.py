@@ -23,8 +23,8 @@ from .rewards import before_fill, decision_reward, plant_cost
 from .sensors import (
     FORCE_SCALE,
     SENSOR_OBS,
-    STATE_SCALE,
     FeatureMemory,
+    angle_reading,
     encoder_reading,
     feature_add,
     features,
@@ -153,6 +153,7 @@ def decide(
     fill = w.fill_force > 0
     one = s.cols is None
     k0 = s.k if one else s.k.copy()
+    rows: list[tuple] = []
     if not one:
         n = len(s.cols)
         stopped = np.zeros(n, dtype=bool) if stopped is None else stopped.copy()
@@ -169,9 +170,12 @@ def decide(
         c = plant_cost(force, at(s, s.grid), s.inv_scale, a, w, pre)
         cost = c if j == 0 else cost + c
         if traces is not None:
-            traces[0, ..., j] = s.k * dt
-            traces[1, ..., j] = force
-            traces[2, ..., j] = s.z[6]
+            if one:  # (rows of Python floats: cheaper than numpy item writes)
+                rows.append((s.k * dt, force, s.z[6]))
+            else:
+                traces[0, :, j] = s.k * dt
+                traces[1, :, j] = force
+                traces[2, :, j] = s.z[6]
         if record is not None:
             record(s)
         if one:
@@ -198,6 +202,8 @@ def decide(
     if one:
         terminated, truncated, zeno_envs, count = term, trunc, zeno, j + 1
         left = max(s.n_ref - s.k, 0)
+        if traces is not None:
+            traces[:, :count] = np.array(rows).T
     else:
         for idx, snap in snaps:  # the envs that ended on the way back to their end
             cost[idx] = _restore(s, idx, snap)
@@ -210,7 +216,7 @@ def decide(
         left = np.maximum(s.n_ref - s.k, 0) if terminated.any() else 0
     shaping = None
     if w.fill > 0:
-        phi = potential(config, sensor_observation(config, s, a, None))
+        phi = potential(config, s)
         shaping = fill_shaping(w, s.phi, phi, terminated)
         s.phi = phi
     r = decision_reward(config, cost, count, a, s.u, terminated, left, shaping)
@@ -248,23 +254,21 @@ def _restore(s: Plant, idx: np.ndarray, snap: dict) -> np.ndarray:
 def sensor_observation(config: TaskConfig, s: Plant, u, ref_obs) -> np.ndarray:
     """The sensor observation (:data:`~wedge_env.sensors.SENSOR_OBS`, (9,) or (N, 9) float32)
     now: the measured force, the encoder's angle and speed (or the exact ones), the action
-    ``u`` and the reference part ``ref_obs`` ((5,) or (N, 5); None: not filled, for
-    :func:`potential` only)."""
+    ``u`` and the reference part ``ref_obs`` ((5,) or (N, 5))."""
     if config.encoder_counts is None:
         th, om = s.z[0], s.z[1]
     else:
         th, om = s.enc, s.enc_speed
     m = len(SENSOR_OBS)
     out = np.empty(m, np.float32) if s.cols is None else np.empty((m, len(s.cols)), np.float32).T
-    if ref_obs is None:
-        ref_obs = 0.0
     return observe_sensors(out, measured(s), th, om, u, ref_obs)
 
 
-def potential(config: TaskConfig, sens: np.ndarray):
-    """The fill shaping potential of the observed motor angle (sensor entry 1, over 20 rad)."""
-    theta = np.asarray(sens[..., 1], dtype=float) * STATE_SCALE[0]
-    return fill_potential(config.weights, theta)
+def potential(config: TaskConfig, s: Plant):
+    """The fill shaping potential of the observed motor angle now (the encoder's, or the exact
+    one, as the sensor observation reports it: :func:`~wedge_env.sensors.angle_reading`)."""
+    theta = s.z[0] if config.encoder_counts is None else s.enc
+    return fill_potential(config.weights, angle_reading(theta))
 
 
 def observe(config: TaskConfig, s: Plant, ref_obs, out: np.ndarray, idx=None) -> np.ndarray:

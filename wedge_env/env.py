@@ -11,7 +11,7 @@ from gymnasium import spaces
 
 from . import task
 from .batch import BatchKernel
-from .decide import Plant, at, decide, observe, potential, sensor_observation
+from .decide import Plant, at, decide, observe, potential
 from .integrator import Discretisation
 from .modes import MODE_KEYS, output_force
 from .params import WedgeClutchParams
@@ -282,7 +282,7 @@ class WedgeClutchEnv(gym.Env):
         self._ref_obs = ep.ref_obs
         self._term_kind = ep.termination
         if cfg.weights.fill > 0:
-            s.phi = potential(cfg, sensor_observation(cfg, s, 0.0, ep.ref_obs[0]))
+            s.phi = potential(cfg, s)
         obs = self._observe()
         info = self._info(0.0, 0, ep.x0.copy(), s.force, 0.0, "")
         if self.render_mode is not None:

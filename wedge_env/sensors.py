@@ -142,6 +142,15 @@ def _clip_obs(out: np.ndarray) -> np.ndarray:
     return np.maximum(out, -OBS_BOUND, out=out)
 
 
+def angle_reading(theta_m):
+    """The motor angle [rad] as the sensor observation reports it: entry 1 of
+    :data:`SENSOR_OBS` (``theta_m / 20 rad`` as float32, clipped to the bounds) times 20 rad;
+    equals ``float(obs[1]) * 20``. Floats or arrays."""
+    q = np.asarray(theta_m * _INV_TH, dtype=np.float32)
+    q = np.maximum(np.minimum(q, OBS_BOUND), -OBS_BOUND)
+    return q.astype(float) * STATE_SCALE[0]
+
+
 def fill_potential(w: RewardWeights, theta_m):
     """The shaping potential ``w.fill min(max(theta_m, 0) / FILL_ANGLE, 1)`` of the observed
     motor angle ``theta_m`` [rad]; floats or arrays."""

@@ -47,7 +47,7 @@ from gymnasium.vector.utils import batch_space
 
 from . import task
 from .batch import BatchKernel
-from .decide import Plant, at, decide, observe, potential, sensor_observation
+from .decide import Plant, at, decide, observe, potential
 from .env import REAL_KINDS
 from .integrator import Discretisation
 from .modes import MODE_KEYS, output_force
@@ -211,7 +211,7 @@ class WedgeClutchVectorEnv(VectorEnv):
         if s.mem is not None:
             s.mem.clear(idx)
         if cfg.weights.fill > 0:
-            s.phi[idx] = potential(cfg, sensor_observation(cfg, s, s.u, None))[idx]
+            s.phi[idx] = potential(cfg, s)[idx]
 
     def reset(
         self,
