@@ -83,7 +83,7 @@ def test_vector_v1_equals_single_envs(env_id, mode, extra, monkeypatch):
             assert (term[i], trunc[i]) == (te, tr), (step, i)
             assert rew[i] == pytest.approx(r, rel=1e-7, abs=1e-7), (step, i)
             if te or tr:
-                mid += len(si["plant_t"]) < 10
+                mid += bool(np.isnan(si["plant_t"]).any())  # ended inside a decision
                 if mode == AutoresetMode.NEXT_STEP:
                     pending[i] = True
                 elif mode == AutoresetMode.SAME_STEP:

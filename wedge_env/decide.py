@@ -15,7 +15,7 @@ observations with the same memory (:func:`read_sensors`).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 
@@ -37,7 +37,7 @@ from .sensors import (
 from .task import TaskConfig, terminal, transition
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, slots=True)
 class Plant:
     """An episode's state between plant steps: of one env (``cols`` None; Python scalars) or of
     ``N`` (``cols = arange(N)``; arrays over envs, ``z`` columns)."""
@@ -73,19 +73,8 @@ class Plant:
     sync: int | None = 0
     #: whether all N envs are known to be in one mode
     uniform: bool = True
-
-
-class Decision(NamedTuple):
-    """What :func:`decide` gives (scalars for one env, arrays over envs for N): the reward,
-    whether the env step terminated / truncated (the plant step limit or ``on_zeno``), the envs
-    the integrator gave up on (one env: a bool; N: a list of env indices) and the plant steps
-    made (at least 1)."""
-
-    reward: Any
-    terminated: Any
-    truncated: Any
-    zeno: Any
-    count: Any
+    #: one env: the state (6,) after the last plant step, a fresh array (N envs: ``z[:6].T``)
+    x: np.ndarray | None = None
 
 
 def at(s: Plant, table):
@@ -100,7 +89,12 @@ def at(s: Plant, table):
 
 def measured(s: Plant):
     """The clamp force [N] the sensor measures now (noise added)."""
-    return s.force if s.noise is None else s.force + at(s, s.noise)
+    if s.noise is None:
+        return s.force
+    if s.cols is None:  # (one env: the per-plant-step hot path, without a call)
+        k = s.k
+        return s.force + s.noise[k if k <= s.n_ref else s.n_ref]
+    return s.force + at(s, s.noise)
 
 
 def plant_step(config: TaskConfig, engine, s: Plant, skip: np.ndarray | None = None):
@@ -108,7 +102,7 @@ def plant_step(config: TaskConfig, engine, s: Plant, skip: np.ndarray | None = N
     features' force reading); ``skip`` (N envs): results discarded. Returns the zeno flag (one
     env) or the zeno envs (N)."""
     if s.cols is None:
-        _, s.mode, s.force, zeno = transition(
+        s.x, s.mode, s.force, zeno = transition(
             engine, s.z, s.mode, s.k * config.control_dt, config.on_zeno
         )
         s.k += 1
@@ -135,7 +129,7 @@ def decide(
     stopped: np.ndarray | None = None,
     traces: np.ndarray | None = None,
     record=None,
-) -> Decision:
+) -> tuple:
     """One env step: ``config.decision_steps`` plant steps at the actions ``a`` (the current
     ``a max_current`` already in ``s.z[6]``), ending at the plant step that terminates
     (``F_n > force_limit``) or truncates (``k >= max_plant``, or ``on_zeno="truncate"``).
@@ -145,7 +139,10 @@ def decide(
     that ends on the way (its end state kept, the others go on). ``traces`` ((3, d) or
     (3, N, d), NaN-filled): the plant steps' time [s], ``F_n`` [N] and current [A] written in,
     NaN after an env's last plant step. ``record(s)`` is called after every plant step (the
-    render history). Updates ``s`` (``u`` = ``a``, ``phi``) and returns the :class:`Decision`.
+    render history). Updates ``s`` (``u`` = ``a``, ``phi``) and returns ``(reward, terminated,
+    truncated, zeno, count)`` (scalars for one env, arrays over envs for N): whether the env
+    step terminated / truncated (the plant step limit or ``on_zeno``), the envs the integrator
+    gave up on (one env: a bool; N: a list of env indices) and the plant steps made (>= 1).
     """
     w = config.weights
     d = config.decision_steps
@@ -153,7 +150,7 @@ def decide(
     fill = w.fill_force > 0
     one = s.cols is None
     k0 = s.k if one else s.k.copy()
-    rows: list[tuple] = []
+    rows: list[tuple] | None = [] if one and traces is not None else None
     if not one:
         n = len(s.cols)
         stopped = np.zeros(n, dtype=bool) if stopped is None else stopped.copy()
@@ -167,7 +164,12 @@ def decide(
         force = s.force
         term = terminal(config, force)
         pre = fill and before_fill(s.k * dt, s.t_fill)
-        c = plant_cost(force, at(s, s.grid), s.inv_scale, a, w, pre)
+        if one:  # (at(s, s.grid) without a call)
+            k = s.k
+            f_ref = s.grid[k if k <= s.n_ref else s.n_ref]
+        else:
+            f_ref = at(s, s.grid)
+        c = plant_cost(force, f_ref, s.inv_scale, a, w, pre)
         cost = c if j == 0 else cost + c
         if traces is not None:
             if one:  # (rows of Python floats: cheaper than numpy item writes)
@@ -221,7 +223,7 @@ def decide(
         s.phi = phi
     r = decision_reward(config, cost, count, a, s.u, terminated, left, shaping)
     s.u = a
-    return Decision(r, terminated, truncated, zeno_envs, count)
+    return r, terminated, truncated, zeno_envs, count
 
 
 def _snapshot(s: Plant, idx: np.ndarray, cost: np.ndarray) -> tuple[np.ndarray, dict]:
@@ -277,7 +279,8 @@ def observe(config: TaskConfig, s: Plant, ref_obs, out: np.ndarray, idx=None) ->
     all) are made (their memory updated), the others' entries of ``out`` are kept."""
     if s.mem is None:
         enc = None if config.encoder_counts is None else (s.enc, s.enc_speed)
-        return observation(config, out, measured(s), s.z[:6].T, s.u, ref_obs, enc)
+        x = s.x if s.cols is None else s.z[:6].T
+        return observation(config, out, measured(s), x, s.u, ref_obs, enc)
     sens = sensor_observation(config, s, s.u, ref_obs)
     t = s.k * config.control_dt
     if idx is None:
@@ -297,7 +300,6 @@ def read_sensors(mem: FeatureMemory, sens: np.ndarray) -> None:
 
 
 __all__ = [
-    "Decision",
     "Plant",
     "at",
     "decide",

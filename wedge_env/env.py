@@ -272,7 +272,8 @@ class WedgeClutchEnv(gym.Env):
             t_fill=float(ep.reference.t_fill),
             n_ref=cfg.n_steps,
         )
-        s.force = output_force(self._engine.modes(0), ep.mode0, ep.x0)
+        s.x = ep.x0.copy()
+        s.force = output_force(self._engine.modes(0), ep.mode0, s.x)
         if cfg.encoder_counts is not None:
             s.enc = task.encoder_angle(cfg, z[0])  # no earlier reading: speed 0
         if self._features:
@@ -284,7 +285,7 @@ class WedgeClutchEnv(gym.Env):
         if cfg.weights.fill > 0:
             s.phi = potential(cfg, s)
         obs = self._observe()
-        info = self._info(0.0, 0, ep.x0.copy(), s.force, 0.0, "")
+        info = self._info(0.0, 0, s.x, s.force, 0.0, "")
         if self.render_mode is not None:
             self._history = {"t": [0.0], "F": [s.force], "ref": [info["reference"]], "I": [0.0]}
             self._history["mode"] = [s.mode]
@@ -303,21 +304,21 @@ class WedgeClutchEnv(gym.Env):
         d = cfg.decision_steps
         trace = np.full((3, d), np.nan) if d > 1 else None
         record = self._record if self.render_mode is not None else None
-        dec = decide(cfg, self._engine, s, a, self.n_steps, traces=trace, record=record)
+        r, terminated, truncated, zeno, _ = decide(
+            cfg, self._engine, s, a, self.n_steps, traces=trace, record=record
+        )
         obs = self._observe()
         termination = ""
-        if dec.terminated:
+        if terminated:
             termination = self._term_kind
             self._done = True
         k = s.k
-        info = self._info(
-            k * self.control_dt, min(k, s.n_ref), s.z[:6].copy(), s.force, current, termination
-        )
+        info = self._info(k * self.control_dt, min(k, s.n_ref), s.x, s.force, current, termination)
         if trace is not None:
             info["plant_t"], info["plant_F_n"], info["plant_current"] = trace
-        if dec.zeno:
+        if zeno:
             info["zeno"] = True
-        return obs, float(dec.reward), bool(dec.terminated), bool(dec.truncated), info
+        return obs, float(r), bool(terminated), bool(truncated), info
 
     # ------------------------------------------------------------------ views of the task core
     def _observe(self) -> np.ndarray:

@@ -278,8 +278,9 @@ class WedgeClutchVectorEnv(VectorEnv):
         d = cfg.decision_steps
         traces = np.full((3, self.num_envs, d), np.nan) if self.full_info and d > 1 else None
         stopped = self._done if mode_ar == AutoresetMode.NEXT_STEP else None
-        dec = decide(cfg, self.kernel, s, a, self._max_plant, stopped, traces)
-        reward, terminated, truncated, zeno = dec.reward, dec.terminated, dec.truncated, dec.zeno
+        reward, terminated, truncated, zeno, _ = decide(
+            cfg, self.kernel, s, a, self._max_plant, stopped, traces
+        )
         f_ref = self._refs()
         term_code = None
         if terminated.any():
