@@ -97,29 +97,6 @@ def measured(s: Plant):
     return s.force + at(s, s.noise)
 
 
-def plant_step(config: TaskConfig, engine, s: Plant, skip: np.ndarray | None = None):
-    """One plant step at the held current ``s.z[6]`` and its sensor readings (encoder, the
-    features' force reading); ``skip`` (N envs): results discarded. Returns the zeno flag (one
-    env) or the zeno envs (N)."""
-    if s.cols is None:
-        s.x, s.mode, s.force, zeno = transition(
-            engine, s.z, s.mode, s.k * config.control_dt, config.on_zeno
-        )
-        s.k += 1
-    else:
-        s.z, _, s.force, zeno = transition(engine, s.z, s.mode, uniform=s.uniform, skip=skip)
-        if len(engine.last_slow):
-            s.uniform = bool((s.mode == s.mode[0]).all())
-        s.k += 1
-        if s.sync is not None:
-            s.sync += 1
-    if config.encoder_counts is not None:
-        s.enc, s.enc_speed = encoder_reading(config, s.z[0], s.enc)
-    if s.mem is not None:
-        feature_add(s.mem, force_reading(measured(s)))
-    return zeno
-
-
 def decide(
     config: TaskConfig,
     engine,
@@ -148,19 +125,36 @@ def decide(
     d = config.decision_steps
     dt = config.control_dt
     fill = w.fill_force > 0
+    encoder = config.encoder_counts is not None
     one = s.cols is None
-    k0 = s.k if one else s.k.copy()
     rows: list[tuple] | None = [] if one and traces is not None else None
-    if not one:
+    if one:
+        k0 = s.k
+    else:
         n = len(s.cols)
-        stopped = np.zeros(n, dtype=bool) if stopped is None else stopped.copy()
-        terminated = np.zeros(n, dtype=bool)
-        truncated = np.zeros(n, dtype=bool)
+        k0 = s.k.copy() if d > 1 else None
+        # the envs left out (None: none yet, the common case without allocations)
+        stopped = None if stopped is None or not stopped.any() else stopped.copy()
         zeno_envs: list[int] = []
         snaps = []
     cost = 0.0
     for j in range(d):
-        zeno = plant_step(config, engine, s, None if one or not stopped.any() else stopped)
+        # the plant step at the held current s.z[6], then its sensor readings
+        if one:
+            s.x, s.mode, s.force, zeno = transition(engine, s.z, s.mode, s.k * dt, config.on_zeno)
+            s.k += 1
+        else:
+            s.z, _, s.force, zeno = transition(engine, s.z, s.mode, uniform=s.uniform, skip=stopped)
+            if len(engine.last_slow):
+                s.uniform = bool((s.mode == s.mode[0]).all())
+            s.k += 1
+            if s.sync is not None:
+                s.sync += 1
+        if encoder:
+            s.enc, s.enc_speed = encoder_reading(config, s.z[0], s.enc)
+        if s.mem is not None:
+            feature_add(s.mem, force_reading(measured(s)))
+        # its cost and end
         force = s.force
         term = terminal(config, force)
         pre = fill and before_fill(s.k * dt, s.t_fill)
@@ -192,14 +186,29 @@ def decide(
         if zeno:
             trunc[zeno] = True  # on_zeno="truncate": the episode ends there
             zeno_envs += zeno
-        end = (term | trunc) & ~stopped
-        if end.any():
-            terminated |= term & end
-            truncated |= trunc & end
-            if j < d - 1:
-                snaps.append(_snapshot(s, np.flatnonzero(end), cost))
-            stopped |= end
-        if stopped.all():
+        if stopped is None:  # every env still in: the flags are this plant step's
+            end = term | trunc
+            if j == 0:
+                terminated, truncated = term, trunc
+            else:
+                terminated |= term
+                truncated |= trunc
+            if end.any():
+                if j < d - 1:
+                    snaps.append(_snapshot(s, np.flatnonzero(end), cost))
+                stopped = end
+        else:
+            end = (term | trunc) & ~stopped
+            if j == 0:
+                terminated, truncated = term & end, trunc & end
+            elif end.any():
+                terminated |= term & end
+                truncated |= trunc & end
+            if end.any():
+                if j < d - 1:
+                    snaps.append(_snapshot(s, np.flatnonzero(end), cost))
+                stopped |= end
+        if stopped is not None and stopped.all():
             break
     if one:
         terminated, truncated, zeno_envs, count = term, trunc, zeno, j + 1
@@ -211,10 +220,13 @@ def decide(
             cost[idx] = _restore(s, idx, snap)
         if snaps:
             s.sync = None
-        count = s.k - k0
-        if traces is not None:
-            traces[:, np.arange(d)[None, :] >= count[:, None]] = np.nan
-        count = 1 if d == 1 else np.maximum(count, 1)
+        if d == 1:
+            count = 1
+        else:
+            count = s.k - k0
+            if traces is not None:
+                traces[:, np.arange(d)[None, :] >= count[:, None]] = np.nan
+            count = np.maximum(count, 1)
         left = np.maximum(s.n_ref - s.k, 0) if terminated.any() else 0
     shaping = None
     if w.fill > 0:
@@ -305,7 +317,6 @@ __all__ = [
     "decide",
     "measured",
     "observe",
-    "plant_step",
     "potential",
     "read_sensors",
     "sensor_observation",
