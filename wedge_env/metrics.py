@@ -129,7 +129,9 @@ class PlantTrace:
             t, f, c = info["plant_t"], info["plant_F_n"], info["plant_current"]
             if i is not None:
                 t, f, c = t[i], f[i], c[i]
-                ok = np.isfinite(t)
+            t, f, c = np.asarray(t), np.asarray(f), np.asarray(c)
+            ok = np.isfinite(t)  # (NaN after the last plant step of an env step that ended early)
+            if not ok.all():
                 t, f, c = t[ok], f[ok], c[ok]
             self.plant = True
             self._t.append(np.asarray(t, dtype=float))
