@@ -121,11 +121,12 @@ def _user(venv: Path, tmp_path: Path, *argv: str, timeout: float = 600):
 
 @pytest.mark.slow
 def test_wheel_with_all_extras_works_as_users_call_it(tmp_path, wheel):
-    """Issue 23 items 2-4 from the installed wheel (``pip install "wedge-env[all,ray]"`` in a
+    """Issue 23 items 1-4 from the installed wheel (``pip install "wedge-env[all,ray]"`` in a
     fresh venv, the dependencies installed by pip, not borrowed): ``evaluate --policy`` on a -v1
     id, a policy that does not fit refused in one line, ``run_episode`` refusing a -v1 policy on
-    a -v0 env, and a sweep on a -v1 id with the Ray executor that ends without SB3's warning.
-    About 3-5 min, most of it pip installing torch and ray from its cache."""
+    a -v0 env, gymnasium's sync and async vector envs through a termination, and a sweep on a
+    -v1 id with the Ray executor that ends without SB3's warning. About 3-5 min, most of it pip
+    installing torch and ray from its cache."""
     venv = tmp_path / "venv"
     subprocess.run([sys._base_executable, "-m", "venv", "--without-pip", str(venv)], check=True)
     py = venv / "bin" / "python"
@@ -195,6 +196,25 @@ def test_wheel_with_all_extras_works_as_users_call_it(tmp_path, wheel):
     )
     assert "plain/WedgeClutch-v1 needs observation (13,)" in res.stdout, res.stderr[-3000:]
     assert "env WedgeClutch-v0 gives observation (9,)" in res.stdout
+
+    # 1: gymnasium's own sync and async vector envs through a termination inside a decision
+    probe = (
+        "import gymnasium as gym, numpy as np\n"
+        "for mode in ('sync', 'async'):\n"
+        "    env = gym.make_vec('wedge_env:WedgeClutchUnstable-v1', 2, vectorization_mode=mode)\n"
+        "    env.reset(seed=0)\n"
+        "    for _ in range(150):\n"
+        "        _, _, term, _, info = env.step(np.array([[1.0], [0.0]], np.float32))\n"
+        "        if term[0]:\n"
+        "            break\n"
+        "    assert term[0] and info['plant_F_n'].shape == (2, 10), info['plant_F_n'].shape\n"
+        "    env.close(terminate=True) if mode == 'async' else env.close()\n"
+        "    print(mode, 'ok')\n"
+    )
+    res = subprocess.run(
+        [str(py), "-c", probe], cwd=tmp_path, capture_output=True, text=True, timeout=300, env=ENV
+    )
+    assert res.stdout.split() == ["sync", "ok", "async", "ok"], res.stderr[-3000:]
 
     # 4: a short sweep on a -v1 id on Ray
     out = tmp_path / "sweep"
