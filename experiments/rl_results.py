@@ -390,6 +390,15 @@ def report_shipped(n_test: int = N_TEST) -> list[dict[str, Any]]:
     return rows
 
 
+def _run_line(s: dict, h: dict, met) -> str:
+    """One run's score on a block, as ``collect`` and ``report`` print it."""
+    return (
+        f"{s['env_id']} {s['algo']} seed {s['seed']}: {h['rmse_pct_mean']:.2f} / "
+        f"{h['rmse_pct_max']:.2f} % ({h['terminations']} terminations) on the "
+        f"{h['block']}, target met: {met}"
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m experiments.rl_results", description=__doc__)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -415,12 +424,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             except (ValueError, FileNotFoundError) as exc:
                 print(f"{run}: {exc}", file=sys.stderr)
                 return 2
-            h = s["select"]
-            print(
-                f"{s['env_id']} {s['algo']} seed {s['seed']}: {h['rmse_pct_mean']:.2f} / "
-                f"{h['rmse_pct_max']:.2f} % ({h['terminations']} terminations) on the "
-                f"{h['block']}, target met: {s['target_met']}, shipped: {s['shipped']}"
-            )
+            print(f"{_run_line(s, s['select'], s['target_met'])}, shipped: {s['shipped']}")
     elif args.cmd == "report":
         if not args.runs and not args.shipped:
             print("report: give RUN_DIRs or --shipped", file=sys.stderr)
@@ -437,12 +441,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             except (ValueError, FileNotFoundError) as exc:
                 print(f"{run}: {exc}", file=sys.stderr)
                 return 2
-            h = s["test"]
-            print(
-                f"{s['env_id']} {s['algo']} seed {s['seed']}: {h['rmse_pct_mean']:.2f} / "
-                f"{h['rmse_pct_max']:.2f} % ({h['terminations']} terminations) on the "
-                f"{h['block']}, target met: {h['target_met']}"
-            )
+            print(_run_line(s, s["test"], s["test"]["target_met"]))
     else:
         for p in plot():
             print(p)
