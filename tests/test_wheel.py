@@ -136,51 +136,25 @@ def test_wheel_with_all_extras_works_as_users_call_it(tmp_path, wheel):
     )
     assert res.returncode == 0, res.stderr[-3000:]
 
+    def cli(line: str) -> subprocess.CompletedProcess:
+        return _user(venv, tmp_path, *line.split())
+
     # 2 + 3: a SAC policy under --controller ppo on a -v1 id, named in the output
-    res = _user(
-        venv,
-        tmp_path,
-        "evaluate",
-        "--env",
-        "WedgeClutch-v1",
-        "--controller",
-        "ppo",
-        "--policy",
-        "sac/WedgeClutch-v1",
-        "--seeds",
-        "2",
+    res = cli(
+        "evaluate --env WedgeClutch-v1 --controller ppo --policy sac/WedgeClutch-v1 --seeds 2"
     )
     assert res.returncode == 0, res.stderr[-3000:]
     assert res.stdout.startswith("ppo (policy sac/WedgeClutch-v1) on WedgeClutch-v1"), res.stdout
     assert "success 100%" in res.stdout
     # 2: a bare id is the residual controller's own variant
-    res = _user(
-        venv,
-        tmp_path,
-        "evaluate",
-        "--env",
-        "WedgeClutchUnstable-v1",
-        "--controller",
-        "ppo-residual",
-        "--policy",
-        "WedgeClutchUnstable-v0",
-        "--seeds",
-        "1",
+    res = cli(
+        "evaluate --env WedgeClutchUnstable-v1 --controller ppo-residual "
+        "--policy WedgeClutchUnstable-v0 --seeds 1"
     )
     assert res.returncode == 0, res.stderr[-3000:]
     assert "(policy residual/WedgeClutchUnstable-v0)" in res.stdout
     # 3: a mismatch refused before the first step, one line naming both
-    res = _user(
-        venv,
-        tmp_path,
-        "evaluate",
-        "--env",
-        "WedgeClutch-v1",
-        "--controller",
-        "pi",
-        "--env-kwarg",
-        "observation=sensors",
-    )
+    res = cli("evaluate --env WedgeClutch-v1 --controller pi --env-kwarg observation=sensors")
     assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
     probe = (
         "import gymnasium as gym, wedge_env\n"
