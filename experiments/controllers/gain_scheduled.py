@@ -1,4 +1,4 @@
-"""Extra benchmark controllers built on the classical baselines of :mod:`wedge_env.baselines`.
+"""The gain-scheduled PI: the classical PI of :mod:`wedge_env.baselines`, gains on the model.
 
 ``GainScheduledPI``: the fixed-gain PI of :class:`wedge_env.baselines.PIController` (tuned once
 at 10 deg) with its force gains scheduled on the model's geometry and friction:
@@ -53,25 +53,3 @@ class GainScheduledPI(PIController):
             self.kp, self.ki = scheduled_gains(p, *self._base)
             self._for = p
         return super().act(observation, info)
-
-
-class PriorOnly:
-    """The physics prior of a residual PPO policy alone (the learned residual set to zero).
-
-    Shows what the residual adds: ``agents`` applies ``clip(u_prior(obs) + a, -1, 1)``; this
-    controller applies ``u_prior(obs)`` (:meth:`agents.prior.PriorSpec.action`, stateless, from
-    the raw sensor observation and the policy's nominal parameters).
-    """
-
-    def __init__(self, policy: Any) -> None:
-        prior = getattr(policy.spec, "prior", None)
-        if prior is None:
-            raise ValueError(f"policy {policy.spec.env_id} has no physics prior")
-        self.prior = prior
-        self.env_id = policy.spec.env_id
-
-    def reset(self, seed: int | None = None) -> None:
-        """Nothing to reset: the prior is a static map of the observation."""
-
-    def act(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
-        return self.prior.action(observation).astype(np.float32).reshape(1)

@@ -1,0 +1,224 @@
+"""The benchmark's controller registry: every controller by name, with its information contract.
+
+``make_controller(name, env_id)`` builds a controller for an env id; every controller carries
+``observes`` (``"sensors"``: the observation only; ``"state"``: also the true state and mode)
+and ``knows`` (``"nominal"``: a fixed model, the env id's nominal parameters; ``"true"``: the
+episode's parameters), instance attributes set here. ``wedge_env.rollout.run_episode`` is the
+one place that hands a controller what it declared.
+
+The nominal model of a plant: the env's parameters as the env id and kwargs set them, with
+randomised fields at the centre of their ranges (``WedgeClutchRandom-v0``: 8 deg, 0.12), and a
+scenario's ``model`` overrides on top (friction mismatch). A controller whose package (casadi
+for the MPC, ``agents`` for PPO) or shipped policy is missing raises :class:`Unavailable`; the
+runner notes it as skipped, never silently.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from functools import partial
+from typing import Any
+
+import gymnasium as gym
+
+from wedge_env.rollout import Controller
+
+from ..scenarios import Scenario
+from .contract import KNOWS, OBSERVES, Build
+from .learned import from_scratch_policy_for, plain_policy_for, residual_policy_for, rl_factory
+from .model_based import feedforward, gs_pi, mpc_oracle, mpc_sensors, pi
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """A registry entry: ``factory(Build) -> Controller`` (may raise :class:`Unavailable`) and
+    the information contract it runs under."""
+
+    name: str
+    factory: Callable[[Build], Controller]
+    observes: str
+    knows: str
+    description: str
+
+    def __post_init__(self) -> None:
+        if self.observes not in OBSERVES:
+            raise ValueError(f"observes must be one of {OBSERVES}, got {self.observes!r}")
+        if self.knows not in KNOWS:
+            raise ValueError(f"knows must be one of {KNOWS}, got {self.knows!r}")
+
+    @property
+    def variant(self) -> str | None:
+        """The policy variant of an RL controller (``agents.policy.VARIANTS``: what a bare env
+        id of ``evaluate --policy`` means), else None (the controller takes no policy)."""
+        return getattr(self.factory, "variant", None)
+
+    @property
+    def oracle(self) -> bool:
+        """Reads more than the sensors and the nominal model (an upper bound, not a peer)."""
+        return (self.observes, self.knows) != ("sensors", "nominal")
+
+
+def _specs() -> dict[str, ControllerSpec]:
+    s, n = "sensors", "nominal"
+    entries = [
+        ControllerSpec(
+            "feedforward",
+            feedforward,
+            s,
+            n,
+            "open loop: braked fill to contact, then the static-balance current of F_ref",
+        ),
+        ControllerSpec(
+            "pi",
+            pi,
+            s,
+            n,
+            "force PI + static feedforward + motor-speed damping, anti-windup; fixed gains "
+            "tuned once at 10 deg",
+        ),
+        ControllerSpec(
+            "gs-pi",
+            gs_pi,
+            s,
+            n,
+            "the PI with kp, ki scheduled on the model's tan(alpha) and tan(alpha) - mu_c",
+        ),
+        ControllerSpec(
+            "mpc",
+            mpc_sensors,
+            s,
+            n,
+            "mode-aware linear MPC on the sensors with the nominal model: adaptive (online "
+            "estimates of angle and friction, mpc.adaptive) where installed, else a Kalman filter",
+        ),
+        ControllerSpec(
+            "ppo",
+            rl_factory("plain", partial(from_scratch_policy_for, variant="plain")),
+            s,
+            n,
+            "PPO from scratch (no prior, no feedforward, no plant-derived gain), trained on the "
+            "-v1 design (10 ms decisions on tracking-error features of the sensors): the policy of "
+            "the scenario's id where the geometry matches, else the WedgeClutchRandom-v1 one",
+        ),
+        ControllerSpec(
+            "sac",
+            rl_factory("sac", partial(from_scratch_policy_for, variant="sac")),
+            s,
+            n,
+            "SAC from scratch on the -v1 design (as ppo; where a policy is shipped)",
+        ),
+        ControllerSpec(
+            "tqc",
+            rl_factory("tqc", partial(from_scratch_policy_for, variant="tqc")),
+            s,
+            n,
+            "TQC from scratch on the -v1 design (as ppo; where a policy is shipped)",
+        ),
+        ControllerSpec(
+            "recurrentppo",
+            rl_factory("recurrentppo", partial(from_scratch_policy_for, variant="recurrentppo")),
+            s,
+            n,
+            "RecurrentPPO (LSTM) from scratch on the -v1 design (as ppo; where shipped)",
+        ),
+        ControllerSpec(
+            "ppo-1ms",
+            rl_factory("ppo-1ms", plain_policy_for),
+            s,
+            n,
+            "PPO from scratch on the raw 1 ms observation and reward of the v0 env (the earlier "
+            "design, agents/policies/ppo-1ms): the policy of the scenario's id where one is "
+            "shipped, else the 10 deg one",
+        ),
+        ControllerSpec(
+            "ppo-residual",
+            rl_factory("residual", residual_policy_for),
+            s,
+            n,
+            "residual PPO on a physics prior: the shipped policy of the scenario's id where the "
+            "geometry matches (10 and 6.5 deg), else the randomised-scenario one",
+        ),
+        ControllerSpec(
+            "prior",
+            rl_factory("residual", residual_policy_for, prior_only=True),
+            s,
+            n,
+            "the physics prior of the ppo-residual policy alone (its learned residual set to 0)",
+        ),
+        ControllerSpec(
+            "mpc-oracle",
+            mpc_oracle,
+            "state",
+            "true",
+            "the same MPC on the true state and the episode's true parameters (upper bound)",
+        ),
+        ControllerSpec(
+            "pi-oracle",
+            pi,
+            "state",
+            "true",
+            "the PI on the true state and the episode's true parameters (upper bound)",
+        ),
+    ]
+    return {c.name: c for c in entries}
+
+
+#: every controller, in report order
+CONTROLLERS: dict[str, ControllerSpec] = _specs()
+#: the default selection: every controller
+DEFAULT_CONTROLLERS = tuple(CONTROLLERS)
+
+
+def spec_of(name: str) -> ControllerSpec:
+    """The registry entry ``name`` (ValueError naming the known ones)."""
+    try:
+        return CONTROLLERS[name]
+    except KeyError:
+        raise ValueError(f"unknown controller {name!r}; choose from {list(CONTROLLERS)}") from None
+
+
+def build_controller(name: str, env: gym.Env, scenario: Scenario) -> Controller:
+    """Controller ``name`` for ``scenario``, built against ``env`` (an env of the scenario),
+    with ``observes`` and ``knows``: set on the instance unless the controller declares them
+    itself (then they must agree with the registry)."""
+    spec = spec_of(name)
+    nominal = scenario.nominal_params() if spec.knows == "nominal" else None
+    ctrl = spec.factory(Build(env, scenario, nominal))
+    for attr, want in (("observes", spec.observes), ("knows", spec.knows)):
+        have = getattr(ctrl, attr, None)
+        if have is None:
+            setattr(ctrl, attr, want)  # an instance attribute: no class-level state
+        elif have != want:
+            raise ValueError(
+                f"{name}: the controller declares {attr}={have!r}, the registry {want!r}"
+            )
+    return ctrl
+
+
+def make_controller(
+    name: str,
+    env_id: str,
+    *,
+    env_kwargs: Mapping[str, Any] | None = None,
+    model: Mapping[str, float] | None = None,
+    policy: str | None = None,
+) -> Controller:
+    """The benchmark controller ``name`` for ``env_id`` (with ``env_kwargs``), carrying its
+    information contract (``observes``, ``knows``).
+
+    ``model``: fields of the nominal model that differ from the plant's (friction mismatch);
+    ``policy``: the policy of an RL controller (:func:`policy_name`: a shipped
+    ``"<variant>/<env-id>"``, a bare env id of the controller's variant, or a policy folder).
+    Raises :class:`Unavailable` when the controller cannot run here, ``ValueError``
+    for an unknown name.
+    """
+    spec_of(name)
+    sc = Scenario(name, env_id, dict(env_kwargs or {}), None if model is None else dict(model))
+    if policy is not None:
+        sc = Scenario(sc.name, env_id, sc.env_kwargs, sc.model, policy)
+    env = sc.make_env()
+    try:
+        return build_controller(name, env, sc)
+    finally:
+        env.close()
