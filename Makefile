@@ -26,7 +26,7 @@ test-slow: $(STAMP)
 
 # the stored Radau runs of tests/test_scipy_reference.py (about a minute of CPU)
 reference-data: $(STAMP)
-	$(BIN)/python -m experiments.radau_reference --out tests/data/radau_reference.npz
+	$(BIN)/python -m experiments.paper.radau_reference --out tests/data/radau_reference.npz
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

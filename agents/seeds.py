@@ -151,7 +151,7 @@ class SeedProtocol:
         if not self._open:
             raise TestBlockError(
                 "the test seed block is read by the final report only "
-                "(python -m experiments.rl_results report); open it with SEEDS.open_test()"
+                "(python -m experiments.rl.rl_results report); open it with SEEDS.open_test()"
             )
         self.test_reads.append((self._open[-1], n))
         return self._take("test", self.blocks["test"].start, n, "test episodes")

@@ -2,8 +2,8 @@
 
 Subcommands: ``simulate`` (an open-loop run of the exact model), ``stability`` (eigenvalues,
 critical angle, verdict), ``evaluate`` (a controller on an env id over seeds), ``benchmark``
-(:mod:`experiments.benchmark`), ``train`` (:mod:`agents.train`), ``reproduce``
-(:mod:`experiments.reproduce_paper`). ``wedge-env <command> --help`` for each. Bad arguments
+(:mod:`experiments.benchmark.main`), ``train`` (:mod:`agents.train`), ``reproduce``
+(:mod:`experiments.paper.reproduce_paper`). ``wedge-env <command> --help`` for each. Bad arguments
 and invalid parameters exit with code 2 and a message naming the culprit. Heavy modules
 (casadi, torch) are imported only inside the subcommands that need them.
 """
@@ -22,10 +22,13 @@ PROG = "wedge-env"
 
 #: subcommands handed to another module's ``main(argv)``: name -> (module, summary)
 DELEGATED: dict[str, tuple[str, str]] = {
-    "benchmark": ("experiments.benchmark", "benchmark the controllers (tables, plots)"),
-    "sweep": ("experiments.sweep", "PPO over seeds x a hyperparameter grid (serial/process/ray)"),
+    "benchmark": ("experiments.benchmark.main", "benchmark the controllers (tables, plots)"),
+    "sweep": (
+        "experiments.rl.sweep",
+        "PPO over seeds x a hyperparameter grid (serial/process/ray)",
+    ),
     "train": ("agents.train", "train an agent (PPO, SAC, TQC, RecurrentPPO) on an env id"),
-    "reproduce": ("experiments.reproduce_paper", "reproduce the paper's figures and table"),
+    "reproduce": ("experiments.paper.reproduce_paper", "reproduce the paper's figures and table"),
 }
 
 
@@ -271,7 +274,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
     import wedge_env  # noqa: F401
 
-    from . import benchmark as bm
+    from .benchmark import main as bm
     from .controllers import build_controller, policy_name
 
     entry = gym.registry[args.env].entry_point if args.env in gym.registry else None
@@ -285,7 +288,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         )
     if args.seeds < 1:
         raise ValueError(f"--seeds must be >= 1, got {args.seeds}")
-    from .presets import check_episodes
+    from .benchmark.presets import check_episodes
 
     check_episodes(args.seeds, "--seeds")  # before the list of seeds
     if args.seed0 < 0:

@@ -9,12 +9,12 @@ exits 1 naming the stale pages and blocks. Blocks and their sources:
   ``benchmark_meta.json``: a ``wedge-env benchmark --quick --out docs/results/benchmark`` run);
 * ``speed``: ``docs/results/speed.csv`` (one row per measurement of the ``bench_*`` scripts);
 * ``rl``: ``docs/results/rl/<env-id>/<algo>.json`` (every from-scratch training run: held-out
-  numbers, steps, wall time, written by :mod:`experiments.rl_results`); ``rl-shipped``: the
+  numbers, steps, wall time, written by :mod:`experiments.rl.rl_results`); ``rl-shipped``: the
   rows of the runs shipped as policies;
 * ``rl-speed``: ``docs/results/rl/throughput.csv`` (training throughput per algorithm on the
-  native vector env, written by :mod:`experiments.bench_agents`);
+  native vector env, written by :mod:`experiments.speed.bench_agents`);
 * ``executors``: ``docs/results/executors.csv`` (wall time of one benchmark configuration per
-  executor, written by :mod:`experiments.executor_speed`).
+  executor, written by :mod:`experiments.speed.executor_speed`).
 
 So the prose cites these tables and never repeats their numbers.
 """
@@ -32,7 +32,7 @@ import numpy as np
 
 from wedge_env.files import read_json
 
-from .report import benchmark_tables, summary_table  # noqa: F401  (summary_table: docs)
+from .benchmark.report import benchmark_tables, summary_table  # noqa: F401  (summary_table: docs)
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
@@ -128,10 +128,10 @@ def executors_block() -> str:
 
 def rl_block(folder: Path = RESULTS / "rl", shipped_only: bool = False) -> str:
     """One row per from-scratch training run, read from ``docs/results/rl/<env>/<algo>.json``
-    (:mod:`experiments.rl_results`); a run trained with other env kwargs than the common
+    (:mod:`experiments.rl.rl_results`); a run trained with other env kwargs than the common
     curriculum, or a frame stack, names them after its algorithm. ``shipped_only``: only the
     runs shipped as policies."""
-    from .rl_results import settings_of, summaries
+    from .rl.rl_results import settings_of, summaries
 
     lines = [
         "| env id | algorithm | seed | rmse_pct mean / max (20 held-out seeds) | terminations "

@@ -1,4 +1,4 @@
-"""experiments.bench_mpc: its summary rows, the adaptive targets' verdict and the speed-table
+"""experiments.speed.bench_mpc: its summary rows, the adaptive targets' verdict and the speed-table
 rows it writes (the README's speed table is made from them)."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import csv
 import numpy as np
 import pytest
 
-from experiments import bench_mpc
+from experiments.speed import bench_mpc
 
 
 def _episode(solve_us: float, n: int = 100) -> dict:
@@ -35,7 +35,7 @@ def test_speed_rows_replace_their_own_rows_only(tmp_path):
         bench_mpc.summarise("adaptive-ipopt", [_episode(6400.0)]),
     ]
     assert rows[0]["med"] == pytest.approx(150.0) and rows[0]["p99"] == pytest.approx(1500.0)
-    new = bench_mpc.speed_rows(rows, (0.5, 0.7), "python -m experiments.bench_mpc --seeds 1")
+    new = bench_mpc.speed_rows(rows, (0.5, 0.7), "python -m experiments.speed.bench_mpc --seeds 1")
     assert [r["what"] for r in new] == [
         bench_mpc.SPEED_ROWS["daqp"],
         bench_mpc.SPEED_ROWS["adaptive"],

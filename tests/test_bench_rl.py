@@ -1,4 +1,4 @@
-"""experiments.bench_rl: the PPO rows before (the yml entry) and after (batched settings)."""
+"""experiments.speed.bench_rl: the PPO rows before (the yml entry) and after (batched settings)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from experiments import bench_rl  # noqa: E402
+from experiments.speed import bench_rl  # noqa: E402
 
 
 @pytest.mark.parametrize(("row", "n_envs", "batch"), [("ppo", 32, 512), ("ppo-batched", 512, 2048)])

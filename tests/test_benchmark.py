@@ -11,7 +11,7 @@ import _shipped as shipped  # tests/_shipped.py
 import numpy as np
 import pytest
 
-from experiments import benchmark as bm
+from experiments.benchmark import main as bm
 
 #: the tiny run takes about 30 s of CPU; on a loaded shared machine its wall time is longer
 pytestmark = pytest.mark.timeout(1800)

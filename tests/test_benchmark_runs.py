@@ -13,10 +13,10 @@ from dataclasses import replace
 import _shipped as shipped  # tests/_shipped.py
 import pytest
 
-from experiments import benchmark as bm
 from experiments import controllers as reg
-from experiments.executors import execute
-from experiments.runner import Task, run_task
+from experiments.benchmark import main as bm
+from experiments.benchmark.executors import execute
+from experiments.benchmark.runner import Task, run_task
 
 #: columns that measure time and so differ between runs
 TIMING = ("compute_us_median", "compute_us_p99", "solver_cpu_us_median", "solver_cpu_us_p99")
@@ -153,7 +153,7 @@ def test_a_task_rerun_anywhere_reproduces_its_rows(serial_run):
 
 def test_interrupted_run_keeps_finished_episodes_and_resumes(serial_run, tmp_path, monkeypatch):
     out, _ = serial_run
-    import experiments.executors as ex
+    import experiments.benchmark.executors as ex
 
     calls = {"n": 0}
     real = ex.run_task

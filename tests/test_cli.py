@@ -120,7 +120,10 @@ def test_help_of_each_subcommand(cmd):
 
 
 def test_help_of_delegated_train_and_reproduce():
-    for cmd, module in (("train", "agents.train"), ("reproduce", "experiments.reproduce_paper")):
+    for cmd, module in (
+        ("train", "agents.train"),
+        ("reproduce", "experiments.paper.reproduce_paper"),
+    ):
         res = run_cli(cmd, "--help")
         if importlib.util.find_spec(module) is None:
             assert res.returncode == 1 and "not available" in res.stderr
@@ -406,7 +409,8 @@ def test_console_script_is_lazy_and_exits_2():
 
 
 @pytest.mark.skipif(
-    importlib.util.find_spec("experiments.reproduce_paper") is None, reason="no reproduce_paper"
+    importlib.util.find_spec("experiments.paper.reproduce_paper") is None,
+    reason="no reproduce_paper",
 )
 def test_reproduce_subcommand_writes_the_comparison(tmp_path):
     assert main(["reproduce", "--quick", "--out", str(tmp_path)]) == 0
@@ -636,7 +640,7 @@ def test_sweep_without_the_rl_extra_fails_like_train(tmp_path):
 
 @pytest.mark.parametrize("env_id", sorted(__import__("wedge_env").SCENARIOS_V1))
 def test_sweep_accepts_every_registered_id(env_id, tmp_path):
-    from experiments import sweep
+    from experiments.rl import sweep
 
     args = sweep.build_parser().parse_args(["--env", env_id, "--out", str(tmp_path / "s")])
     sweep._check(args)  # raised "choose from [...-v0]" for the -v1 ids

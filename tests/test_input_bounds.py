@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import wedge_env  # noqa: F401  (registers the ids)
-from experiments import presets
+from experiments.benchmark import presets
 from wedge_env import limits
 from wedge_env.params import CURRENT_LIMIT, WedgeClutchParams
 from wedge_env.simulate import MAX_STEPS, simulate
@@ -214,7 +214,7 @@ def test_work_and_memory_are_bounded_before_allocating(call, fragments):
 def test_the_largest_uses_in_the_project_stay_valid():
     """The limits leave the benchmark presets, ``bench_env``'s 4096 envs, ``train``'s n_envs
     <= 4096 and the documented 1 h episode at 1 ms valid."""
-    from experiments.bench_env import SIZES
+    from experiments.speed.bench_env import SIZES
 
     for cfg in presets.PRESETS.values():
         assert presets.episode_count(cfg) <= presets.MAX_EPISODES

@@ -302,7 +302,7 @@ def _git(cwd: Path, *args: str) -> None:
 def test_the_commit_is_recorded_only_from_a_wedge_env_checkout(tmp_path):
     from importlib import metadata
 
-    from experiments import provenance
+    from experiments.benchmark import provenance
 
     version = metadata.version("wedge-env")
     # a user's own repository with the package installed into a .venv inside it
@@ -331,7 +331,7 @@ def test_the_commit_is_recorded_only_from_a_wedge_env_checkout(tmp_path):
 
 @pytest.mark.skipif(shutil.which("git") is None, reason="no git")
 def test_this_checkout_records_its_commit():
-    from experiments import provenance
+    from experiments.benchmark import provenance
 
     head = subprocess.run(
         ["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, timeout=60

@@ -1,5 +1,5 @@
-"""experiments/reproduce_paper.py (quick mode): every figure, numbers that meet docs/model.md's
-acceptance values, and a table rendered from those numbers (nothing hard-coded)."""
+"""experiments/paper/reproduce_paper.py (quick mode): every figure, numbers that meet
+docs/model.md's acceptance values, and a table rendered from those numbers (nothing hard-coded)."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import json
 
 import pytest
 
-from experiments import reproduce_paper
-from experiments.reproduce_paper import _fmt, table
+from experiments.paper import reproduce_paper
+from experiments.paper.reproduce_paper import _fmt, table
 
 FIGURES = [
     "fig2_self_reinforcement.png",

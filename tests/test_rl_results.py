@@ -1,4 +1,4 @@
-"""experiments.rl_results: a run's held-out summary, the shipping rule, the curves and the README
+"""experiments.rl.rl_results: a run's held-out summary, the shipping rule, the curves and the README
 block that reads them."""
 
 from __future__ import annotations
@@ -9,7 +9,8 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from experiments import readme_tables, rl_results  # noqa: E402
+from experiments import readme_tables
+from experiments.rl import rl_results  # noqa: E402
 
 
 @pytest.fixture(scope="module")

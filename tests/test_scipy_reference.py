@@ -1,9 +1,10 @@
 """The exact integrator against an independent tight-tolerance Radau solution with located
-events (experiments/radau_reference.py: written from docs/model.md, not from wedge_env.modes).
+events (experiments/paper/radau_reference.py: written from docs/model.md, not from
+wedge_env.modes).
 
 The Radau runs (rtol 1e-10, about a minute of CPU) are stored in tests/data/radau_reference.npz
-by ``python -m experiments.radau_reference``; the fast tests compare ``simulate`` with them, and
-the slow test recomputes them and checks that the stored arrays are still what the reference
+by ``python -m experiments.paper.radau_reference``; the fast tests compare ``simulate`` with them,
+and the slow test recomputes them and checks that the stored arrays are still what the reference
 solver gives.
 """
 
@@ -14,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from experiments.radau_reference import (
+from experiments.paper.radau_reference import (
     REFERENCE_CASES,
     case_params,
     load_reference_data,
@@ -133,7 +134,7 @@ def test_the_reference_contact_start_uses_its_own_contact_angle():
 @pytest.mark.slow
 @pytest.mark.parametrize("name", list(REFERENCE_CASES))
 def test_stored_reference_is_what_the_radau_solver_gives(name):
-    """Regenerate with ``python -m experiments.radau_reference`` if the cases change."""
+    """Regenerate with ``python -m experiments.paper.radau_reference`` if the cases change."""
     fresh, ref = reference_arrays(name), STORED[name]
     for key in ("t", "params", "mode", "event_kind"):
         np.testing.assert_array_equal(fresh[key], ref[key], err_msg=key)

@@ -8,7 +8,7 @@ import importlib.util
 
 import pytest
 
-from experiments import sweep
+from experiments.rl import sweep
 
 
 def test_grid_is_every_combination_and_bad_axes_name_the_flag():

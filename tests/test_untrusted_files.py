@@ -197,16 +197,16 @@ def _read_vecnormalize(tmp: Path):
 
 
 def _read_benchmark_meta(tmp: Path):
-    from experiments.run_folder import RunFolder
+    from experiments.benchmark.run_folder import RunFolder
 
     _write(tmp / "benchmark_meta.json", {"scenarios": {"a": {"env_id": BAD_ID}}})
     return RunFolder(tmp).read_meta()
 
 
 def _read_benchmark_episode(tmp: Path):
-    from experiments.run_folder import RunFolder, _file_stem
-    from experiments.runner import make_tasks
-    from experiments.scenarios import SCENARIOS
+    from experiments.benchmark.run_folder import RunFolder, _file_stem
+    from experiments.benchmark.runner import make_tasks
+    from experiments.benchmark.scenarios import SCENARIOS
 
     task = make_tasks("main", [SCENARIOS["alpha=10"]], ("pi",), [0])[0]
     doc = {"key": task.key, "note": None, "rows": [{"env_id": BAD_ID}], "terminations": [None]}
@@ -215,7 +215,7 @@ def _read_benchmark_episode(tmp: Path):
 
 
 def _read_sweep_record(tmp: Path):
-    from experiments.sweep import Trial, load_trial
+    from experiments.rl.sweep import Trial, load_trial
 
     trial = Trial("WedgeClutch-v0", None, 0, (), 64, 1, 4_000_000, str(tmp))
     record = {"trial": {**json.loads(json.dumps(trial.__dict__)), "env_id": BAD_ID}}
@@ -482,7 +482,7 @@ def test_the_controller_seed_is_derived_and_does_not_replay_the_draw():
 @pytest.mark.parametrize("name", ["feedforward", "pi", "gs-pi", "prior", "ppo"])
 def test_results_do_not_depend_on_the_controller_seed(name, monkeypatch):
     """Controllers ignore their seed: the episode is the same with the old (equal) seed."""
-    from experiments import benchmark as bm
+    from experiments.benchmark import main as bm
     from experiments.controllers import build_controller
 
     sc = bm.SCENARIOS["alpha=10"]

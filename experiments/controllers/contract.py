@@ -15,7 +15,7 @@ import gymnasium as gym
 
 from wedge_env.params import WedgeClutchParams
 
-from ..scenarios import Scenario
+from ..benchmark.scenarios import Scenario
 
 #: prefix of the notes of controllers that raised during an episode
 ERROR = "error"

@@ -12,7 +12,7 @@ import gymnasium as gym
 
 from wedge_env.rollout import Controller
 
-from ..scenarios import RANDOM_POLICY, Scenario
+from ..benchmark.scenarios import RANDOM_POLICY, Scenario
 from .contract import Build, Unavailable
 from .prior_only import PriorOnly
 

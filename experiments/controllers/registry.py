@@ -24,7 +24,7 @@ import gymnasium as gym
 
 from wedge_env.rollout import Controller
 
-from ..scenarios import Scenario
+from ..benchmark.scenarios import Scenario
 from .contract import KNOWS, OBSERVES, Build
 from .learned import from_scratch_policy_for, plain_policy_for, residual_policy_for, rl_factory
 from .model_based import feedforward, gs_pi, mpc_oracle, mpc_sensors, pi

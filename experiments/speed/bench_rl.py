@@ -1,6 +1,6 @@
 """Training throughput of every algorithm on the native vector env, side by side in one run.
 
-``python -m experiments.bench_rl [--env WedgeClutch-v1] [--algos ppo ppo-batched ...]
+``python -m experiments.speed.bench_rl [--env WedgeClutch-v1] [--algos ppo ppo-batched ...]
 [--seconds 60] [--out docs/results/rl/throughput.csv]``
 
 Each algorithm trains with its shipped yml entry through the same pipeline as ``wedge-env
@@ -29,7 +29,7 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 ALGOS = ("ppo", "sac", "tqc", "recurrentppo")
 #: PPO throughput settings (``--hyperparams`` on top of the yml entry; profile: with the yml's
 #: 32 envs the env's per-plant-step Python work and the 512-sample gradient steps dominate)
@@ -87,7 +87,7 @@ def _rollout(overrides: dict[str, int]) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m experiments.bench_rl", description=__doc__)
+    ap = argparse.ArgumentParser(prog="python -m experiments.speed.bench_rl", description=__doc__)
     ap.add_argument("--env", default="WedgeClutch-v1")
     ap.add_argument("--algos", nargs="+", default=list(ROWS), choices=tuple(ROWS))
     ap.add_argument("--seconds", type=float, default=60.0)

@@ -5,7 +5,7 @@ Seeds follow :mod:`agents.seeds`: a run's ``best_rmse`` checkpoint is chosen on 
 seeds (validation), its learning curve is scored on the curve block, the shipping rule reads the
 shared validation block (``select``) only, and the test block is read by ``report`` only.
 
-``python -m experiments.rl_results collect RUN_DIR [RUN_DIR ...] [--ship]`` scores each complete
+``python -m experiments.rl.rl_results collect RUN_DIR [RUN_DIR ...] [--ship]`` scores each complete
 :mod:`agents.train` run's ``best_rmse`` checkpoint on the first ``--episodes`` (100) seeds of the
 ``select`` block, and writes ``docs/results/rl/<env-id>/<algo>-s<seed>-<k>k.json`` (command,
 seed, steps, wall time, throughput, the chosen checkpoint's tracking numbers ``validation``, the
@@ -16,14 +16,14 @@ run is exported to ``agents/policies/<variant>/<env-id>`` (variant ``plain`` for
 algorithm's name) if it meets its target on ``select`` and beats the policy shipped there on the
 same ``select`` seeds (:func:`ship_decision`): never by a test or curve number.
 
-``python -m experiments.rl_results report RUN_DIR [RUN_DIR ...] [--episodes 100]`` is the final
+``python -m experiments.rl.rl_results report RUN_DIR [RUN_DIR ...] [--episodes 100]`` is the final
 report: it scores each run's ``best_rmse`` checkpoint on the test block and adds ``test`` to its
 result file (the only command that opens the test block); ``report --shipped`` prints the shipped
 from-scratch -v1 policies' numbers there. Result files written before issue 22
 hold ``heldout`` numbers on 3,000,000+, which is now the curve block: they keep them, labelled
 ``curve block (old held-out)`` (it was seen by the shipping rule then).
 
-``python -m experiments.rl_results plot`` draws ``docs/results/rl/<env-id>.png`` per env: the
+``python -m experiments.rl.rl_results plot`` draws ``docs/results/rl/<env-id>.png`` per env: the
 curve-block mean of every algorithm against plant steps and against wall time.
 """
 
@@ -41,7 +41,7 @@ from typing import Any
 
 from wedge_env.files import read_json
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 RL_RESULTS = ROOT / "docs" / "results" / "rl"
 #: issue 10's targets, rmse_pct (mean, max); 0 terminations always
 TARGETS = {"WedgeClutchRandom": (5.0, 10.0)}
@@ -393,7 +393,7 @@ def report_shipped(n_test: int = N_TEST) -> list[dict[str, Any]]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m experiments.rl_results", description=__doc__)
+    ap = argparse.ArgumentParser(prog="python -m experiments.rl.rl_results", description=__doc__)
     sub = ap.add_subparsers(dest="cmd", required=True)
     c = sub.add_parser("collect", help="score runs on the select (validation) block")
     c.add_argument("runs", nargs="+")

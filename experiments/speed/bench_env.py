@@ -1,6 +1,6 @@
 """Env speed benchmark: single-env step rate vs Pendulum-v1, vector env vs CartPoleVectorEnv.
 
-Run: ``python -m experiments.bench_env [--seconds S] [--sizes 1 64 1024 4096] [--out DIR]``.
+Run: ``python -m experiments.speed.bench_env [--seconds S] [--sizes 1 64 1024 4096] [--out DIR]``.
 Prints a markdown table and writes ``results/bench_env.md``. All numbers come from one run in
 one process (ratios are taken within it); both sides step uniformly random actions and are
 built the same way (``gymnasium.make`` with its default wrappers for the single envs,

@@ -1,9 +1,10 @@
 """Where the benchmark's tasks run: here (``serial``), over the local cores (``process``,
 :mod:`concurrent.futures`) or on a Ray cluster (``ray``, the optional extra ``wedge-env[ray]``).
 
-Every executor runs the same :class:`~experiments.runner.Task` objects with the same function
-(:func:`experiments.runner.run_task`) and hands each result to ``on_result`` as it arrives; the
-caller orders them, so the output does not depend on the executor or on arrival order.
+Every executor runs the same :class:`~experiments.benchmark.runner.Task` objects with the same
+function (:func:`experiments.benchmark.runner.run_task`) and hands each result to ``on_result``
+as it arrives; the caller orders them, so the output does not depend on the executor or on
+arrival order.
 """
 
 from __future__ import annotations
@@ -79,7 +80,7 @@ def execute(
     ray_address: str | None = None,
     fn: Callable[[Any], Any] | None = None,
 ) -> None:
-    """Run ``fn(task)`` (default :func:`~experiments.runner.run_task`) for every task with
+    """Run ``fn(task)`` (default :func:`~experiments.benchmark.runner.run_task`) for every task with
     ``executor`` and call ``on_result`` with each result as it arrives. ``fn`` must be a
     module-level function (it is sent to the workers by reference).
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from .controllers import CONTROLLERS, DEFAULT_CONTROLLERS
+from ..controllers import CONTROLLERS, DEFAULT_CONTROLLERS
 from .scenarios import SCENARIOS, SENSORS
 
 #: most episodes of one run (the tables plus the map; also ``wedge-env evaluate --seeds``): a
@@ -34,7 +34,7 @@ def check_episodes(n: int, what: str) -> None:
 @dataclass(frozen=True)
 class BenchmarkConfig:
     """What to run. Seeds are ``seed0, seed0 + 1, ...``; the map uses the first ``map_seeds``.
-    ``sensors``: env kwargs of every episode (:data:`experiments.scenarios.SENSORS`);
+    ``sensors``: env kwargs of every episode (:data:`experiments.benchmark.scenarios.SENSORS`);
     ``map_controllers`` ``None``: every sensors + nominal controller of ``controllers``."""
 
     name: str = "quick"

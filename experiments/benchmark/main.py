@@ -1,11 +1,11 @@
 """Benchmark: every controller of the registry on identical seeded episodes of every scenario.
 
-The pieces: :mod:`experiments.scenarios` (plants, nominal models, sensor settings),
+The pieces: :mod:`.scenarios` (plants, nominal models, sensor settings),
 :mod:`experiments.controllers` (the registry and each controller's information contract),
-:mod:`experiments.presets` (what to run), :mod:`experiments.runner` (tasks of seeded episodes),
-:mod:`experiments.executors` (serial / process / ray), :mod:`experiments.run_folder` (atomic
-outputs, resume), :mod:`experiments.report` (aggregates, tables, CSV), :mod:`experiments.plots`
-and :mod:`experiments.provenance`; this module runs them and is the command line.
+:mod:`.presets` (what to run), :mod:`.runner` (tasks of seeded episodes), :mod:`.executors`
+(serial / process / ray), :mod:`.run_folder` (atomic outputs, resume), :mod:`.report`
+(aggregates, tables, CSV), :mod:`.plots` and :mod:`.provenance`, all in
+:mod:`experiments.benchmark`; this module runs them and is the command line.
 
 ``env.reset(seed)`` draws the reference, and in the randomised scenario the plant, identically
 for all controllers. Metrics are those of docs/task.md (:mod:`wedge_env.metrics`). Outputs in
@@ -51,7 +51,7 @@ from typing import Any
 from wedge_env.atomic import FolderError, claim_folder
 from wedge_env.atomic import write_text as write_text_atomic
 
-from .controllers import (  # noqa: F401  (re-exported: the benchmark's public names)
+from ..controllers import (  # noqa: F401  (re-exported: the benchmark's public names)
     CONTROLLERS,
     DEFAULT_CONTROLLERS,
     ERROR,
@@ -108,10 +108,10 @@ def run_benchmark(
     overwrite: bool = False,
     resume: bool = False,
 ) -> BenchmarkOutput:
-    """Run the sweep and the success map with ``executor`` (:mod:`experiments.executors`) and
-    write every output into ``out_dir`` (:mod:`experiments.run_folder`: metadata first, results
-    as they arrive, ``complete`` at the end). A non-empty ``out_dir`` needs ``overwrite`` or
-    ``resume`` (which skips the tasks finished there). The run claims ``out_dir`` for its
+    """Run the sweep and the success map with ``executor`` (:mod:`.executors`) and write every
+    output into ``out_dir`` (:mod:`.run_folder`: metadata first, results as they arrive,
+    ``complete`` at the end). A non-empty ``out_dir`` needs ``overwrite`` or ``resume`` (which
+    skips the tasks finished there). The run claims ``out_dir`` for its
     duration (:func:`wedge_env.atomic.claim_folder`: :class:`~wedge_env.atomic.FolderBusy` if
     another run holds it)."""
     if resume and not (Path(out_dir) / "benchmark_meta.json").is_file():
@@ -300,8 +300,8 @@ def build_parser(prog: str = "wedge-env benchmark") -> argparse.ArgumentParser:
     ap.add_argument(
         "--exact-sensors",
         action="store_true",
-        help="no sensor noise or encoder (experiments.scenarios.SENSORS off): the noise-free "
-        "observation",
+        help="no sensor noise or encoder (experiments.benchmark.scenarios.SENSORS off): the "
+        "noise-free observation",
     )
     ap.add_argument("--seeds", type=int, help="number of seeds per scenario")
     ap.add_argument("--seed0", type=int, help="first seed (>= 0)")

@@ -1,6 +1,6 @@
 """Import-time benchmark: ``import wedge_env`` against ``import gymnasium`` (and its parts).
 
-Run: ``python -m experiments.bench_import [--runs 7] [--out DIR]``.
+Run: ``python -m experiments.speed.bench_import [--runs 7] [--out DIR]``.
 Each import is timed in a fresh interpreter (``python -c``, the interpreter's own start-up not
 counted), ``--runs`` times, interleaved so that a change in the machine's load hits every row
 alike; the table gives the median and the minimum of the wall time and the median CPU time
@@ -35,7 +35,7 @@ _TIMER = (
 
 def _env() -> dict[str, str]:
     """The current environment with this checkout first on the path."""
-    root = str(Path(__file__).resolve().parents[1])
+    root = str(Path(__file__).resolve().parents[2])
     path = os.environ.get("PYTHONPATH", "")
     return dict(os.environ, PYTHONPATH=root + (os.pathsep + path if path else ""))
 

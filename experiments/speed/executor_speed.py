@@ -1,6 +1,6 @@
 """Wall time of one benchmark configuration with each executor, and whether the CSVs agree.
 
-``python -m experiments.executor_speed [--preset tiny] [--executors serial,process,ray]
+``python -m experiments.speed.executor_speed [--preset tiny] [--executors serial,process,ray]
 [--workers 2] [--out docs/results/executors.csv]`` runs the preset (no plots) once per
 executor into a temporary folder, checks that every executor wrote the serial run's
 ``benchmark.csv`` apart from the timing columns, and writes one row per executor: wall time,
@@ -21,8 +21,8 @@ from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
-from .benchmark import PRESETS, run_benchmark
-from .report import write_csv
+from ..benchmark.main import PRESETS, run_benchmark
+from ..benchmark.report import write_csv
 
 TIMING = ("compute_us_median", "compute_us_p99", "solver_cpu_us_median", "solver_cpu_us_p99")
 TIMING += ("wall_s",)
@@ -34,7 +34,7 @@ def csv_without_timing(path: Path) -> list[dict[str, str]]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m experiments.executor_speed")
+    ap = argparse.ArgumentParser(prog="python -m experiments.speed.executor_speed")
     ap.add_argument("--preset", default="tiny", choices=sorted(PRESETS))
     ap.add_argument("--executors", default="serial,process,ray")
     ap.add_argument("--workers", type=int, default=2)

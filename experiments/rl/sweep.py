@@ -34,8 +34,14 @@ from wedge_env.atomic import write_text as write_text_atomic
 from wedge_env.files import read_json
 from wedge_env.registration import checked_env_id
 
-from .executors import EXECUTORS, ExecutorUnavailable, check_ray_address, execute, import_ray
-from .report import write_csv
+from ..benchmark.executors import (
+    EXECUTORS,
+    ExecutorUnavailable,
+    check_ray_address,
+    execute,
+    import_ray,
+)
+from ..benchmark.report import write_csv
 
 #: first evaluation seed: the shared validation block (agents.seeds ``select``): a sweep
 #: compares hyperparameters, a choice, so it never reads the test block

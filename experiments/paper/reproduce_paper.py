@@ -1,7 +1,7 @@
 """Reproduce the paper's figures with the corrected model of docs/model.md and set our numbers
 beside the published ones.
 
-Run: ``python -m experiments.reproduce_paper --out results/paper [--quick]``.
+Run: ``python -m experiments.paper.reproduce_paper --out results/paper [--quick]``.
 
 Writes PNGs (Fig. 2, 4, 6, 9, 10, 11, 12 of the paper) and ``paper_comparison.md`` (a table of
 the paper's numbers, ours, and why they differ) plus ``numbers.json`` into ``--out``.

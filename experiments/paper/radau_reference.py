@@ -444,7 +444,7 @@ def load_reference_data(path: str) -> dict[str, dict[str, np.ndarray]]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m experiments.radau_reference [--out tests/data/radau_reference.npz]``."""
+    """``python -m experiments.paper.radau_reference [--out tests/data/radau_reference.npz]``."""
     import argparse
 
     ap = argparse.ArgumentParser(description="Write the stored Radau reference runs")

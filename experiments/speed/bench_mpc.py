@@ -1,6 +1,6 @@
 """Speed of the MPC: per-step solve time of the QP path vs IPOPT on the same episodes.
 
-``python experiments/bench_mpc.py [--seeds 2] [--solvers daqp qrqp osqp ipopt ipopt-nlp]
+``python experiments/speed/bench_mpc.py [--seeds 2] [--solvers daqp qrqp osqp ipopt ipopt-nlp]
 [--out results/bench_mpc.md]``
 
 Every solver runs the same episodes (WedgeClutch-v0 at 10 deg and WedgeClutchUnstable-v0 at
@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 CASES = (("WedgeClutch-v0", 10.0), ("WedgeClutchUnstable-v0", 6.5))
@@ -289,7 +289,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"wrote {out}", file=sys.stderr)
     if args.speed_csv:
         argv_text = " ".join(sys.argv[1:] if argv is None else argv)
-        command = f"python -m experiments.bench_mpc {argv_text}".strip()
+        command = f"python -m experiments.speed.bench_mpc {argv_text}".strip()
         update_speed_csv(Path(args.speed_csv), speed_rows(rows, (load0[0], load1[0]), command))
         print(f"updated {args.speed_csv}", file=sys.stderr)
     return 0

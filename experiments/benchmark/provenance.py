@@ -9,7 +9,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
+REPO_ROOT = Path(__file__).resolve().parents[2]
 #: the distribution name in this project's pyproject.toml
 DIST_NAME = "wedge-env"
 
@@ -49,8 +49,8 @@ def git_commit(root: str | Path = REPO_ROOT) -> dict[str, Any]:
 
     The commit is recorded only when ``root`` (the folder above the package) is the top level of
     a git work tree whose ``pyproject.toml`` names ``wedge-env`` and which tracks this package
-    (``experiments/provenance.py``); an installed package (say in a ``.venv`` inside a user's own
-    repository) records the installed version instead (``commit`` and ``dirty`` None)."""
+    (``experiments/benchmark/provenance.py``); an installed package (say in a ``.venv`` inside a
+    user's own repository) records the installed version instead (``commit`` and ``dirty`` None)."""
     root = Path(root)
 
     def git(*args: str) -> str | None:
@@ -66,7 +66,7 @@ def git_commit(root: str | Path = REPO_ROOT) -> dict[str, Any]:
     top = git("rev-parse", "--show-toplevel")
     if top is None or not _same_dir(Path(top), root) or not _is_wedge_env(root):
         return {**installed, "version": _installed_version()}
-    if git("ls-files", "--error-unmatch", "experiments/provenance.py") is None:
+    if git("ls-files", "--error-unmatch", "experiments/benchmark/provenance.py") is None:
         return {**installed, "version": _installed_version()}
     status = git("status", "--porcelain", "--untracked-files=no")
     return {

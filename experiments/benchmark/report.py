@@ -113,7 +113,7 @@ def benchmark_tables(
 ) -> str:
     """The main table (sensors + nominal model), the upper-bound table (controllers that read
     the true state or parameters) and the per-controller table, as markdown."""
-    from .controllers import CONTROLLERS
+    from ..controllers import CONTROLLERS
 
     fair = [c for c in controllers if not CONTROLLERS[c].oracle]
     oracle = [c for c in controllers if CONTROLLERS[c].oracle]
@@ -136,7 +136,7 @@ def controller_rows(results: Sequence[Result], controllers: Sequence[str]) -> li
     compute time per action pooled over every call (median, p99) [us]: wall time of ``act``,
     and the solver's CPU time where the controller reports it (MPC; wall time minus what the OS
     gave to other processes, so less sensitive to a loaded machine; ``""`` if not reported)."""
-    from .controllers import CONTROLLERS
+    from ..controllers import CONTROLLERS
 
     out = []
     for c in controllers:

@@ -1,6 +1,6 @@
 """Render speed benchmark: ``rgb_array`` frames per second, as ``RecordVideo`` would ask for them.
 
-Run: ``python -m experiments.bench_render [--steps 1500] [--every 1] [--out DIR]``.
+Run: ``python -m experiments.speed.bench_render [--steps 1500] [--every 1] [--out DIR]``.
 One ``WedgeClutch-v0`` episode under the PI baseline; a frame of the episode so far is drawn
 every ``--every`` steps (1 = every step, what ``RecordVideo`` does) by
 

@@ -1,6 +1,6 @@
 """Speed of the PPO agents: training throughput, time to the test RMSE, inference per action.
 
-``python experiments/bench_agents.py [--steps 16384] [--out results/bench_agents.md]``
+``python experiments/speed/bench_agents.py [--steps 16384] [--out results/bench_agents.md]``
 
 1. Training throughput [env steps/s] of the same PPO settings (the WedgeClutchUnstable-v0 entry
    of ``agents/hyperparams/ppo.yml``) on the native vectorised env vs gymnasium
@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 ENV_ID = "WedgeClutchUnstable-v0"

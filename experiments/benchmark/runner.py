@@ -14,7 +14,7 @@ import numpy as np
 from wedge_env.params import WedgeClutchParams
 from wedge_env.rollout import EpisodeRecord, run_episode
 
-from .controllers import ERROR, Unavailable, build_controller
+from ..controllers import ERROR, Unavailable, build_controller
 from .scenarios import Scenario
 
 

@@ -1,10 +1,10 @@
 """Simulation speed and accuracy: ``wedge_env.simulate`` (exact, dt = 1 ms) vs ``solve_ivp``.
 
-Run: ``python -m experiments.bench_sim [--out results] [--rtol 1e-8] [--ref-rtol 1e-11]``.
+Run: ``python -m experiments.speed.bench_sim [--out results] [--rtol 1e-8] [--ref-rtol 1e-11]``.
 
 For each case the exact integrator and the event-located Radau solver of
-:mod:`experiments.radau_reference` (rtol 1e-8) run once each; the speed is simulated seconds per
-wall-clock second and the ratio is taken from that one run of each. Accuracy is the largest
+:mod:`experiments.paper.radau_reference` (rtol 1e-8) run once each; the speed is simulated seconds
+per wall-clock second and the ratio is taken from that one run of each. Accuracy is the largest
 ``|F_n - F_ref| / max |F_ref|`` on the 1 ms grid against a Radau run at rtol 1e-11, and the
 largest event-time difference. BLAS threads are pinned to one before numpy loads (both methods
 then run on one core: small matrix products gain nothing from threads, and a loaded machine
@@ -27,7 +27,7 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from experiments.radau_reference import (  # noqa: E402
+from experiments.paper.radau_reference import (  # noqa: E402
     match_events,
     max_relative_error,
     reference_simulate,
@@ -103,7 +103,7 @@ def table(rows: Sequence[dict], rtol: float, ref_rtol: float) -> str:
     )
     note = (
         f"\nErrors against `solve_ivp` Radau at rtol {ref_rtol:g} with located events "
-        "(`experiments/radau_reference.py`), on the 1 ms grid, relative to max |F_n|. "
+        "(`experiments/paper/radau_reference.py`), on the 1 ms grid, relative to max |F_n|. "
         "Speeds from one run of each method in one process "
         f"({platform.processor() or platform.machine()}, BLAS threads "
         f"{os.environ.get('OPENBLAS_NUM_THREADS')}); the machine may be shared, so absolute "
