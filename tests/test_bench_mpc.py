@@ -45,12 +45,13 @@ def test_speed_rows_replace_their_own_rows_only(tmp_path):
         new[1]["ratio"] == "20.0x faster (targets 300 us median: missed, 1000 us CPU p99: missed)"
     )
     assert "(load 0.5-0.7)" in new[1]["measured"]
+    assert [r["key"] for r in new] == ["bench_mpc:daqp", "bench_mpc:adaptive"]
     path = tmp_path / "speed.csv"
     with path.open("w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["what", "ours", "reference", "ratio", "measured"])
-        w.writerow(["other bench", "1 s", "2 s", "2x", "then"])
-        w.writerow([bench_mpc.SPEED_ROWS["daqp"], "old", "old", "old", "old"])
+        w.writerow(["what", "ours", "reference", "ratio", "measured", "key"])
+        w.writerow(["other bench", "1 s", "2 s", "2x", "then", "bench_other:x"])
+        w.writerow([bench_mpc.SPEED_ROWS["daqp"], "old", "old", "old", "old", "bench_mpc:daqp"])
     bench_mpc.update_speed_csv(path, new)
     got = list(csv.DictReader(path.open(newline="")))
     assert [r["what"] for r in got] == ["other bench", *(r["what"] for r in new)]

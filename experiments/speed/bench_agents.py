@@ -1,6 +1,7 @@
 """Speed of the PPO agents: training throughput, time to the test RMSE, inference per action.
 
-``python experiments/speed/bench_agents.py [--steps 16384] [--out results/bench_agents.md]``
+``python -m experiments.speed.bench_agents [--steps 16384] [--backends native sync dummy]
+[--out results/bench_agents.md] [--speed-csv docs/results/speed.csv]``
 
 1. Training throughput [env steps/s] of the same PPO settings (the WedgeClutchUnstable-v0 entry
    of ``agents/hyperparams/ppo.yml``) on the native vectorised env vs gymnasium
@@ -21,6 +22,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from .speed_csv import csv_row, update_speed_csv
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
@@ -103,8 +106,23 @@ def main(argv: list[str] | None = None) -> str:
     ap.add_argument(
         "--run", nargs="*", default=[], metavar="ENV_ID=RUN_DIR", help="training runs (SB3 timing)"
     )
+    ap.add_argument(
+        "--backends",
+        nargs="*",
+        default=None,
+        choices=("native", "sync", "dummy"),
+        help="vector envs of the throughput runs (default: every available one; none: skip them)",
+    )
     ap.add_argument("--out", default="results/bench_agents.md", help="report file (markdown)")
+    ap.add_argument(
+        "--speed-csv",
+        type=Path,
+        default=None,
+        help="also rewrite this script's row of this speed table (docs/results/speed.csv)",
+    )
     args = ap.parse_args(argv)
+    if args.steps < 1:
+        ap.error(f"--steps must be >= 1, got {args.steps}")
 
     lines = ["# PPO agents: speed", ""]
     lines += [
@@ -118,6 +136,8 @@ def main(argv: list[str] | None = None) -> str:
         "|---|---|",
     ]
     backends = (["native", "sync"] if native_available() else []) + ["dummy"]
+    if args.backends is not None:
+        backends = [b for b in args.backends if b in backends]
     names = {
         "native": "native WedgeClutchVectorEnv (SB3 adapter)",
         "sync": "gymnasium SyncVectorEnv (SB3 adapter)",
@@ -146,10 +166,12 @@ def main(argv: list[str] | None = None) -> str:
         lines.append(f"| {env_id} | {cell} | {b} | {meta['wall_s']:.0f} | {meta['timesteps']} |")
     lines += ["", "## Inference time per action (median)", ""]
     lines += ["| policy | numpy act [us] | SB3 predict [us] |", "|---|---|---|"]
+    timings = []
     for env_id in metas:
         runs = dict(item.split("=", 1) for item in args.run)
         run_dir = Path(runs[env_id]) if env_id in runs else None
         r = inference_us(POLICY_ROOT / "residual" / env_id, run_dir)
+        timings.append(r)
         sb3 = f"{r['sb3_us']:.0f}" if "sb3_us" in r else "(no run dir)"
         lines.append(f"| {env_id} | {r['numpy_us']:.1f} | {sb3} |")
     lines += ["", "## Notes", ""]
@@ -173,7 +195,31 @@ def main(argv: list[str] | None = None) -> str:
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text)
+    if args.speed_csv is not None and timings:
+        argv_used = sys.argv[1:] if argv is None else list(argv)
+        update_speed_csv(args.speed_csv, [speed_row(timings, argv_used)])
+        print(f"updated {args.speed_csv}", file=sys.stderr)
     return text
+
+
+def speed_row(timings: list[dict[str, float]], argv: list[str]) -> dict[str, str]:
+    """This script's row of docs/results/speed.csv: the numpy forward pass per action (mean of
+    the shipped policies' medians) against SB3 ``predict`` where a ``--run`` gave one."""
+    numpy_us = float(np.mean([t["numpy_us"] for t in timings]))
+    sb3 = [t["sb3_us"] for t in timings if "sb3_us" in t]
+    ref, ratio = "SB3 `predict`: needs --run (a training run)", ""
+    if sb3:
+        ref = f"SB3 `predict`, about {np.mean(sb3):.0f} us"
+        ratio = f"{np.mean(sb3) / numpy_us:.0f}x faster"
+    return csv_row(
+        "bench_agents",
+        "forward",
+        "PPO policy, numpy forward pass per action",
+        f"about {numpy_us:.0f} us",
+        ref,
+        ratio,
+        argv,
+    )
 
 
 if __name__ == "__main__":

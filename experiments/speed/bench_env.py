@@ -1,6 +1,7 @@
 """Env speed benchmark: single-env step rate vs Pendulum-v1, vector env vs CartPoleVectorEnv.
 
-Run: ``python -m experiments.speed.bench_env [--seconds S] [--sizes 1 64 1024 4096] [--out DIR]``.
+Run: ``python -m experiments.speed.bench_env [--seconds S] [--sizes 1 64 1024 4096] [--out DIR]
+[--speed-csv docs/results/speed.csv]``.
 Prints a markdown table and writes ``results/bench_env.md``. All numbers come from one run in
 one process (ratios are taken within it); both sides step uniformly random actions and are
 built the same way (``gymnasium.make`` with its default wrappers for the single envs,
@@ -15,6 +16,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import sys
 import time
 from pathlib import Path
 
@@ -23,7 +25,13 @@ import numpy as np
 
 import wedge_env
 
+from .speed_csv import csv_row, update_speed_csv
+
 SIZES = (1, 64, 1024, 4096)
+#: the vector-env sizes with a row in docs/results/speed.csv
+SPEED_SIZES = (1024, 4096)
+#: the 4096-env target of issue 3 [env-steps/s]
+TARGET_4096 = 2e6
 
 
 def _single_rate(env_id: str, seconds: float, **kwargs) -> float:
@@ -98,6 +106,13 @@ def main(argv: list[str] | None = None) -> str:
     ap.add_argument("--seconds", type=float, default=3.0, help="timing per measurement [s]")
     ap.add_argument("--sizes", type=int, nargs="+", default=list(SIZES))
     ap.add_argument("--out", type=Path, default=Path("results"))
+    ap.add_argument(
+        "--speed-csv",
+        type=Path,
+        default=None,
+        help="also rewrite this script's rows of this speed table (docs/results/speed.csv): the "
+        "single env and the vector env at the sizes of --sizes among 1024 and 4096",
+    )
     args = ap.parse_args(argv)
     if args.seconds <= 0 or any(s < 1 for s in args.sizes):
         ap.error("--seconds and --sizes must be positive")
@@ -111,9 +126,11 @@ def main(argv: list[str] | None = None) -> str:
     lines += ["", "## Single env `step()` (gymnasium.make, default wrappers)", ""]
     lines += ["| env | steps/s | ratio to Pendulum-v1 |", "|---|---:|---:|"]
     pend = _single_rate("Pendulum-v1", args.seconds)
+    single: dict[str, float] = {}
+    vector: dict[int, tuple[float, float, float]] = {}
     lines.append(f"| Pendulum-v1 | {pend:,.0f} | 1.00 |")
     for env_id in ("WedgeClutch-v0", "WedgeClutchUnstable-v0", "WedgeClutchRandom-v0"):
-        r = _single_rate(env_id, args.seconds)
+        r = single[env_id] = _single_rate(env_id, args.seconds)
         lines.append(f"| {env_id} | {r:,.0f} | {r / pend:.2f} |")
 
     lines += ["", "## Vector env (make_vec, vector_entry_point), env-steps/s of step()", ""]
@@ -132,6 +149,7 @@ def main(argv: list[str] | None = None) -> str:
         )
         rand = _vector_rate("WedgeClutchRandom-v0", n, args.seconds, full_info=False)[0]
         hold = _vector_rate("WedgeClutch-v0", n, args.seconds, "hold", full_info=False)[0]
+        vector[n] = (cart, lean, eng)
         lines.append(
             f"| {n} | {cart:,.0f} | {full:,.0f} | {full / cart:.2f} | {lean:,.0f} | "
             f"{lean / cart:.2f} | {100 * flag:.2f} / {100 * loc:.2f} / {100 * slow:.3f} % | "
@@ -159,7 +177,52 @@ def main(argv: list[str] | None = None) -> str:
     print(text)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "bench_env.md").write_text(text)
+    if args.speed_csv is not None:
+        argv_used = sys.argv[1:] if argv is None else list(argv)
+        update_speed_csv(args.speed_csv, speed_rows(pend, single, vector, argv_used))
+        print(f"updated {args.speed_csv}", file=sys.stderr)
     return text
+
+
+def speed_rows(
+    pend: float,
+    single: dict[str, float],
+    vector: dict[int, tuple[float, float, float]],
+    argv: list[str],
+) -> list[dict[str, str]]:
+    """This script's rows of docs/results/speed.csv: ``WedgeClutch-v0``'s single env against
+    Pendulum-v1, and per size of :data:`SPEED_SIZES` measured the vector env (``full_info=False``,
+    random actions / engaging policy) against CartPoleVectorEnv (1024) or the 2 M target (4096)."""
+    out = [
+        csv_row(
+            "bench_env",
+            "single",
+            "single env `step()`, `WedgeClutch-v0`",
+            f"{single['WedgeClutch-v0'] / 1e3:.0f} k steps/s",
+            "`Pendulum-v1`",
+            f"{single['WedgeClutch-v0'] / pend:.1f}x",
+            argv,
+        )
+    ]
+    for n in SPEED_SIZES:
+        if n not in vector:
+            continue
+        cart, lean, eng = vector[n]
+        ref, scale = (f"`CartPoleVectorEnv` {cart / 1e6:.0f} M", cart)
+        if n == 4096:
+            ref, scale = (f"target {TARGET_4096 / 1e6:.0f} M", TARGET_4096)
+        out.append(
+            csv_row(
+                "bench_env",
+                f"vector-{n}",
+                f"vector env, {n} envs, random actions / engaging policy",
+                f"{lean / 1e6:.1f} M / {eng / 1e6:.1f} M env-steps/s",
+                ref,
+                f"{lean / scale:.2g}x / {eng / scale:.2g}x",
+                argv,
+            )
+        )
+    return out
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """Import-time benchmark: ``import wedge_env`` against ``import gymnasium`` (and its parts).
 
-Run: ``python -m experiments.speed.bench_import [--runs 7] [--out DIR]``.
+Run: ``python -m experiments.speed.bench_import [--runs 7] [--out DIR] [--speed-csv CSV]``.
 Each import is timed in a fresh interpreter (``python -c``, the interpreter's own start-up not
 counted), ``--runs`` times, interleaved so that a change in the machine's load hits every row
 alike; the table gives the median and the minimum of the wall time and the median CPU time
@@ -21,6 +21,8 @@ import statistics
 import subprocess
 import sys
 from pathlib import Path
+
+from .speed_csv import csv_row, update_speed_csv
 
 #: the rows: what is imported
 MODULES = ("numpy", "gymnasium", "scipy.linalg", "wedge_env")
@@ -89,6 +91,12 @@ def main(argv: list[str] | None = None) -> str:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--runs", type=int, default=7, help="fresh interpreters per module")
     ap.add_argument("--out", type=Path, default=Path("results"))
+    ap.add_argument(
+        "--speed-csv",
+        type=Path,
+        default=None,
+        help="also rewrite this script's row of this speed table (docs/results/speed.csv)",
+    )
     args = ap.parse_args(argv)
     if args.runs < 1:
         ap.error("--runs must be >= 1")
@@ -127,7 +135,25 @@ def main(argv: list[str] | None = None) -> str:
     print(text)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "bench_import.md").write_text(text)
+    if args.speed_csv is not None:
+        argv_used = sys.argv[1:] if argv is None else list(argv)
+        update_speed_csv(args.speed_csv, [speed_row(med, args.runs, argv_used)])
+        print(f"updated {args.speed_csv}", file=sys.stderr)
     return text
+
+
+def speed_row(med: dict[str, float], runs: int, argv: list[str]) -> dict[str, str]:
+    """This script's row of docs/results/speed.csv: the median wall time of ``import
+    wedge_env`` [s] against ``import gymnasium``."""
+    return csv_row(
+        "bench_import",
+        "import",
+        f"`import wedge_env`, median of {runs} fresh interpreters (`docs/results/bench_import.md`)",
+        f"{med['wedge_env']:.2f} s",
+        f"`import gymnasium` {med['gymnasium']:.2f} s",
+        f"{med['wedge_env'] / med['gymnasium']:.2f}x (target <= 2x)",
+        argv,
+    )
 
 
 if __name__ == "__main__":

@@ -28,6 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .speed_csv import update_speed_csv
+
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
@@ -203,7 +205,7 @@ SPEED_ROWS = {
 
 
 def speed_rows(rows: list[dict], load: tuple[float, float], command: str) -> list[dict]:
-    """Rows of docs/results/speed.csv (``what, ours, reference, ratio, measured``) for the
+    """Rows of docs/results/speed.csv (:mod:`.speed_csv`, keys ``bench_mpc:<solver>``) for the
     daqp and adaptive rows of this run, each against its QP through IPOPT."""
     by = {r["solver"]: r for r in rows}
     when = time.strftime("%Y-%m-%d %H:%M")
@@ -233,24 +235,10 @@ def speed_rows(rows: list[dict], load: tuple[float, float], command: str) -> lis
                 "reference": f"{ref_label}, {ref['med']:,.0f} us median",
                 "ratio": ratio,
                 "measured": f"{when}, `{command}` (load {load[0]:.1f}-{load[1]:.1f})",
+                "key": f"bench_mpc:{solver}",
             }
         )
     return out
-
-
-def update_speed_csv(path: Path, new: list[dict]) -> None:
-    """Replace the rows of ``path`` with the same ``what`` as a row of ``new`` (append the
-    others), keeping every other row and the column order."""
-    import csv
-
-    fields = ("what", "ours", "reference", "ratio", "measured")
-    old = list(csv.DictReader(path.open(newline=""))) if path.exists() else []
-    by = {r["what"]: r for r in new}
-    rows = [by.pop(r["what"], r) for r in old] + list(by.values())
-    with path.open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=fields, quoting=csv.QUOTE_MINIMAL)
-        w.writeheader()
-        w.writerows({k: r.get(k, "") for k in fields} for r in rows)
 
 
 def main(argv: list[str] | None = None) -> int:

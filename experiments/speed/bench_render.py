@@ -1,6 +1,7 @@
 """Render speed benchmark: ``rgb_array`` frames per second, as ``RecordVideo`` would ask for them.
 
-Run: ``python -m experiments.speed.bench_render [--steps 1500] [--every 1] [--out DIR]``.
+Run: ``python -m experiments.speed.bench_render [--steps 1500] [--every 1] [--out DIR]
+[--speed-csv CSV]``.
 One ``WedgeClutch-v0`` episode under the PI baseline; a frame of the episode so far is drawn
 every ``--every`` steps (1 = every step, what ``RecordVideo`` does) by
 
@@ -18,6 +19,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import sys
 import time
 from pathlib import Path
 
@@ -28,6 +30,8 @@ import wedge_env  # noqa: F401
 from wedge_env.baselines import PIController
 from wedge_env.modes import MODE_KEYS
 from wedge_env.render import EpisodeRenderer, render_episode
+
+from .speed_csv import csv_row, update_speed_csv
 
 ENV_ID = "WedgeClutch-v0"
 
@@ -101,6 +105,12 @@ def main(argv: list[str] | None = None) -> str:
     ap.add_argument("--every", type=int, default=1, help="draw a frame every N steps")
     ap.add_argument("--slow-frames", type=int, default=5, help="frames of the slow paths")
     ap.add_argument("--out", type=Path, default=Path("results"))
+    ap.add_argument(
+        "--speed-csv",
+        type=Path,
+        default=None,
+        help="also rewrite this script's row of this speed table (docs/results/speed.csv)",
+    )
     args = ap.parse_args(argv)
     for name in ("steps", "every", "slow_frames"):
         if getattr(args, name) < 1:
@@ -138,7 +148,31 @@ def main(argv: list[str] | None = None) -> str:
     print(text)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "bench_render.md").write_text(text)
+    if args.speed_csv is not None:
+        argv_used = sys.argv[1:] if argv is None else list(argv)
+        new = speed_row(results, len(rows) - 1, args.every, fps_target, argv_used)
+        update_speed_csv(args.speed_csv, [new])
+        print(f"updated {args.speed_csv}", file=sys.stderr)
     return text
+
+
+def speed_row(
+    results: list[tuple], steps: int, every: int, fps_target: float, argv: list[str]
+) -> dict[str, str]:
+    """This script's row of docs/results/speed.csv: ``EpisodeRenderer`` (``results[0]``)
+    against a new figure per frame (``results[1]``), in frames per CPU second."""
+    (_, _, fps, cpu_fps, _), (_, _, _, slow_cpu, _) = results[0], results[1]
+    drawn = "at every step" if every == 1 else f"every {every} steps"
+    return csv_row(
+        "bench_render",
+        "frame",
+        f"`render()` frame, one {steps}-step episode drawn {drawn} "
+        "(`EpisodeRenderer`, figure reused)",
+        f"{cpu_fps:.0f} frames per CPU s, {fps:.0f} frames/s wall",
+        f"a new figure per frame: {slow_cpu:.1f} frames per CPU s",
+        f"about {cpu_fps / slow_cpu:.0f}x (target >= {fps_target:g} fps)",
+        argv,
+    )
 
 
 if __name__ == "__main__":

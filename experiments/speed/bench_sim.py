@@ -1,6 +1,7 @@
 """Simulation speed and accuracy: ``wedge_env.simulate`` (exact, dt = 1 ms) vs ``solve_ivp``.
 
-Run: ``python -m experiments.speed.bench_sim [--out results] [--rtol 1e-8] [--ref-rtol 1e-11]``.
+Run: ``python -m experiments.speed.bench_sim [--out results] [--rtol 1e-8] [--ref-rtol 1e-11]
+[--speed-csv docs/results/speed.csv]``.
 
 For each case the exact integrator and the event-located Radau solver of
 :mod:`experiments.paper.radau_reference` (rtol 1e-8) run once each; the speed is simulated seconds
@@ -21,6 +22,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse  # noqa: E402
 import math  # noqa: E402
 import platform  # noqa: E402
+import sys  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Sequence  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -34,6 +36,8 @@ from experiments.paper.radau_reference import (  # noqa: E402
 )
 from wedge_env import WedgeClutchParams, simulate  # noqa: E402
 from wedge_env.stepping import Discretisation  # noqa: E402
+
+from .speed_csv import csv_row, update_speed_csv  # noqa: E402
 
 P = WedgeClutchParams()
 CASES = {
@@ -116,12 +120,48 @@ def table(rows: Sequence[dict], rtol: float, ref_rtol: float) -> str:
     return head + body + note
 
 
+#: the cases with a row in docs/results/speed.csv: case -> (key, what, reference)
+SPEED_ROWS = {
+    "3 A step, 10 deg, 1 s": (
+        "step",
+        "`simulate`, 3 A step, 1 s at dt = 1 ms (F_n error {err:.1e})",
+        "`solve_ivp` Radau rtol {rtol}",
+    ),
+    "stick-slip bench (slip_speed 0), 1 s": (
+        "stick-slip",
+        "`simulate`, stick-slip bench, {events} events (F_n error {err:.1e})",
+        "Radau rtol {rtol}",
+    ),
+}
+
+
+def speed_rows(rows: Sequence[dict], rtol: float, argv: list[str]) -> list[dict[str, str]]:
+    """This script's rows of docs/results/speed.csv: the :data:`SPEED_ROWS` cases run."""
+    out = []
+    for r in rows:
+        if r["case"] not in SPEED_ROWS:
+            continue
+        key, what, ref = SPEED_ROWS[r["case"]]
+        what = what.format(err=r["err_ours"], events=r["events"])
+        ratio = f"{r['ratio']:.0f}x faster"
+        tol = f"{rtol:g}".replace("e-0", "e-")  # 1e-8, as the table writes it
+        out.append(csv_row("bench_sim", key, what, "", ref.format(rtol=tol), ratio, argv))
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("results"), help="output folder")
     ap.add_argument("--rtol", type=float, default=1e-8, help="rtol of the timed Radau run")
     ap.add_argument("--ref-rtol", type=float, default=1e-11, help="rtol of the reference")
     ap.add_argument("--cases", nargs="*", default=list(CASES), choices=list(CASES))
+    ap.add_argument(
+        "--speed-csv",
+        type=Path,
+        default=None,
+        help="also rewrite this script's rows of this speed table (docs/results/speed.csv): "
+        "the 3 A step and stick-slip cases among --cases",
+    )
     args = ap.parse_args(argv)
     try:
         from tqdm import tqdm
@@ -133,6 +173,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(text)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "bench_sim.md").write_text(text)
+    if args.speed_csv is not None:
+        argv_used = sys.argv[1:] if argv is None else list(argv)
+        update_speed_csv(args.speed_csv, speed_rows(rows, args.rtol, argv_used))
+        print(f"updated {args.speed_csv}", file=sys.stderr)
     target = [r for r in rows if not r["case"].startswith("unstable")]
     worst = min((r["ratio"] for r in target), default=math.inf)
     err = max(r["err_ours"] for r in rows)

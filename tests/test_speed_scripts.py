@@ -1,0 +1,112 @@
+"""experiments.speed: every ``bench_*`` script runs with its smallest arguments, writes its
+table and rewrites only its own rows of the speed table (``--speed-csv``); every committed row
+of docs/results/speed.csv names the script that writes it."""
+
+from __future__ import annotations
+
+import csv
+import importlib
+import re
+import shlex
+import shutil
+from pathlib import Path
+
+import pytest
+
+from experiments.speed import bench_env
+from experiments.speed.speed_csv import FIELDS
+
+ROOT = Path(__file__).resolve().parents[1]
+SPEED_CSV = ROOT / "docs" / "results" / "speed.csv"
+MEASURED = re.compile(r"^\d{4}-\d{2}-\d{2}[^,]*, `python -m experiments\.speed\.(\w+)[ `]")
+
+#: script, its smallest arguments, the report it writes (in --out), the rows it rewrites,
+#: columns it may leave empty
+CASES = [
+    (
+        "bench_sim",
+        ["--cases", "3 A step, 10 deg, 1 s", "--rtol", "1e-6", "--ref-rtol", "1e-8"],
+        "bench_sim.md",
+        {"bench_sim:step"},
+        {"ours"},
+    ),
+    ("bench_env", ["--seconds", "0.01", "--sizes", "2"], "bench_env.md", {"bench_env:single"}, ()),
+    ("bench_import", ["--runs", "1"], "bench_import.md", {"bench_import:import"}, ()),
+    (
+        "bench_render",
+        ["--steps", "20", "--slow-frames", "2"],
+        "bench_render.md",
+        {"bench_render:frame"},
+        (),
+    ),
+    ("bench_agents", ["--backends"], "bench_agents.md", {"bench_agents:forward"}, {"ratio"}),
+]
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_every_committed_row_names_the_script_that_writes_it():
+    rows = _rows(SPEED_CSV)
+    assert rows and tuple(rows[0]) == FIELDS
+    keys = [r["key"] for r in rows]
+    assert len(set(keys)) == len(keys), "two rows with one key"
+    for r in rows:
+        script = r["key"].split(":")[0]
+        m = MEASURED.match(r["measured"])
+        assert m is not None, f"{r['key']}: measured {r['measured']!r} names no command"
+        assert m[1] == script, f"{r['key']}: measured by {m[1]}"
+        source = (ROOT / "experiments" / "speed" / f"{script}.py").read_text()
+        assert "--speed-csv" in source, f"{script} cannot write its rows"
+
+
+@pytest.mark.parametrize(("script", "argv", "report", "keys", "may_be_empty"), CASES)
+def test_speed_script_writes_its_table_and_only_its_rows(
+    script, argv, report, keys, may_be_empty, tmp_path, capsys
+):
+    if script == "bench_agents":
+        pytest.importorskip("stable_baselines3")
+    mod = importlib.import_module(f"experiments.speed.{script}")
+    speed = tmp_path / "speed.csv"
+    shutil.copy(SPEED_CSV, speed)
+    before = _rows(speed)
+    out = ["--out", str(tmp_path / report) if script == "bench_agents" else str(tmp_path)]
+    mod.main([*argv, *out, "--speed-csv", str(speed)])
+    text = (tmp_path / report).read_text()
+    assert "|---" in text and text.startswith("# ")
+    after = _rows(speed)
+    assert [r["key"] for r in after] == [r["key"] for r in before]  # same rows, same order
+    for old, new in zip(before, after, strict=True):
+        if new["key"] not in keys:
+            assert new == old, f"{script} rewrote {new['key']}"
+            continue
+        assert new != old
+        assert MEASURED.match(new["measured"])[1] == script
+        assert f"experiments.speed.{script} {shlex.join(argv)}" in new["measured"]
+        for col in ("what", "ours", "reference", "ratio"):
+            assert new[col] or col in may_be_empty, f"{new['key']}: empty {col}"
+    assert "updated" in capsys.readouterr().err
+
+
+def test_bench_env_vector_rows():
+    rows = bench_env.speed_rows(
+        50e3,
+        {"WedgeClutch-v0": 60e3},
+        {64: (1e6, 1e6, 1e6), 1024: (13e6, 1.2e6, 2.7e6), 4096: (14e6, 1.85e6, 3.3e6)},
+        ["--sizes", "64", "1024", "4096"],
+    )
+    assert [r["key"] for r in rows] == [
+        "bench_env:single",
+        "bench_env:vector-1024",
+        "bench_env:vector-4096",
+    ]
+    single, v1024, v4096 = rows
+    assert (single["ours"], single["ratio"]) == ("60 k steps/s", "1.2x")
+    assert v1024["ours"] == "1.2 M / 2.7 M env-steps/s"
+    assert (v1024["reference"], v1024["ratio"]) == ("`CartPoleVectorEnv` 13 M", "0.092x / 0.21x")
+    assert (v4096["reference"], v4096["ratio"]) == ("target 2 M", "0.93x / 1.6x")
+    assert v4096["measured"].endswith(
+        "`python -m experiments.speed.bench_env --sizes 64 1024 4096`"
+    )
