@@ -40,7 +40,17 @@ CASES = [
         (),
     ),
     ("bench_agents", ["--backends"], "bench_agents.md", {"bench_agents:forward"}, {"ratio"}),
+    pytest.param(
+        "bench_mpc",
+        ["--seeds", "1", "--solvers", "daqp", "ipopt"],
+        "bench_mpc.md",
+        {"bench_mpc:daqp"},
+        (),
+        marks=pytest.mark.slow,  # two 1.5 s episodes through IPOPT, about a minute
+    ),
 ]
+#: the scripts whose --out is the report file, not its folder
+OUT_IS_FILE = ("bench_agents", "bench_mpc")
 
 
 def _rows(path: Path) -> list[dict[str, str]]:
@@ -68,11 +78,13 @@ def test_speed_script_writes_its_table_and_only_its_rows(
 ):
     if script == "bench_agents":
         pytest.importorskip("stable_baselines3")
+    if script == "bench_mpc":
+        pytest.importorskip("casadi")
     mod = importlib.import_module(f"experiments.speed.{script}")
     speed = tmp_path / "speed.csv"
     shutil.copy(SPEED_CSV, speed)
     before = _rows(speed)
-    out = ["--out", str(tmp_path / report) if script == "bench_agents" else str(tmp_path)]
+    out = ["--out", str(tmp_path / report) if script in OUT_IS_FILE else str(tmp_path)]
     mod.main([*argv, *out, "--speed-csv", str(speed)])
     text = (tmp_path / report).read_text()
     assert "|---" in text and text.startswith("# ")
