@@ -14,7 +14,8 @@ without terminations) and ``final/``, each written atomically (:mod:`agents.chec
 raised, e.g. Ctrl-C). ``--variant plain`` reads the yml entry ``<env>-plain`` (no physics prior).
 ``--export DIR`` then writes the numpy policy (:mod:`agents.export`) of ``best_rmse`` there.
 ``--init-from RUN_DIR`` reads only the safe checkpoint files unless ``--trust-pickle`` is given.
-Invalid arguments exit with code 2 and one line naming the argument.
+Invalid arguments exit with code 2 and one line naming the argument. The command line (parser,
+argument checks, ``run``, ``main``) is :mod:`agents.train_cli`; this module is the training.
 
 From Python: ``train(env="WedgeClutch-v0", out="runs/x", timesteps=10_000, algo="sac",
 hyperparams={"n_envs": 2}, no_progress=True)`` (keywords = the command-line options) or
