@@ -1,4 +1,4 @@
-"""experiments.bench_mpc: its summary rows, the adaptive targets' verdict and the speed-table
+"""experiments.speed.bench_mpc: its summary rows, the adaptive targets' verdict and the speed-table
 rows it writes (the README's speed table is made from them)."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import csv
 import numpy as np
 import pytest
 
-from experiments import bench_mpc
+from experiments.speed import bench_mpc
 
 
 def _episode(solve_us: float, n: int = 100) -> dict:
@@ -35,7 +35,7 @@ def test_speed_rows_replace_their_own_rows_only(tmp_path):
         bench_mpc.summarise("adaptive-ipopt", [_episode(6400.0)]),
     ]
     assert rows[0]["med"] == pytest.approx(150.0) and rows[0]["p99"] == pytest.approx(1500.0)
-    new = bench_mpc.speed_rows(rows, (0.5, 0.7), "python -m experiments.bench_mpc --seeds 1")
+    new = bench_mpc.speed_rows(rows, (0.5, 0.7), "python -m experiments.speed.bench_mpc --seeds 1")
     assert [r["what"] for r in new] == [
         bench_mpc.SPEED_ROWS["daqp"],
         bench_mpc.SPEED_ROWS["adaptive"],
@@ -45,12 +45,13 @@ def test_speed_rows_replace_their_own_rows_only(tmp_path):
         new[1]["ratio"] == "20.0x faster (targets 300 us median: missed, 1000 us CPU p99: missed)"
     )
     assert "(load 0.5-0.7)" in new[1]["measured"]
+    assert [r["key"] for r in new] == ["bench_mpc:daqp", "bench_mpc:adaptive"]
     path = tmp_path / "speed.csv"
     with path.open("w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["what", "ours", "reference", "ratio", "measured"])
-        w.writerow(["other bench", "1 s", "2 s", "2x", "then"])
-        w.writerow([bench_mpc.SPEED_ROWS["daqp"], "old", "old", "old", "old"])
+        w.writerow(["what", "ours", "reference", "ratio", "measured", "key"])
+        w.writerow(["other bench", "1 s", "2 s", "2x", "then", "bench_other:x"])
+        w.writerow([bench_mpc.SPEED_ROWS["daqp"], "old", "old", "old", "old", "bench_mpc:daqp"])
     bench_mpc.update_speed_csv(path, new)
     got = list(csv.DictReader(path.open(newline="")))
     assert [r["what"] for r in got] == ["other bench", *(r["what"] for r in new)]

@@ -1,6 +1,6 @@
 """Speed of the MPC: per-step solve time of the QP path vs IPOPT on the same episodes.
 
-``python experiments/bench_mpc.py [--seeds 2] [--solvers daqp qrqp osqp ipopt ipopt-nlp]
+``python experiments/speed/bench_mpc.py [--seeds 2] [--solvers daqp qrqp osqp ipopt ipopt-nlp]
 [--out results/bench_mpc.md]``
 
 Every solver runs the same episodes (WedgeClutch-v0 at 10 deg and WedgeClutchUnstable-v0 at
@@ -28,7 +28,9 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+from .speed_csv import update_speed_csv
+
+ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 CASES = (("WedgeClutch-v0", 10.0), ("WedgeClutchUnstable-v0", 6.5))
@@ -203,7 +205,7 @@ SPEED_ROWS = {
 
 
 def speed_rows(rows: list[dict], load: tuple[float, float], command: str) -> list[dict]:
-    """Rows of docs/results/speed.csv (``what, ours, reference, ratio, measured``) for the
+    """Rows of docs/results/speed.csv (:mod:`.speed_csv`, keys ``bench_mpc:<solver>``) for the
     daqp and adaptive rows of this run, each against its QP through IPOPT."""
     by = {r["solver"]: r for r in rows}
     when = time.strftime("%Y-%m-%d %H:%M")
@@ -233,24 +235,10 @@ def speed_rows(rows: list[dict], load: tuple[float, float], command: str) -> lis
                 "reference": f"{ref_label}, {ref['med']:,.0f} us median",
                 "ratio": ratio,
                 "measured": f"{when}, `{command}` (load {load[0]:.1f}-{load[1]:.1f})",
+                "key": f"bench_mpc:{solver}",
             }
         )
     return out
-
-
-def update_speed_csv(path: Path, new: list[dict]) -> None:
-    """Replace the rows of ``path`` with the same ``what`` as a row of ``new`` (append the
-    others), keeping every other row and the column order."""
-    import csv
-
-    fields = ("what", "ours", "reference", "ratio", "measured")
-    old = list(csv.DictReader(path.open(newline=""))) if path.exists() else []
-    by = {r["what"]: r for r in new}
-    rows = [by.pop(r["what"], r) for r in old] + list(by.values())
-    with path.open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=fields, quoting=csv.QUOTE_MINIMAL)
-        w.writeheader()
-        w.writerows({k: r.get(k, "") for k in fields} for r in rows)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -289,7 +277,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"wrote {out}", file=sys.stderr)
     if args.speed_csv:
         argv_text = " ".join(sys.argv[1:] if argv is None else argv)
-        command = f"python -m experiments.bench_mpc {argv_text}".strip()
+        command = f"python -m experiments.speed.bench_mpc {argv_text}".strip()
         update_speed_csv(Path(args.speed_csv), speed_rows(rows, (load0[0], load1[0]), command))
         print(f"updated {args.speed_csv}", file=sys.stderr)
     return 0
