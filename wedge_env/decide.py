@@ -137,52 +137,67 @@ def decide(
         stopped = None if stopped is None or not stopped.any() else stopped.copy()
         zeno_envs: list[int] = []
         snaps = []
+    # the plant state in locals (one env: Python scalars, written back after the loop; N envs:
+    # the arrays of ``s``, ``k`` updated in place)
+    z, mode, k, force, enc, enc_speed = s.z, s.mode, s.k, s.force, s.enc, s.enc_speed
+    mem, noise, grid, n_ref = s.mem, s.noise, s.grid, s.n_ref
+    t_fill, inv_scale = s.t_fill, s.inv_scale
+    if one:
+        on_zeno, limit, current = config.on_zeno, config.force_limit, float(z[6])
     cost = 0.0
     for j in range(d):
-        # the plant step at the held current s.z[6], then its sensor readings
+        # the plant step at the held current z[6], then its sensor readings
         if one:
-            s.x, s.mode, s.force, zeno = transition(engine, s.z, s.mode, s.k * dt, config.on_zeno)
-            s.k += 1
+            x, mode, force, zeno = transition(engine, z, mode, k * dt, on_zeno)
+            k += 1
+            kr = k if k <= n_ref else n_ref
         else:
-            s.z, _, s.force, zeno = transition(engine, s.z, s.mode, uniform=s.uniform, skip=stopped)
+            s.z, _, s.force, zeno = transition(engine, z, mode, uniform=s.uniform, skip=stopped)
+            z, force = s.z, s.force
             if len(engine.last_slow):
-                s.uniform = bool((s.mode == s.mode[0]).all())
-            s.k += 1
+                s.uniform = bool((mode == mode[0]).all())
+            k += 1  # (in place: s.k)
             if s.sync is not None:
                 s.sync += 1
         if encoder:
-            s.enc, s.enc_speed = encoder_reading(config, s.z[0], s.enc)
-        if s.mem is not None:
-            feature_add(s.mem, force_reading(measured(s)))
+            enc, enc_speed = encoder_reading(config, z[0], enc)
+            if not one:
+                s.enc, s.enc_speed = enc, enc_speed
+        if mem is not None:
+            if one:  # (measured(s) without a call)
+                feature_add(mem, force_reading(force if noise is None else force + noise[kr]))
+            else:
+                feature_add(mem, force_reading(measured(s)))
         # its cost and end
-        force = s.force
-        term = terminal(config, force)
-        pre = fill and before_fill(s.k * dt, s.t_fill)
-        if one:  # (at(s, s.grid) without a call)
-            k = s.k
-            f_ref = s.grid[k if k <= s.n_ref else s.n_ref]
+        if one:
+            term = force > limit  # terminal(config, force), without a call
+            f_ref = grid[kr]  # at(s, s.grid)
         else:
-            f_ref = at(s, s.grid)
-        c = plant_cost(force, f_ref, s.inv_scale, a, w, pre)
+            term = terminal(config, force)
+            f_ref = at(s, grid)
+        pre = fill and before_fill(k * dt, t_fill)
+        c = plant_cost(force, f_ref, inv_scale, a, w, pre)
         cost = c if j == 0 else cost + c
         if traces is not None:
             if one:  # (rows of Python floats: cheaper than numpy item writes)
-                rows.append((s.k * dt, force, s.z[6]))
+                rows.append((k * dt, force, current))
             else:
-                traces[0, :, j] = s.k * dt
+                traces[0, :, j] = k * dt
                 traces[1, :, j] = force
-                traces[2, :, j] = s.z[6]
+                traces[2, :, j] = z[6]
         if record is not None:
+            if one:
+                s.x, s.mode, s.k, s.force, s.enc, s.enc_speed = x, mode, k, force, enc, enc_speed
             record(s)
         if one:
-            trunc = zeno or s.k >= max_plant
+            trunc = zeno or k >= max_plant
             if term or trunc:
                 break
             continue
         if s.sync is not None:
             trunc = np.full(n, s.sync >= max_plant)
         else:
-            trunc = s.k >= max_plant
+            trunc = k >= max_plant
         if zeno:
             trunc[zeno] = True  # on_zeno="truncate": the episode ends there
             zeno_envs += zeno
@@ -210,6 +225,8 @@ def decide(
                 stopped |= end
         if stopped is not None and stopped.all():
             break
+    if one:
+        s.x, s.mode, s.k, s.force, s.enc, s.enc_speed = x, mode, k, force, enc, enc_speed
     if one:
         terminated, truncated, zeno_envs, count = term, trunc, zeno, j + 1
         left = max(s.n_ref - s.k, 0)

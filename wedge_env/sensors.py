@@ -146,6 +146,11 @@ def angle_reading(theta_m):
     """The motor angle [rad] as the sensor observation reports it: entry 1 of
     :data:`SENSOR_OBS` (``theta_m / 20 rad`` as float32, clipped to the bounds) times 20 rad;
     equals ``float(obs[1]) * 20``. Floats or arrays."""
+    if isinstance(theta_m, float):  # (one env: Python scalars)
+        q = float(np.float32(theta_m * _INV_TH))
+        return (
+            -OBS_BOUND if q < -OBS_BOUND else (OBS_BOUND if q > OBS_BOUND else q)
+        ) * STATE_SCALE[0]
     q = np.asarray(theta_m * _INV_TH, dtype=np.float32)
     q = np.maximum(np.minimum(q, OBS_BOUND), -OBS_BOUND)
     return q.astype(float) * STATE_SCALE[0]
@@ -154,11 +159,16 @@ def angle_reading(theta_m):
 def fill_potential(w: RewardWeights, theta_m):
     """The shaping potential ``w.fill min(max(theta_m, 0) / FILL_ANGLE, 1)`` of the observed
     motor angle ``theta_m`` [rad]; floats or arrays."""
+    if isinstance(theta_m, float):  # (one env)
+        q = theta_m / FILL_ANGLE
+        return w.fill * (0.0 if q < 0.0 else (1.0 if q > 1.0 else q))
     return w.fill * np.clip(theta_m / FILL_ANGLE, 0.0, 1.0)
 
 
 def fill_shaping(w: RewardWeights, phi_prev, phi, terminated):
     """``shaping_gamma Phi(s') - Phi(s)`` with ``Phi(s') = 0`` where the step terminated."""
+    if isinstance(phi, float):  # (one env)
+        return w.shaping_gamma * (0.0 if terminated else phi) - phi_prev
     return w.shaping_gamma * np.where(terminated, 0.0, phi) - phi_prev
 
 
