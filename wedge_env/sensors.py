@@ -117,6 +117,17 @@ def observe_sensors(out: np.ndarray, force, theta_m, omega_m, u, ref_obs) -> np.
     ``F_n / 5 kN``, ``theta_m / 20 rad``, ``omega_m / 200 rad/s``, ``I / max_current`` (the
     clipped action), and the reference at ``t, t+5, +10, +20, +50 ms`` over 5 kN (``ref_obs``,
     from :func:`ref_obs_values`, already inside the bounds). Clipped to the bounds."""
+    if out.ndim == 1:  # one env: clipped as floats (the bound is a float32: the same values)
+        b = OBS_BOUND
+        q = force * _INV_F
+        out[0] = -b if q < -b else (b if q > b else q)
+        q = theta_m * _INV_TH
+        out[1] = -b if q < -b else (b if q > b else q)
+        q = omega_m * _INV_OM
+        out[2] = -b if q < -b else (b if q > b else q)
+        out[3] = u
+        out[4:] = ref_obs
+        return out
     out[..., 0] = force * _INV_F
     out[..., 1] = theta_m * _INV_TH
     out[..., 2] = omega_m * _INV_OM
