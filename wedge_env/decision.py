@@ -7,6 +7,15 @@ A policy of a ``decision_steps`` > 1 id (e.g. ``WedgeClutch-v1``: one action per
 same float32 rounding), decides every ``decision_steps`` steps and holds the action in between.
 On the 1 ms env of the same physics and sensors (:func:`plant_env`) and the same seed it gives
 the v1 env's actions and its 1 ms metrics exactly.
+
+Why its "act every step, decide every ``decision_steps`` steps" is not
+:func:`wedge_env.decide.decide`: the adapter runs on the controller side of a 1 ms env. It
+never holds the plant state (the engine, the held current, the cost, the termination: those
+stay inside the env, which makes one plant step per call); it sees one sensor observation per
+step. What the two share is the per-plant-step piece: the force reading added to the features'
+memory (:func:`wedge_env.decide.read_sensors`, :func:`~wedge_env.sensors.feature_add`: the
+env's loop adds ``force_reading`` of the measured force, equal to sensor entry 0 times 5 kN)
+and the features at a decision (:func:`~wedge_env.sensors.features`).
 """
 
 from __future__ import annotations
