@@ -9,7 +9,10 @@ measured force and motor angle and speed. In contact the EKF's contact mode (``s
 filter and of the QP. The MPC predicts with the estimate: once the estimate is
 confident (std below ``switch_std``) and off the current model's grid cell, the models and QPs
 are switched to the estimate snapped to a grid (``grid`` steps, anchored at the nominal, so a
-plant equal to the nominal keeps the nominal model); built machinery is cached per grid point.
+plant equal to the nominal keeps the nominal model). Every grid point of ``model_range`` is
+built at construction (models, both slips' QPs, fill QP): ``act`` builds nothing; an estimate
+outside ``model_range`` predicts with the nearest prepared point (the disturbance estimates
+take up the rest).
 At a switch the Kalman filter's state is carried over into the new model's coordinates (its
 contact anchor moves with the new contact angle) and its disturbance estimates restart at zero.
 
@@ -19,12 +22,13 @@ Construction needs only the nominal parameters (``AdaptiveMPC(params)``) or an e
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
-from wedge_env.modes import IN_CONTACT, SLIP_POS, TH_M, TH_WB
+from wedge_env.modes import IN_CONTACT, TH_M, TH_WB
 from wedge_env.params import WedgeClutchParams
 
 from .controller import MPCController, _Machinery
@@ -36,6 +40,8 @@ _I_THWB = REDUCED.index(TH_WB)
 _I_THM = REDUCED.index(TH_M)
 #: force-sensor noise std [N] the filters are tuned for (a load cell at 1 kHz)
 SENSOR_NOISE = 20.0
+#: default half-widths (alpha [deg], mu_c) of the prepared model grid around the nominal
+MODEL_SPAN = (2.5, 0.04)
 
 
 @dataclass
@@ -49,7 +55,10 @@ class AdaptiveMPC(MPCController):
 
     params: WedgeClutchParams = field(default_factory=WedgeClutchParams)
     #: grid of the MPC's models: (alpha [deg], mu_c [-]) steps
-    grid: tuple[float, float] = (0.1, 0.005)
+    grid: tuple[float, float] = (0.25, 0.01)
+    #: ranges ((alpha lo, hi) [deg], (mu_c lo, hi)) of the grid points prepared at
+    #: construction; None: the nominal +- :data:`MODEL_SPAN`, inside the estimates' bounds
+    model_range: tuple[tuple[float, float], tuple[float, float]] | None = None
     #: the estimate's std (alpha [deg], mu_c) under which the model is switched to it
     switch_std: tuple[float, float] = (0.05, 0.002)
     #: before contact: the angle's std [deg] under which the fill's model is switched to it
@@ -83,25 +92,38 @@ class AdaptiveMPC(MPCController):
         self.config = replace(
             self.config, information="sensors", params=self.params, kf_r_std=r_std
         )
-        self.ekf = ParameterEKF(
-            self.params,
-            self.config.control_dt,
-            self.alpha_range,
-            self.mu_range,
-            r_std=(float(self.sensor_noise), *map(float, self.ekf_motor_std)),
-            **{"speed_band": self.config.speed_band, **self.ekf_options},
-        )
-        super().__post_init__()
+        from threadpoolctl import threadpool_limits
+
+        # small matrices: a multi-threaded BLAS only spins (6 ms per 8x8 solve when shared)
+        with threadpool_limits(1, user_api="blas"):
+            self.ekf = ParameterEKF(
+                self.params,
+                self.config.control_dt,
+                self.alpha_range,
+                self.mu_range,
+                r_std=(float(self.sensor_noise), *map(float, self.ekf_motor_std)),
+                **{"speed_band": self.config.speed_band, **self.ekf_options},
+            )
+            super().__post_init__()
+            self._prepare_grid()
 
     @classmethod
     def for_env(cls, env_id: str, **options: Any) -> AdaptiveMPC:
         """The adaptive MPC for a registered env id: its nominal parameters are the id's, with
         randomised fields at the centre of their ranges; limits from the id's defaults."""
-        from wedge_env.registration import SCENARIOS, nominal_params
+        from wedge_env.registration import nominal_params, registered_ids
 
-        if env_id not in SCENARIOS:
-            raise ValueError(f"unknown env id {env_id!r}; choose from {sorted(SCENARIOS)}")
-        return cls(params=nominal_params(env_id)[0], **options)
+        if env_id not in registered_ids():
+            raise ValueError(f"unknown env id {env_id!r}; choose from {sorted(registered_ids())}")
+        env_kwargs = options.pop("env_kwargs", None)
+        params, max_current = nominal_params(env_id, env_kwargs)
+        if "sensor_noise" not in options:  # the sensor spec of the id (the -v1 ids: 20 N)
+            import gymnasium as gym
+
+            noise = {**gym.spec(env_id).kwargs, **(env_kwargs or {})}.get("sensor_noise")
+            if noise:
+                options["sensor_noise"] = float(noise)
+        return cls(params=params, **options)
 
     # ------------------------------------------------------------------ protocol
     def reset(self, seed: int | None = None) -> None:
@@ -112,8 +134,9 @@ class AdaptiveMPC(MPCController):
             near = self.params.replace(alpha_deg=self.fill_alpha_deg)
             self._fill_extra = near.theta_contact / self.params.theta_contact - 1.0
 
-    def act(self, observation: np.ndarray, info: Any) -> np.ndarray:
-        action = super().act(observation, info)
+    def _after_act(self, observation: np.ndarray, info: Any) -> None:
+        """The parameter EKF's step and the model switch, after the MPC's own step (inside
+        the timed ``act``)."""
         from .measure import from_observation, plausible
 
         y = np.asarray((self.measure or from_observation)(observation, info), dtype=float)
@@ -128,12 +151,48 @@ class AdaptiveMPC(MPCController):
         self.last_stats["mu_hat"] = self.ekf.mu_c
         p = self._mach.models.params
         self.last_stats["model"] = (p.alpha_deg, p.mu_c)
-        return action
 
     # ------------------------------------------------------------------ internals
     def _contact_hint(self) -> int:
         """In contact the Kalman filter and the QP use the EKF's contact mode."""
         return self.ekf.contact_mode()
+
+    def _prepare_grid(self) -> None:
+        """Build the machinery of every grid point of ``model_range`` (:meth:`_grid_params`)."""
+        from .controller import _build
+        from .model import ENGAGED
+
+        rng = self.model_range
+        if rng is None:
+            (sa, sm), p = MODEL_SPAN, self.params
+            rng = (
+                (
+                    max(p.alpha_deg - sa, self.alpha_range[0]),
+                    min(p.alpha_deg + sa, self.alpha_range[1]),
+                ),
+                (max(p.mu_c - sm, self.mu_range[0]), min(p.mu_c + sm, self.mu_range[1])),
+            )
+        (a_lo, a_hi), (m_lo, m_hi) = rng
+        if not (a_lo <= a_hi and m_lo <= m_hi):
+            raise ValueError(f"model_range must be ((lo, hi), (lo, hi)), got {rng!r}")
+        ga, gm = self.grid
+        self._key_lo = (
+            math.ceil((a_lo - self.params.alpha_deg) / ga - 1e-9),
+            math.ceil((m_lo - self.params.mu_c) / gm - 1e-9),
+        )
+        self._key_hi = (
+            math.floor((a_hi - self.params.alpha_deg) / ga + 1e-9),
+            math.floor((m_hi - self.params.mu_c) / gm + 1e-9),
+        )
+        self._key_lo = tuple(min(k, 0) for k in self._key_lo)
+        self._key_hi = tuple(max(k, 0) for k in self._key_hi)
+        for ka in range(self._key_lo[0], self._key_hi[0] + 1):
+            for km in range(self._key_lo[1], self._key_hi[1] + 1):
+                p = self._grid_params((ka, km))
+                if p not in self._cache:
+                    self._cache[p] = _build(self.config, p, ENGAGED)
+                else:
+                    self._cache[p].track_for(ENGAGED[-1])  # both slips built
 
     def _grid_params(self, key: tuple[int, int]) -> WedgeClutchParams:
         if key == (0, 0):
@@ -163,19 +222,14 @@ class AdaptiveMPC(MPCController):
         """Grid index of ``value`` with a hysteresis of 0.15 steps around the current one."""
         cur = self._model_key[i]
         off = (value - nominal) / step
-        return cur if abs(off - cur) < 0.65 else int(round(off))
+        key = cur if abs(off - cur) < 0.65 else int(round(off))
+        return min(max(key, self._key_lo[i]), self._key_hi[i])
 
     def _switch(self, p: WedgeClutchParams) -> None:
         """Predict with ``p`` from now on; carry the Kalman filter over."""
         old: ModeAwareKalmanFilter = self._kf
         old_mach: _Machinery = self._mach
-        mach = self._cache.get(p)
-        if mach is None:
-            from .controller import _build
-
-            # slip+ and the slips this episode has tracked in so far
-            slips = tuple(sorted({SLIP_POS, *self._slips_used}))
-            mach = self._cache[p] = _build(self.config, p, slips)
+        mach = self._cache[p]  # prepared at construction (_prepare_grid)
         mach.reset_tracks()
         mach.fill.reset()
         kf = ModeAwareKalmanFilter(

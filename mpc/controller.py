@@ -421,7 +421,8 @@ class MPCController:
     ``act(observation, info)`` returns the action ``I / max_current`` in ``[-1, 1]``, shape
     (1,). ``last_stats`` after each call: ``status``, ``iterations``, ``wall_s`` (solver wall
     time [s]), ``cpu_s`` (its CPU time [s], not counting time the OS gave to other
-    processes), ``act_s`` (whole call [s]), ``fallback`` (bool), ``phase`` ("fill"/"track"),
+    processes), ``act_s`` (whole call [s], wall), ``act_cpu_s`` (its CPU time [s]),
+    ``fallback`` (bool), ``phase`` ("fill"/"track"),
     ``mode`` (the plant's mode: true in the oracle setting, estimated from the sensors),
     ``qp_mode`` (the mode of the model the QP predicted with: "open" in the fill, "slip+" or
     "slip-" in tracking, "stick" for a held stick without a QP), ``current`` [A], ``solver``,
@@ -498,7 +499,20 @@ class MPCController:
         self._forced_failures = int(n)
 
     def act(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        """The action of this step (class docstring); ``last_stats["act_s"]`` and
+        ``["act_cpu_s"]`` time the whole call, :meth:`_after_act` included."""
         t_start = time.perf_counter()
+        c_start = time.process_time()
+        action = self._act(observation, info)
+        self._after_act(observation, info)
+        self.last_stats["act_cpu_s"] = time.process_time() - c_start
+        self.last_stats["act_s"] = time.perf_counter() - t_start
+        return action
+
+    def _after_act(self, observation: np.ndarray, info: dict[str, Any]) -> None:
+        """Hook after the step's solve (the adaptive MPC's parameter EKF), timed in ``act``."""
+
+    def _act(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         cfg = self.config
         mach = self._machinery(info)
         rejected: list[str] = []
@@ -583,7 +597,6 @@ class MPCController:
             "iterations": iters if res.iterations >= 0 else -1,
             "wall_s": wall,
             "cpu_s": cpu,
-            "act_s": time.perf_counter() - t_start,
             "fallback": fallback,
             "phase": phase,
             "mode": MODE_KEYS[mode],

@@ -5,8 +5,9 @@ rad/s, rad, rad/s, deg, -) in the plant's own coordinates; the measurements are 
 theta_m, omega_m]`` (force only in contact). The prediction is the simulator's exact 1 ms
 zero-order-hold model of the estimated mode (from :func:`wedge_env.modes.build_modes`, no second
 copy of the equations), re-linearised at the estimate each step: its matrices and their first
-derivatives in ``(alpha_deg, mu_c)`` (forward differences of the exact models) are cached on a
-fine grid (:data:`GRID`); one CasADi function gives the expanded model's prediction, measurement
+derivatives in ``(alpha_deg, mu_c)`` (central differences of the exact models on the grid) are
+tabulated at construction on the grid :data:`GRID` over the estimates' ranges (nothing is built
+while stepping); one CasADi function gives the expanded model's prediction, measurement
 and their Jacobians in the augmented state, and the Kalman algebra (Joseph form) is numpy.
 
 Modes: ``open`` before contact (the friction is frozen; the angle acts, weakly, through the
@@ -23,31 +24,45 @@ R tan(alpha) F_rs + (tan(alpha) - mu_c) R F_n`` the friction.
 
 from __future__ import annotations
 
-from collections import OrderedDict
+import math
 
 import casadi as ca
 import numpy as np
 
-from wedge_env.modes import HOME, IN_CONTACT, OM_WB, OPEN, STICK, build_modes
+from wedge_env.modes import (
+    HOME,
+    IN_CONTACT,
+    OM_WB,
+    OPEN,
+    SLIP_NEG,
+    SLIP_POS,
+    STICK,
+    build_modes,
+)
 from wedge_env.params import WedgeClutchParams
 
 from .buffered import BufferedFunction
 from .model import NX, REDUCED, contact_mode, reduced_model
 
-#: grid steps of the cached linearisations: (alpha [deg], mu_c [-])
-GRID = (0.05, 0.002)
-#: finite-difference steps of the parameter derivatives
-DIFF = (0.01, 0.0005)
+#: grid steps of the tabulated linearisations: (alpha [deg], mu_c [-])
+GRID = (0.25, 0.01)
+#: the modes the EKF predicts with (the table's first axis)
+EKF_MODES = (OPEN, SLIP_POS, SLIP_NEG, STICK)
 NZ = NX + 2
-_CACHE_SIZE = 4096
 _I_OMWB = REDUCED.index(OM_WB)
 
 
-def _packed(p: WedgeClutchParams, h: float, mode: int) -> np.ndarray:
+def _packed(p: WedgeClutchParams, h: float, mode: int, modes=None) -> np.ndarray:
     """The exact ZOH model of ``mode`` over ``h`` [s] reduced to the 4 states
-    (:func:`mpc.model.reduced_model`), packed ``[A (row-major), B, c, C, f0]``."""
-    m = reduced_model(build_modes(p)[mode], mode, h, p.slip_speed)
+    (:func:`mpc.model.reduced_model`), packed ``[A (row-major), B, c, C, f0]``; ``modes``:
+    ``build_modes(p)`` if already built."""
+    m = reduced_model((modes or build_modes(p))[mode], mode, h, p.slip_speed)
     return np.concatenate([m.A.ravel(), m.B, m.c, m.C, [m.f0]])
+
+
+def _grid_axis(lo: float, hi: float, step: float) -> np.ndarray:
+    """Grid values ``k step`` covering ``[lo, hi]`` (one point beyond each end if needed)."""
+    return np.arange(math.floor(lo / step), math.ceil(hi / step) + 1) * step
 
 
 _NPACK = NX * NX + 3 * NX + 1
@@ -129,7 +144,6 @@ class ParameterEKF:
             raise ValueError(f"mu_speed must be >= 0 rad/s, got {mu_speed!r}")
         self.mu_speed = float(mu_speed)
         self.nominal = nominal
-        self._modes: OrderedDict = OrderedDict()
         self.open_alpha = bool(open_alpha)
         self.dt = float(dt)
         self.alpha_range = (float(alpha_range[0]), float(alpha_range[1]))
@@ -138,7 +152,7 @@ class ParameterEKF:
         self.Q = np.concatenate([np.asarray(q_std, float) ** 2, np.asarray(q_param, float) ** 2])
         self.R = np.asarray(r_std, dtype=float) ** 2
         self._f = BufferedFunction(_ekf_function())
-        self._lin: OrderedDict = OrderedDict()
+        self._tabulate()
         self.reset()
 
     # ------------------------------------------------------------------ public
@@ -239,41 +253,48 @@ class ParameterEKF:
     def contact_mode(self) -> int:
         """The contact mode (``SLIP_POS``, ``SLIP_NEG``, ``STICK``) at the current (prior)
         estimate, after the last one, with the estimated angle and friction (on the grid)."""
-        ga, gm = GRID
-        key = (round(self.z[NX] / ga), round(self.z[NX + 1] / gm))
-        hit = self._modes.get(key)
-        if hit is None:
-            mu = key[1] * gm
-            p = self.nominal.with_changes(alpha_deg=key[0] * ga, mu_c=mu)
-            hit = self._modes[key] = (p, build_modes(p))
-            if len(self._modes) > _CACHE_SIZE:
-                self._modes.popitem(last=False)
-        else:
-            self._modes.move_to_end(key)
-        p, modes = hit
+        ia, im = self._cell()
+        p, modes = self._modes[ia][im]
         return contact_mode(p, modes, self.mode, self.z[:NX], self.speed_band)
+
+    def _cell(self) -> tuple[int, int]:
+        """Grid indices of the point nearest the estimate (clipped to the table)."""
+        ga, gm = GRID
+        ia = min(max(round(self.z[NX] / ga - self._i0[0]), 0), len(self._alphas) - 1)
+        im = min(max(round(self.z[NX + 1] / gm - self._i0[1]), 0), len(self._mus) - 1)
+        return ia, im
+
+    def _tabulate(self) -> None:
+        """The packed models of :data:`EKF_MODES` at every grid point over the estimates'
+        ranges, their central-difference derivatives in ``(alpha_deg, mu_c)`` and the modes of
+        each point (for :meth:`contact_mode`): all the EKF ever builds."""
+        ga, gm = GRID
+        self._alphas = _grid_axis(*self.alpha_range, ga)
+        self._mus = _grid_axis(*self.mu_range, gm)
+        self._i0 = (round(self._alphas[0] / ga), round(self._mus[0] / gm))
+        na, nm = len(self._alphas), len(self._mus)
+        packs = np.empty((len(EKF_MODES), na, nm, _NPACK))
+        self._modes = []
+        for ia, a in enumerate(self._alphas):
+            row = []
+            for im, m in enumerate(self._mus):
+                p = self.nominal.with_changes(alpha_deg=float(a), mu_c=float(m))
+                modes = build_modes(p)
+                row.append((p, modes))
+                for k, mode in enumerate(EKF_MODES):
+                    packs[k, ia, im] = _packed(p, self.dt, mode, modes)
+            self._modes.append(row)
+        d_a = np.gradient(packs, self._alphas, axis=1) if na > 1 else np.zeros_like(packs)
+        d_m = np.gradient(packs, self._mus, axis=2) if nm > 1 else np.zeros_like(packs)
+        grid = np.broadcast_to(
+            np.stack(np.meshgrid(self._alphas, self._mus, indexing="ij"), axis=-1),
+            (len(EKF_MODES), na, nm, 2),
+        )
+        self._table = np.concatenate([packs, d_a, d_m, grid], axis=-1)
+        self._mode_index = {mode: k for k, mode in enumerate(EKF_MODES)}
 
     def _linearisation(self, mode: int) -> np.ndarray:
         """Packed model of ``mode`` at the grid point nearest the estimate and its derivatives
-        in ``(alpha_deg, mu_c)``, plus that grid point (cached)."""
-        ga, gm = GRID
-        a0 = round(self.z[NX] / ga) * ga
-        m0 = round(self.z[NX + 1] / gm) * gm
-        key = (mode, round(a0 / ga), round(m0 / gm))
-        hit = self._lin.get(key)
-        if hit is not None:
-            self._lin.move_to_end(key)
-            return hit
-        da, dm = DIFF
-        base = self.nominal
-        pts = [(a0, m0), (a0 + da, m0), (a0, m0 + dm)]
-        packs = []
-        for a, m in pts:
-            p = base.with_changes(alpha_deg=a, mu_c=m)
-            packs.append(_packed(p, self.dt, mode))
-        v0, va, vm = packs
-        lin = np.concatenate([v0, (va - v0) / da, (vm - v0) / dm, [a0, m0]])
-        self._lin[key] = lin
-        if len(self._lin) > _CACHE_SIZE:
-            self._lin.popitem(last=False)
-        return lin
+        in ``(alpha_deg, mu_c)``, plus that grid point (from the table)."""
+        ia, im = self._cell()
+        return self._table[self._mode_index[mode], ia, im]

@@ -1,0 +1,110 @@
+"""The MPC's real-time contract (issue 21): nothing parameter-dependent is built inside ``act``
+and ``act_s`` / ``act_cpu_s`` time the whole call."""
+
+from __future__ import annotations
+
+import time
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+ca = pytest.importorskip("casadi")
+
+import wedge_env  # noqa: E402,F401  (registers the ids)
+import wedge_env.modes  # noqa: E402
+from mpc import ekf as ekf_module  # noqa: E402
+from mpc.adaptive import AdaptiveMPC  # noqa: E402
+from wedge_env.rollout import run_episode  # noqa: E402
+from wedge_env.stepping import Discretisation  # noqa: E402
+
+
+class _Counter:
+    """Counts CasADi Function / solver constructions and model (mode, discretisation) builds."""
+
+    def __init__(self, monkeypatch: pytest.MonkeyPatch) -> None:
+        self.n = {"Function": 0, "conic": 0, "nlpsol": 0, "build_modes": 0, "Discretisation": 0}
+        self.on = False
+        init = ca.Function.__init__
+
+        def function_init(obj, *a, **k):
+            self.n["Function"] += self.on
+            return init(obj, *a, **k)
+
+        monkeypatch.setattr(ca.Function, "__init__", function_init)
+        for name in ("conic", "nlpsol"):
+            monkeypatch.setattr(ca, name, self._wrap(name, getattr(ca, name)))
+        bm = self._wrap("build_modes", wedge_env.modes.build_modes)
+        monkeypatch.setattr(wedge_env.modes, "build_modes", bm)
+        monkeypatch.setattr(ekf_module, "build_modes", bm)
+        post = Discretisation.__post_init__
+
+        def disc_post(obj, *a, **k):
+            self.n["Discretisation"] += self.on
+            return post(obj, *a, **k)
+
+        monkeypatch.setattr(Discretisation, "__post_init__", disc_post)
+
+    def _wrap(self, name, f):
+        def wrapped(*a, **k):
+            self.n[name] += self.on
+            return f(*a, **k)
+
+        return wrapped
+
+
+def test_counter_sees_builds(monkeypatch):
+    """The counter itself: a new controller's construction counts (the test below can fail)."""
+    c = _Counter(monkeypatch)
+    c.on = True
+    AdaptiveMPC.for_env("WedgeClutch-v0", model_range=((9.9, 10.1), (0.115, 0.125)))
+    assert c.n["Function"] > 0 and c.n["conic"] > 0
+    assert c.n["build_modes"] > 0 and c.n["Discretisation"] > 0
+
+
+@pytest.mark.parametrize(
+    ("env_id", "seed"),
+    [("WedgeClutchRandom-v0", 3), ("WedgeClutchUnstable-v0", 0), ("WedgeClutchRandom-v0", 11)],
+)
+def test_nothing_is_built_in_act(monkeypatch, env_id, seed):
+    """An episode (model switches, both slips, stick, the EKF over its range) after construction
+    and reset builds no CasADi function, solver, mode set or discretisation."""
+    c = _Counter(monkeypatch)
+    ctrl = AdaptiveMPC.for_env(env_id)
+    env = gym.make(env_id, sensor_noise=20.0)
+    act = ctrl.act
+
+    def counted_act(observation, info):  # count inside act only (the env builds its plant)
+        c.on = True
+        try:
+            return act(observation, info)
+        finally:
+            c.on = False
+
+    ctrl.act = counted_act
+    rec = run_episode(env, ctrl, seed)
+    assert rec.termination == ""
+    models = {s["model"] for s in rec.stats}
+    assert c.n == dict.fromkeys(c.n, 0), (c.n, models)
+
+
+def test_act_s_times_the_whole_call():
+    """``act_s`` covers the parameter EKF's step (it used to be stamped before it): a slowed
+    EKF step shows in ``act_s`` and ``act_cpu_s``, not in the solver's ``wall_s``."""
+    ctrl = AdaptiveMPC.for_env("WedgeClutch-v0", model_range=((9.9, 10.1), (0.115, 0.125)))
+    step = ctrl.ekf.step
+
+    def slow_step(*a, **k):
+        t = time.process_time()
+        while time.process_time() - t < 0.02:  # 20 ms of CPU
+            pass
+        return step(*a, **k)
+
+    ctrl.ekf.step = slow_step
+    env = gym.make("WedgeClutch-v0", sensor_noise=20.0, max_episode_steps=5)
+    rec = run_episode(env, ctrl, 0)
+    act = np.array([s["act_s"] for s in rec.stats])
+    cpu = np.array([s["act_cpu_s"] for s in rec.stats])
+    wall = np.array([s["wall_s"] for s in rec.stats])
+    assert np.all(act >= 0.02) and np.all(cpu >= 0.02)
+    assert np.all(act - wall >= 0.02)
