@@ -41,7 +41,7 @@ _I_THM = REDUCED.index(TH_M)
 #: force-sensor noise std [N] the filters are tuned for (a load cell at 1 kHz)
 SENSOR_NOISE = 20.0
 #: default half-widths (alpha [deg], mu_c) of the prepared model grid around the nominal
-MODEL_SPAN = (2.5, 0.04)
+MODEL_SPAN = (2.0, 0.03)
 
 
 @dataclass
@@ -55,7 +55,7 @@ class AdaptiveMPC(MPCController):
 
     params: WedgeClutchParams = field(default_factory=WedgeClutchParams)
     #: grid of the MPC's models: (alpha [deg], mu_c [-]) steps
-    grid: tuple[float, float] = (0.25, 0.01)
+    grid: tuple[float, float] = (0.1, 0.01)
     #: ranges ((alpha lo, hi) [deg], (mu_c lo, hi)) of the grid points prepared at
     #: construction; None: the nominal +- :data:`MODEL_SPAN`, inside the estimates' bounds
     model_range: tuple[tuple[float, float], tuple[float, float]] | None = None
@@ -187,12 +187,14 @@ class AdaptiveMPC(MPCController):
         self._key_lo = tuple(min(k, 0) for k in self._key_lo)
         self._key_hi = tuple(max(k, 0) for k in self._key_hi)
         for ka in range(self._key_lo[0], self._key_hi[0] + 1):
+            first = None  # the fill QP is shared along the friction axis (open mode)
             for km in range(self._key_lo[1], self._key_hi[1] + 1):
                 p = self._grid_params((ka, km))
                 if p not in self._cache:
-                    self._cache[p] = _build(self.config, p, ENGAGED)
+                    self._cache[p] = _build(self.config, p, ENGAGED, fill_of=first)
                 else:
                     self._cache[p].track_for(ENGAGED[-1])  # both slips built
+                first = first or self._cache[p]
 
     def _grid_params(self, key: tuple[int, int]) -> WedgeClutchParams:
         if key == (0, 0):

@@ -376,14 +376,11 @@ def _build_track(cfg: MPCConfig, models: PredictionModels, mode: int) -> _Track:
     return _Track(qp, tmap, K)
 
 
-def _build(cfg: MPCConfig, p: WedgeClutchParams, engaged: tuple[int, ...] = (SLIP_POS,)):
-    """The machinery of ``p`` with the tracking QPs of the slips ``engaged`` built."""
-    models = PredictionModels.build(p, cfg.control_dt, cfg.fill_dt)
-    nonlinear = cfg.solver == "ipopt-nlp"
-    qp_solver = "ipopt" if nonlinear else cfg.solver
-    # fill: open model at the coarse step, wedge angle in units of theta_contact
+def _build_fill(cfg: MPCConfig, models: PredictionModels, theta_c: float, nonlinear: bool):
+    """``(fill QP, its equilibrium map, LQR gain, target)``: the open model at the coarse step,
+    wedge angle in units of ``theta_c`` (the contact angle [rad])."""
+    p = models.params
     mf = models.open_fill
-    theta_c = p.theta_contact
     frow = np.zeros(NX)
     frow[_I_THWB] = 1.0 / theta_c
     qfx = np.asarray(cfg.q_fill_state, dtype=float)
@@ -402,11 +399,33 @@ def _build(cfg: MPCConfig, p: WedgeClutchParams, engaged: tuple[int, ...] = (SLI
         ),
         i_max=cfg.max_current,
         bounds=(-np.inf, target),
-        solver=qp_solver,
+        solver="ipopt" if nonlinear else cfg.solver,
         max_iter=cfg.max_iter,
         con_steps=None,  # the braking bound is needed at every step
         shift_warm=False,
     )
+    return fill, fmap, Kf, target
+
+
+def _build(
+    cfg: MPCConfig,
+    p: WedgeClutchParams,
+    engaged: tuple[int, ...] = (SLIP_POS,),
+    fill_of: _Machinery | None = None,
+):
+    """The machinery of ``p`` with the tracking QPs of the slips ``engaged`` built. ``fill_of``:
+    a machinery of the same geometry (the open mode does not see the friction) whose fill QP
+    is shared (the adaptive MPC's grid points of one angle)."""
+    models = PredictionModels.build(p, cfg.control_dt, cfg.fill_dt)
+    nonlinear = cfg.solver == "ipopt-nlp"
+    theta_c = p.theta_contact
+    frictionless = {"mu_c": 0.0, "mu_s": 0.0}
+    if fill_of is not None and fill_of.models.params.replace(**frictionless) == p.replace(
+        **frictionless
+    ):
+        fill, fmap, Kf, target = fill_of.fill, fill_of.fill_map, fill_of.K_fill, fill_of.fill_target
+    else:
+        fill, fmap, Kf, target = _build_fill(cfg, models, theta_c, nonlinear)
     static = p.replace(mu_c=p.mu_s)
     mach = _Machinery(cfg, models, {}, fill, fmap, Kf, target, theta_c, nonlinear, static)
     for mode in engaged:

@@ -108,3 +108,19 @@ def test_act_s_times_the_whole_call():
     wall = np.array([s["wall_s"] for s in rec.stats])
     assert np.all(act >= 0.02) and np.all(cpu >= 0.02)
     assert np.all(act - wall >= 0.02)
+
+
+def test_grid_is_prepared_and_clipped():
+    """Every grid point of model_range is built at construction (the fill QP shared along the
+    friction axis: the open mode has no friction); an estimate outside the range keys to the
+    nearest prepared point."""
+    ctrl = AdaptiveMPC.for_env("WedgeClutch-v0", model_range=((9.8, 10.2), (0.11, 0.13)))
+    assert ctrl._key_lo == (-2, -1) and ctrl._key_hi == (2, 1)
+    machs = [ctrl._cache[ctrl._grid_params((a, m))] for a in range(-2, 3) for m in (-1, 0, 1)]
+    assert len({id(m) for m in machs}) == 15
+    for a in range(-2, 3):
+        row = [ctrl._cache[ctrl._grid_params((a, m))] for m in (-1, 0, 1)]
+        assert row[0].fill is row[1].fill is row[2].fill
+        assert np.array_equal(row[0].models.open_fill.A, row[2].models.open_fill.A)
+    assert len({id(m.fill) for m in machs}) == 5
+    assert ctrl._key_of(14.0, 10.0, 0.1, 0) == 2 and ctrl._key_of(0.0, 0.12, 0.01, 1) == -1
