@@ -186,10 +186,12 @@ class AdaptiveMPC(MPCController):
         )
         self._key_lo = tuple(min(k, 0) for k in self._key_lo)
         self._key_hi = tuple(max(k, 0) for k in self._key_hi)
+        lo_m, hi_m = self._key_lo[1], self._key_hi[1]
         for ka in range(self._key_lo[0], self._key_hi[0] + 1):
-            first = None  # the fill QP is shared along the friction axis (open mode)
-            for km in range(self._key_lo[1], self._key_hi[1] + 1):
-                p = self._grid_params((ka, km))
+            row = [self._grid_params((ka, km)) for km in range(lo_m, hi_m + 1)]
+            # the fill QP is shared along the friction axis (the open mode has no friction)
+            first = next((self._cache[p] for p in row if p in self._cache), None)
+            for p in row:
                 if p not in self._cache:
                     self._cache[p] = _build(self.config, p, ENGAGED, fill_of=first)
                 else:
