@@ -18,6 +18,7 @@ def _episode(solve_us: float, n: int = 100) -> dict:
         "solve": t,
         "cpu": t.copy(),
         "act": 2 * t,
+        "act_cpu": 2 * t,
         "phase": np.array(["fill"] * 10 + ["track"] * (n - 10)),
         "iters": np.full(n, -1),
         "fallbacks": 0,
@@ -41,9 +42,12 @@ def test_speed_rows_replace_their_own_rows_only(tmp_path):
         bench_mpc.SPEED_ROWS["adaptive"],
     ]
     assert new[0]["ours"].startswith("150 us median wall") and new[0]["ratio"] == "40.0x faster"
-    assert (
-        new[1]["ratio"] == "20.0x faster (targets 300 us median: missed, 1000 us CPU p99: missed)"
+    assert new[1]["ratio"] == (
+        "solve 20.0x faster (act targets 100 us: missed / 300 us: missed / 1000 us: missed)"
     )
+    # the adaptive row reports the whole act (CPU) and its deadline misses beside the solve
+    assert new[1]["ours"].startswith("act CPU 640 / 6400 / 6400 us median / p99 / max")
+    assert "misses 2 at 1 ms and 0 at 10 ms (100 steps)" in new[1]["ours"]
     assert "(load 0.5-0.7)" in new[1]["measured"]
     path = tmp_path / "speed.csv"
     with path.open("w", newline="") as f:
@@ -56,5 +60,7 @@ def test_speed_rows_replace_their_own_rows_only(tmp_path):
     assert [r["what"] for r in got] == ["other bench", *(r["what"] for r in new)]
     assert got[0]["ours"] == "1 s" and got[1] == new[0] and got[2] == new[1]
     text = bench_mpc.report(rows, 1, (0.5, 0.7), 3.0)
-    assert "solve median 320 us (target <= 300: missed)" in text
-    assert "solve CPU p99 3200 us (target <= 1000: missed)" in text
+    assert "act CPU median 640 us (target <= 100: missed)" in text
+    assert "act CPU max 6400 us (target <= 1000: missed)" in text
+    assert "deadline misses 2 at 1 ms and 0 at 10 ms" in text
+    assert "| adaptive | 1 | 100 | 640 | 6400 | 6400 | 320 / 3200 |" in text
