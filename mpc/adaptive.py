@@ -102,7 +102,11 @@ class AdaptiveMPC(MPCController):
                 self.alpha_range,
                 self.mu_range,
                 r_std=(float(self.sensor_noise), *map(float, self.ekf_motor_std)),
-                **{"speed_band": self.config.speed_band, **self.ekf_options},
+                **{
+                    "speed_band": self.config.speed_band,
+                    "compile": self.config.compile,
+                    **self.ekf_options,
+                },
             )
             super().__post_init__()
             self._prepare_grid()

@@ -184,6 +184,9 @@ class MPCConfig:
     overshoot: float = 2.0
     #: a stick holds the current at least this fraction of the static cone's width inside it
     stick_margin: float = 0.1
+    #: run the per-step CasADi functions (daqp solve, EKF model) as compiled C where a C
+    #: compiler is at hand (:mod:`mpc.compiled`); False: through CasADi (the same actions)
+    compile: bool = True
 
     def __post_init__(self) -> None:
         if self.information not in INFORMATION:
@@ -213,7 +216,7 @@ class MPCConfig:
             raise ValueError(
                 f"MPCConfig.preload ({self.preload} N) must be below force_margin * force_limit"
             )
-        for name in ("adapt_contact", "mode_guard"):
+        for name in ("adapt_contact", "mode_guard", "compile"):
             if not isinstance(getattr(self, name), bool | np.bool_):
                 raise ValueError(f"MPCConfig.{name} must be a bool, got {getattr(self, name)!r}")
 
@@ -372,6 +375,7 @@ def _build_track(cfg: MPCConfig, models: PredictionModels, mode: int) -> _Track:
             max_iter=cfg.max_iter,
             con_steps=steps,
             guards=tuple(guards),
+            compile=cfg.compile,
         )
     return _Track(qp, tmap, K)
 
@@ -403,6 +407,7 @@ def _build_fill(cfg: MPCConfig, models: PredictionModels, theta_c: float, nonlin
         max_iter=cfg.max_iter,
         con_steps=None,  # the braking bound is needed at every step
         shift_warm=False,
+        compile=cfg.compile,
     )
     return fill, fmap, Kf, target
 

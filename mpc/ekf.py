@@ -24,6 +24,7 @@ R tan(alpha) F_rs + (tan(alpha) - mu_c) R F_n`` the friction.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import casadi as ca
@@ -74,6 +75,7 @@ def _unpack(v):
     return A, v[o : o + NX], v[o + NX : o + 2 * NX], v[o + 2 * NX : o + 3 * NX], v[o + 3 * NX]
 
 
+@functools.cache
 def _ekf_function() -> ca.Function:
     """``(z, u, lin) -> (h, H, f, F)``: the predicted measurement ``h = [F_n, theta_m,
     omega_m]`` at ``z`` and its Jacobian ``H``, the prediction ``f`` over one step with current
@@ -113,6 +115,8 @@ class ParameterEKF:
         speed_band: hysteresis [rad/s] of the relative wedge speed in the contact-mode choice.
         mu_speed: the friction is estimated only in a slip faster than this [rad/s] (relative
             to the plate).
+        compile: run the model function as compiled C (:mod:`mpc.compiled`) where a compiler
+            is at hand (else through CasADi: the same numbers).
     """
 
     def __init__(
@@ -129,6 +133,7 @@ class ParameterEKF:
         open_alpha: bool = True,
         speed_band: float = 5e-3,
         mu_speed: float = 0.01,
+        compile: bool = True,
     ) -> None:
         if not isinstance(nominal, WedgeClutchParams):
             raise ValueError(f"nominal must be a WedgeClutchParams, got {nominal!r}")
@@ -151,7 +156,7 @@ class ParameterEKF:
         self.P0 = np.diag([1e-4, 1e-2, 1e-8, 1e-4, alpha_std**2, mu_std**2])
         self.Q = np.concatenate([np.asarray(q_std, float) ** 2, np.asarray(q_param, float) ** 2])
         self.R = np.asarray(r_std, dtype=float) ** 2
-        self._f = BufferedFunction(_ekf_function())
+        self._f = BufferedFunction(_ekf_function(), compile=compile)
         self._tabulate()
         self.reset()
 

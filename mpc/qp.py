@@ -99,6 +99,38 @@ def _steps(name: str, steps: tuple[int, ...] | None, N: int) -> tuple[int, ...]:
     return out
 
 
+_SHARED: dict[tuple, ca.Function] = {}
+
+
+def _shared_solve(name: str, nz: int, na: int, opts: dict, compile: bool) -> BufferedFunction:
+    """The ``casadi.conic`` solve of a dense QP with ``nz`` variables and ``na`` constraints as
+    one function ``(packed, H, A, lbx, ubx) -> [x; lam_x; lam_a]`` (``packed = [g, lba, uba,
+    x0, lam_x0, lam_a0]``), built once per shape and options in a process and shared by every
+    QP of that shape (their matrices are inputs, bound once: :meth:`BufferedFunction.fix`);
+    with ``compile`` (daqp) it runs as compiled C where a compiler is at hand."""
+    key = (name, nz, na, repr(sorted(opts.items())))
+    f = _SHARED.get(key)
+    if f is None:
+        solver = ca.conic(
+            "mpc_qp", name, {"h": ca.Sparsity.dense(nz, nz), "a": ca.Sparsity.dense(na, nz)}, opts
+        )
+        packed = ca.MX.sym("packed", 3 * nz + 3 * na)
+        h, a = ca.MX.sym("h", nz, nz), ca.MX.sym("a", na, nz)
+        lbx, ubx = ca.MX.sym("lbx", nz), ca.MX.sym("ubx", nz)
+        parts, o = [], 0
+        for n in (nz, na, na, nz, nz, na):
+            parts.append(packed[o : o + n])
+            o += n
+        g, lba, uba, z0, lx, la = parts
+        out = solver(h=h, a=a, g=g, lbx=lbx, ubx=ubx, lba=lba, uba=uba, x0=z0, lam_x0=lx, lam_a0=la)
+        f = _SHARED[key] = ca.Function(
+            f"packed_{name}_{nz}x{na}",
+            [packed, h, a, lbx, ubx],
+            [ca.vertcat(out["x"], out["lam_x"], out["lam_a"])],
+        )
+    return BufferedFunction(f, compile=compile and name == "daqp")
+
+
 class CondensedQP:
     """The parametric QP of one linear MPC (see the module docstring). Keyword arguments only.
 
@@ -121,6 +153,8 @@ class CondensedQP:
             sharing one slack; empty = none.
         shift_warm: warm-start from the previous plan shifted by one step (for a model step
             equal to the call period) or unshifted (for a coarse model step).
+        compile: run the daqp solve as compiled C (:mod:`mpc.compiled`) where a compiler is at
+            hand (else, and for the other solvers, through CasADi: the same numbers).
     """
 
     def __init__(
@@ -140,6 +174,7 @@ class CondensedQP:
         shift_warm: bool = True,
         guards: tuple[tuple[np.ndarray, float, float], ...] = (),
         guard_steps: tuple[int, ...] | None = None,
+        compile: bool = False,
     ) -> None:
         if N < 1:
             raise ValueError(f"horizon N must be >= 1, got {N}")
@@ -149,6 +184,7 @@ class CondensedQP:
             raise ValueError(f"i_max must be > 0, got {i_max!r}")
         self.model, self.N, self.solver_name, self.i_max = model, N, solver, float(i_max)
         self.shift_warm = bool(shift_warm)
+        self.compile = bool(compile)
         self.nz = N + 2 + bool(guards)
         self.np_ = 2 * NX + 1 + N
         self._build_cost(out_row, out_off, target_map, weights)
@@ -317,24 +353,9 @@ class CondensedQP:
                 opts.update(osqp=o, warm_start_primal=True, warm_start_dual=True)
             elif name == "daqp" and max_iter is not None:
                 opts["daqp"] = {"iter_limit": int(max_iter)}
-            self._solver = ca.conic(
-                "mpc_qp", name, {"h": self._H_dm.sparsity(), "a": self._A_dm.sparsity()}, opts
-            )
-            self._packed = self._pack(
-                lambda g, lba, uba, z0, lx, la: self._solver(
-                    h=self._H_dm,
-                    a=self._A_dm,
-                    g=g,
-                    lbx=self._lbx_dm,
-                    ubx=self._ubx_dm,
-                    lba=lba,
-                    uba=uba,
-                    x0=z0,
-                    lam_x0=lx,
-                    lam_a0=la,
-                ),
-                "lam_a",
-            )
+            self._packed = _shared_solve(name, self.nz, self.A.shape[0], opts, self.compile)
+            for i, value in enumerate((self.H, self.A, self.lbx, self.ubx), start=1):
+                self._packed.fix(i, value)
         else:  # the same QP, as an NLP for IPOPT
             z = ca.SX.sym("z", self.nz)
             g = ca.SX.sym("g", self.nz)
@@ -371,7 +392,7 @@ class CondensedQP:
                 "lam_g",
             )
 
-    def _pack(self, call, lam_key: str) -> BufferedFunction:
+    def _pack(self, call, lam_key: str) -> BufferedFunction:  # the NLP path
         """``call`` (the solver on ``g, lba, uba, x0, lam_x0, lam_a0``) as one CasADi function of
         one stacked vector returning ``[x; lam_x; lam_a]``, called on bound numpy arrays
         (:class:`~mpc.buffered.BufferedFunction`: no conversion to or from ``casadi.DM``, which

@@ -159,7 +159,12 @@ def test_buffered_solve_equals_the_casadi_call_bit_for_bit(solver):
         g = qp.Gp @ prm + qp.g0
         lba, uba = qp.a_lo - qp.Ap_lo @ prm, qp.a_hi - qp.Ap_lo @ prm
         start = (qp._z, qp._lam_x, qp._lam_a)
-        ref = np.asarray(qp._packed.f(ca.DM(np.concatenate([g, lba, uba, *start])))).ravel()
+        packed = ca.DM(np.concatenate([g, lba, uba, *start]))
+        if solver == "ipopt":
+            ref = np.asarray(qp._packed.f(packed)).ravel()
+        else:  # the shared solve takes the QP's matrices as inputs (bound once in the buffer)
+            ref = qp._packed.f(packed, qp.H, qp.A, qp.lbx, qp.ubx)
+            ref = np.asarray(ref).ravel()
         z, lam_x, lam_a, st, _, _ = qp._call(g, lba, uba, *start)
         assert st["success"]
         np.testing.assert_array_equal(np.concatenate([z, lam_x, lam_a]), ref)

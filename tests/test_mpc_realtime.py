@@ -13,6 +13,7 @@ ca = pytest.importorskip("casadi")
 
 import wedge_env  # noqa: E402,F401  (registers the ids)
 import wedge_env.modes  # noqa: E402
+from mpc import MPCConfig  # noqa: E402
 from mpc import ekf as ekf_module  # noqa: E402
 from mpc.adaptive import AdaptiveMPC  # noqa: E402
 from wedge_env.rollout import run_episode  # noqa: E402
@@ -54,10 +55,12 @@ class _Counter:
 
 
 def test_counter_sees_builds(monkeypatch):
-    """The counter itself: a new controller's construction counts (the test below can fail)."""
+    """The counter itself: a new controller's construction counts (the test below can fail);
+    a QP shape not seen before in this process builds its solver (horizon 17)."""
     c = _Counter(monkeypatch)
     c.on = True
-    AdaptiveMPC.for_env("WedgeClutch-v0", model_range=((9.9, 10.1), (0.115, 0.125)))
+    cfg = MPCConfig(horizon=17, fill_horizon=13)
+    AdaptiveMPC.for_env("WedgeClutch-v0", model_range=((9.9, 10.1), (0.115, 0.125)), config=cfg)
     assert c.n["Function"] > 0 and c.n["conic"] > 0
     assert c.n["build_modes"] > 0 and c.n["Discretisation"] > 0
 
@@ -124,3 +127,45 @@ def test_grid_is_prepared_and_clipped():
         assert np.array_equal(row[0].models.open_fill.A, row[2].models.open_fill.A)
     assert len({id(m.fill) for m in machs}) == 5
     assert ctrl._key_of(14.0, 10.0, 0.1, 0) == 2 and ctrl._key_of(0.0, 0.12, 0.01, 1) == -1
+
+
+def test_compiled_and_casadi_paths_give_the_same_actions(tmp_path, monkeypatch):
+    """The per-step functions as compiled C (daqp solve, EKF model) and through CasADi's
+    virtual machine: the same actions to 1e-9 over 3 episodes; the compiled libraries land in
+    $WEDGE_ENV_CACHE, keyed by their code's hash."""
+    from mpc import compiled
+
+    if compiled.compiler() is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("WEDGE_ENV_CACHE", str(tmp_path))
+    monkeypatch.setattr(compiled, "_memo", {})
+    monkeypatch.setattr(compiled, "_state", {})
+    rng = ((7.5, 8.5), (0.11, 0.13))
+    fast = AdaptiveMPC.for_env("WedgeClutchRandom-v0", model_range=rng)
+    assert compiled.path().startswith("compiled C")
+    slow = AdaptiveMPC.for_env(
+        "WedgeClutchRandom-v0", model_range=rng, config=MPCConfig(compile=False)
+    )
+    assert fast.ekf._f.is_compiled and not slow.ekf._f.is_compiled
+    qp_fast, qp_slow = (c._cache[c.params].track for c in (fast, slow))
+    assert qp_fast._packed.is_compiled and not qp_slow._packed.is_compiled
+    libs = sorted(p.name for p in tmp_path.iterdir())
+    assert any(n.startswith("packed_daqp_") for n in libs) and all(n.endswith(".so") for n in libs)
+    env = gym.make("WedgeClutchRandom-v0", sensor_noise=20.0)
+    for seed in (0, 1, 2):
+        a = run_episode(env, fast, seed)
+        b = run_episode(env, slow, seed)
+        np.testing.assert_allclose(a.current, b.current, rtol=0, atol=1e-9 * 5.0)
+        assert {s["model"] for s in a.stats} == {s["model"] for s in b.stats}
+
+
+def test_without_a_compiler_the_casadi_path_runs(monkeypatch):
+    """CC naming no compiler: the functions run through CasADi, and the path says so."""
+    from mpc import compiled
+
+    monkeypatch.setenv("CC", "no-such-compiler-xyz")
+    monkeypatch.setattr(compiled, "_memo", {})
+    monkeypatch.setattr(compiled, "_state", {})
+    ctrl = AdaptiveMPC.for_env("WedgeClutch-v0", model_range=((10.0, 10.0), (0.12, 0.12)))
+    assert not ctrl.ekf._f.is_compiled and not ctrl._cache[ctrl.params].track._packed.is_compiled
+    assert compiled.path().startswith("CasADi virtual machine (no C compiler")
