@@ -120,10 +120,12 @@ def _mpc_sensors(b: Build) -> Controller:
     model."""
     mpc = _import_mpc()
     try:
-        from mpc.adaptive import AdaptiveMPC
+        from mpc.adaptive import SENSOR_NOISE, AdaptiveMPC
     except ImportError:
         return mpc.MPCController.make(information="sensors", params=b.nominal, **b.limits)
-    return AdaptiveMPC(config=mpc.MPCConfig(**b.limits), params=b.nominal)
+    noise = float(getattr(getattr(b.env.unwrapped, "config", None), "sensor_noise", 0.0))
+    noise = max(noise, SENSOR_NOISE)  # the env's force-noise spec, at least the tuned 20 N
+    return AdaptiveMPC(config=mpc.MPCConfig(**b.limits), params=b.nominal, sensor_noise=noise)
 
 
 def _mpc_oracle(b: Build) -> Controller:

@@ -113,20 +113,22 @@ class AdaptiveMPC(MPCController):
 
     @classmethod
     def for_env(cls, env_id: str, **options: Any) -> AdaptiveMPC:
-        """The adaptive MPC for a registered env id: its nominal parameters are the id's, with
-        randomised fields at the centre of their ranges; limits from the id's defaults."""
+        """The adaptive MPC for a registered env id (-v0 or -v1) made with ``env_kwargs`` (an
+        option): its nominal parameters are the id's, with randomised fields at the centre of
+        their ranges (:func:`wedge_env.registration.nominal_params`), and its filters assume the
+        id's force-sensor noise (``sensor_noise``, at least :data:`SENSOR_NOISE`); it runs on the
+        id's 1 ms sensors plant (:func:`wedge_env.decision.plant_env` for a -v1 id)."""
         from wedge_env.registration import nominal_params, registered_ids
 
         if env_id not in registered_ids():
             raise ValueError(f"unknown env id {env_id!r}; choose from {sorted(registered_ids())}")
         env_kwargs = options.pop("env_kwargs", None)
         params, max_current = nominal_params(env_id, env_kwargs)
-        if "sensor_noise" not in options:  # the sensor spec of the id (the -v1 ids: 20 N)
+        if "sensor_noise" not in options:  # the id's force-noise spec, at least the tuned 20 N
             import gymnasium as gym
 
-            noise = {**gym.spec(env_id).kwargs, **(env_kwargs or {})}.get("sensor_noise")
-            if noise:
-                options["sensor_noise"] = float(noise)
+            noise = {**gym.spec(env_id).kwargs, **(env_kwargs or {})}.get("sensor_noise") or 0.0
+            options["sensor_noise"] = max(float(noise), SENSOR_NOISE)
         return cls(params=params, **options)
 
     # ------------------------------------------------------------------ protocol

@@ -476,6 +476,24 @@ class MPCController:
         return "state" if self.config.information == "oracle" else "sensors"
 
     @property
+    def env_decision_steps(self) -> int:
+        """The MPC decides every plant step (its models and filters step ``control_dt``): an
+        env of several plant steps per env step is refused up front
+        (:func:`wedge_env.rollout.check_fits`; run it on the id's 1 ms sensors plant,
+        :func:`wedge_env.decision.plant_env`, as ``wedge-env evaluate`` does)."""
+        return 1
+
+    @property
+    def env_observation_shape(self) -> tuple[int, ...] | None:
+        """The 9-entry ``"sensors"`` observation in the sensors setting with the default
+        ``measure`` (a -v1 feature observation is refused up front); else any."""
+        if self.config.information == "sensors" and self.measure is None:
+            from wedge_env.task import SENSOR_OBS
+
+            return (len(SENSOR_OBS),)
+        return None
+
+    @property
     def knows(self) -> str:
         """Information contract: "true" (info["params"]) when ``MPCConfig.params`` is None."""
         return "true" if self.config.params is None else "nominal"

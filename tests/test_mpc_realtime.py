@@ -16,6 +16,7 @@ import wedge_env.modes  # noqa: E402
 from mpc import MPCConfig  # noqa: E402
 from mpc import ekf as ekf_module  # noqa: E402
 from mpc.adaptive import AdaptiveMPC  # noqa: E402
+from wedge_env.registration import registered_ids  # noqa: E402
 from wedge_env.rollout import run_episode  # noqa: E402
 from wedge_env.stepping import Discretisation  # noqa: E402
 
@@ -169,3 +170,45 @@ def test_without_a_compiler_the_casadi_path_runs(monkeypatch):
     ctrl = AdaptiveMPC.for_env("WedgeClutch-v0", model_range=((10.0, 10.0), (0.12, 0.12)))
     assert not ctrl.ekf._f.is_compiled and not ctrl._cache[ctrl.params].track._packed.is_compiled
     assert compiled.path().startswith("CasADi virtual machine (no C compiler")
+
+
+@pytest.mark.parametrize("env_id", registered_ids())
+def test_mpc_of_every_id_runs_on_its_1ms_sensors_plant(env_id):
+    """make_controller("mpc", id) for every registered id (the -v1 ids included): the nominal
+    model of the id's family, the id's force-noise spec, one short episode on the id's 1 ms
+    sensors plant (what ``wedge-env evaluate --env <id>`` runs); the id's own env at 10 ms
+    decisions (a -v1 id, or decision_steps 2 / 10) is refused in one line, before the reset."""
+    from experiments.controllers import make_controller
+    from wedge_env.decision import plant_env
+    from wedge_env.registration import nominal_params
+
+    ctrl = make_controller("mpc", env_id)
+    p, max_current = nominal_params(env_id)
+    assert (ctrl.params.alpha_deg, ctrl.params.mu_c) == (p.alpha_deg, p.mu_c)
+    assert ctrl.config.max_current == max_current and ctrl.sensor_noise >= 20.0
+    env = gym.wrappers.TimeLimit(plant_env(env_id), 60)
+    rec = run_episode(env, ctrl, 0)
+    assert rec.termination == "" and len(rec.stats) == 60
+    assert np.all(np.isfinite(rec.current))
+    slow_envs = [gym.make(env_id, decision_steps=k) for k in (2, 10)]
+    if env_id.endswith("-v1"):
+        slow_envs.append(gym.make(env_id))
+    for env in slow_envs:
+        with pytest.raises(ValueError, match=r"needs observation \(9,\) at 1 plant step") as exc:
+            run_episode(env, ctrl, 0)
+        assert "\n" not in str(exc.value)
+
+
+def test_sensor_noise_spec_is_passed_from_the_env():
+    """The registry hands the env's force-noise std to the MPC (at least the tuned 20 N)."""
+    from experiments.controllers import make_controller
+
+    assert (
+        make_controller("mpc", "WedgeClutch-v0", env_kwargs={"sensor_noise": 60.0}).sensor_noise
+        == 60.0
+    )
+    assert make_controller("mpc", "WedgeClutch-v0").sensor_noise == 20.0
+    assert (
+        AdaptiveMPC.for_env("WedgeClutch-v1", env_kwargs={"sensor_noise": 80.0}).sensor_noise
+        == 80.0
+    )
