@@ -148,6 +148,8 @@ class AdaptiveMPC(MPCController):
         y = np.asarray((self.measure or from_observation)(observation, info), dtype=float)
         y = np.where(plausible(y), y, np.nan)  # the EKF skips an out-of-range entry
         contact = self._kf is not None and IN_CONTACT[self._kf.mode]
+        if self._kf is not None and self.ekf.R[0] != self._kf.noise_std**2:
+            self.ekf.R[0] = self._kf.noise_std**2  # the online estimate of the force noise
         try:
             self.ekf.step(y, contact, float(self._u_prev), self._kf.mode if contact else None)
         except (np.linalg.LinAlgError, FloatingPointError):  # keep the last good estimate
@@ -261,6 +263,9 @@ class AdaptiveMPC(MPCController):
         kf.P[NX:, NX:] = np.diag([1e-6, 1e2])
         kf.mode, kf._started, kf._anchored = old.mode, old._started, old._anchored
         kf.shift = old.shift + delta
+        kf._evidence, kf._pre, kf._post = old._evidence, list(old._pre), list(old._post)
+        kf.revisions = old.revisions
+        kf._set_noise(old.noise_std)
         self._kf = kf
         self._mach = self._mach_for_episode = mach
         self._plan = None

@@ -101,6 +101,10 @@ from .qp import NLP_SOLVERS, QP_SOLVERS, CondensedQP, QPWeights, SolveResult
 SOLVERS = QP_SOLVERS + NLP_SOLVERS + ("ipopt-nlp",)
 
 INFORMATION = ("oracle", "sensors")
+#: the loss-of-track monitor (sensors setting): after ``after`` [s], while the reference's mean
+#: (first-order filter, time constant ``tau`` [s]) exceeds ``min_ref`` [N], a mean measured
+#: force error above ``fraction`` of it for ``hold`` [s] in a row means the loop lost track
+LOST_TRACK = {"after": 0.5, "tau": 0.05, "min_ref": 200.0, "fraction": 0.5, "hold": 0.1}
 _I_THWB = REDUCED.index(TH_WB)
 _I_OMWB = REDUCED.index(OM_WB)
 _I_THM = REDUCED.index(TH_M)
@@ -187,6 +191,9 @@ class MPCConfig:
     #: run the per-step CasADi functions (daqp solve, EKF model) as compiled C where a C
     #: compiler is at hand (:mod:`mpc.compiled`); False: through CasADi (the same actions)
     compile: bool = True
+    #: sensors setting with a nominal model: hand over to the PI baseline for the rest of the
+    #: episode when the loop has lost track (:data:`LOST_TRACK`), flagged in last_stats
+    rescue: bool = True
 
     def __post_init__(self) -> None:
         if self.information not in INFORMATION:
@@ -216,7 +223,7 @@ class MPCConfig:
             raise ValueError(
                 f"MPCConfig.preload ({self.preload} N) must be below force_margin * force_limit"
             )
-        for name in ("adapt_contact", "mode_guard", "compile"):
+        for name in ("adapt_contact", "mode_guard", "compile", "rescue"):
             if not isinstance(getattr(self, name), bool | np.bool_):
                 raise ValueError(f"MPCConfig.{name} must be a bool, got {getattr(self, name)!r}")
 
@@ -452,7 +459,8 @@ class MPCController:
     "slip-" in tracking, "stick" for a held stick without a QP), ``current`` [A], ``solver``,
     ``rejected`` (names of the inputs rejected as non-finite, or out of range
     (:data:`mpc.measure.MEASUREMENT_LIMITS`), at this call: ``"state"``, ``"observation"``,
-    ``"reference_preview"``).
+    ``"reference_preview"``), ``lost_track`` (the loss-of-track monitor handed over to the PI
+    baseline, :data:`LOST_TRACK`; then ``phase`` is "rescue").
 
     In the sensors setting ``measure(observation, info) -> [F_n, theta_m, omega_m]`` extracts
     the measurements (default: :func:`mpc.measure.from_observation`).
@@ -466,6 +474,14 @@ class MPCController:
         self._cache: dict[WedgeClutchParams, _Machinery] = {}
         self._mach: _Machinery | None = None
         self._forced_failures = 0
+        self._rescue = None
+        cfg = self.config
+        if cfg.rescue and cfg.information == "sensors" and cfg.params is not None:
+            from wedge_env.baselines import PIController
+
+            self._rescue = PIController(
+                cfg.params, cfg.max_current, dt=cfg.control_dt, information="sensors"
+            )
         if self.config.params is not None:
             self.prepare()
         self.reset()
@@ -525,6 +541,9 @@ class MPCController:
         self._mach_for_episode: _Machinery | None = None
         self._held: tuple[np.ndarray, int, float] | None = None  # last good oracle sample
         self._held_preview: np.ndarray | None = None
+        self._y_force: float | None = None  # the last good measured force [N]
+        self._lost = False  # the loop lost track: the PI baseline drives (_rescue_act)
+        self._steps, self._bad, self._e_ema, self._r_ema = 0, 0, 0.0, 0.0
         self.last_stats = {}
 
     def prepare(self, params: WedgeClutchParams | None = None) -> None:
@@ -545,11 +564,54 @@ class MPCController:
         ``["act_cpu_s"]`` time the whole call, :meth:`_after_act` included."""
         t_start = time.perf_counter()
         c_start = time.process_time()
-        action = self._act(observation, info)
-        self._after_act(observation, info)
+        if self._lost:
+            action = self._rescue_act(observation, info)
+        else:
+            action = self._act(observation, info)
+            self._after_act(observation, info)
+            self._watch()
+        self.last_stats["lost_track"] = self._lost
         self.last_stats["act_cpu_s"] = time.process_time() - c_start
         self.last_stats["act_s"] = time.perf_counter() - t_start
         return action
+
+    def _rescue_act(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        """The PI baseline's action once the loop has lost track (stats flag it)."""
+        action = self._rescue.act(observation, info)
+        u = float(action[0]) * self.config.max_current
+        self._u_prev = u
+        self.last_stats = {
+            **self.last_stats,
+            "status": "lost track: PI baseline",
+            "iterations": 0,
+            "wall_s": 0.0,
+            "cpu_s": 0.0,
+            "fallback": True,
+            "phase": "rescue",
+            "current": u,
+            "rejected": (),
+        }
+        return action
+
+    def _watch(self) -> None:
+        """The loss-of-track monitor (:data:`LOST_TRACK`) on the measured force."""
+        if self._rescue is None or self._y_force is None or self._held_preview is None:
+            return
+        lt, dt = LOST_TRACK, self.config.control_dt
+        self._steps += 1
+        a = min(dt / lt["tau"], 1.0)
+        ref = float(self._held_preview[0])
+        self._e_ema += a * (ref - self._y_force - self._e_ema)
+        self._r_ema += a * (ref - self._r_ema)
+        bad = (
+            self._steps * dt > lt["after"]
+            and self._r_ema > lt["min_ref"]
+            and abs(self._e_ema) > lt["fraction"] * self._r_ema
+        )
+        self._bad = self._bad + 1 if bad else 0
+        if self._bad * dt >= lt["hold"]:
+            self._lost = True
+            self._rescue.reset()
 
     def _after_act(self, observation: np.ndarray, info: dict[str, Any]) -> None:
         """Hook after the step's solve (the adaptive MPC's parameter EKF), timed in ``act``."""
@@ -742,6 +804,7 @@ class MPCController:
         y = np.asarray(measure(observation, info), dtype=float)
         if y.shape == (3,) and np.all(plausible(y)):  # finite and in range
             mode = self._kf.update(y, self._contact_hint())
+            self._y_force = float(y[0])
         else:  # hold: the filter keeps its prediction from the last good sample
             rejected.append("observation")
             mode = self._kf.mode

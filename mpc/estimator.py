@@ -14,6 +14,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from wedge_env.modes import HOME, IN_CONTACT, OM_M, OPEN, SLIP_POS, TH_M, TH_WB
@@ -95,6 +97,11 @@ class DisturbanceObserver:
             self._prev = (self._prev[0], self._prev[1], float(current))
 
 
+#: the online force-noise estimate replaces the spec's std only beyond this factor of it (the
+#: samples just before a contact carry some force: the RMS of a 20 N sensor reads 21-22 N)
+NOISE_MARGIN = 1.25
+
+
 class ModeAwareKalmanFilter:
     """Kalman filter on the augmented state ``[xr (4), d_u, d_F]`` with the mode's model.
 
@@ -111,6 +118,15 @@ class ModeAwareKalmanFilter:
             filter and the MPC tolerate an unknown wedge geometry.
         speed_band: hysteresis [rad/s] of the relative wedge speed in the contact-mode choice
             (:func:`mpc.model.contact_mode`).
+        contact_samples: the first contact needs this many successive force samples above
+            its threshold (persistent evidence: one noisy sample does not anchor the model).
+        noise_samples: the force-noise std is also estimated online (the RMS of the samples
+            before the first contact: the plate is not touched, the force reads noise only),
+            from this many on; the thresholds and the force row's noise use the larger of the
+            estimate and the spec's ``r_std[0]`` (the estimate only beyond
+            :data:`NOISE_MARGIN` times the spec).
+        revise_samples: a first contact is revised (un-anchored) when the mean force of this
+            many samples after it stays within one standard error of zero (no plate there).
 
     The filter works in the model's coordinates: ``x`` is the plant's reduced state plus
     ``shift * [n, 0, 1, 0]`` (``shift`` [rad] of wedge angle, 0 until anchored).
@@ -125,8 +141,16 @@ class ModeAwareKalmanFilter:
         estimate_disturbance: bool = True,
         adapt_contact: bool = True,
         speed_band: float = 5e-3,
+        contact_samples: int = 2,
+        noise_samples: int = 10,
+        revise_samples: int = 30,
     ) -> None:
         self.models = models
+        self.contact_samples = max(int(contact_samples), 1)
+        self.noise_samples = max(int(noise_samples), 2)
+        self.revise_samples = max(int(revise_samples), 0)
+        self.force_std = float(r_std[0])  # the sensor spec's force-noise std [N]
+        self._explicit_on = force_on is not None
         self.Qn = np.diag(np.asarray(q_std, dtype=float) ** 2)
         self.Rn = np.diag(np.asarray(r_std, dtype=float) ** 2)
         if self.Qn.shape != (NX + 2, NX + 2) or self.Rn.shape != (3, 3):
@@ -151,6 +175,46 @@ class ModeAwareKalmanFilter:
         self._started = False
         self.shift = 0.0
         self._anchored = False
+        self._evidence = 0  # successive force samples above the first-contact threshold
+        self._pre = [0, 0.0]  # samples and sum of squares of the force before contact
+        self._post = [0, 0.0]  # samples and sum of the force since the first contact
+        self.revisions = 0  # first contacts revised in this episode
+        self.noise_std = self.force_std  # the force-noise std in use [N]
+        self._set_noise(self.force_std)
+
+    def _set_noise(self, std: float) -> None:
+        """Use the force-noise std ``std`` [N] for the thresholds and the force row."""
+        self.noise_std = float(std)
+        if not self._explicit_on:
+            self.force_on = 1.0 + 4.0 * self.noise_std
+        self.force_first = max(self.force_on, 1.0 + 5.0 * self.noise_std)
+        self.Rn[0, 0] = self.noise_std**2
+
+    def _observe_noise(self, force_meas: float) -> None:
+        """Before the first contact: the running RMS of the force (noise only) raises the
+        force-noise std in use when it exceeds the spec's."""
+        n, ss = self._pre
+        self._pre = [n + 1, ss + force_meas * force_meas]
+        if n + 1 >= self.noise_samples:
+            rms = math.sqrt(self._pre[1] / self._pre[0])
+            self._set_noise(rms if rms > NOISE_MARGIN * self.force_std else self.force_std)
+
+    def _revise(self, force_meas: float) -> None:
+        """After the first contact: un-anchor it if the force's mean over ``revise_samples``
+        stays within one standard error of zero (the plate was not there)."""
+        n, sf = self._post
+        if n >= self.revise_samples:
+            return
+        n, sf = n + 1, sf + force_meas
+        self._post = [n, sf]
+        if n == self.revise_samples and sf / n < self.noise_std / math.sqrt(n):
+            self.xi[_I_THWB] -= self.shift
+            self.xi[_I_THM] -= self.models.params.n * self.shift
+            self.shift = 0.0
+            self._anchored = False
+            self._evidence = 0
+            self._post = [0, 0.0]
+            self.revisions += 1
 
     # ------------------------------------------------------------------ internals
     def _augmented(self, mode: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -167,9 +231,12 @@ class ModeAwareKalmanFilter:
         """``HOME``, ``OPEN`` or ``SLIP_POS`` (standing for contact: :meth:`update` then picks
         the contact mode)."""
         x = self.xi  # the prior estimate
-        if not self._anchored:  # before the first contact: the force sensor alone
-            if force_meas > self.force_first:
+        if not self._anchored:  # before the first contact: the force sensor alone, persistently
+            self._evidence = self._evidence + 1 if force_meas > self.force_first else 0
+            if self._evidence >= self.contact_samples:
                 return SLIP_POS
+            if self._evidence == 0:
+                self._observe_noise(force_meas)
         elif force_meas > self.force_on or x[_I_THWB] >= self._theta_c:
             return SLIP_POS
         net = self.models.params.release_margin(x[_I_THM], x[_I_THWB])
@@ -198,6 +265,8 @@ class ModeAwareKalmanFilter:
             self._started = True
         y = y.copy()
         y[1] += self.models.params.n * self.shift  # into the model's coordinates
+        if self._anchored and self.revise_samples:
+            self._revise(float(y[0]))
         mode = self._guess_mode(float(y[0]))
         if mode == SLIP_POS and not self._anchored:
             self._anchor(float(y[0]))

@@ -217,8 +217,12 @@ def test_kalman_filter_tracks_the_slip_state_from_the_sensors():
     p = WedgeClutchParams(alpha_deg=6.5)
     models = PredictionModels.build(p, 1e-3, 1e-2)
     m = models.slip
-    kf = ModeAwareKalmanFilter(
-        models, np.array(MPCConfig.kf_q_std), np.array([2.0, 1e-4, 1e-2]), adapt_contact=False
+    kf = ModeAwareKalmanFilter(  # in contact from the first sample: no evidence to gather
+        models,
+        np.array(MPCConfig.kf_q_std),
+        np.array([2.0, 1e-4, 1e-2]),
+        adapt_contact=False,
+        contact_samples=1,
     )
     x, current = steady_state(m, 3000.0)
     x = x + np.array([0.0, 0.0, 2e-6, 0.0])  # slightly off the (unstable) equilibrium
