@@ -31,9 +31,10 @@ import numpy as np
 from wedge_env.modes import IN_CONTACT, TH_M, TH_WB
 from wedge_env.params import WedgeClutchParams
 
-from .controller import MPCController, _Machinery
+from .controller import MPCController
 from .ekf import ParameterEKF
 from .estimator import ModeAwareKalmanFilter
+from .machinery import _Machinery
 from .model import NX, REDUCED
 
 _I_THWB = REDUCED.index(TH_WB)
@@ -167,7 +168,7 @@ class AdaptiveMPC(MPCController):
 
     def _prepare_grid(self) -> None:
         """Build the machinery of every grid point of ``model_range`` (:meth:`_grid_params`)."""
-        from .controller import _build
+        from .machinery import _build
         from .model import ENGAGED
 
         rng = self.model_range
