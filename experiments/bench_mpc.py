@@ -299,14 +299,22 @@ def speed_rows(rows: list[dict], load: tuple[float, float], command: str) -> lis
     return out
 
 
+#: ``what`` of rows this benchmark wrote before and no longer writes (dropped on update)
+RETIRED_ROWS = (
+    "adaptive MPC (`mpc.adaptive`, EKF of angle and friction, slip+/slip-/stick models, 20 N "
+    "noise), solve per step (`docs/results/bench_mpc.md`)",
+)
+
+
 def update_speed_csv(path: Path, new: list[dict]) -> None:
     """Replace the rows of ``path`` with the same ``what`` as a row of ``new`` (append the
-    others), keeping every other row and the column order."""
+    others), keeping every other row (but :data:`RETIRED_ROWS`) and the column order."""
     import csv
 
     fields = ("what", "ours", "reference", "ratio", "measured")
     old = list(csv.DictReader(path.open(newline=""))) if path.exists() else []
     by = {r["what"]: r for r in new}
+    old = [r for r in old if r["what"] not in RETIRED_ROWS]
     rows = [by.pop(r["what"], r) for r in old] + list(by.values())
     with path.open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=fields, quoting=csv.QUOTE_MINIMAL)

@@ -12,7 +12,8 @@ are switched to the estimate snapped to a grid (``grid`` steps, anchored at the 
 plant equal to the nominal keeps the nominal model). Every grid point of ``model_range`` is
 built at construction (models, both slips' QPs, fill QP): ``act`` builds nothing; an estimate
 outside ``model_range`` predicts with the nearest prepared point (the disturbance estimates
-take up the rest).
+take up the rest). Construction ends with ``gc.freeze()`` (process-wide: the objects built so
+far leave the garbage collector's passes, which otherwise took milliseconds inside an act).
 At a switch the Kalman filter's state is carried over into the new model's coordinates (its
 contact anchor moves with the new contact angle) and its disturbance estimates restart at zero.
 
@@ -22,6 +23,7 @@ Construction needs only the nominal parameters (``AdaptiveMPC(params)``) or an e
 
 from __future__ import annotations
 
+import gc
 import math
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -111,6 +113,10 @@ class AdaptiveMPC(MPCController):
             )
             super().__post_init__()
             self._prepare_grid()
+        # the thousands of objects built above are moved out of the garbage collector's passes
+        # (a full pass over them took milliseconds inside an act)
+        gc.collect()
+        gc.freeze()
 
     @classmethod
     def for_env(cls, env_id: str, **options: Any) -> AdaptiveMPC:

@@ -41,6 +41,11 @@ class BufferedFunction:
         self._free = [j for j in range(len(self._in)) if j not in self._fixed]
         return self
 
+    def warm(self) -> None:
+        """One evaluation on the bound inputs (its result is discarded): the first call's
+        one-off costs (memory checkout, lazy set-up) are paid here, not in a control step."""
+        self._trigger()
+
     def _bind(self) -> None:
         from .compiled import compiled
 

@@ -220,6 +220,8 @@ class MPCController:
         self._lost = False  # the loop lost track: the PI baseline drives (_rescue_act)
         self._steps, self._bad, self._e_ema, self._r_ema = 0, 0, 0.0, 0.0
         self.last_stats = {}
+        if self.config.params is not None:  # the episode's filter, prepared here, not in act
+            self._machinery({})
 
     def prepare(self, params: WedgeClutchParams | None = None) -> None:
         """Build (and cache) the models and solvers for ``params`` (default: the configured

@@ -356,6 +356,7 @@ class CondensedQP:
             self._packed = _shared_solve(name, self.nz, self.A.shape[0], opts, self.compile)
             for i, value in enumerate((self.H, self.A, self.lbx, self.ubx), start=1):
                 self._packed.fix(i, value)
+            self._packed.warm()
         else:  # the same QP, as an NLP for IPOPT
             z = ca.SX.sym("z", self.nz)
             g = ca.SX.sym("g", self.nz)

@@ -55,6 +55,7 @@ def test_speed_rows_replace_their_own_rows_only(tmp_path):
         w.writerow(["what", "ours", "reference", "ratio", "measured"])
         w.writerow(["other bench", "1 s", "2 s", "2x", "then"])
         w.writerow([bench_mpc.SPEED_ROWS["daqp"], "old", "old", "old", "old"])
+        w.writerow([bench_mpc.RETIRED_ROWS[0], "old", "old", "old", "old"])
     bench_mpc.update_speed_csv(path, new)
     got = list(csv.DictReader(path.open(newline="")))
     assert [r["what"] for r in got] == ["other bench", *(r["what"] for r in new)]
