@@ -62,7 +62,6 @@ solvable in a fraction of a millisecond; the mode changes only at the contact):
 from __future__ import annotations
 
 import math
-import numbers
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -82,25 +81,20 @@ from wedge_env.modes import (
     TH_M,
     TH_WB,
 )
-from wedge_env.params import WedgeClutchParams, check_current
+from wedge_env.params import WedgeClutchParams
 
+from .config import INFORMATION, SOLVERS, MPCConfig
 from .estimator import DisturbanceObserver, ModeAwareKalmanFilter, contact_shift
-from .model import (
-    ENGAGED,
-    NX,
-    REDUCED,
-    PredictionModels,
-    lqr,
-    reduce_state,
-    steady_state_map,
-)
-from .nmpc import SmoothedContactNLP
-from .qp import NLP_SOLVERS, QP_SOLVERS, CondensedQP, QPWeights, SolveResult
+from .machinery import _build, _Machinery
+from .model import ENGAGED, NX, REDUCED, reduce_state
+from .qp import SolveResult
 
-#: every ``MPCConfig.solver``: the QP path, IPOPT on the same QP, and the smoothed-contact NLP
-SOLVERS = QP_SOLVERS + NLP_SOLVERS + ("ipopt-nlp",)
+__all__ = ["INFORMATION", "LOST_TRACK", "SOLVERS", "MPCConfig", "MPCController"]
 
-INFORMATION = ("oracle", "sensors")
+#: the loss-of-track monitor (sensors setting): after ``after`` [s], while the reference's mean
+#: (first-order filter, time constant ``tau`` [s]) exceeds ``min_ref`` [N], a mean measured
+#: force error above ``fraction`` of it for ``hold`` [s] in a row means the loop lost track
+LOST_TRACK = {"after": 0.5, "tau": 0.05, "min_ref": 200.0, "fraction": 0.5, "hold": 0.1}
 _I_THWB = REDUCED.index(TH_WB)
 _I_OMWB = REDUCED.index(OM_WB)
 _I_THM = REDUCED.index(TH_M)
@@ -126,294 +120,6 @@ def _keys(info: Any) -> list[str]:
         return []
 
 
-def _default_con_steps(N: int) -> tuple[int, ...]:
-    steps, k = [], 1
-    while k < N:
-        steps.append(k)
-        k *= 2
-    return (*steps, N)
-
-
-@dataclass(frozen=True)
-class MPCConfig:
-    """Options of :class:`MPCController` (SI units; forces [N], currents [A], times [s])."""
-
-    information: str = "oracle"  #: "oracle" (info["state"]) or "sensors" (observation + KF)
-    #: "daqp", "qrqp", "osqp" (QP path), "ipopt" (the same QP via IPOPT) or "ipopt-nlp" (the
-    #: smoothed-contact NLP of :mod:`mpc.nmpc` near and in contact, fill QP via IPOPT)
-    solver: str = "daqp"
-    params: WedgeClutchParams | None = None  #: model parameters; None: the episode's (info)
-    horizon: int = 30  #: engaged horizon [steps of control_dt], at most the 50-step preview
-    control_dt: float = 1e-3
-    max_current: float = 5.0
-    force_limit: float = 25e3
-    force_margin: float = 0.9  #: soft upper force bound = force_margin * force_limit
-    preload: float = 50.0  #: force held while the reference is below it [N]
-    force_scale: float = 1e3  #: force unit of the QP [N]
-    q_force: float = 100.0  #: weight of the force error [per force_scale^2]
-    q_state: tuple[float, float, float, float] = (0.0, 1e-6, 0.0, 0.0)  #: state regularisation
-    r_current: float = 0.01  #: weight of I - I_ss [1/A^2]
-    r_rate: float = 0.0  #: weight of current moves [1/A^2]
-    slack_weight: float = 1e4  #: quadratic penalty of the soft bounds (linear: 1/100 of it)
-    con_steps: tuple[int, ...] | None = None  #: steps with force bounds (default 1,2,4,..,N)
-    fill_dt: float = 0.01  #: step of the fill model [s]
-    fill_horizon: int = 20  #: fill horizon [steps of fill_dt] (0.2 s: the whole braking)
-    fill_overtravel: float = 0.1  #: fill target beyond contact, in motor angle [rad]
-    q_fill: float = 100.0  #: weight of the wedge-angle error [per theta_contact^2]
-    q_fill_state: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
-    r_fill: float = 1e-3  #: weight of the fill current [1/A^2]
-    disturbance_gain: float = 0.05  #: per-step gain of the oracle disturbance filter (0: off)
-    kf_q_std: tuple[float, ...] = (1e-6, 1e-3, 1e-7, 1e-4, 2e-3, 2.0)
-    kf_r_std: tuple[float, float, float] = (2.0, 1e-4, 1e-2)
-    max_iter: int | None = None  #: solver iteration limit (tiny values force failures)
-    contact_smoothing: float = 50.0  #: smoothing width of the contact in "ipopt-nlp" [N]
-    #: re-anchor the model's contact angle where the plate is first met (unknown geometry)
-    adapt_contact: bool = True
-    #: motor speed [rad/s] at which the fill target creeps on when it is reached without contact
-    fill_creep_speed: float = 20.0
-    #: in stick: the reference move [N] over the horizon that breaks the stick away
-    stick_band: float = 20.0
-    #: hysteresis [rad/s] of the relative wedge speed in the sensors' contact-mode estimate
-    speed_band: float = 5e-3
-    #: keep the tracking plan inside its slip (soft: the wedge does not pass the plate's speed)
-    #: when the plate turns slower than guard_speed [rad/s] (else the wedge, engaged, cannot
-    #: reach its speed: a turning plate leaves the QP as it was)
-    mode_guard: bool = True
-    guard_speed: float = 10.0
-    #: soft bound [N] of the plan's overshoot past the reference in a slip that cannot return
-    overshoot: float = 2.0
-    #: a stick holds the current at least this fraction of the static cone's width inside it
-    stick_margin: float = 0.1
-
-    def __post_init__(self) -> None:
-        if self.information not in INFORMATION:
-            raise ValueError(f"information must be one of {INFORMATION}, got {self.information!r}")
-        if self.solver not in SOLVERS:
-            raise ValueError(f"solver must be one of {SOLVERS}, got {self.solver!r}")
-        if self.params is not None and not isinstance(self.params, WedgeClutchParams):
-            raise ValueError("MPCConfig.params must be a WedgeClutchParams or None")
-        _check_int("horizon", self.horizon, 1, 50)
-        _check_int("fill_horizon", self.fill_horizon, 1, 1000)
-        if self.max_iter is not None:
-            _check_int("max_iter", self.max_iter, 1, 10**9)
-        if self.con_steps is not None:
-            if not isinstance(self.con_steps, tuple | list) or not self.con_steps:
-                raise ValueError(
-                    f"MPCConfig.con_steps must be a non-empty tuple or None, got {self.con_steps!r}"
-                )
-            for k in self.con_steps:
-                _check_int("con_steps", k, 1, self.horizon)
-        check_current(self.max_current, "MPCConfig.max_current")
-        for name, lo, hi, closed in _REAL_FIELDS:
-            _check_real(name, getattr(self, name), lo, hi, closed)
-        for name, size in (("q_state", NX), ("q_fill_state", NX), ("kf_q_std", NX + 2)):
-            _check_vector(name, getattr(self, name), size, positive=False)
-        _check_vector("kf_r_std", self.kf_r_std, 3, positive=True)
-        if not self.preload < self.force_margin * self.force_limit:
-            raise ValueError(
-                f"MPCConfig.preload ({self.preload} N) must be below force_margin * force_limit"
-            )
-        for name in ("adapt_contact", "mode_guard"):
-            if not isinstance(getattr(self, name), bool | np.bool_):
-                raise ValueError(f"MPCConfig.{name} must be a bool, got {getattr(self, name)!r}")
-
-
-#: real fields of MPCConfig: (name, low, high, closed at low); high is always included
-_REAL_FIELDS = (
-    ("control_dt", 0.0, 0.1, False),
-    ("fill_dt", 0.0, 1.0, False),
-    ("force_limit", 0.0, 1e7, False),
-    ("force_margin", 0.0, 1.0, False),
-    ("preload", 0.0, 1e7, True),
-    ("force_scale", 0.0, 1e7, False),
-    ("q_force", 0.0, 1e12, False),
-    ("r_current", 0.0, 1e12, False),
-    ("r_rate", 0.0, 1e12, True),
-    ("slack_weight", 0.0, 1e12, False),
-    ("fill_overtravel", 0.0, 1e3, True),
-    ("q_fill", 0.0, 1e12, False),
-    ("r_fill", 0.0, 1e12, False),
-    ("disturbance_gain", 0.0, 1.0, True),
-    ("contact_smoothing", 0.0, 1e6, False),
-    ("fill_creep_speed", 0.0, 1e4, True),
-    ("stick_band", 0.0, 1e7, True),
-    ("speed_band", 0.0, 1e4, True),
-    ("overshoot", 0.0, 1e7, True),
-    ("stick_margin", 0.0, 0.5, True),
-    ("guard_speed", 0.0, 1e4, True),
-)
-
-
-def _check_real(name: str, value: Any, lo: float, hi: float, closed: bool) -> None:
-    ok = isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
-    ok = ok and math.isfinite(value) and (lo <= value if closed else lo < value) and value <= hi
-    if not ok:
-        left = "[" if closed else "("
-        raise ValueError(
-            f"MPCConfig.{name} must be a finite number in {left}{lo:g}, {hi:g}], got {value!r}"
-        )
-
-
-def _check_int(name: str, value: Any, lo: int, hi: int) -> None:
-    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Integral):
-        raise ValueError(f"MPCConfig.{name} must be an integer in {lo}..{hi}, got {value!r}")
-    if not lo <= value <= hi:
-        raise ValueError(f"MPCConfig.{name} must lie in {lo}..{hi}, got {value!r}")
-
-
-def _check_vector(name: str, value: Any, size: int, positive: bool) -> None:
-    try:
-        v = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"MPCConfig.{name} must be {size} numbers, got {value!r}") from exc
-    bad = v.shape != (size,) or not np.all(np.isfinite(v))
-    bad = bad or (np.any(v <= 0) if positive else np.any(v < 0))
-    if bad:
-        sign = "> 0" if positive else ">= 0"
-        raise ValueError(f"MPCConfig.{name} must be {size} finite numbers {sign}, got {value!r}")
-
-
-@dataclass(frozen=True)
-class _Track:
-    """The tracking QP of one slip model, its equilibrium map and its LQR gain (fallback)."""
-
-    qp: Any  # CondensedQP, or SmoothedContactNLP in the "ipopt-nlp" variant
-    tmap: tuple[np.ndarray, np.ndarray]
-    K: np.ndarray
-
-
-@dataclass
-class _Machinery:
-    """Everything built from one parameter set: models, QPs, fallback gains. The tracking QP of
-    each slip sign is built on first use (:meth:`track_for`)."""
-
-    cfg: MPCConfig
-    models: PredictionModels
-    tracks: dict[int, _Track]
-    fill: CondensedQP
-    fill_map: tuple[np.ndarray, np.ndarray]
-    K_fill: np.ndarray
-    fill_target: float  # wedge angle [units of theta_contact]
-    theta_c: float
-    nonlinear: bool  # the engaged phase is the smoothed-contact NLP (it also sees contact)
-    static: WedgeClutchParams  # the parameters with mu_c = mu_s (the static friction cone)
-
-    def track_for(self, mode: int) -> _Track:
-        """The tracking QP of slip ``mode`` (the NLP variant has one, on slip+, for both)."""
-        if self.nonlinear:
-            mode = SLIP_POS
-        t = self.tracks.get(mode)
-        if t is None:
-            t = self.tracks[mode] = _build_track(self.cfg, self.models, mode)
-        return t
-
-    @property
-    def track(self):
-        """The slip+ tracking QP."""
-        return self.track_for(SLIP_POS).qp
-
-    def reset_tracks(self) -> None:
-        for t in self.tracks.values():
-            t.qp.reset()
-
-
-def _build_track(cfg: MPCConfig, models: PredictionModels, mode: int) -> _Track:
-    """Tracking QP on the slip model ``mode``, force output in units of force_scale."""
-    if mode not in ENGAGED:
-        raise ValueError(f"the tracking QP predicts with slip+ or slip-, got mode {mode!r}")
-    Fs = cfg.force_scale
-    m = models.for_mode(mode)
-    row, off = m.C / Fs, m.f0 / Fs
-    qx = np.asarray(cfg.q_state, dtype=float)
-    Q = cfg.q_force * np.outer(row, row) + np.diag(qx)
-    P, K = lqr(m, Q, cfg.r_current)
-    tmap = steady_state_map(m, row, off)
-    N = cfg.horizon
-    steps = cfg.con_steps if cfg.con_steps is not None else _default_con_steps(N)
-    weights = QPWeights(
-        cfg.q_force, qx, cfg.r_current, cfg.r_rate, P, cfg.slack_weight, cfg.slack_weight / 100
-    )
-    if cfg.solver == "ipopt-nlp":
-        qp = SmoothedContactNLP(
-            open_model=models.open_dt,
-            slip_model=m,
-            N=N,
-            force_scale=Fs,
-            target_map=tmap,
-            weights=weights,
-            force_hi=cfg.force_margin * cfg.force_limit,
-            i_max=cfg.max_current,
-            eps=cfg.contact_smoothing,
-            max_iter=cfg.max_iter,
-        )
-    else:
-        guards = []
-        ss = models.params.slip_speed
-        if cfg.mode_guard and abs(ss) <= cfg.guard_speed:
-            # s (slip_speed - omega_wb) >= 0, in force_scale per step
-            s = 1.0 if mode == SLIP_POS else -1.0
-            scale = models.params.force_per_wedge_rad * cfg.control_dt / Fs
-            g_row = np.zeros(NX)
-            g_row[_I_OMWB] = -s * scale
-            guards.append((g_row, s * scale * ss, 0.0))
-            if s * ss <= 0.0:  # one way: the force cannot return (slip- cannot lower it)
-                margin = cfg.overshoot / Fs  # s (y_k - r_k) + margin >= 0
-                guards.append((s * row, s * off + margin, -s))
-        qp = CondensedQP(
-            model=m,
-            N=N,
-            out_row=row,
-            out_off=off,
-            target_map=tmap,
-            weights=weights,
-            i_max=cfg.max_current,
-            bounds=(0.0, cfg.force_margin * cfg.force_limit / Fs),
-            solver=cfg.solver,
-            max_iter=cfg.max_iter,
-            con_steps=steps,
-            guards=tuple(guards),
-        )
-    return _Track(qp, tmap, K)
-
-
-def _build(cfg: MPCConfig, p: WedgeClutchParams, engaged: tuple[int, ...] = (SLIP_POS,)):
-    """The machinery of ``p`` with the tracking QPs of the slips ``engaged`` built."""
-    models = PredictionModels.build(p, cfg.control_dt, cfg.fill_dt)
-    nonlinear = cfg.solver == "ipopt-nlp"
-    qp_solver = "ipopt" if nonlinear else cfg.solver
-    # fill: open model at the coarse step, wedge angle in units of theta_contact
-    mf = models.open_fill
-    theta_c = p.theta_contact
-    frow = np.zeros(NX)
-    frow[_I_THWB] = 1.0 / theta_c
-    qfx = np.asarray(cfg.q_fill_state, dtype=float)
-    Qf = cfg.q_fill * np.outer(frow, frow) + np.diag(qfx)
-    Pf, Kf = lqr(mf, Qf, cfg.r_fill)
-    fmap = steady_state_map(mf, frow, 0.0)
-    target = 1.0 + cfg.fill_overtravel / (p.n * theta_c)
-    fill = CondensedQP(
-        model=mf,
-        N=cfg.fill_horizon,
-        out_row=frow,
-        out_off=0.0,
-        target_map=fmap,
-        weights=QPWeights(
-            cfg.q_fill, qfx, cfg.r_fill, 0.0, Pf, cfg.slack_weight, cfg.slack_weight / 100
-        ),
-        i_max=cfg.max_current,
-        bounds=(-np.inf, target),
-        solver=qp_solver,
-        max_iter=cfg.max_iter,
-        con_steps=None,  # the braking bound is needed at every step
-        shift_warm=False,
-    )
-    static = p.replace(mu_c=p.mu_s)
-    mach = _Machinery(cfg, models, {}, fill, fmap, Kf, target, theta_c, nonlinear, static)
-    for mode in engaged:
-        mach.track_for(mode)
-    return mach
-
-
 @dataclass
 class MPCController:
     """Mode-aware linear MPC (see the module docstring); implements the benchmark's Controller.
@@ -421,13 +127,15 @@ class MPCController:
     ``act(observation, info)`` returns the action ``I / max_current`` in ``[-1, 1]``, shape
     (1,). ``last_stats`` after each call: ``status``, ``iterations``, ``wall_s`` (solver wall
     time [s]), ``cpu_s`` (its CPU time [s], not counting time the OS gave to other
-    processes), ``act_s`` (whole call [s]), ``fallback`` (bool), ``phase`` ("fill"/"track"),
+    processes), ``act_s`` (whole call [s], wall), ``act_cpu_s`` (its CPU time [s]),
+    ``fallback`` (bool), ``phase`` ("fill"/"track"),
     ``mode`` (the plant's mode: true in the oracle setting, estimated from the sensors),
     ``qp_mode`` (the mode of the model the QP predicted with: "open" in the fill, "slip+" or
     "slip-" in tracking, "stick" for a held stick without a QP), ``current`` [A], ``solver``,
     ``rejected`` (names of the inputs rejected as non-finite, or out of range
     (:data:`mpc.measure.MEASUREMENT_LIMITS`), at this call: ``"state"``, ``"observation"``,
-    ``"reference_preview"``).
+    ``"reference_preview"``), ``lost_track`` (the loss-of-track monitor handed over to the PI
+    baseline, :data:`LOST_TRACK`; then ``phase`` is "rescue").
 
     In the sensors setting ``measure(observation, info) -> [F_n, theta_m, omega_m]`` extracts
     the measurements (default: :func:`mpc.measure.from_observation`).
@@ -441,6 +149,14 @@ class MPCController:
         self._cache: dict[WedgeClutchParams, _Machinery] = {}
         self._mach: _Machinery | None = None
         self._forced_failures = 0
+        self._rescue = None
+        cfg = self.config
+        if cfg.rescue and cfg.information == "sensors" and cfg.params is not None:
+            from wedge_env.baselines import PIController
+
+            self._rescue = PIController(
+                cfg.params, cfg.max_current, dt=cfg.control_dt, information="sensors"
+            )
         if self.config.params is not None:
             self.prepare()
         self.reset()
@@ -449,6 +165,24 @@ class MPCController:
     def observes(self) -> str:
         """Information contract (:mod:`wedge_env.rollout`): "state" for the oracle setting."""
         return "state" if self.config.information == "oracle" else "sensors"
+
+    @property
+    def env_decision_steps(self) -> int:
+        """The MPC decides every plant step (its models and filters step ``control_dt``): an
+        env of several plant steps per env step is refused up front
+        (:func:`wedge_env.rollout.check_fits`; run it on the id's 1 ms sensors plant,
+        :func:`wedge_env.decision.plant_env`, as ``wedge-env evaluate`` does)."""
+        return 1
+
+    @property
+    def env_observation_shape(self) -> tuple[int, ...] | None:
+        """The 9-entry ``"sensors"`` observation in the sensors setting with the default
+        ``measure`` (a -v1 feature observation is refused up front); else any."""
+        if self.config.information == "sensors" and self.measure is None:
+            from wedge_env.task import SENSOR_OBS
+
+            return (len(SENSOR_OBS),)
+        return None
 
     @property
     def knows(self) -> str:
@@ -482,7 +216,12 @@ class MPCController:
         self._mach_for_episode: _Machinery | None = None
         self._held: tuple[np.ndarray, int, float] | None = None  # last good oracle sample
         self._held_preview: np.ndarray | None = None
+        self._y_force: float | None = None  # the last good measured force [N]
+        self._lost = False  # the loop lost track: the PI baseline drives (_rescue_act)
+        self._steps, self._bad, self._e_ema, self._r_ema = 0, 0, 0.0, 0.0
         self.last_stats = {}
+        if self.config.params is not None:  # the episode's filter, prepared here, not in act
+            self._machinery({})
 
     def prepare(self, params: WedgeClutchParams | None = None) -> None:
         """Build (and cache) the models and solvers for ``params`` (default: the configured
@@ -498,7 +237,63 @@ class MPCController:
         self._forced_failures = int(n)
 
     def act(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        """The action of this step (class docstring); ``last_stats["act_s"]`` and
+        ``["act_cpu_s"]`` time the whole call, :meth:`_after_act` included."""
         t_start = time.perf_counter()
+        c_start = time.process_time()
+        if self._lost:
+            action = self._rescue_act(observation, info)
+        else:
+            action = self._act(observation, info)
+            self._after_act(observation, info)
+            self._watch()
+        self.last_stats["lost_track"] = self._lost
+        self.last_stats["act_cpu_s"] = time.process_time() - c_start
+        self.last_stats["act_s"] = time.perf_counter() - t_start
+        return action
+
+    def _rescue_act(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        """The PI baseline's action once the loop has lost track (stats flag it)."""
+        action = self._rescue.act(observation, info)
+        u = float(action[0]) * self.config.max_current
+        self._u_prev = u
+        self.last_stats = {
+            **self.last_stats,
+            "status": "lost track: PI baseline",
+            "iterations": 0,
+            "wall_s": 0.0,
+            "cpu_s": 0.0,
+            "fallback": True,
+            "phase": "rescue",
+            "current": u,
+            "rejected": (),
+        }
+        return action
+
+    def _watch(self) -> None:
+        """The loss-of-track monitor (:data:`LOST_TRACK`) on the measured force."""
+        if self._rescue is None or self._y_force is None or self._held_preview is None:
+            return
+        lt, dt = LOST_TRACK, self.config.control_dt
+        self._steps += 1
+        a = min(dt / lt["tau"], 1.0)
+        ref = float(self._held_preview[0])
+        self._e_ema += a * (ref - self._y_force - self._e_ema)
+        self._r_ema += a * (ref - self._r_ema)
+        bad = (
+            self._steps * dt > lt["after"]
+            and self._r_ema > lt["min_ref"]
+            and abs(self._e_ema) > lt["fraction"] * self._r_ema
+        )
+        self._bad = self._bad + 1 if bad else 0
+        if self._bad * dt >= lt["hold"]:
+            self._lost = True
+            self._rescue.reset()
+
+    def _after_act(self, observation: np.ndarray, info: dict[str, Any]) -> None:
+        """Hook after the step's solve (the adaptive MPC's parameter EKF), timed in ``act``."""
+
+    def _act(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         cfg = self.config
         mach = self._machinery(info)
         rejected: list[str] = []
@@ -583,7 +378,6 @@ class MPCController:
             "iterations": iters if res.iterations >= 0 else -1,
             "wall_s": wall,
             "cpu_s": cpu,
-            "act_s": time.perf_counter() - t_start,
             "fallback": fallback,
             "phase": phase,
             "mode": MODE_KEYS[mode],
@@ -687,6 +481,7 @@ class MPCController:
         y = np.asarray(measure(observation, info), dtype=float)
         if y.shape == (3,) and np.all(plausible(y)):  # finite and in range
             mode = self._kf.update(y, self._contact_hint())
+            self._y_force = float(y[0])
         else:  # hold: the filter keeps its prediction from the last good sample
             rejected.append("observation")
             mode = self._kf.mode

@@ -159,7 +159,12 @@ def test_buffered_solve_equals_the_casadi_call_bit_for_bit(solver):
         g = qp.Gp @ prm + qp.g0
         lba, uba = qp.a_lo - qp.Ap_lo @ prm, qp.a_hi - qp.Ap_lo @ prm
         start = (qp._z, qp._lam_x, qp._lam_a)
-        ref = np.asarray(qp._packed.f(ca.DM(np.concatenate([g, lba, uba, *start])))).ravel()
+        packed = ca.DM(np.concatenate([g, lba, uba, *start]))
+        if solver == "ipopt":
+            ref = np.asarray(qp._packed.f(packed)).ravel()
+        else:  # the shared solve takes the QP's matrices as inputs (bound once in the buffer)
+            ref = qp._packed.f(packed, qp.H, qp.A, qp.lbx, qp.ubx)
+            ref = np.asarray(ref).ravel()
         z, lam_x, lam_a, st, _, _ = qp._call(g, lba, uba, *start)
         assert st["success"]
         np.testing.assert_array_equal(np.concatenate([z, lam_x, lam_a]), ref)
@@ -212,8 +217,12 @@ def test_kalman_filter_tracks_the_slip_state_from_the_sensors():
     p = WedgeClutchParams(alpha_deg=6.5)
     models = PredictionModels.build(p, 1e-3, 1e-2)
     m = models.slip
-    kf = ModeAwareKalmanFilter(
-        models, np.array(MPCConfig.kf_q_std), np.array([2.0, 1e-4, 1e-2]), adapt_contact=False
+    kf = ModeAwareKalmanFilter(  # in contact from the first sample: no evidence to gather
+        models,
+        np.array(MPCConfig.kf_q_std),
+        np.array([2.0, 1e-4, 1e-2]),
+        adapt_contact=False,
+        contact_samples=1,
     )
     x, current = steady_state(m, 3000.0)
     x = x + np.array([0.0, 0.0, 2e-6, 0.0])  # slightly off the (unstable) equilibrium
