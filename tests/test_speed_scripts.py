@@ -4,8 +4,10 @@ of docs/results/speed.csv names the script that writes it."""
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import importlib
+import io
 import re
 import shlex
 import shutil
@@ -68,8 +70,11 @@ def test_every_committed_row_names_the_script_that_writes_it():
         m = MEASURED.match(r["measured"])
         assert m is not None, f"{r['key']}: measured {r['measured']!r} names no command"
         assert m[1] == script, f"{r['key']}: measured by {m[1]}"
-        source = (ROOT / "experiments" / "speed" / f"{script}.py").read_text()
-        assert "--speed-csv" in source, f"{script} cannot write its rows"
+        usage = io.StringIO()
+        module = importlib.import_module(f"experiments.speed.{script}")
+        with pytest.raises(SystemExit), contextlib.redirect_stdout(usage):
+            module.main(["--help"])
+        assert "--speed-csv" in usage.getvalue(), f"{script} cannot write its rows"
 
 
 @pytest.mark.parametrize(("script", "argv", "report", "keys", "may_be_empty"), CASES)

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .speed_csv import csv_row, update_speed_csv
+from .speed_csv import add_speed_csv_argument, csv_row, update_speed_csv
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
@@ -114,12 +114,7 @@ def main(argv: list[str] | None = None) -> str:
         help="vector envs of the throughput runs (default: every available one; none: skip them)",
     )
     ap.add_argument("--out", default="results/bench_agents.md", help="report file (markdown)")
-    ap.add_argument(
-        "--speed-csv",
-        type=Path,
-        default=None,
-        help="also rewrite this script's row of this speed table (docs/results/speed.csv)",
-    )
+    add_speed_csv_argument(ap)
     args = ap.parse_args(argv)
     if args.steps < 1:
         ap.error(f"--steps must be >= 1, got {args.steps}")

@@ -25,7 +25,7 @@ import numpy as np
 
 import wedge_env
 
-from .speed_csv import csv_row, update_speed_csv
+from .speed_csv import add_speed_csv_argument, csv_row, update_speed_csv
 
 SIZES = (1, 64, 1024, 4096)
 #: the vector-env sizes with a row in docs/results/speed.csv
@@ -106,12 +106,8 @@ def main(argv: list[str] | None = None) -> str:
     ap.add_argument("--seconds", type=float, default=3.0, help="timing per measurement [s]")
     ap.add_argument("--sizes", type=int, nargs="+", default=list(SIZES))
     ap.add_argument("--out", type=Path, default=Path("results"))
-    ap.add_argument(
-        "--speed-csv",
-        type=Path,
-        default=None,
-        help="also rewrite this script's rows of this speed table (docs/results/speed.csv): the "
-        "single env and the vector env at the sizes of --sizes among 1024 and 4096",
+    add_speed_csv_argument(
+        ap, "rows: the single env and the vector env at the sizes of --sizes among 1024 and 4096"
     )
     args = ap.parse_args(argv)
     if args.seconds <= 0 or any(s < 1 for s in args.sizes):

@@ -22,7 +22,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from .speed_csv import csv_row, update_speed_csv
+from .speed_csv import add_speed_csv_argument, csv_row, update_speed_csv
 
 #: the rows: what is imported
 MODULES = ("numpy", "gymnasium", "scipy.linalg", "wedge_env")
@@ -91,12 +91,7 @@ def main(argv: list[str] | None = None) -> str:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--runs", type=int, default=7, help="fresh interpreters per module")
     ap.add_argument("--out", type=Path, default=Path("results"))
-    ap.add_argument(
-        "--speed-csv",
-        type=Path,
-        default=None,
-        help="also rewrite this script's row of this speed table (docs/results/speed.csv)",
-    )
+    add_speed_csv_argument(ap)
     args = ap.parse_args(argv)
     if args.runs < 1:
         ap.error("--runs must be >= 1")

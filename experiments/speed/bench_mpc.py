@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .speed_csv import update_speed_csv
+from .speed_csv import add_speed_csv_argument, update_speed_csv
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
@@ -315,12 +315,7 @@ def main(argv: list[str] | None = None) -> int:
         help=f"QP/NLP solvers (oracle state) and the adaptive MPC rows {list(ADAPTIVE)}",
     )
     ap.add_argument("--out", default="results/bench_mpc.md", help="report file (markdown)")
-    ap.add_argument(
-        "--speed-csv",
-        default=None,
-        help="also write the daqp and adaptive rows into this speed table "
-        "(e.g. docs/results/speed.csv, which the README's speed table is made from)",
-    )
+    add_speed_csv_argument(ap, "rows: the daqp and adaptive ones")
     args = ap.parse_args(argv)
 
     load0 = os.getloadavg()

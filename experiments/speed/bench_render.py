@@ -31,7 +31,7 @@ from wedge_env.baselines import PIController
 from wedge_env.modes import MODE_KEYS
 from wedge_env.render import EpisodeRenderer, render_episode
 
-from .speed_csv import csv_row, update_speed_csv
+from .speed_csv import add_speed_csv_argument, csv_row, update_speed_csv
 
 ENV_ID = "WedgeClutch-v0"
 
@@ -105,12 +105,7 @@ def main(argv: list[str] | None = None) -> str:
     ap.add_argument("--every", type=int, default=1, help="draw a frame every N steps")
     ap.add_argument("--slow-frames", type=int, default=5, help="frames of the slow paths")
     ap.add_argument("--out", type=Path, default=Path("results"))
-    ap.add_argument(
-        "--speed-csv",
-        type=Path,
-        default=None,
-        help="also rewrite this script's row of this speed table (docs/results/speed.csv)",
-    )
+    add_speed_csv_argument(ap)
     args = ap.parse_args(argv)
     for name in ("steps", "every", "slow_frames"):
         if getattr(args, name) < 1:

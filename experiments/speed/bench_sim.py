@@ -37,7 +37,7 @@ from experiments.paper.radau_reference import (  # noqa: E402
 from wedge_env import WedgeClutchParams, simulate  # noqa: E402
 from wedge_env.stepping import Discretisation  # noqa: E402
 
-from .speed_csv import csv_row, update_speed_csv  # noqa: E402
+from .speed_csv import add_speed_csv_argument, csv_row, update_speed_csv  # noqa: E402
 
 P = WedgeClutchParams()
 CASES = {
@@ -155,13 +155,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--rtol", type=float, default=1e-8, help="rtol of the timed Radau run")
     ap.add_argument("--ref-rtol", type=float, default=1e-11, help="rtol of the reference")
     ap.add_argument("--cases", nargs="*", default=list(CASES), choices=list(CASES))
-    ap.add_argument(
-        "--speed-csv",
-        type=Path,
-        default=None,
-        help="also rewrite this script's rows of this speed table (docs/results/speed.csv): "
-        "the 3 A step and stick-slip cases among --cases",
-    )
+    add_speed_csv_argument(ap, "rows: the 3 A step and stick-slip cases among --cases")
     args = ap.parse_args(argv)
     try:
         from tqdm import tqdm

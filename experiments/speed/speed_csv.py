@@ -5,6 +5,7 @@ script rewrites its own rows and keeps every other row and the order."""
 
 from __future__ import annotations
 
+import argparse
 import csv
 import os
 import shlex
@@ -63,3 +64,14 @@ def update_speed_csv(path: Path, new: Sequence[dict[str, str]]) -> None:
         w = csv.DictWriter(f, fieldnames=FIELDS, quoting=csv.QUOTE_MINIMAL)
         w.writeheader()
         w.writerows({k: r.get(k, "") for k in FIELDS} for r in rows)
+
+
+def add_speed_csv_argument(ap: argparse.ArgumentParser, rows: str = "row") -> None:
+    """The ``--speed-csv PATH`` option of every speed script; ``rows``: which of its rows the
+    script rewrites (for the help text)."""
+    ap.add_argument(
+        "--speed-csv",
+        type=Path,
+        default=None,
+        help=f"also rewrite this script's {rows} of this speed table (docs/results/speed.csv)",
+    )
