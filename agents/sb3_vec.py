@@ -100,12 +100,7 @@ class SB3VecEnv(VecEnv):
         obs, rew, term, trunc, info = self.venv.step(self._actions)
         self._actions = None
         dones = np.logical_or(term, trunc)
-        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
-        for key in self.info_keys:
-            if key in info:
-                values = info[key]
-                for i in range(self.num_envs):
-                    infos[i][key] = values[i]
+        infos = self._step_infos(info)
         done = np.flatnonzero(dones)
         if done.size:
             if self._mode == AutoresetMode.SAME_STEP:
@@ -123,6 +118,18 @@ class SB3VecEnv(VecEnv):
             for i in done.tolist():
                 infos[i]["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
         return obs, np.asarray(rew, dtype=np.float32), dones, infos
+
+    def _step_infos(self, info: dict[str, Any]) -> list[dict[str, Any]]:
+        """The per-env info dicts of a step: the ``info_keys`` the vector info has, in one
+        comprehension (one dict per env, no per-key loop over the envs)."""
+        keys = [k for k in self.info_keys if k in info]
+        if not keys:
+            return [{} for _ in range(self.num_envs)]
+        if len(keys) == 1:
+            key = keys[0]
+            return [{key: v} for v in _items(info[key])]
+        columns = [_items(info[k]) for k in keys]
+        return [dict(zip(keys, row, strict=True)) for row in zip(*columns, strict=True)]
 
     @staticmethod
     def _env_info(info: dict[str, Any], i: int) -> dict[str, Any]:
@@ -189,6 +196,14 @@ class SB3VecEnv(VecEnv):
         from stable_baselines3.common import env_util
 
         return [env_util.is_wrapped(envs[i], wrapper_class) for i in idx]
+
+
+def _items(values: Any) -> list[Any]:
+    """The per-env entries of a vector-info value as a list: the array's own elements (numpy
+    scalars, or the objects of an object array), as ``values[i]`` gives them."""
+    if isinstance(values, np.ndarray) and values.dtype == object:
+        return values.tolist()  # the objects themselves (strings for "termination")
+    return list(values)
 
 
 def make_sb3_vec(

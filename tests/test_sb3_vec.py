@@ -22,24 +22,27 @@ def _run(venv, steps, seed=3):
     obs = venv.reset()
     rng = np.random.default_rng(0)
     out = [np.c_[obs, np.zeros((len(obs), 2))]]
-    infos_done = []
+    infos_done, terms = [], []
     for _ in range(steps):
         a = (0.35 + 0.3 * rng.uniform(-1, 1, (venv.num_envs, 1))).astype(np.float32)
         obs, rew, done, infos = venv.step(a)
         out.append(np.c_[obs, rew, done])
         infos_done += [(i, info) for i, info in enumerate(infos) if done[i]]
-    return np.concatenate(out), infos_done
+        assert len(infos) == venv.num_envs
+        terms.append([info["termination"] for info in infos])  # every env, every step
+    return np.concatenate(out), infos_done, terms
 
 
-@pytest.mark.parametrize("env_id", ["WedgeClutch-v0", "WedgeClutchUnstable-v0"])
+@pytest.mark.parametrize("env_id", ["WedgeClutch-v0", "WedgeClutchUnstable-v0", "WedgeClutch-v1"])
 def test_adapter_matches_dummy_vec_env(env_id):
     """SB3 semantics as DummyVecEnv of single envs: obs after reset, terminal_observation."""
     n = 3
     native = SB3VecEnv(gym.make_vec(env_id, num_envs=n))
     dummy = DummyVecEnv([lambda: gym.make(env_id) for _ in range(n)])
-    a, done_a = _run(native, 1600)
-    b, done_b = _run(dummy, 1600)
+    a, done_a, term_a = _run(native, 1600)
+    b, done_b, term_b = _run(dummy, 1600)
     np.testing.assert_allclose(a, b, atol=1e-5)
+    assert term_a == term_b
     assert len(done_a) == len(done_b) >= n
     for (i, ia), (j, ib) in zip(done_a, done_b, strict=True):
         assert i == j
@@ -55,8 +58,8 @@ def test_adapter_over_sync_and_sb3_check():
 
     sync = SB3VecEnv(gym.make_vec("WedgeClutch-v0", num_envs=2, vectorization_mode="sync"))
     native = make_sb3_vec("WedgeClutch-v0", 2, seed=3)
-    a, _ = _run(sync, 300)
-    b, _ = _run(native, 300)
+    a, _, _ = _run(sync, 300)
+    b, _, _ = _run(native, 300)
     np.testing.assert_allclose(a, b, atol=1e-5)
     assert native.get_attr("max_current") == [5.0, 5.0]
     assert native.env_is_wrapped(gym.Wrapper) == [False, False]
