@@ -127,3 +127,29 @@ def test_bench_env_vector_rows():
     assert v4096["measured"].endswith(
         "`python -m experiments.speed.bench_env --sizes 64 1024 4096`"
     )
+
+
+def test_bench_rl_writes_its_table_and_only_its_throughput_row(tmp_path, capsys):
+    """The throughput run of the yml entry and the fast recipe rewrites ``bench_rl:ppo-fast``
+    (the learning row comes from ``--learning`` runs) and keeps every other row."""
+    pytest.importorskip("stable_baselines3")
+    from experiments.speed import bench_rl
+
+    speed = tmp_path / "speed.csv"
+    shutil.copy(SPEED_CSV, speed)
+    before = _rows(speed)
+    argv = ["--algos", "ppo", "ppo-fast", "--seconds", "0.3"]
+    bench_rl.main([*argv, "--out", str(tmp_path / "throughput.csv"), "--speed-csv", str(speed)])
+    assert [r["algo"] for r in _rows(tmp_path / "throughput.csv")] == ["ppo", "ppo-fast"]
+    after = _rows(speed)
+    keys = [r["key"] for r in after]
+    assert keys[: len(before)] == [r["key"] for r in before] and "bench_rl:ppo-fast" in keys
+    for new in after:
+        old = next((r for r in before if r["key"] == new["key"]), None)
+        if new["key"] != "bench_rl:ppo-fast":
+            assert new == old, f"bench_rl rewrote {new['key']}"
+            continue
+        assert new != old and MEASURED.match(new["measured"])[1] == "bench_rl"
+        assert f"experiments.speed.bench_rl {shlex.join(argv)}" in new["measured"]
+        assert all(new[col] for col in ("what", "ours", "reference", "ratio"))
+    assert "updated" in capsys.readouterr().err

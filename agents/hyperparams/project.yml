@@ -100,3 +100,28 @@ ppo:
         # the force sensor shows contact; PD feedback dominates the centre-of-range feedforward
         # (k_F of 8 deg, 0.12 is 1.25e-4 A/N; over the ranges the true one is -2.1e-4 .. 4.7e-4)
         prior: {k_p: !!float 2e-2, k_d: !!float 5e-4, brake_fraction: 0.9, fill_alpha_deg: 9.0, creep_speed: 60.0}
+
+    # fast (issue 22, item 6): the plain WedgeClutch-v1 entry with 128 envs, minibatches of 256
+    #   and 2 epochs (`python -m experiments.speed.bench_rl`, its FAST): 8192 decisions and 64
+    #   gradient steps per rollout instead of 2048 and 40; 3x the decisions per second, and on
+    #   validation seeds it reached 5 % and 2 % sooner than the plain entry in the same CPU time
+    #   (docs/results/rl/throughput_learning.csv; one training seed). `--variant fast`.
+    fast:
+      WedgeClutch-v1:
+        n_envs: 128
+        n_timesteps: !!float 1.4e6
+        policy: MlpPolicy
+        n_steps: 64
+        batch_size: 256
+        gamma: 0.98
+        gae_lambda: 0.95
+        learning_rate: !!float 6e-4
+        ent_coef: 0.0
+        vf_coef: 0.5
+        clip_range: 0.2
+        n_epochs: 2
+        max_grad_norm: 0.5
+        use_sde: false
+        normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, clip_reward: 1000.0}
+        policy_kwargs: "dict(log_std_init=-1.0, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh)"
+        env_kwargs: {contact_start_prob: 0.3, w_pre: 1.0}
