@@ -126,3 +126,13 @@ def test_the_fast_variant_is_the_plain_entry_with_the_bench_settings():
     plain, fast = load_hyperparams("WedgeClutch-v1"), load_hyperparams("WedgeClutch-v1-fast")
     assert fast == {**plain, **bench_rl.FAST}
     assert plain["n_envs"] == 32 and plain["n_epochs"] == 10  # the shipped entry unchanged
+
+
+def test_profile_splits_the_cpu_time_of_learn_into_its_phases():
+    rows = bench_rl.profile_split("WedgeClutch-v1", "ppo", 0.3)
+    assert [r["phase"] for r in rows] == list(bench_rl.PHASES)
+    assert all(r["cpu_s"] >= 0 for r in rows)
+    assert abs(sum(r["share_pct"] for r in rows) - 100) < 0.5
+    by = {r["phase"]: r for r in rows}
+    assert by["gradient updates (PPO.train)"]["cpu_s"] > 0  # a whole rollout and its update
+    assert by["env step (wedge_env vector env)"]["cpu_s"] > 0

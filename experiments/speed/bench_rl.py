@@ -6,7 +6,8 @@ and what the fast PPO recipe learns in the same compute as the yml entry.
 measures throughput; ``--learning CPU_SECONDS`` instead trains each PPO recipe of ``--algos``
 from scratch for that much CPU time (``--seeds``, ``--jobs`` recipes at once) and scores the
 policy every ``--snapshot`` CPU seconds on the validation ``select`` block (agents.seeds; never
-the test block), written to ``--learning-out`` (docs/results/rl/throughput_learning.csv).
+the test block), written to ``--learning-out`` (docs/results/rl/throughput_learning.csv;
+its ``load_avg`` is the load when the run's snapshots were scored).
 
 Each row trains through the pieces of ``wedge-env train`` (:func:`agents.train.load_config`,
 ``make_envs``, ``make_model``: the native ``WedgeClutchVectorEnv`` through the SB3 adapter,
