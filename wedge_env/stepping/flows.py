@@ -205,6 +205,28 @@ def flows(aug: np.ndarray, h: float) -> np.ndarray:
     return balanced_flow(Mb, d, ~aug.any(axis=-1), h)
 
 
+def taylor_terms(M: np.ndarray, order: int) -> np.ndarray:
+    """The terms ``M^k / k!``, ``k = 0..order``, of ``expm(M tau) = sum_k tau^k M^k / k!`` for
+    a matrix ``(m, m)`` or each of a stack ``(..., m, m)``: ``(..., order + 1, m, m)``, by
+    ``T_k = T_{k-1} M / k``. The one builder of the local Taylor series: the
+    :class:`Discretisation` (on its balanced matrices) and the per-env event locator."""
+    T = np.empty((*M.shape[:-2], order + 1, *M.shape[-2:]))
+    T[..., 0, :, :] = np.eye(M.shape[-1])
+    for k in range(1, order + 1):
+        T[..., k, :, :] = T[..., k - 1, :, :] @ M / k
+    return T
+
+
+def screen_rows(g: np.ndarray, rate: np.ndarray, delta) -> np.ndarray:
+    """The guard screen's rows ``g + 2 delta g'`` then ``g - 2 delta g'`` (concatenated along
+    the second-to-last axis) from guard rows ``g`` and their rate rows ``rate`` (``(..., j,
+    8)``; ``delta``: the sub-interval length [s], a float or broadcasting): a guard with both
+    bounds <= 0 at every sample cannot reach zero in the step. For one parameter set
+    (``_Kernel.screen``) and stacks of many (the batched kernels)."""
+    c = 2.0 * delta
+    return np.concatenate([g + c * rate, g - c * rate], axis=-2)
+
+
 def guard_rate_rows(modes: Sequence[AffineMode], aug: np.ndarray) -> np.ndarray:
     """``(len(modes), 2 N_GUARDS, 8)``: rows giving every guard ``g`` of each mode and its time
     derivative ``g M`` from ``z`` (``aug``: the modes' augmented matrices ``M``)."""
@@ -246,11 +268,13 @@ class _Kernel:
         samples: if none is positive, no guard can reach zero in the step (:func:`_flagged`)."""
         S = self.screens.get(j)
         if S is None:
-            g, d = self.rows[:N_GUARDS], self.rows[N_GUARDS:]
-            c = 2.0 * self.delta
-            up = np.vstack([(g + c * d) @ P for P in self.powers[: j + 1]])
-            down = np.vstack([(g - c * d) @ P for P in self.powers[: j + 1]])
-            S = np.vstack([self.powers[j][:6], up, down])
+            bounds = screen_rows(self.rows[:N_GUARDS], self.rows[N_GUARDS:], self.delta)
+            up, down = bounds[:N_GUARDS], bounds[N_GUARDS:]
+            S = np.vstack(
+                [self.powers[j][:6]]
+                + [up @ P for P in self.powers[: j + 1]]
+                + [down @ P for P in self.powers[: j + 1]]
+            )
             if self.n_sub <= MAX_CACHED_SUB or j == self.n_sub:
                 self.screens[j] = S
         return S
@@ -293,12 +317,10 @@ class Discretisation:
         for M in self._aug:
             Mb, sc = balance(M)
             bal.append((Mb, sc))
-            P = [np.eye(8)]
             with np.errstate(over="ignore", invalid="ignore"):  # too fast: n_sub refuses it
-                for k in range(1, TAYLOR_MAX_ORDER + 1):
-                    P.append(P[-1] @ Mb / k)
+                P = taylor_terms(Mb, TAYLOR_MAX_ORDER)
             # back to the original coordinates: exact, the scaling is by powers of two
-            taylor.append(np.array(P) * sc[None, :, None] / sc[None, None, :])
+            taylor.append(P * sc[None, :, None] / sc[None, None, :])
         self._guard_rows = tuple(rows)
         self._held = tuple(~M.any(axis=1) for M in self._aug)
         self._bal = tuple(bal)

@@ -24,7 +24,7 @@ import numpy as np
 
 from ..modes import G_NONE, IN_CONTACT, N_GUARDS, AffineMode, build_modes
 from ..params import WedgeClutchParams
-from .flows import Discretisation, flows, guard_rate_rows
+from .flows import Discretisation, flows, guard_rate_rows, screen_rows
 from .roots import may_cross
 
 N_MODES = 5
@@ -49,8 +49,7 @@ def _screen_rows(
         aug = np.array([m.augmented for m in modes])
     rows = guard_rate_rows(modes, aug)
     g, rate = rows[:, act], rows[:, [N_GUARDS + j for j in act]]  # d/dt (g z) = g M z
-    c = 2.0 * np.asarray(delta)[:, None, None]
-    return np.concatenate([g + c * rate, g - c * rate], axis=1)
+    return screen_rows(g, rate, np.asarray(delta)[:, None, None])
 
 
 def _compose(

@@ -5,8 +5,8 @@ many clutches at once.
 (``Discretisation.kernel``: the same samples, rates and local Taylor flows) for the steps with at
 most one switch of the common kind (home/open chatter, contact, separation, stick/slip): the
 same sub-interval, the same guard screen (:func:`~.roots.may_cross`), the same graze tolerance,
-the root by the same safeguarded Newton iteration (:func:`~.roots.poly_roots`, batched; the
-same root to ``EVENT_TOL``), the same transition law; every other step comes back as
+the root by the same root finder (:func:`~.roots.poly_roots` on arrays: the same root to the
+last bit for the same polynomial), the same transition law; every other step comes back as
 ``FALLBACK`` for ``advance``. :class:`PerEnvLocator` does it for envs with their own parameters
 from their batched flows (:func:`~.kernels.stacked_kernels`).
 """
@@ -17,11 +17,19 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..modes import G_NONE, GRAZE_ROUNDING, N_GUARDS, AffineMode, switch_mode
+from ..modes import G_NONE, N_GUARDS, AffineMode, switch_mode
 from ..params import WedgeClutchParams
-from .flows import EVENT_TOL, TAYLOR_RADIUS, Discretisation, guard_rate_rows, taylor_order
+from . import roots
+from .flows import (
+    EVENT_TOL,
+    TAYLOR_RADIUS,
+    Discretisation,
+    guard_rate_rows,
+    taylor_order,
+    taylor_terms,
+)
 from .kernels import N_MODES
-from .roots import _candidates, _pows, poly_root, poly_roots
+from .roots import _candidates, graze_tolerance, horner
 
 #: :meth:`EventLocator.advance` status: left to ``advance``, no switch possible, located
 FALLBACK, DISMISSED, LOCATED = 0, 1, 2
@@ -34,8 +42,8 @@ class EventLocator:
 
     :meth:`advance` follows ``advance`` on its own kernels (``Discretisation.kernel``: the same
     samples, rates and local Taylor flows): the first sub-interval where a guard passes the
-    integrator's screen, the root of that guard on the local flow by the same safeguarded
-    Newton iteration (batched; the same root to ``EVENT_TOL``), the transition law
+    integrator's screen, the root of that guard on the local flow by the same root finder
+    (:func:`~.roots.poly_roots`, batched), the transition law
     (``modes.switch_mode``, per env: cheap), then the integrator's screens of the rest of
     that sub-interval and of the remaining ones in the new mode. Envs for which ``advance``
     would do anything else (several candidate guards in the sub-interval, a guard falling
@@ -61,6 +69,7 @@ class EventLocator:
         self.kinds = np.array([m.guard_kinds for m in disc.modes])  # (5, N_GUARDS)
         self.active = self.kinds != G_NONE
         self.K = self.taylor.shape[1]
+        self.k = np.arange(self.K, dtype=float)
         self.last_times = np.empty(0)
 
     def _local(self, z: np.ndarray, modes: np.ndarray, envs) -> np.ndarray:
@@ -97,7 +106,7 @@ class EventLocator:
         switch: the end state is the unswitched flow, ``X``) or ``FALLBACK`` (step it with
         ``advance``; entries unset)."""
         n, ng = len(Z), N_GUARDS
-        n_sub, delta, K = self.n_sub, self.delta, self.K
+        n_sub, delta = self.n_sub, self.delta
         X = np.zeros((n, 6))
         new_modes = modes.copy()
         ok = np.zeros(n, dtype=np.int8)  # FALLBACK
@@ -124,23 +133,18 @@ class EventLocator:
         W = self._local(za, m0, e0)
         row = self._rows(m0, e0)[np.arange(len(idx)), jg]  # (n, 8)
         C = np.matmul(W, row[:, :, None])[..., 0]  # (n, K): the guard's series
-        lpow = delta ** np.arange(K, dtype=float)
-        absC = np.matmul(np.abs(W), np.abs(row)[:, :, None])[..., 0]
-        tol0 = GRAZE_ROUNDING * (absC @ lpow)
+        tol0 = graze_tolerance(W, row, delta, self.k)
         c0 = C[:, 0]
         at_start = c0 > tol0  # already across: the switch is at the sub-interval's start
         shift = ~at_start & (c0 >= -tol0)
         C[shift, 0] -= 2.0 * tol0[shift]
-        gb = C @ lpow
+        gb, db = horner(C.T, delta)
         da = C[:, 1]
-        db = (C[:, 1:] * np.arange(1.0, K)) @ lpow[:-1]
         simple = at_start | ((gb > 0.0) & ~((da <= 0.0) & (db > 0.0)))
         tau = np.zeros(len(idx))
         root = np.flatnonzero(simple & ~at_start)
         if len(root):
-            tau[root] = poly_roots(C[root], delta, C[root, 0], gb[root])
-            for r in root[np.isnan(tau[root])].tolist():  # slow ones: the integrator's own
-                tau[r] = poly_root(C[r].tolist(), 0.0, delta, float(C[r, 0]), float(gb[r]))
+            tau[root] = roots.poly_roots(C[root], 0.0, delta, C[root, 0], gb[root])
         rest = delta - tau
         simple &= rest > EVENT_TOL
         idx, k, jg, m0, W = idx[simple], k[simple], jg[simple], m0[simple], W[simple]
@@ -148,7 +152,7 @@ class EventLocator:
         tau, rest = tau[simple], rest[simple]
         if not len(idx):
             return X, new_modes, ok
-        ze = np.matmul(_pows(tau, K)[:, None, :], W)[:, 0]  # the state at the switch
+        ze = np.matmul((tau[:, None] ** self.k)[:, None, :], W)[:, 0]  # the state at the switch
         m1 = np.empty(len(idx), dtype=np.intp)
         kinds = self.kinds[m0, jg].tolist()
         env_list = idx.tolist() if envs is None else e0.tolist()
@@ -156,7 +160,7 @@ class EventLocator:
             m1[r], ze[r, :6] = self._transition(er, mr, kr, ze[r, :6])
         # the rest of the sub-interval in the new mode: no second switch?
         W2 = self._local(ze, m1, e0)
-        zb = np.matmul(_pows(rest, K)[:, None, :], W2)[:, 0]
+        zb = np.matmul((rest[:, None] ** self.k)[:, None, :], W2)[:, 0]
         R = self._rows(m1, e0)  # (n, 2 ng, 8)
         ra = np.matmul(R, ze[:, :, None])[..., 0]
         rb = np.matmul(R, zb[:, :, None])[..., 0]
@@ -183,7 +187,7 @@ class PerEnvLocator(EventLocator):
     """:class:`EventLocator` for envs with their own parameters (``randomize``): the flows of
     the flagged envs' modes are taken from their batched discretisation (``expm(M h/n_sub)``,
     ``expm(M h)`` from :func:`stacked_kernels`, states at the samples by repeated products),
-    their local Taylor flows from ``M`` (``W_k = M W_{k-1} / k``), so no per-env
+    their local Taylor flows from ``M`` (:func:`~.flows.taylor_terms`), so no per-env
     ``Discretisation`` is built. All envs share the sub-interval grid ``n_sub`` (as the
     batched kernels do; the fallback ``advance`` checks it)."""
 
@@ -199,6 +203,7 @@ class PerEnvLocator(EventLocator):
         self.active = self.kinds != G_NONE
         # Taylor order for the largest local norm the integrator allows (TAYLOR_RADIUS)
         self.K = taylor_order(TAYLOR_RADIUS) + 1
+        self.k = np.arange(self.K, dtype=float)
         self.last_times = np.empty(0)
 
     def set(self, idx, params, modes, aug, E, flow_h) -> None:
@@ -226,12 +231,8 @@ class PerEnvLocator(EventLocator):
         return gd[:, :, :N_GUARDS], gd[:, :, N_GUARDS:], flow
 
     def _local(self, z, modes, envs):
-        M = self.aug[envs, modes]
-        W = np.empty((len(z), self.K, 8))
-        W[:, 0] = z
-        for k in range(1, self.K):
-            W[:, k] = np.matmul(M, W[:, k - 1, :, None])[..., 0] / k
-        return W
+        terms = taylor_terms(self.aug[envs, modes], self.K - 1)  # (n, K, 8, 8)
+        return np.matmul(terms, z[:, None, :, None])[..., 0]
 
     def _rows(self, modes, envs):
         return self.rows_env[envs, modes]

@@ -1,6 +1,11 @@
-"""Root location of the stepping engine: the guard screen and the safeguarded Newton iteration
-on a guard's local Taylor polynomial, for one guard (:func:`poly_root`, Horner on Python floats:
-the scalar path) and for many at once (:func:`poly_roots`, the batched event locator's)."""
+"""Root location of the stepping engine: the guard screen, the graze tolerance and the one root
+finder, :func:`poly_roots`, a safeguarded Newton iteration on a guard's local Taylor polynomial.
+
+Both paths use the same functions: the scalar path on Python floats (one polynomial), the
+batched event locator on numpy arrays (one lane per polynomial). Every step of the iteration
+(:func:`_newton_step`, with :func:`horner`) is written once for both: elementwise numpy float64
+operations round as Python's float operations do, so a polynomial's root is the same to the
+last bit whichever path locates it, and a batched lane can be finished on floats."""
 
 from __future__ import annotations
 
@@ -8,7 +13,14 @@ import math
 
 import numpy as np
 
+from ..modes import GRAZE_ROUNDING
 from .flows import EVENT_TOL
+
+#: most Newton steps of one root (then the bracket's right end is the root)
+MAX_NEWTON = 200
+#: with at most this many unconverged polynomials left, :func:`poly_roots` finishes them one by
+#: one on Python floats (an array step costs about as much as 20 float steps)
+FLOAT_LANES = 16
 
 
 def may_cross(length, ga, gb, da, db):
@@ -21,8 +33,20 @@ def may_cross(length, ga, gb, da, db):
     return (gb > 0.0) | ((da > 0.0) & (db < 0.0) & (ga + two * da > 0.0) & (gb - two * db > 0.0))
 
 
-def _peval(c: list[float], tau: float) -> tuple[float, float]:
-    """Value and derivative of ``sum_k c[k] tau^k`` (Horner)."""
+def graze_tolerance(W: np.ndarray, row: np.ndarray, length: float, k: np.ndarray):
+    """Rounding level of the guard ``row`` (``(8,)`` or ``(n, 8)``) over a sub-interval of
+    ``length`` [s] on the local series ``W`` (``(K, 8)`` or ``(n, K, 8)``, terms ``tau^k``):
+    ``GRAZE_ROUNDING sum_k (|W_k| . |row|) length^k``, the size of the terms of the guard's
+    series. A guard within it of zero at the sub-interval's start counts as on zero (a float or
+    ``(n,)``)."""
+    absW = np.abs(W) @ np.abs(row)[..., None]
+    return GRAZE_ROUNDING * (absW[..., 0] @ (length**k))
+
+
+def horner(c, tau):
+    """Value and derivative of ``sum_k c[k] tau^k`` by Horner's scheme: ``c`` a sequence of
+    floats and ``tau`` a float, or ``c`` a ``(K, n)`` array (column ``i``: polynomial ``i``) and
+    ``tau`` ``(n,)``, with the same operations in the same order."""
     p = dp = 0.0
     for ck in reversed(c):
         dp = dp * tau + p
@@ -30,95 +54,87 @@ def _peval(c: list[float], tau: float) -> tuple[float, float]:
     return p, dp
 
 
-def poly_root(c: list[float], ta: float, tb: float, ga: float, gb: float) -> float:
-    """Root of the polynomial ``c`` in ``[ta, tb]`` with ``ga <= 0 < gb`` (its values there).
+def _pick(cond, a, b):
+    """``a if cond else b``, elementwise for arrays."""
+    if isinstance(cond, np.ndarray):
+        return np.where(cond, a, b)
+    return a if cond else b
 
-    Newton safeguarded by bisection (the bracket always keeps ``g(ta) <= 0 < g(tb)``). A left
-    end exactly on zero (a touch) starts from the midpoint so it cannot be taken for the root.
-    """
-    tau = ta - ga * (tb - ta) / (gb - ga) if ga < 0.0 else 0.5 * (ta + tb)
-    step_old = tb - ta
-    for _ in range(200):
-        g, dg = _peval(c, tau)
-        if g > 0.0:
-            tb = tau
-        else:
-            ta = tau
-        if tb - ta <= EVENT_TOL:
-            return tb
-        new = tau - g / dg if dg != 0.0 else math.nan
-        if not (ta < new < tb) or abs(2.0 * g) > abs(step_old * dg):
-            new = 0.5 * (ta + tb)
-        step_old = abs(new - tau)
-        if step_old <= 0.25 * EVENT_TOL:
-            return min(max(new, ta), tb)
-        tau = new
+
+def _newton_step(c, ta, tb, tau, step_old):
+    """One step of the safeguarded Newton iteration for the root of the polynomial ``c`` in
+    ``[ta, tb]`` (``g(ta) <= 0 < g(tb)``; the bracket keeps it) from ``tau`` (``step_old``: the
+    previous step's length). Floats, or arrays (one lane per polynomial: see :func:`horner`).
+    Returns ``(done, root, ta, tb, tau, step_old)``: the bracket is below ``EVENT_TOL`` (the
+    root its right end) or the step below a quarter of it (the root the new point, kept in
+    the bracket)."""
+    g, dg = horner(c, tau)
+    up = g > 0.0
+    tb = _pick(up, tau, tb)
+    ta = _pick(up, ta, tau)
+    narrow = tb - ta <= EVENT_TOL
+    new = tau - g / _pick(dg != 0.0, dg, math.nan)  # NaN (bisect) on a flat point
+    bad = (new <= ta) | (new >= tb) | (new != new) | (abs(2.0 * g) > abs(step_old * dg))
+    new = _pick(bad, 0.5 * (ta + tb), new)
+    step_old = abs(new - tau)
+    done = narrow | (step_old <= 0.25 * EVENT_TOL)
+    kept = _pick(ta > new, ta, new)
+    root = _pick(narrow, tb, _pick(tb < kept, tb, kept))
+    return done, root, ta, tb, new, step_old
+
+
+def _iterate(c, ta: float, tb: float, tau: float, step_old: float, steps: int) -> float:
+    """:func:`_newton_step` on floats until done (at most ``steps``; then ``tb``)."""
+    for _ in range(steps):
+        done, root, ta, tb, tau, step_old = _newton_step(c, ta, tb, tau, step_old)
+        if done:
+            return root
     return tb
 
 
-def _pows(t: np.ndarray, K: int) -> np.ndarray:
-    """``(n, K)``: ``t[i] ** k`` for ``k = 0..K-1`` (by cumulative products)."""
-    P = np.empty((len(t), K))
-    P[:, 0] = 1.0
-    P[:, 1:] = t[:, None]
-    np.cumprod(P[:, 1:], axis=1, out=P[:, 1:])
-    return P
+def poly_roots(c, ta, tb, ga, gb):
+    """Root in ``[ta, tb]`` of a polynomial with values ``ga <= 0 < gb`` at the ends: Newton
+    safeguarded by bisection (:func:`_newton_step`) to ``EVENT_TOL``, from the secant point (a
+    left end exactly on zero, a touch, starts from the midpoint so it cannot be taken for the
+    root). The one root finder of the stepping engine, for one polynomial (``c`` a sequence of
+    floats, the rest floats: returns a float) or for many (``c`` ``(n, K)``, ``ga, gb`` ``(n,)``,
+    ``ta, tb`` floats or ``(n,)``: returns ``(n,)``), each root the same to the last bit."""
+    if not isinstance(ga, np.ndarray):
+        tau = ta - ga * (tb - ta) / (gb - ga) if ga < 0.0 else 0.5 * (ta + tb)
+        return _iterate(c, ta, tb, tau, tb - ta, MAX_NEWTON)
+    n = len(ga)
+    ta = np.broadcast_to(np.asarray(ta, dtype=float), (n,))
+    tb = np.broadcast_to(np.asarray(tb, dtype=float), (n,))
+    cols = np.ascontiguousarray(np.asarray(c, dtype=float).T)  # (K, n)
+    tau = _pick(ga < 0.0, ta - ga * (tb - ta) / (gb - ga), 0.5 * (ta + tb))
+    step_old = tb - ta
+    out = np.empty(n)
+    live = np.arange(n)
+    for it in range(MAX_NEWTON):
+        if len(live) <= FLOAT_LANES:  # the rest on floats, each from where it stands
+            for r, i in enumerate(live.tolist()):
+                out[i] = _iterate(
+                    cols[:, r].tolist(),
+                    float(ta[r]),
+                    float(tb[r]),
+                    float(tau[r]),
+                    float(step_old[r]),
+                    MAX_NEWTON - it,
+                )
+            return out
+        done, root, ta, tb, tau, step_old = _newton_step(cols, ta, tb, tau, step_old)
+        if done.any():
+            out[live[done]] = root[done]
+            go = ~done
+            live, cols = live[go], cols[:, go]
+            ta, tb, tau, step_old = ta[go], tb[go], tau[go], step_old[go]
+    out[live] = tb
+    return out
 
 
 def _candidates(g: np.ndarray, d: np.ndarray, length, active: np.ndarray) -> np.ndarray:
-    """The integrator's screen of a guard on a sub-interval (``integrator.may_cross``: a
-    positive right end, or a maximum the rates let reach zero) from the guards ``g`` and rates
+    """The guard screen :func:`may_cross` of every sub-interval from the guards ``g`` and rates
     ``d`` (``(n, n_samp, N_GUARDS)``) at the samples: ``(n, n_samp - 1, N_GUARDS)``.
     ``length``: the sub-interval length [s] (a float or ``(n, 1, 1)``); ``active``: ``(n, 1,
     N_GUARDS)``, the guards with a kind."""
     return may_cross(length, g[:, :-1], g[:, 1:], d[:, :-1], d[:, 1:]) & active
-
-
-def poly_roots(
-    C: np.ndarray,
-    length: float,
-    ga: np.ndarray,
-    gb: np.ndarray,
-    max_iter: int = 4,
-) -> np.ndarray:
-    """``integrator.poly_root(c, 0, length, ga, gb)`` for the polynomials ``c`` (rows of
-    ``C``, ``ga <= 0 < gb`` their end values) at once: the same safeguarded Newton iteration,
-    element by element, to ``EVENT_TOL`` (the polynomials evaluated as power sums, not by
-    Horner: the same root to ``EVENT_TOL``). One difference: a Newton step below the tolerance
-    ends the iteration there, also where it lands on the bracket's end (the scalar iteration
-    then bisects on to ``EVENT_TOL``: the same root within it). Elements not converged after
-    ``max_iter`` iterations are NaN."""
-    n, K = C.shape
-    out = np.full(n, np.nan)
-    live = np.arange(n)
-    ta, tb = np.zeros(n), np.full(n, length)
-    dC = C[:, 1:] * np.arange(1.0, K)
-    tau = np.where(ga < 0.0, -ga * length / (gb - ga), 0.5 * length)
-    step_old = np.full(n, length)
-    for _ in range(max_iter):
-        pw = _pows(tau, K)
-        g = (C * pw).sum(axis=1)
-        dg = (dC * pw[:, :-1]).sum(axis=1)
-        up = g > 0.0
-        tb = np.where(up, tau, tb)
-        ta = np.where(up, ta, tau)
-        newton = g / np.where(dg != 0.0, dg, np.nan)  # NaN: bisect, as the scalar one
-        new = tau - newton
-        there = np.abs(newton) <= 0.25 * EVENT_TOL  # converged (to rounding)
-        bad = ~((ta < new) & (new < tb)) | (np.abs(2.0 * g) > np.abs(step_old * dg))
-        new = np.where(bad & ~there, 0.5 * (ta + tb), new)
-        step_old = np.abs(new - tau)
-        narrow = tb - ta <= EVENT_TOL
-        small = ~narrow & ((step_old <= 0.25 * EVENT_TOL) | there)
-        out[live[narrow]] = tb[narrow]
-        out[live[small]] = np.minimum(np.maximum(new, ta), tb)[small]
-        stop = narrow | small
-        if not stop.any():
-            tau = new
-            continue
-        go = ~stop
-        if not go.any():
-            break
-        live, C, dC = live[go], C[go], dC[go]
-        ta, tb, tau, step_old = ta[go], tb[go], new[go], step_old[go]
-    return out

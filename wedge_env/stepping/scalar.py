@@ -3,7 +3,7 @@
 A switch is found in a sub-interval either by a sign change of a sampled guard or, when a guard
 has a local maximum between two negative samples that may reach zero (a graze: stick-slip
 chatter makes these common), by locating that maximum on the exact flow. The root is then refined
-by safeguarded Newton on the exact flow (:func:`~wedge_env.stepping.roots.poly_root`), the
+by safeguarded Newton on the exact flow (:func:`~wedge_env.stepping.roots.poly_roots`), the
 transition law of docs/model.md is applied, and the step continues in the new mode on the same
 sub-interval grid. The modes, guards and switch laws are those of the hybrid automaton,
 :mod:`wedge_env.modes`. The work of one step is bounded: at most
@@ -18,9 +18,10 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from ..modes import G_NONE, GRAZE_ROUNDING, MODE_KEYS, N_GUARDS, switch_mode
+from ..modes import G_NONE, MODE_KEYS, N_GUARDS, switch_mode
+from . import roots
 from .flows import EVENT_TOL, MAX_EVENTS_PER_STEP, Discretisation, ZenoError, _Kernel
-from .roots import _peval, may_cross, poly_root
+from .roots import graze_tolerance, horner, may_cross
 
 
 class _Local:
@@ -55,9 +56,7 @@ def _root_in(
     if not may_cross(length, ga, gb, da, db):
         return None  # no sign change, and the rates keep any maximum in between below zero
     c = loc.poly(row)
-    absrow = np.abs(row)
-    # rounding level of the guard over the interval: the size of the terms of its series
-    tol0 = GRAZE_ROUNDING * float(np.abs(loc.W) @ absrow @ (length**loc.k))
+    tol0 = float(graze_tolerance(loc.W, row, length, loc.k))
     if c[0] > tol0:
         return 0.0  # already across (a state that entered the mode over the guard)
     if c[0] >= -tol0:
@@ -66,23 +65,24 @@ def _root_in(
         c[0] -= 2.0 * tol0
     dc = [k * ck for k, ck in enumerate(c)][1:]
     ga, da = c[0], dc[0]
-    gb, db = _peval(c, length)
+    gb, db = horner(c, length)
+    root = roots.poly_roots  # the one root finder (looked up here: tests patch it)
     if gb > 0.0:
         if da <= 0.0 < db:  # falling first: the crossing comes after the minimum
-            t_min = poly_root(dc, 0.0, length, da, db)
-            g_min = _peval(c, t_min)[0]
+            t_min = root(dc, 0.0, length, da, db)
+            g_min = horner(c, t_min)[0]
             if g_min <= 0.0:
-                return poly_root(c, t_min, length, g_min, gb)
-            return poly_root(c, 0.0, t_min, ga, g_min)
-        return poly_root(c, 0.0, length, ga, gb)
+                return root(c, t_min, length, g_min, gb)
+            return root(c, 0.0, t_min, ga, g_min)
+        return root(c, 0.0, length, ga, gb)
     if not da > 0.0 > db:
         return None
     # a local maximum between two non-positive ends: locate it, then its height
-    t_max = poly_root([-v for v in dc], 0.0, length, -da, -db)
-    g_max = _peval(c, t_max)[0]
+    t_max = root([-v for v in dc], 0.0, length, -da, -db)
+    g_max = horner(c, t_max)[0]
     if g_max <= tol0:
         return None
-    return poly_root(c, 0.0, t_max, ga, g_max)
+    return root(c, 0.0, t_max, ga, g_max)
 
 
 def _earliest(
