@@ -205,13 +205,16 @@ def flows(aug: np.ndarray, h: float) -> np.ndarray:
     return balanced_flow(Mb, d, ~aug.any(axis=-1), h)
 
 
-def taylor_terms(M: np.ndarray, order: int) -> np.ndarray:
-    """The terms ``M^k / k!``, ``k = 0..order``, of ``expm(M tau) = sum_k tau^k M^k / k!`` for
-    a matrix ``(m, m)`` or each of a stack ``(..., m, m)``: ``(..., order + 1, m, m)``, by
-    ``T_k = T_{k-1} M / k``. The one builder of the local Taylor series: the
-    :class:`Discretisation` (on its balanced matrices) and the per-env event locator."""
-    T = np.empty((*M.shape[:-2], order + 1, *M.shape[-2:]))
-    T[..., 0, :, :] = np.eye(M.shape[-1])
+def taylor_terms(M: np.ndarray, order: int, start: np.ndarray | None = None) -> np.ndarray:
+    """The terms ``T_k = start M^k / k!``, ``k = 0..order``, of ``start expm(M tau) = sum_k
+    tau^k T_k``, by ``T_k = T_{k-1} M / k`` from ``T_0 = start`` (default the identity), for a
+    matrix ``M`` ``(m, m)`` or each of a stack ``(..., m, m)`` (``start``: ``(r, m)`` or
+    ``(..., r, m)``): ``(..., order + 1, r, m)``. The one builder of the local Taylor series:
+    the :class:`Discretisation`'s (the terms of its balanced matrices) and the per-env event
+    locator's (the series of a state: ``start = z^T``, ``M`` transposed)."""
+    T0 = np.eye(M.shape[-1]) if start is None else start
+    T = np.empty((*M.shape[:-2], order + 1, T0.shape[-2], M.shape[-1]))
+    T[..., 0, :, :] = T0
     for k in range(1, order + 1):
         T[..., k, :, :] = T[..., k - 1, :, :] @ M / k
     return T

@@ -133,11 +133,8 @@ class EventLocator:
         W = self._local(za, m0, e0)
         row = self._rows(m0, e0)[np.arange(len(idx)), jg]  # (n, 8)
         C = np.matmul(W, row[:, :, None])[..., 0]  # (n, K): the guard's series
-        tol0 = graze_tolerance(W, row, delta, self.k)
-        c0 = C[:, 0]
-        at_start = c0 > tol0  # already across: the switch is at the sub-interval's start
-        shift = ~at_start & (c0 >= -tol0)
-        C[shift, 0] -= 2.0 * tol0[shift]
+        # already across: the switch is at the sub-interval's start; on zero: lowered
+        _, at_start, C[:, 0] = graze_tolerance(W, row, delta, self.k, C[:, 0])
         gb, db = horner(C.T, delta)
         da = C[:, 1]
         simple = at_start | ((gb > 0.0) & ~((da <= 0.0) & (db > 0.0)))
@@ -231,8 +228,8 @@ class PerEnvLocator(EventLocator):
         return gd[:, :, :N_GUARDS], gd[:, :, N_GUARDS:], flow
 
     def _local(self, z, modes, envs):
-        terms = taylor_terms(self.aug[envs, modes], self.K - 1)  # (n, K, 8, 8)
-        return np.matmul(terms, z[:, None, :, None])[..., 0]
+        Mt = self.aug[envs, modes].transpose(0, 2, 1)
+        return taylor_terms(Mt, self.K - 1, z[:, None, :])[:, :, 0]  # rows z^T (M^T)^k / k!
 
     def _rows(self, modes, envs):
         return self.rows_env[envs, modes]

@@ -33,14 +33,22 @@ def may_cross(length, ga, gb, da, db):
     return (gb > 0.0) | ((da > 0.0) & (db < 0.0) & (ga + two * da > 0.0) & (gb - two * db > 0.0))
 
 
-def graze_tolerance(W: np.ndarray, row: np.ndarray, length: float, k: np.ndarray):
-    """Rounding level of the guard ``row`` (``(8,)`` or ``(n, 8)``) over a sub-interval of
-    ``length`` [s] on the local series ``W`` (``(K, 8)`` or ``(n, K, 8)``, terms ``tau^k``):
-    ``GRAZE_ROUNDING sum_k (|W_k| . |row|) length^k``, the size of the terms of the guard's
-    series. A guard within it of zero at the sub-interval's start counts as on zero (a float or
-    ``(n,)``)."""
+def graze_tolerance(W: np.ndarray, row: np.ndarray, length: float, k: np.ndarray, c0):
+    """The graze rule at a sub-interval's start for the guard ``row`` (``(8,)`` or ``(n, 8)``)
+    on the local series ``W`` (``(K, 8)`` or ``(n, K, 8)``, terms ``tau^k``, exponents ``k``)
+    over ``length`` [s], ``c0`` the guard's value there (a float or ``(n,)``).
+
+    The rounding level ``tol = GRAZE_ROUNDING sum_k (|W_k| . |row|) length^k`` is the size of
+    the terms of the guard's series. A guard above it is already across (a state that entered
+    the mode over the guard: the switch is at the start); one within it of zero is on zero
+    (e.g. touched by the last switch) and is lowered by ``2 tol``, so that the crossing of a
+    level just above the rounding is located and noise cannot fire it. Returns ``(tol,
+    across, c0)``, ``c0`` so lowered (an array, 0-d for one guard)."""
     absW = np.abs(W) @ np.abs(row)[..., None]
-    return GRAZE_ROUNDING * (absW[..., 0] @ (length**k))
+    tol = GRAZE_ROUNDING * (absW[..., 0] @ (length**k))
+    across = c0 > tol
+    on_zero = (c0 <= tol) & (c0 >= -tol)
+    return tol, across, np.where(on_zero, c0 - 2.0 * tol, c0)
 
 
 def horner(c, tau):
@@ -54,41 +62,47 @@ def horner(c, tau):
     return p, dp
 
 
-def _pick(cond, a, b):
-    """``a if cond else b``, elementwise for arrays."""
-    if isinstance(cond, np.ndarray):
-        return np.where(cond, a, b)
+def _choose(cond, a, b):
+    """``a if cond else b`` on floats (``np.where`` is its elementwise form)."""
     return a if cond else b
 
 
-def _newton_step(c, ta, tb, tau, step_old):
+def _newton_step(c, ta, tb, tau, step_old, pick):
     """One step of the safeguarded Newton iteration for the root of the polynomial ``c`` in
     ``[ta, tb]`` (``g(ta) <= 0 < g(tb)``; the bracket keeps it) from ``tau`` (``step_old``: the
-    previous step's length). Floats, or arrays (one lane per polynomial: see :func:`horner`).
-    Returns ``(done, root, ta, tb, tau, step_old)``: the bracket is below ``EVENT_TOL`` (the
-    root its right end) or the step below a quarter of it (the root the new point, kept in
-    the bracket)."""
+    previous step's length): the bracket shrunk to ``tau``'s side, then the Newton point, or
+    the bracket's midpoint where that leaves the bracket or would not halve the step before
+    last. On floats (``pick`` :func:`_choose`) or on arrays, one lane per polynomial (``pick``
+    ``np.where``; see :func:`horner`). Returns ``(ta, tb, tau, step_old)``."""
     g, dg = horner(c, tau)
     up = g > 0.0
-    tb = _pick(up, tau, tb)
-    ta = _pick(up, ta, tau)
-    narrow = tb - ta <= EVENT_TOL
-    new = tau - g / _pick(dg != 0.0, dg, math.nan)  # NaN (bisect) on a flat point
+    tb = pick(up, tau, tb)
+    ta = pick(up, ta, tau)
+    new = tau - g / pick(dg != 0.0, dg, math.nan)  # NaN (bisect) on a flat point
     bad = (new <= ta) | (new >= tb) | (new != new) | (abs(2.0 * g) > abs(step_old * dg))
-    new = _pick(bad, 0.5 * (ta + tb), new)
-    step_old = abs(new - tau)
-    done = narrow | (step_old <= 0.25 * EVENT_TOL)
-    kept = _pick(ta > new, ta, new)
-    root = _pick(narrow, tb, _pick(tb < kept, tb, kept))
-    return done, root, ta, tb, new, step_old
+    new = pick(bad, 0.5 * (ta + tb), new)
+    return ta, tb, new, abs(new - tau)
+
+
+def _done(ta, tb, step_old):
+    """Whether the iteration has converged: the bracket below ``EVENT_TOL`` or the last step
+    below a quarter of it (floats or arrays)."""
+    return (tb - ta <= EVENT_TOL) | (step_old <= 0.25 * EVENT_TOL)
+
+
+def _root(ta, tb, tau, pick):
+    """The root once :func:`_done`: the bracket's right end if it is narrow, else the last
+    point kept in the bracket."""
+    kept = pick(ta > tau, ta, tau)
+    return pick(tb - ta <= EVENT_TOL, tb, pick(tb < kept, tb, kept))
 
 
 def _iterate(c, ta: float, tb: float, tau: float, step_old: float, steps: int) -> float:
-    """:func:`_newton_step` on floats until done (at most ``steps``; then ``tb``)."""
+    """:func:`_newton_step` on floats until :func:`_done` (at most ``steps``; then ``tb``)."""
     for _ in range(steps):
-        done, root, ta, tb, tau, step_old = _newton_step(c, ta, tb, tau, step_old)
-        if done:
-            return root
+        ta, tb, tau, step_old = _newton_step(c, ta, tb, tau, step_old, _choose)
+        if _done(ta, tb, step_old):
+            return _root(ta, tb, tau, _choose)
     return tb
 
 
@@ -106,7 +120,7 @@ def poly_roots(c, ta, tb, ga, gb):
     ta = np.broadcast_to(np.asarray(ta, dtype=float), (n,))
     tb = np.broadcast_to(np.asarray(tb, dtype=float), (n,))
     cols = np.ascontiguousarray(np.asarray(c, dtype=float).T)  # (K, n)
-    tau = _pick(ga < 0.0, ta - ga * (tb - ta) / (gb - ga), 0.5 * (ta + tb))
+    tau = np.where(ga < 0.0, ta - ga * (tb - ta) / (gb - ga), 0.5 * (ta + tb))
     step_old = tb - ta
     out = np.empty(n)
     live = np.arange(n)
@@ -122,9 +136,10 @@ def poly_roots(c, ta, tb, ga, gb):
                     MAX_NEWTON - it,
                 )
             return out
-        done, root, ta, tb, tau, step_old = _newton_step(cols, ta, tb, tau, step_old)
+        ta, tb, tau, step_old = _newton_step(cols, ta, tb, tau, step_old, np.where)
+        done = _done(ta, tb, step_old)
         if done.any():
-            out[live[done]] = root[done]
+            out[live[done]] = _root(ta, tb, tau, np.where)[done]
             go = ~done
             live, cols = live[go], cols[:, go]
             ta, tb, tau, step_old = ta[go], tb[go], tau[go], step_old[go]

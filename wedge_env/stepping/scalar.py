@@ -56,13 +56,10 @@ def _root_in(
     if not may_cross(length, ga, gb, da, db):
         return None  # no sign change, and the rates keep any maximum in between below zero
     c = loc.poly(row)
-    tol0 = float(graze_tolerance(loc.W, row, length, loc.k))
-    if c[0] > tol0:
+    tol0, across, c0 = graze_tolerance(loc.W, row, length, loc.k, c[0])
+    if across:
         return 0.0  # already across (a state that entered the mode over the guard)
-    if c[0] >= -tol0:
-        # on zero within rounding (e.g. a guard touched by the last switch): look for the
-        # crossing of a level just above the rounding instead, so noise cannot fire it
-        c[0] -= 2.0 * tol0
+    c[0], tol0 = float(c0), float(tol0)  # on zero within rounding: lowered by 2 tol0
     dc = [k * ck for k, ck in enumerate(c)][1:]
     ga, da = c[0], dc[0]
     gb, db = horner(c, length)
