@@ -4,10 +4,12 @@ One algorithm with a scalar and a batched path that share every primitive:
 
 - :mod:`~wedge_env.stepping.flows`: the flows of every mode over a step (the one matrix
   exponential :func:`expm_pade`, the one balancing :func:`balance`, :func:`balanced_flow`, the
-  guard and guard-rate rows, the sub-interval grid and the local Taylor series), cached per
-  parameter set in :class:`Discretisation`;
-- :mod:`~wedge_env.stepping.roots`: the guard screen :func:`may_cross` and the safeguarded Newton
-  root of a guard's local polynomial (one guard or many at once);
+  guard and guard-rate rows, the screen rows, the sub-interval grid and the local Taylor series
+  :func:`~.flows.taylor_terms`), cached per parameter set in :class:`Discretisation`;
+- :mod:`~wedge_env.stepping.roots`: the guard screen :func:`may_cross`, the graze rule
+  :func:`~.roots.graze_tolerance` and the one root finder :func:`~.roots.poly_roots`
+  (safeguarded Newton on a guard's local polynomial; one guard on floats or many on arrays,
+  the same root to the last bit);
 - :mod:`~wedge_env.stepping.scalar`: :func:`advance`, one clutch over one step, every switch
   located (sign changes and grazes) and its transition law applied;
 - :mod:`~wedge_env.stepping.kernels` and :mod:`~wedge_env.stepping.batched`:
