@@ -48,9 +48,10 @@ CASES = {
 }
 
 
+@pytest.mark.parametrize("settle", [False, True])
 @pytest.mark.parametrize("n", [3, 4 * FLOAT_LANES])
 @pytest.mark.parametrize("name", list(CASES))
-def test_batched_roots_equal_scalar_bit_for_bit(name, n):
+def test_batched_roots_equal_scalar_bit_for_bit(name, n, settle):
     base, ta, tb, root = CASES[name]
     rng = np.random.default_rng(len(name))
     rows = []
@@ -68,16 +69,17 @@ def test_batched_roots_equal_scalar_bit_for_bit(name, n):
     ga = np.array([horner(c.tolist(), ta)[0] for c in C])
     gb = np.array([horner(c.tolist(), tb)[0] for c in C])
     assert np.all(ga <= 0.0) and np.all(gb > 0.0)
-    batched = poly_roots(C, ta, tb, ga, gb)
-    one = [
-        poly_roots(c.tolist(), ta, tb, float(a), float(b))
-        for c, a, b in zip(C, ga, gb, strict=True)
-    ]
+    batched = poly_roots(C, ta, tb, ga, gb, settle)
+    lanes = zip(C, ga, gb, strict=True)
+    one = [poly_roots(c.tolist(), ta, tb, float(a), float(b), settle) for c, a, b in lanes]
     assert all(isinstance(t, float) for t in one)
     assert np.array_equal(batched, np.array(one)), np.max(np.abs(batched - one))
     assert np.all((ta <= batched) & (batched <= tb))
     if root is not None:
         assert abs(batched[0] - root) <= (1e-5 if name in ILL else 4 * EVENT_TOL)
+    if settle:  # the settled roots: within EVENT_TOL of the bisected ones
+        full = poly_roots(C, ta, tb, ga, gb)
+        assert np.max(np.abs(batched - full)) <= (1e-5 if name in ILL else EVENT_TOL)
     for c, t in zip(C, batched, strict=True):  # a sign change within EVENT_TOL of t
         lo, hi = max(ta, t - 2 * EVENT_TOL), min(tb, t + 2 * EVENT_TOL)
         assert horner(c.tolist(), lo)[0] <= 1e-9 * np.abs(c).max() or name in ILL
@@ -109,9 +111,9 @@ def test_one_root_finder_serves_both_paths(monkeypatch):
     calls = {"floats": 0, "arrays": 0}
     original = roots.poly_roots
 
-    def counting(c, ta, tb, ga, gb):
+    def counting(c, ta, tb, ga, gb, settle=False):
         calls["arrays" if isinstance(ga, np.ndarray) else "floats"] += 1
-        return original(c, ta, tb, ga, gb)
+        return original(c, ta, tb, ga, gb, settle)
 
     monkeypatch.setattr(roots, "poly_roots", counting)
     p = WedgeClutchParams()

@@ -35,6 +35,16 @@ from .roots import _candidates, graze_tolerance, horner
 FALLBACK, DISMISSED, LOCATED = 0, 1, 2
 
 
+def _pows(t: np.ndarray, K: int) -> np.ndarray:
+    """``(n, K)``: ``t[i] ** k`` for ``k = 0..K-1``, by cumulative products (to evaluate local
+    series at many times: far cheaper than ``np.power``)."""
+    P = np.empty((len(t), K))
+    P[:, 0] = 1.0
+    P[:, 1:] = t[:, None]
+    np.cumprod(P[:, 1:], axis=1, out=P[:, 1:])
+    return P
+
+
 class EventLocator:
     """Batched :func:`~wedge_env.stepping.scalar.advance` of many clutches of ONE parameter set (in
     any modes) for the steps with at most one switch of the common kind (home/open chatter,
@@ -141,7 +151,7 @@ class EventLocator:
         tau = np.zeros(len(idx))
         root = np.flatnonzero(simple & ~at_start)
         if len(root):
-            tau[root] = roots.poly_roots(C[root], 0.0, delta, C[root, 0], gb[root])
+            tau[root] = roots.poly_roots(C[root], 0.0, delta, C[root, 0], gb[root], settle=True)
         rest = delta - tau
         simple &= rest > EVENT_TOL
         idx, k, jg, m0, W = idx[simple], k[simple], jg[simple], m0[simple], W[simple]
@@ -149,7 +159,7 @@ class EventLocator:
         tau, rest = tau[simple], rest[simple]
         if not len(idx):
             return X, new_modes, ok
-        ze = np.matmul((tau[:, None] ** self.k)[:, None, :], W)[:, 0]  # the state at the switch
+        ze = np.matmul(_pows(tau, self.K)[:, None, :], W)[:, 0]  # the state at the switch
         m1 = np.empty(len(idx), dtype=np.intp)
         kinds = self.kinds[m0, jg].tolist()
         env_list = idx.tolist() if envs is None else e0.tolist()
@@ -157,7 +167,7 @@ class EventLocator:
             m1[r], ze[r, :6] = self._transition(er, mr, kr, ze[r, :6])
         # the rest of the sub-interval in the new mode: no second switch?
         W2 = self._local(ze, m1, e0)
-        zb = np.matmul((rest[:, None] ** self.k)[:, None, :], W2)[:, 0]
+        zb = np.matmul(_pows(rest, self.K)[:, None, :], W2)[:, 0]
         R = self._rows(m1, e0)  # (n, 2 ng, 8)
         ra = np.matmul(R, ze[:, :, None])[..., 0]
         rb = np.matmul(R, zb[:, :, None])[..., 0]

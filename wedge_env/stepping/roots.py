@@ -67,19 +67,24 @@ def _choose(cond, a, b):
     return a if cond else b
 
 
-def _newton_step(c, ta, tb, tau, step_old, pick):
+def _newton_step(c, ta, tb, tau, step_old, pick, settle):
     """One step of the safeguarded Newton iteration for the root of the polynomial ``c`` in
     ``[ta, tb]`` (``g(ta) <= 0 < g(tb)``; the bracket keeps it) from ``tau`` (``step_old``: the
     previous step's length): the bracket shrunk to ``tau``'s side, then the Newton point, or
     the bracket's midpoint where that leaves the bracket or would not halve the step before
-    last. On floats (``pick`` :func:`_choose`) or on arrays, one lane per polynomial (``pick``
-    ``np.where``; see :func:`horner`). Returns ``(ta, tb, tau, step_old)``."""
+    last; with ``settle``, a Newton correction below a quarter of ``EVENT_TOL`` is taken even
+    so (the point is the root to rounding: see :func:`poly_roots`). On floats (``pick``
+    :func:`_choose`) or on arrays, one lane per polynomial (``pick`` ``np.where``; see
+    :func:`horner`). Returns ``(ta, tb, tau, step_old)``."""
     g, dg = horner(c, tau)
     up = g > 0.0
     tb = pick(up, tau, tb)
     ta = pick(up, ta, tau)
-    new = tau - g / pick(dg != 0.0, dg, math.nan)  # NaN (bisect) on a flat point
+    newton = g / pick(dg != 0.0, dg, math.nan)  # NaN (bisect) on a flat point
+    new = tau - newton
     bad = (new <= ta) | (new >= tb) | (new != new) | (abs(2.0 * g) > abs(step_old * dg))
+    if settle:
+        bad = pick(abs(newton) <= 0.25 * EVENT_TOL, False, bad)
     new = pick(bad, 0.5 * (ta + tb), new)
     return ta, tb, new, abs(new - tau)
 
@@ -97,25 +102,32 @@ def _root(ta, tb, tau, pick):
     return pick(tb - ta <= EVENT_TOL, tb, pick(tb < kept, tb, kept))
 
 
-def _iterate(c, ta: float, tb: float, tau: float, step_old: float, steps: int) -> float:
+def _iterate(c, ta: float, tb: float, tau: float, step_old: float, steps: int, settle) -> float:
     """:func:`_newton_step` on floats until :func:`_done` (at most ``steps``; then ``tb``)."""
     for _ in range(steps):
-        ta, tb, tau, step_old = _newton_step(c, ta, tb, tau, step_old, _choose)
+        ta, tb, tau, step_old = _newton_step(c, ta, tb, tau, step_old, _choose, settle)
         if _done(ta, tb, step_old):
             return _root(ta, tb, tau, _choose)
     return tb
 
 
-def poly_roots(c, ta, tb, ga, gb):
+def poly_roots(c, ta, tb, ga, gb, settle: bool = False):
     """Root in ``[ta, tb]`` of a polynomial with values ``ga <= 0 < gb`` at the ends: Newton
     safeguarded by bisection (:func:`_newton_step`) to ``EVENT_TOL``, from the secant point (a
     left end exactly on zero, a touch, starts from the midpoint so it cannot be taken for the
     root). The one root finder of the stepping engine, for one polynomial (``c`` a sequence of
     floats, the rest floats: returns a float) or for many (``c`` ``(n, K)``, ``ga, gb`` ``(n,)``,
-    ``ta, tb`` floats or ``(n,)``: returns ``(n,)``), each root the same to the last bit."""
+    ``ta, tb`` floats or ``(n,)``: returns ``(n,)``), each root the same to the last bit.
+
+    ``settle``: stop where the Newton correction falls below a quarter of ``EVENT_TOL`` even
+    when it lands on the bracket's end (a point whose guard rounds to zero): without it the
+    iteration bisects on until the bracket is below ``EVENT_TOL`` (some 27 more steps on a
+    1/8 ms sub-interval), with it the root differs from that one by less than ``EVENT_TOL``.
+    The batched event locator settles (those bisections would cost it more than the rest of
+    its step); the scalar path does not."""
     if not isinstance(ga, np.ndarray):
         tau = ta - ga * (tb - ta) / (gb - ga) if ga < 0.0 else 0.5 * (ta + tb)
-        return _iterate(c, ta, tb, tau, tb - ta, MAX_NEWTON)
+        return _iterate(c, ta, tb, tau, tb - ta, MAX_NEWTON, settle)
     n = len(ga)
     ta = np.broadcast_to(np.asarray(ta, dtype=float), (n,))
     tb = np.broadcast_to(np.asarray(tb, dtype=float), (n,))
@@ -134,9 +146,10 @@ def poly_roots(c, ta, tb, ga, gb):
                     float(tau[r]),
                     float(step_old[r]),
                     MAX_NEWTON - it,
+                    settle,
                 )
             return out
-        ta, tb, tau, step_old = _newton_step(cols, ta, tb, tau, step_old, np.where)
+        ta, tb, tau, step_old = _newton_step(cols, ta, tb, tau, step_old, np.where, settle)
         done = _done(ta, tb, step_old)
         if done.any():
             out[live[done]] = _root(ta, tb, tau, np.where)[done]
