@@ -33,6 +33,7 @@ import numpy as np
 from wedge_env.modes import IN_CONTACT, TH_M, TH_WB
 from wedge_env.params import WedgeClutchParams
 
+from .config import MPCConfig
 from .controller import MPCController
 from .ekf import ParameterEKF
 from .estimator import ModeAwareKalmanFilter
@@ -119,23 +120,30 @@ class AdaptiveMPC(MPCController):
         gc.freeze()
 
     @classmethod
-    def for_env(cls, env_id: str, **options: Any) -> AdaptiveMPC:
+    def for_env(cls, env_id: str, decision_steps: int | None = None, **options: Any) -> AdaptiveMPC:
         """The adaptive MPC for a registered env id (-v0 or -v1) made with ``env_kwargs`` (an
         option): its nominal parameters are the id's, with randomised fields at the centre of
         their ranges (:func:`wedge_env.registration.nominal_params`), and its filters assume the
-        id's force-sensor noise (``sensor_noise``, at least :data:`SENSOR_NOISE`); it runs on the
-        id's 1 ms sensors plant (:func:`wedge_env.decision.plant_env` for a -v1 id)."""
+        id's force-sensor noise (``sensor_noise``, at least :data:`SENSOR_NOISE`). It decides
+        every ``decision_steps`` plant steps (None: the id's, e.g. 10 for a -v1 id: run it on
+        ``gym.make(env_id, observation="sensors")``; 1: on the id's 1 ms sensors plant,
+        :func:`wedge_env.decision.plant_env`), set into ``config`` (an option)."""
+        import gymnasium as gym
+
         from wedge_env.registration import nominal_params, registered_ids
 
         if env_id not in registered_ids():
             raise ValueError(f"unknown env id {env_id!r}; choose from {sorted(registered_ids())}")
         env_kwargs = options.pop("env_kwargs", None)
         params, max_current = nominal_params(env_id, env_kwargs)
+        kwargs = {**gym.spec(env_id).kwargs, **(env_kwargs or {})}
         if "sensor_noise" not in options:  # the id's force-noise spec, at least the tuned 20 N
-            import gymnasium as gym
-
-            noise = {**gym.spec(env_id).kwargs, **(env_kwargs or {})}.get("sensor_noise") or 0.0
+            noise = kwargs.get("sensor_noise") or 0.0
             options["sensor_noise"] = max(float(noise), SENSOR_NOISE)
+        if decision_steps is None:
+            decision_steps = kwargs.get("decision_steps", 1)
+        config = options.pop("config", None) or MPCConfig()
+        options["config"] = replace(config, information="sensors", decision_steps=decision_steps)
         return cls(params=params, **options)
 
     # ------------------------------------------------------------------ protocol
@@ -143,6 +151,7 @@ class AdaptiveMPC(MPCController):
         super().reset(seed)
         self.ekf.reset()
         self._model_key = (0, 0)
+        self._ekf_failed = False
         if self.fill_alpha_deg is not None:  # start the fill target at the nearest plate
             near = self.params.replace(alpha_deg=self.fill_alpha_deg)
             self._fill_extra = near.theta_contact / self.params.theta_contact - 1.0
@@ -154,18 +163,33 @@ class AdaptiveMPC(MPCController):
 
         y = np.asarray((self.measure or from_observation)(observation, info), dtype=float)
         y = np.where(plausible(y), y, np.nan)  # the EKF skips an out-of-range entry
-        contact = self._kf is not None and IN_CONTACT[self._kf.mode]
-        if self._kf is not None and self.ekf.R[0] != self._kf.noise_std**2:
-            self.ekf.R[0] = self._kf.noise_std**2  # the online estimate of the force noise
-        try:
-            self.ekf.step(y, contact, float(self._u_prev), self._kf.mode if contact else None)
-        except (np.linalg.LinAlgError, FloatingPointError):  # keep the last good estimate
+        if not self._ekf_step(y, float(self._u_prev)) or self._ekf_failed:
             self.last_stats["rejected"] = (*self.last_stats["rejected"], "ekf")
-        self._maybe_switch()
+        self._ekf_failed = False
         self.last_stats["alpha_hat"] = self.ekf.alpha_deg
         self.last_stats["mu_hat"] = self.ekf.mu_c
         p = self._mach.models.params
         self.last_stats["model"] = (p.alpha_deg, p.mu_c)
+
+    def _after_substep(self, y: np.ndarray | None, current: float) -> None:
+        """The parameter EKF's 1 ms step inside a decision (d > 1), and the model switch."""
+        if not self._ekf_step(np.full(3, np.nan) if y is None else y, current):
+            self._ekf_failed = True
+
+    def _ekf_step(self, y: np.ndarray, current: float) -> bool:
+        """The parameter EKF's step on reading ``y`` (NaN entries skipped) with ``current``
+        [A] held over the next plant step, then the model switch; False if the EKF failed
+        (its last good estimate kept)."""
+        contact = self._kf is not None and IN_CONTACT[self._kf.mode]
+        if self._kf is not None and self.ekf.R[0] != self._kf.noise_std**2:
+            self.ekf.R[0] = self._kf.noise_std**2  # the online estimate of the force noise
+        ok = True
+        try:
+            self.ekf.step(y, contact, current, self._kf.mode if contact else None)
+        except (np.linalg.LinAlgError, FloatingPointError):  # keep the last good estimate
+            ok = False
+        self._maybe_switch()
+        return ok
 
     # ------------------------------------------------------------------ internals
     def _contact_hint(self) -> int:

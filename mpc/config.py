@@ -76,6 +76,11 @@ class MPCConfig:
     #: sensors setting with a nominal model: hand over to the PI baseline for the rest of the
     #: episode when the loop has lost track (:data:`LOST_TRACK`), flagged in last_stats
     rescue: bool = True
+    #: plant steps (of ``control_dt``) per call: the env's ``decision_steps``. 1: a decision
+    #: every plant step. d > 1 (sensors setting, QP solvers): the plan holds its current over
+    #: blocks of d steps (move blocking on the ``control_dt`` model), the filters run at
+    #: ``control_dt`` on the decision's readings ``info["plant_sensors"]``
+    decision_steps: int = 1
 
     def __post_init__(self) -> None:
         if self.information not in INFORMATION:
@@ -86,6 +91,14 @@ class MPCConfig:
             raise ValueError("MPCConfig.params must be a WedgeClutchParams or None")
         _check_int("horizon", self.horizon, 1, 50)
         _check_int("fill_horizon", self.fill_horizon, 1, 1000)
+        _check_int("decision_steps", self.decision_steps, 1, self.horizon)
+        if self.decision_steps > 1 and self.information != "sensors":
+            raise ValueError(
+                "MPCConfig.decision_steps > 1 needs information='sensors' (its filter runs on "
+                "the decision's 1 ms readings info['plant_sensors'])"
+            )
+        if self.decision_steps > 1 and self.solver == "ipopt-nlp":
+            raise ValueError("MPCConfig.decision_steps > 1 needs a QP solver, not 'ipopt-nlp'")
         if self.max_iter is not None:
             _check_int("max_iter", self.max_iter, 1, 10**9)
         if self.con_steps is not None:

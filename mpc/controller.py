@@ -113,6 +113,15 @@ def _oracle_sample(info: dict[str, Any]) -> tuple[np.ndarray, int, float] | None
     return x, mode, force
 
 
+def _plant_field(info: Any, key: str, shape: tuple[int, ...]) -> np.ndarray | None:
+    """``info[key]`` as a float array of ``shape``, or None if absent or of another shape."""
+    try:
+        a = np.asarray(info[key], dtype=float)
+    except (KeyError, TypeError, ValueError, IndexError):
+        return None
+    return a if a.shape == shape else None
+
+
 def _keys(info: Any) -> list[str]:
     try:
         return [str(k) for k in info]
@@ -155,7 +164,10 @@ class MPCController:
             from wedge_env.baselines import PIController
 
             self._rescue = PIController(
-                cfg.params, cfg.max_current, dt=cfg.control_dt, information="sensors"
+                cfg.params,
+                cfg.max_current,
+                dt=cfg.control_dt * cfg.decision_steps,
+                information="sensors",
             )
         if self.config.params is not None:
             self.prepare()
@@ -168,11 +180,10 @@ class MPCController:
 
     @property
     def env_decision_steps(self) -> int:
-        """The MPC decides every plant step (its models and filters step ``control_dt``): an
-        env of several plant steps per env step is refused up front
-        (:func:`wedge_env.rollout.check_fits`; run it on the id's 1 ms sensors plant,
-        :func:`wedge_env.decision.plant_env`, as ``wedge-env evaluate`` does)."""
-        return 1
+        """Plant steps per env step the MPC is made for (``MPCConfig.decision_steps``; its
+        models and filters step ``control_dt``): an env of another period is refused up front
+        (:func:`wedge_env.rollout.check_fits`)."""
+        return self.config.decision_steps
 
     @property
     def env_observation_shape(self) -> tuple[int, ...] | None:
@@ -218,6 +229,8 @@ class MPCController:
         self._held_preview: np.ndarray | None = None
         self._y_force: float | None = None  # the last good measured force [N]
         self._lost = False  # the loop lost track: the PI baseline drives (_rescue_act)
+        self._decided = False  # a decision was made in this episode (d > 1: _substeps)
+        self._sub_rejected: tuple[str, ...] = ()
         self._steps, self._bad, self._e_ema, self._r_ema = 0, 0, 0.0, 0.0
         self.last_stats = {}
         if self.config.params is not None:  # the episode's filter, prepared here, not in act
@@ -244,6 +257,10 @@ class MPCController:
         if self._lost:
             action = self._rescue_act(observation, info)
         else:
+            self._sub_rejected = ()
+            if self.config.decision_steps > 1 and self._decided:
+                self._substeps(info)
+            self._decided = True
             action = self._act(observation, info)
             self._after_act(observation, info)
             self._watch()
@@ -251,6 +268,46 @@ class MPCController:
         self.last_stats["act_cpu_s"] = time.process_time() - c_start
         self.last_stats["act_s"] = time.perf_counter() - t_start
         return action
+
+    def _substeps(self, info: dict[str, Any]) -> None:
+        """Decisions of d > 1 plant steps: the filters' 1 ms steps over the decision's plant
+        steps but the last (whose reading is the observation, taken by :meth:`_act`), on its
+        readings ``info["plant_sensors"]`` ((d, 3): ``[F_n, theta_m, omega_m]`` per plant step,
+        NaN rows after the env's last) and currents ``info["plant_current"]`` (d,). Without
+        them, the filters predict over the d - 1 steps with the held current."""
+        from .measure import plausible
+
+        d = self.config.decision_steps
+        rows = _plant_field(info, "plant_sensors", (d, 3))
+        currents = _plant_field(info, "plant_current", (d,))
+        made = d
+        if currents is not None:
+            made = int(np.sum(np.isfinite(currents)))
+        elif rows is not None:
+            made = int(np.sum(np.any(np.isfinite(rows), axis=1)))
+        bad = False
+        for j in range(made - 1):
+            u = self._u_prev
+            if currents is not None and math.isfinite(currents[j + 1]):
+                u = float(
+                    np.clip(currents[j + 1], -self.config.max_current, self.config.max_current)
+                )
+            y = None if rows is None else rows[j]
+            if y is not None and np.all(plausible(y)):
+                self._kf.update(y, self._contact_hint())
+                self._y_force = float(y[0])
+            else:
+                bad = bad or rows is not None
+                y = None
+            self._kf.predict(u)
+            self._after_substep(y, u)
+        if bad:
+            self._sub_rejected = ("plant_sensors",)
+
+    def _after_substep(self, y: np.ndarray | None, current: float) -> None:
+        """Hook after a 1 ms filter step inside a decision (:meth:`_substeps`; the adaptive
+        MPC's parameter EKF): reading ``y`` (None: rejected or absent), ``current`` [A] held
+        over the next plant step."""
 
     def _rescue_act(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         """The PI baseline's action once the loop has lost track (stats flag it)."""
@@ -274,7 +331,7 @@ class MPCController:
         """The loss-of-track monitor (:data:`LOST_TRACK`) on the measured force."""
         if self._rescue is None or self._y_force is None or self._held_preview is None:
             return
-        lt, dt = LOST_TRACK, self.config.control_dt
+        lt, dt = LOST_TRACK, self.config.control_dt * self.config.decision_steps
         self._steps += 1
         a = min(dt / lt["tau"], 1.0)
         ref = float(self._held_preview[0])
@@ -296,7 +353,7 @@ class MPCController:
     def _act(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         cfg = self.config
         mach = self._machinery(info)
-        rejected: list[str] = []
+        rejected: list[str] = list(self._sub_rejected)
         x, mode, force = self._estimate(mach, observation, info, rejected)
         preview = self._preview(info, rejected)
         phase = "track" if IN_CONTACT[mode] or self._approach else "fill"
@@ -532,7 +589,7 @@ class MPCController:
             self._creeping = bool(near and x[_I_OMWB] / mach.theta_c < creep)
         if not self._creeping:
             return mach.fill_target + self._fill_extra, np.zeros(N)
-        self._fill_extra += creep * cfg.control_dt
+        self._fill_extra += creep * cfg.control_dt * cfg.decision_steps
         return mach.fill_target + self._fill_extra, creep * cfg.fill_dt * np.arange(1, N + 1)
 
     def _reaches(self, mach: _Machinery, p: np.ndarray, res) -> bool:
@@ -549,11 +606,8 @@ class MPCController:
         if self._plan is not None and self._plan[0] == phase:
             _, plan, age = self._plan
             age += 1
-            per = (
-                1
-                if phase == "track"
-                else max(int(round(self.config.fill_dt / self.config.control_dt)), 1)
-            )
+            period = self.config.control_dt * self.config.decision_steps
+            per = 1 if phase == "track" else max(int(round(self.config.fill_dt / period)), 1)
             idx = age // per
             if idx < plan.size:
                 self._plan = (phase, plan, age)

@@ -128,6 +128,7 @@ def _build_track(cfg: MPCConfig, models: PredictionModels, mode: int) -> _Track:
             con_steps=steps,
             guards=tuple(guards),
             compile=cfg.compile,
+            block=cfg.decision_steps,
         )
     return _Track(qp, tmap, K)
 

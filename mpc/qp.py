@@ -155,6 +155,9 @@ class CondensedQP:
             equal to the call period) or unshifted (for a coarse model step).
         compile: run the daqp solve as compiled C (:mod:`mpc.compiled`) where a compiler is at
             hand (else, and for the other solvers, through CasADi: the same numbers).
+        block: move blocking: the current is held over blocks of ``block`` model steps (one
+            decision variable per block, ``nu = ceil(N / block)`` of them; the last block may
+            be shorter); the cost and the constraints stay on every model step. 1: none.
     """
 
     def __init__(
@@ -175,6 +178,7 @@ class CondensedQP:
         guards: tuple[tuple[np.ndarray, float, float], ...] = (),
         guard_steps: tuple[int, ...] | None = None,
         compile: bool = False,
+        block: int = 1,
     ) -> None:
         if N < 1:
             raise ValueError(f"horizon N must be >= 1, got {N}")
@@ -185,6 +189,9 @@ class CondensedQP:
         self.model, self.N, self.solver_name, self.i_max = model, N, solver, float(i_max)
         self.shift_warm = bool(shift_warm)
         self.compile = bool(compile)
+        if not (isinstance(block, int) and 1 <= block <= N):
+            raise ValueError(f"block must be an integer in 1..{N}, got {block!r}")
+        self.block = block
         self.nz = N + 2 + bool(guards)
         self.np_ = 2 * NX + 1 + N
         self._build_cost(out_row, out_off, target_map, weights)
@@ -199,6 +206,9 @@ class CondensedQP:
             for row, off, ref_coef in guards:
                 self._add_guard(steps, np.asarray(row, dtype=float), float(off), float(ref_coef))
             self.guard_steps = steps * len(guards)  # the horizon step of each guard row
+        self.nu = N
+        if block > 1:
+            self._block_moves()
         self._build_solver(max_iter)
         self.reset()
 
@@ -334,6 +344,23 @@ class CondensedQP:
         self.a_lo = np.concatenate([self.a_lo, lo])
         self.a_hi = np.concatenate([self.a_hi, np.full(len(lo), np.inf)])
 
+    def _block_moves(self) -> None:
+        """Substitute ``z_full = E z`` (each block's current held over its model steps, the
+        slacks kept) into the cost and the constraints."""
+        N, b = self.N, self.block
+        nu = -(-N // b)
+        ns = self.nz - N
+        E = np.zeros((self.nz, nu + ns))
+        E[np.arange(N), np.arange(N) // b] = 1.0
+        E[N:, nu:] = np.eye(ns)
+        H = E.T @ self.H @ E
+        self.H = 0.5 * (H + H.T)
+        self.Gp, self.g0 = E.T @ self.Gp, E.T @ self.g0
+        self.A = self.A @ E
+        self.lbx, self.ubx = self.lbx[N - nu :], self.ubx[N - nu :]
+        self._expand = E[:N, :nu]
+        self.nu, self.nz = nu, nu + ns
+
     def _build_solver(self, max_iter: int | None) -> None:
         self._H_dm = ca.DM(self.H)
         self._A_dm = ca.DM(self.A)
@@ -436,7 +463,7 @@ class CondensedQP:
         solution; a failed warm-started solve is retried once from a cold start.
         ``bound_shift`` (scalar, or one value per step of ``con_steps``) moves both soft output
         bounds (in output units) for this call."""
-        N = self.N
+        N = self.nu
         g = self.Gp @ p + self.g0
         Ap = self.Ap_lo @ p
         lba, uba = self.a_lo - Ap, self.a_hi - Ap
@@ -505,5 +532,7 @@ class CondensedQP:
     def predict_output(self, p: np.ndarray, plan: np.ndarray, row: np.ndarray, off: float):
         """Predicted ``row xr_k + off`` for ``k = 1..N`` under ``plan`` (for checks/plots)."""
         Phi, Gam, Psi_c, Psi_w = self._pred
+        if self.block > 1:
+            plan = self._expand @ plan
         X = Phi @ p[:NX] + Gam @ plan + Psi_c + Psi_w @ p[NX : 2 * NX]
         return X.reshape(self.N, NX) @ row + off

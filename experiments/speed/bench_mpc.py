@@ -94,6 +94,48 @@ def run_case(env_id: str, solver: str, seed: int, built: tuple | None = None) ->
     }
 
 
+def run_decisions(env, ctrl, seed: int, d: int):
+    """One episode of the 1 ms sensors env ``env`` with ``ctrl`` deciding every ``d`` plant
+    steps (the action held in between), handed what an env of ``decision_steps=d`` gives a
+    sensors controller: the sensors observation after the decision's last plant step and
+    its info (restricted to the controller's contract) plus ``"plant_sensors"`` ((d, 3): the
+    measured ``[F_n, theta_m, omega_m]`` after each plant step, NaN rows after the last) and
+    ``"plant_current"`` (d,). Scored at 1 ms like :func:`wedge_env.rollout.run_episode`;
+    returns its :class:`~wedge_env.rollout.EpisodeRecord`-like fields ``(stats, metrics,
+    termination)``."""
+    from mpc.measure import from_observation
+    from wedge_env.metrics import PlantTrace
+    from wedge_env.rollout import allowed_fields, contract_of, controller_seed
+
+    fields = allowed_fields(*contract_of(ctrl))
+    obs, info = env.reset(seed=seed)
+    ctrl.reset(controller_seed(seed))
+    trace, comp, stats, termination = PlantTrace(), [], [], ""
+    extra: dict = {}
+    done = False
+    while not done:
+        view = {k: info[k] for k in fields if k in info}
+        view.update(extra)
+        t0 = time.perf_counter()
+        action = ctrl.act(obs, view)
+        comp.append(time.perf_counter() - t0)
+        stats.append(dict(ctrl.last_stats))
+        rows, currents = np.full((d, 3), np.nan), np.full(d, np.nan)
+        for k in range(d):
+            obs, _, terminated, truncated, info = env.step(action)
+            trace.add(info)
+            rows[k] = from_observation(obs, info)
+            currents[k] = info["current"]
+            if terminated or truncated:
+                termination = info.get("termination", "") if terminated else ""
+                done = True
+                break
+        extra = {"plant_sensors": rows, "plant_current": currents}
+    base = env.unwrapped
+    metrics = trace.metrics(base.reference, base.episode_seconds, termination, np.asarray(comp))
+    return stats, metrics, termination
+
+
 def _us(x: np.ndarray, q: float | str) -> float:
     if x.size == 0:
         return float("nan")
