@@ -63,6 +63,10 @@ class AdaptiveMPC(MPCController):
     #: ranges ((alpha lo, hi) [deg], (mu_c lo, hi)) of the grid points prepared at
     #: construction; None: the nominal +- :data:`MODEL_SPAN`, inside the estimates' bounds
     model_range: tuple[tuple[float, float], tuple[float, float]] | None = None
+    #: with the default ``model_range``: coarse wedge-angle step [deg] of further grid points
+    #: prepared beyond its angles out to ``alpha_range`` (plants outside the family: predicting
+    #: with the nearest fine point left 4-7 % RMSE at 5.5 and 12 deg); None: none
+    outer_alpha_step: float | None = 0.5
     #: the estimate's std (alpha [deg], mu_c) under which the model is switched to it
     switch_std: tuple[float, float] = (0.05, 0.002)
     #: before contact: the angle's std [deg] under which the fill's model is switched to it
@@ -161,7 +165,10 @@ class AdaptiveMPC(MPCController):
         the timed ``act``)."""
         from .measure import from_observation, plausible
 
-        y = np.asarray((self.measure or from_observation)(observation, info), dtype=float)
+        y = self._y_last  # the reading _act decoded from this observation
+        if y is None:
+            y = np.asarray((self.measure or from_observation)(observation, info), dtype=float)
+        self._y_last = None
         y = np.where(plausible(y), y, np.nan)  # the EKF skips an out-of-range entry
         if not self._ekf_step(y, float(self._u_prev)) or self._ekf_failed:
             self.last_stats["rejected"] = (*self.last_stats["rejected"], "ekf")
@@ -226,7 +233,23 @@ class AdaptiveMPC(MPCController):
         self._key_lo = tuple(min(k, 0) for k in self._key_lo)
         self._key_hi = tuple(max(k, 0) for k in self._key_hi)
         lo_m, hi_m = self._key_lo[1], self._key_hi[1]
-        for ka in range(self._key_lo[0], self._key_hi[0] + 1):
+        inner = list(range(self._key_lo[0], self._key_hi[0] + 1))
+        outer: list[int] = []
+        if self.outer_alpha_step is not None and self.model_range is None:
+            if not self.outer_alpha_step > 0:
+                raise ValueError(f"outer_alpha_step must be > 0 deg, got {self.outer_alpha_step!r}")
+            n = max(int(round(self.outer_alpha_step / ga)), 1)
+            nominal = self.params.alpha_deg
+            k = self._key_lo[0] - n
+            while nominal + k * ga >= self.alpha_range[0] - 1e-9:
+                outer.append(k)
+                k -= n
+            k = self._key_hi[0] + n
+            while nominal + k * ga <= self.alpha_range[1] + 1e-9:
+                outer.append(k)
+                k += n
+        self._alpha_keys = sorted(inner + outer)
+        for ka in self._alpha_keys:
             row = [self._grid_params((ka, km)) for km in range(lo_m, hi_m + 1)]
             # the fill QP is shared along the friction axis (the open mode has no friction)
             first = next((self._cache[p] for p in row if p in self._cache), None)
@@ -265,8 +288,17 @@ class AdaptiveMPC(MPCController):
         """Grid index of ``value`` with a hysteresis of 0.15 steps around the current one."""
         cur = self._model_key[i]
         off = (value - nominal) / step
-        key = cur if abs(off - cur) < 0.65 else int(round(off))
-        return min(max(key, self._key_lo[i]), self._key_hi[i])
+        lo, hi = self._key_lo[i], self._key_hi[i]
+        if i == 0 and not lo <= cur <= hi:  # at a coarse outer point: its own hysteresis
+            n = max(int(round(self.outer_alpha_step / step)), 1)
+            if abs(off - cur) < 0.65 * n:
+                return cur
+        elif abs(off - cur) < 0.65:
+            return cur
+        key = int(round(off))
+        if i == 0 and not lo <= key <= hi and len(self._alpha_keys) > hi - lo + 1:
+            return min(self._alpha_keys, key=lambda k: abs(k - off))  # the nearest outer point
+        return min(max(key, lo), hi)
 
     def _switch(self, p: WedgeClutchParams) -> None:
         """Predict with ``p`` from now on; carry the Kalman filter over."""
@@ -281,6 +313,7 @@ class AdaptiveMPC(MPCController):
             np.asarray(self.config.kf_r_std),
             adapt_contact=self.config.adapt_contact,
             speed_band=self.config.speed_band,
+            compile=self.config.compile,
         )
         # once anchored at the contact, the anchor moves with the model's contact angle
         delta = mach.theta_c - old_mach.theta_c if old._anchored else 0.0

@@ -69,6 +69,8 @@ class BufferedFunction:
             (s[0],) if s[1] == 1 else s for s in (f.sparsity_out(i).shape for i in range(f.n_out()))
         ]
         self._in = [np.zeros(r * c) for r, c in self._shapes_in]
+        self._matrix = [r > 1 and c > 1 for r, c in self._shapes_in]
+        self._matrix_out = [len(s) > 1 for s in self._shapes_out]
         self._out = [np.zeros(int(np.prod(s))) for s in self._shapes_out]
         self._buf, self._trigger = self._dense.buffer()
         for i, a in enumerate(self._in):
@@ -83,16 +85,20 @@ class BufferedFunction:
         if len(args) != len(self._free):
             raise TypeError(f"{self.f.name()} takes {len(self._free)} arguments, got {len(args)}")
         for j, a in zip(self._free, args, strict=True):
-            dst, (r, c) = self._in[j], self._shapes_in[j]
-            a = np.asarray(a, dtype=float)
-            if a.size != dst.size:
+            dst = self._in[j]
+            if np.size(a) != dst.size:
                 raise ValueError(
-                    f"{self.f.name()}: an argument of shape {a.shape} for an input of {(r, c)}"
+                    f"{self.f.name()}: an argument of shape {np.shape(a)} for an input of "
+                    f"{self._shapes_in[j]}"
                 )
-            dst[:] = a.ravel(order="F") if a.ndim > 1 else a.ravel()
+            if self._matrix[j]:
+                dst[:] = np.asarray(a, dtype=float).ravel(order="F")
+            else:
+                dst[:] = np.ravel(a)
         self._trigger()
         return [
-            o.reshape(s, order="F").copy() for o, s in zip(self._out, self._shapes_out, strict=True)
+            o.reshape(s, order="F").copy() if m else o.copy()
+            for o, s, m in zip(self._out, self._shapes_out, self._matrix_out, strict=True)
         ]
 
     def stats(self) -> dict:

@@ -230,6 +230,7 @@ class MPCController:
         self._y_force: float | None = None  # the last good measured force [N]
         self._lost = False  # the loop lost track: the PI baseline drives (_rescue_act)
         self._decided = False  # a decision was made in this episode (d > 1: _substeps)
+        self._y_last: np.ndarray | None = None  # the last reading decoded by _estimate
         self._sub_rejected: tuple[str, ...] = ()
         self._steps, self._bad, self._e_ema, self._r_ema = 0, 0, 0.0, 0.0
         self.last_stats = {}
@@ -466,6 +467,7 @@ class MPCController:
                 np.asarray(self.config.kf_r_std),
                 adapt_contact=self.config.adapt_contact,
                 speed_band=self.config.speed_band,
+                compile=self.config.compile,
             )
         return mach
 
@@ -536,6 +538,7 @@ class MPCController:
 
         measure = self.measure or from_observation
         y = np.asarray(measure(observation, info), dtype=float)
+        self._y_last = y  # the step's reading (the adaptive MPC's EKF takes it too)
         if y.shape == (3,) and np.all(plausible(y)):  # finite and in range
             mode = self._kf.update(y, self._contact_hint())
             self._y_force = float(y[0])

@@ -99,6 +99,46 @@ def _ekf_function() -> ca.Function:
     )
 
 
+@functools.cache
+def _ekf_step_function() -> ca.Function:
+    """The whole EKF step as one function ``(z, P, u, lin, y, m, R, Q, fz, lim) -> (zn, Pn,
+    innov)``: the measurement update (Joseph form) on the rows ``m`` (1: measured; an
+    unmeasured row has a zero Jacobian row, unit variance and zero innovation, so it changes
+    nothing), then the prediction of the updated state to first order about the prior,
+    ``zn = f(z) + F (zu - z)``, ``Pn = F Pu F^T + diag(Q)``. Frozen entries ``fz`` (1:
+    frozen) neither take nor give correlation and keep their variance; ``lim = [end stop (1:
+    clip theta_wb at 0), alpha lo, hi, mu lo, hi]``."""
+    z = ca.SX.sym("z", NZ)
+    P = ca.SX.sym("P", NZ, NZ)
+    u = ca.SX.sym("u")
+    lin = ca.SX.sym("lin", 3 * _NPACK + 2)
+    y, m, R = ca.SX.sym("y", 3), ca.SX.sym("m", 3), ca.SX.sym("R", 3)
+    Q, fz, lim = ca.SX.sym("Q", NZ), ca.SX.sym("fz", NZ), ca.SX.sym("lim", 5)
+    h, H, f, F = _ekf_function()(z, u, lin)
+    keep = 1 - fz
+    Pf = P * (keep @ keep.T)
+    Hm = ca.diag(m) @ H
+    S = Hm @ Pf @ Hm.T + ca.diag(m * R + (1 - m))
+    K = ca.solve(S, Hm @ Pf).T
+    innov = m * (y - h)
+    zu = z + K @ innov
+    Ikh = ca.SX.eye(NZ) - K @ Hm
+    Pu = Ikh @ Pf @ Ikh.T + K @ ca.diag(m * R) @ K.T
+    zn = f + F @ (zu - z)
+    Pn = F @ Pu @ F.T + ca.diag(Q * keep)
+    Pn = Pn * (keep @ keep.T) + P * (fz @ fz.T)
+    wb = ca.if_else(lim[0] > 0, ca.fmax(zn[2], 0), zn[2])
+    al = ca.fmin(ca.fmax(zn[NX], lim[1]), lim[2])
+    mu = ca.fmin(ca.fmax(zn[NX + 1], lim[3]), lim[4])
+    zn = ca.vertcat(zn[:2], wb, zn[3:NX], al, mu)
+    return ca.Function(
+        "ekf_step",
+        [z, P, u, lin, y, m, R, Q, fz, lim],
+        [zn, 0.5 * (Pn + Pn.T), innov],
+        {"cse": True},
+    )
+
+
 class ParameterEKF:
     """EKF of ``[xr (4), alpha_deg, mu_c]`` from ``y = [F_n, theta_m, omega_m]`` (module doc).
 
@@ -156,7 +196,9 @@ class ParameterEKF:
         self.P0 = np.diag([1e-4, 1e-2, 1e-8, 1e-4, alpha_std**2, mu_std**2])
         self.Q = np.concatenate([np.asarray(q_std, float) ** 2, np.asarray(q_param, float) ** 2])
         self.R = np.asarray(r_std, dtype=float) ** 2
-        self._f = BufferedFunction(_ekf_function(), compile=compile)
+        self._f = BufferedFunction(_ekf_step_function(), compile=compile)
+        self._fz = np.zeros(NZ)
+        self._lim = np.array([1.0, *self.alpha_range, *self.mu_range])
         self._tabulate()
         self.reset()
 
@@ -205,52 +247,29 @@ class ParameterEKF:
         elif not IN_CONTACT[mode]:
             raise ValueError(f"mode must be a contact mode in contact, got {mode!r}")
         lin = self._linearisation(mode)
-        Q = self.Q.copy()
-        P = self.P
         # without contact the friction does not act (frozen); the angle acts through the
         # return spring's torque R tan(alpha) F_rs and the wedge inertia and damping. In a
         # stick, or a slip slower than mu_speed (where a stick is easily mistaken for a slip),
         # the friction is frozen too (its torque is the static one, anywhere in the cone)
-        frozen: list[int] = []
+        fz = self._fz
+        fz[:] = 0.0
         if not IN_CONTACT[mode]:
-            frozen = [NX + 1] if self.open_alpha else [NX, NX + 1]
+            fz[NX + 1] = 1.0
+            if not self.open_alpha:
+                fz[NX] = 1.0
         elif mode == STICK or abs(self.nominal.slip_speed - self.z[_I_OMWB]) <= self.mu_speed:
-            frozen = [NX + 1]
-        if frozen:
-            Q[frozen] = 0.0
-            P = P.copy()
-            keep = P[np.ix_(frozen, frozen)].copy()
-            P[frozen, :] = 0.0
-            P[:, frozen] = 0.0
-        z = self.z
-        h, H, fz, F = self._f(z, current, lin)
+            fz[NX + 1] = 1.0
         # rows measured now: the force only in contact; a non-finite sample is skipped
-        rows = [r for r in ((0, 1, 2) if IN_CONTACT[mode] else (1, 2)) if np.isfinite(y[r])]
-        H = H[rows]
-        S = H @ P @ H.T + np.diag(self.R[rows])
-        K = np.linalg.solve(S, H @ P).T
-        innov = y[rows] - h[rows]
-        zu = z + K @ innov
-        Ikh = np.eye(NZ) - K @ H
-        Pu = Ikh @ P @ Ikh.T + (K * self.R[rows]) @ K.T
-        # prediction of the updated state, to first order about the prior (exact but for
-        # the product of the parameter and state corrections): one CasADi call per step
-        zn = fz + F @ (zu - z)
-        Pn = F @ Pu @ F.T + np.diag(Q)
-        full = np.zeros(3)
-        full[rows] = innov
-        innov = full
-        if frozen:  # keep the variance of the frozen estimates
-            Pn[frozen, :] = 0.0
-            Pn[:, frozen] = 0.0
-            Pn[np.ix_(frozen, frozen)] = keep
+        m = np.isfinite(y)
         if not IN_CONTACT[mode]:
-            zn[2] = max(zn[2], 0.0)  # the wedge's end stop
-        zn[NX] = min(max(zn[NX], self.alpha_range[0]), self.alpha_range[1])
-        zn[NX + 1] = min(max(zn[NX + 1], self.mu_range[0]), self.mu_range[1])
-        if not np.all(np.isfinite(zn)) or not np.all(np.isfinite(Pn)):
+            m[0] = False
+        self._lim[0] = 0.0 if IN_CONTACT[mode] else 1.0  # the wedge's end stop
+        zn, Pn, innov = self._f(
+            self.z, self.P, current, lin, np.where(m, y, 0.0), m, self.R, self.Q, fz, self._lim
+        )
+        if not (np.isfinite(zn).all() and np.isfinite(Pn).all()):
             raise FloatingPointError("ParameterEKF diverged (non-finite estimate)")
-        self.z, self.P = zn, 0.5 * (Pn + Pn.T)
+        self.z, self.P = zn, Pn
         self.innovation = innov
         self.mode = mode
 

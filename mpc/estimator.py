@@ -14,13 +14,14 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
 
 from wedge_env.modes import HOME, IN_CONTACT, OM_M, OPEN, SLIP_POS, TH_M, TH_WB
 
-from .model import ENGAGED, NX, REDUCED, PredictionModels, contact_mode
+from .model import ENGAGED, MODES, NX, REDUCED, PredictionModels, contact_mode
 
 _I_THM = REDUCED.index(TH_M)
 _I_OMM = REDUCED.index(OM_M)
@@ -97,6 +98,36 @@ class DisturbanceObserver:
             self._prev = (self._prev[0], self._prev[1], float(current))
 
 
+@functools.cache
+def _kf_update(compile: bool):
+    """The Kalman filter's measurement update (Joseph form) as one function on bound buffers
+    (:class:`~mpc.buffered.BufferedFunction`, shared by every filter of the process: a call
+    is synchronous): ``(xi, P, y, H, off, m, R) -> (xi+, P+)`` with the prediction ``H xi +
+    off`` of ``y`` and the rows ``m`` (1: measured; an unmeasured row has a zero row, unit
+    variance and zero innovation: it changes nothing)."""
+    import casadi as ca
+
+    from .buffered import BufferedFunction
+
+    n = NX + 2
+    xi, P = ca.SX.sym("xi", n), ca.SX.sym("P", n, n)
+    y, H, off = ca.SX.sym("y", 3), ca.SX.sym("H", 3, n), ca.SX.sym("off", 3)
+    m, R = ca.SX.sym("m", 3), ca.SX.sym("R", 3)
+    Hm = ca.diag(m) @ H
+    S = Hm @ P @ Hm.T + ca.diag(m * R + (1 - m))
+    K = ca.solve(S, Hm @ P).T
+    xn = xi + K @ (m * (y - (H @ xi + off)))
+    Ikh = ca.SX.eye(n) - K @ Hm
+    Pn = Ikh @ P @ Ikh.T + K @ ca.diag(m * R) @ K.T
+    f = ca.Function("kf_update", [xi, P, y, H, off, m, R], [xn, Pn], {"cse": True})
+    return BufferedFunction(f, compile=compile)
+
+
+#: rows measured in contact (force, motor angle, speed) and out of it (no force)
+_ROWS_CONTACT = np.ones(3)
+_ROWS_OPEN = np.array([0.0, 1.0, 1.0])
+
+
 #: the online force-noise estimate replaces the spec's std only beyond this factor of it (the
 #: samples just before a contact carry some force: the RMS of a 20 N sensor reads 21-22 N)
 NOISE_MARGIN = 1.25
@@ -144,6 +175,7 @@ class ModeAwareKalmanFilter:
         contact_samples: int = 2,
         noise_samples: int = 10,
         revise_samples: int = 30,
+        compile: bool = True,
     ) -> None:
         self.models = models
         self.contact_samples = max(int(contact_samples), 1)
@@ -153,6 +185,8 @@ class ModeAwareKalmanFilter:
         self._explicit_on = force_on is not None
         self.Qn = np.diag(np.asarray(q_std, dtype=float) ** 2)
         self.Rn = np.diag(np.asarray(r_std, dtype=float) ** 2)
+        self._Q_frozen = self.Qn.copy()
+        self._Q_frozen[NX:, NX:] = 0.0
         if self.Qn.shape != (NX + 2, NX + 2) or self.Rn.shape != (3, 3):
             raise ValueError("q_std needs 6 entries and r_std 3 entries")
         self.force_on = 1.0 + 4.0 * float(r_std[0]) if force_on is None else float(force_on)
@@ -163,6 +197,8 @@ class ModeAwareKalmanFilter:
             raise ValueError(f"speed_band must be >= 0 rad/s, got {speed_band!r}")
         self.speed_band = float(speed_band)
         self._theta_c = models.params.theta_contact
+        self._update = _kf_update(bool(compile))
+        self._per_mode = {mode: self._matrices(mode) for mode in MODES}
         self.reset()
 
     def reset(self, x0: np.ndarray | None = None) -> None:
@@ -217,6 +253,20 @@ class ModeAwareKalmanFilter:
             self.revisions += 1
 
     # ------------------------------------------------------------------ internals
+    def _matrices(self, mode: int) -> tuple:
+        """``(F, Bu, cc, H, off)`` of ``mode``: the augmented prediction
+        (:meth:`_augmented`) and the measurement rows ``H xi + off`` of ``y`` (the force row
+        zero outside contact)."""
+        m = self.models.for_mode(mode)
+        H = np.zeros((3, NX + 2))
+        off = np.zeros(3)
+        if IN_CONTACT[mode]:
+            H[0, :NX], H[0, NX + 1] = m.C, 1.0
+            off[0] = m.f0
+        H[1, _I_THM] = 1.0
+        H[2, _I_OMM] = 1.0
+        return (*self._augmented(mode), H, off)
+
     def _augmented(self, mode: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         m = self.models.for_mode(mode)
         F = np.eye(NX + 2)
@@ -280,24 +330,11 @@ class ModeAwareKalmanFilter:
             elif not IN_CONTACT[engaged]:
                 raise ValueError(f"engaged must be a contact mode, got {engaged!r}")
             mode = engaged
-        m = self.models.for_mode(mode)
-        if IN_CONTACT[mode]:
-            H = np.zeros((3, NX + 2))
-            H[0, :NX], H[0, NX + 1] = m.C, 1.0
-            H[1, _I_THM] = 1.0
-            H[2, _I_OMM] = 1.0
-            yhat = H @ self.xi + np.array([m.f0, 0.0, 0.0])
-            R, yy = self.Rn, y
-        else:
-            H = np.zeros((2, NX + 2))
-            H[0, _I_THM], H[1, _I_OMM] = 1.0, 1.0
-            yhat = H @ self.xi
-            R, yy = self.Rn[1:, 1:], y[1:]
-        S = H @ self.P @ H.T + R
-        K = np.linalg.solve(S, H @ self.P).T
-        self.xi = self.xi + K @ (yy - yhat)
-        Ikh = np.eye(NX + 2) - K @ H
-        self.P = Ikh @ self.P @ Ikh.T + K @ R @ K.T
+        _, _, _, H, off = self._per_mode[mode]
+        rows = _ROWS_CONTACT if IN_CONTACT[mode] else _ROWS_OPEN
+        if not IN_CONTACT[mode]:
+            y[0] = 0.0  # not used
+        self.xi, self.P = self._update(self.xi, self.P, y, H, off, rows, self.Rn.diagonal())
         if not IN_CONTACT[mode] and self.xi[_I_THWB] < self.shift:
             self.xi[_I_THWB] = self.shift  # the wedge cannot pass its end stop
         self.mode = mode
@@ -305,11 +342,10 @@ class ModeAwareKalmanFilter:
 
     def predict(self, current: float) -> None:
         """Time update over one control step with ``current`` [A] in the estimated mode."""
-        F, Bu, cc = self._augmented(self.mode)
+        F, Bu, cc, _, _ = self._per_mode[self.mode]
         self.xi = F @ self.xi + Bu * current + cc
-        Q = self.Qn.copy()
-        if not IN_CONTACT[self.mode] or not self.estimate_disturbance:
-            Q[NX:, NX:] = 0.0  # disturbances frozen outside contact
+        # disturbances frozen outside contact
+        Q = self.Qn if IN_CONTACT[self.mode] and self.estimate_disturbance else self._Q_frozen
         self.P = F @ self.P @ F.T + Q
 
     @property

@@ -16,12 +16,16 @@ _I_OM = SENSOR_OBS.index("omega_m")
 #: the observation scales (500 kN, 2000 rad, 20000 rad/s, far beyond any force limit and motor);
 #: a finite sample beyond them is rejected like a non-finite one (:func:`plausible`)
 MEASUREMENT_LIMITS = np.array([100.0 * FORCE_SCALE, 100.0 * STATE_SCALE[0], 100.0 * STATE_SCALE[1]])
+_LIMITS = tuple(float(v) for v in MEASUREMENT_LIMITS)
 
 
 def plausible(y: np.ndarray) -> np.ndarray:
     """Per entry of a measurement ``y`` (:func:`from_observation`): finite and within
     :data:`MEASUREMENT_LIMITS`."""
     y = np.asarray(y, dtype=float)
+    if y.shape == (3,):  # the common case, without ufunc calls
+        lim = _LIMITS
+        return np.array([abs(float(v)) <= lim[i] for i, v in enumerate(y)])
     with np.errstate(invalid="ignore"):
         return np.isfinite(y) & (np.abs(y) <= MEASUREMENT_LIMITS[: y.size])
 

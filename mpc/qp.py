@@ -25,6 +25,7 @@ slack for all, penalised alike): e.g. the region where the prediction model's mo
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass
 
@@ -102,31 +103,55 @@ def _steps(name: str, steps: tuple[int, ...] | None, N: int) -> tuple[int, ...]:
 _SHARED: dict[tuple, ca.Function] = {}
 
 
-def _shared_solve(name: str, nz: int, na: int, opts: dict, compile: bool) -> BufferedFunction:
-    """The ``casadi.conic`` solve of a dense QP with ``nz`` variables and ``na`` constraints as
-    one function ``(packed, H, A, lbx, ubx) -> [x; lam_x; lam_a]`` (``packed = [g, lba, uba,
-    x0, lam_x0, lam_a0]``), built once per shape and options in a process and shared by every
-    QP of that shape (their matrices are inputs, bound once: :meth:`BufferedFunction.fix`);
-    with ``compile`` (daqp) it runs as compiled C where a compiler is at hand."""
-    key = (name, nz, na, repr(sorted(opts.items())))
+def _shared_solve(
+    name: str, nz: int, na: int, npar: int, opts: dict, compile: bool
+) -> BufferedFunction:
+    """One control step's QP work as one function: the vectors of the dense QP with ``nz``
+    variables and ``na`` constraints from the parameters ``p`` (``g = Gp p + g0``, ``lba =
+    a_lo - Ap p + shift``, ``uba = a_hi - Ap p + shift``), its ``casadi.conic`` solve and the
+    solution's largest bound violation: ``(packed, Gp, g0, Ap, a_lo, a_hi, H, A, lbx, ubx) ->
+    [x; lam_x; lam_a; viol]`` with ``packed = [p, shift, x0, lam_x0, lam_a0]``. Built once per
+    shape and options in a process and shared by every QP of that shape (their matrices are
+    inputs, bound once: :meth:`BufferedFunction.fix`); with ``compile`` (daqp) it runs as
+    compiled C where a compiler is at hand."""
+    key = (name, nz, na, npar, repr(sorted(opts.items())))
     f = _SHARED.get(key)
     if f is None:
         solver = ca.conic(
             "mpc_qp", name, {"h": ca.Sparsity.dense(nz, nz), "a": ca.Sparsity.dense(na, nz)}, opts
         )
-        packed = ca.MX.sym("packed", 3 * nz + 3 * na)
-        h, a = ca.MX.sym("h", nz, nz), ca.MX.sym("a", na, nz)
-        lbx, ubx = ca.MX.sym("lbx", nz), ca.MX.sym("ubx", nz)
+        packed = ca.MX.sym("packed", npar + na + 2 * nz + na)
+        mats = [
+            ca.MX.sym(n, r, c)
+            for n, r, c in (
+                ("Gp", nz, npar),
+                ("g0", nz, 1),
+                ("Ap", na, npar),
+                ("a_lo", na, 1),
+                ("a_hi", na, 1),
+                ("h", nz, nz),
+                ("a", na, nz),
+                ("lbx", nz, 1),
+                ("ubx", nz, 1),
+            )
+        ]
+        Gp, g0, Ap, a_lo, a_hi, h, a, lbx, ubx = mats
         parts, o = [], 0
-        for n in (nz, na, na, nz, nz, na):
+        for n in (npar, na, nz, nz, na):
             parts.append(packed[o : o + n])
             o += n
-        g, lba, uba, z0, lx, la = parts
+        p, shift, z0, lx, la = parts
+        g = ca.mtimes(Gp, p) + g0
+        ap = ca.mtimes(Ap, p)
+        lba, uba = a_lo - ap + shift, a_hi - ap + shift
         out = solver(h=h, a=a, g=g, lbx=lbx, ubx=ubx, lba=lba, uba=uba, x0=z0, lam_x0=lx, lam_a0=la)
+        x = out["x"]
+        az = ca.mtimes(a, x)
+        viol = ca.mmax(ca.vertcat(lbx - x, x - ubx, lba - az, az - uba))
         f = _SHARED[key] = ca.Function(
-            f"packed_{name}_{nz}x{na}",
-            [packed, h, a, lbx, ubx],
-            [ca.vertcat(out["x"], out["lam_x"], out["lam_a"])],
+            f"qp_step_{name}_{nz}x{na}x{npar}",
+            [packed, *mats],
+            [ca.vertcat(x, out["lam_x"], out["lam_a"], viol)],
         )
     return BufferedFunction(f, compile=compile and name == "daqp")
 
@@ -380,10 +405,14 @@ class CondensedQP:
                 opts.update(osqp=o, warm_start_primal=True, warm_start_dual=True)
             elif name == "daqp" and max_iter is not None:
                 opts["daqp"] = {"iter_limit": int(max_iter)}
-            self._packed = _shared_solve(name, self.nz, self.A.shape[0], opts, self.compile)
-            for i, value in enumerate((self.H, self.A, self.lbx, self.ubx), start=1):
-                self._packed.fix(i, value)
-            self._packed.warm()
+            na = self.A.shape[0]
+            self._step = _shared_solve(name, self.nz, na, self.np_, opts, self.compile)
+            mats = (self.Gp, self.g0, self.Ap_lo, self.a_lo, self.a_hi, self.H, self.A)
+            for i, value in enumerate((*mats, self.lbx, self.ubx), start=1):
+                self._step.fix(i, value)
+            self._step.warm()
+            self._no_shift = np.zeros(na)
+            self._packed = None
         else:  # the same QP, as an NLP for IPOPT
             z = ca.SX.sym("z", self.nz)
             g = ca.SX.sym("g", self.nz)
@@ -464,13 +493,18 @@ class CondensedQP:
         ``bound_shift`` (scalar, or one value per step of ``con_steps``) moves both soft output
         bounds (in output units) for this call."""
         N = self.nu
-        g = self.Gp @ p + self.g0
-        Ap = self.Ap_lo @ p
-        lba, uba = self.a_lo - Ap, self.a_hi - Ap
+        shift = self._no_shift if self._packed is None else 0.0
         if self._has_con and np.any(bound_shift):
             shift = np.broadcast_to(bound_shift, (len(self.con_steps),))
             shift = np.concatenate([shift, shift, np.zeros(len(self.guard_steps))])
-            lba, uba = lba + shift, uba + shift
+        if self._packed is None:  # the conic path: set-up, solve and check in one call
+            g = lba = uba = None
+            call = functools.partial(self._call_step, p, shift)
+        else:  # the NLP path
+            g = self.Gp @ p + self.g0
+            Ap = self.Ap_lo @ p
+            lba, uba = self.a_lo - Ap + shift, self.a_hi - Ap + shift
+            call = functools.partial(self._call, g, lba, uba)
         warm = self._have_warm
         if warm and not self.shift_warm:
             start = (self._z, self._lam_x, self._lam_a)
@@ -482,12 +516,10 @@ class CondensedQP:
             )
         else:
             start = self._cold()
-        z, lam_x, lam_a, st, wall, cpu = self._call(g, lba, uba, *start)
-        success = self._ok(st, z, lba, uba)
+        z, lam_x, lam_a, st, wall, cpu, success = call(*start)
         iters = int(st.get("iter_count", -1))
         if not success and warm:
-            z, lam_x, lam_a, st, wall2, cpu2 = self._call(g, lba, uba, *self._cold())
-            success = self._ok(st, z, lba, uba)
+            z, lam_x, lam_a, st, wall2, cpu2, success = call(*self._cold())
             wall += wall2
             cpu += cpu2
             iters = max(iters, 0) + int(st.get("iter_count", -1))
@@ -497,7 +529,7 @@ class CondensedQP:
         else:
             self.reset()
         return SolveResult(
-            plan=np.clip(np.nan_to_num(z[:N]), -self.i_max, self.i_max),
+            plan=np.clip(z[:N] if success else np.nan_to_num(z[:N]), -self.i_max, self.i_max),
             slack=z[N:],
             status=str(st.get("return_status", "")),
             iterations=iters,
@@ -519,6 +551,7 @@ class CondensedQP:
         return bool(viol <= FEAS_TOL)
 
     def _call(self, g, lba, uba, z0, lx, la):
+        """The NLP path: the solve on the QP's vectors, then :meth:`_ok` in numpy."""
         nz, na = self.nz, self.A.shape[0]
         packed = np.concatenate([g, lba, uba, z0, lx, la])
         c0 = time.process_time()
@@ -527,7 +560,32 @@ class CondensedQP:
         wall = time.perf_counter() - t0
         cpu = time.process_time() - c0
         st = self._packed.stats()
-        return out[:nz], out[nz : 2 * nz], out[2 * nz : 2 * nz + na], st, wall, cpu
+        z = out[:nz]
+        return (
+            z,
+            out[nz : 2 * nz],
+            out[2 * nz : 2 * nz + na],
+            st,
+            wall,
+            cpu,
+            self._ok(st, z, lba, uba),
+        )
+
+    def _call_step(self, p, shift, z0, lx, la):
+        """The conic path: the QP's vectors, the solve and its bound violation in one call
+        (:func:`_shared_solve`); success: the solver's and a finite solution within
+        :data:`FEAS_TOL` of every bound."""
+        nz, na = self.nz, self.A.shape[0]
+        packed = np.concatenate([p, shift, z0, lx, la])
+        c0 = time.process_time()
+        t0 = time.perf_counter()
+        (out,) = self._step(packed)
+        wall = time.perf_counter() - t0
+        cpu = time.process_time() - c0
+        st = self._step.stats()
+        z = out[:nz]
+        ok = bool(st.get("success", False) and out[-1] <= FEAS_TOL and np.isfinite(z).all())
+        return z, out[nz : 2 * nz], out[2 * nz : 2 * nz + na], st, wall, cpu, ok
 
     def predict_output(self, p: np.ndarray, plan: np.ndarray, row: np.ndarray, off: float):
         """Predicted ``row xr_k + off`` for ``k = 1..N`` under ``plan`` (for checks/plots)."""

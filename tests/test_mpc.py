@@ -159,14 +159,16 @@ def test_buffered_solve_equals_the_casadi_call_bit_for_bit(solver):
         g = qp.Gp @ prm + qp.g0
         lba, uba = qp.a_lo - qp.Ap_lo @ prm, qp.a_hi - qp.Ap_lo @ prm
         start = (qp._z, qp._lam_x, qp._lam_a)
-        packed = ca.DM(np.concatenate([g, lba, uba, *start]))
         if solver == "ipopt":
-            ref = np.asarray(qp._packed.f(packed)).ravel()
-        else:  # the shared solve takes the QP's matrices as inputs (bound once in the buffer)
-            ref = qp._packed.f(packed, qp.H, qp.A, qp.lbx, qp.ubx)
-            ref = np.asarray(ref).ravel()
-        z, lam_x, lam_a, st, _, _ = qp._call(g, lba, uba, *start)
-        assert st["success"]
+            ref = np.asarray(qp._packed.f(ca.DM(np.concatenate([g, lba, uba, *start])))).ravel()
+            z, lam_x, lam_a, st, _, _, ok = qp._call(g, lba, uba, *start)
+        else:  # the QP step takes the parameters and the QP's matrices (bound in the buffer)
+            shift = np.zeros(qp.A.shape[0])
+            packed = ca.DM(np.concatenate([prm, shift, *start]))
+            mats = (qp.Gp, qp.g0, qp.Ap_lo, qp.a_lo, qp.a_hi, qp.H, qp.A, qp.lbx, qp.ubx)
+            ref = np.asarray(qp._step.f(packed, *mats)).ravel()[:-1]  # the violation last
+            z, lam_x, lam_a, st, _, _, ok = qp._call_step(prm, shift, *start)
+        assert st["success"] and ok
         np.testing.assert_array_equal(np.concatenate([z, lam_x, lam_a]), ref)
         res = qp.solve(prm)
         np.testing.assert_array_equal(res.plan, np.clip(z[: qp.N], -qp.i_max, qp.i_max))

@@ -130,6 +130,23 @@ def test_grid_is_prepared_and_clipped():
     assert ctrl._key_of(14.0, 10.0, 0.1, 0) == 2 and ctrl._key_of(0.0, 0.12, 0.01, 1) == -1
 
 
+def test_coarse_points_beyond_the_family_are_prepared_and_keyed():
+    """With the default model range, coarse angle points out to the estimates' range are
+    built too (plants outside the family); an estimate beyond the fine range keys to the
+    nearest of them, with a hysteresis of 0.65 coarse steps there."""
+    ctrl = AdaptiveMPC.for_env("WedgeClutch-v0", grid=(0.5, 0.03), outer_alpha_step=1.0)
+    assert ctrl._key_lo[0] == -4 and ctrl._key_hi[0] == 4  # 8..12 deg (alpha_range's top)
+    assert ctrl._alpha_keys == [-10, -8, -6, *range(-4, 5)]  # 5, 6, 7 deg beyond
+    for ka in (-10, -8, -6):
+        assert ctrl._grid_params((ka, 0)) in ctrl._cache
+    assert ctrl._key_of(6.2, 10.0, 0.5, 0) == -8 and ctrl._key_of(5.4, 10.0, 0.5, 0) == -10
+    assert ctrl._key_of(7.9, 10.0, 0.5, 0) == -4  # back inside: the fine points
+    ctrl._model_key = (-8, 0)
+    assert ctrl._key_of(6.55, 10.0, 0.5, 0) == -8 and ctrl._key_of(6.7, 10.0, 0.5, 0) == -6
+    none = AdaptiveMPC.for_env("WedgeClutch-v0", grid=(0.5, 0.03), outer_alpha_step=None)
+    assert none._key_of(5.4, 10.0, 0.5, 0) == -4
+
+
 def test_compiled_and_casadi_paths_give_the_same_actions(tmp_path, monkeypatch):
     """The per-step functions as compiled C (daqp solve, EKF model) and through CasADi's
     virtual machine: the same actions to 1e-9 over 3 episodes; the compiled libraries land in
@@ -149,9 +166,9 @@ def test_compiled_and_casadi_paths_give_the_same_actions(tmp_path, monkeypatch):
     )
     assert fast.ekf._f.is_compiled and not slow.ekf._f.is_compiled
     qp_fast, qp_slow = (c._cache[c.params].track for c in (fast, slow))
-    assert qp_fast._packed.is_compiled and not qp_slow._packed.is_compiled
+    assert qp_fast._step.is_compiled and not qp_slow._step.is_compiled
     libs = sorted(p.name for p in tmp_path.iterdir())
-    assert any(n.startswith("packed_daqp_") for n in libs) and all(n.endswith(".so") for n in libs)
+    assert any(n.startswith("qp_step_daqp_") for n in libs) and all(n.endswith(".so") for n in libs)
     env = gym.make("WedgeClutchRandom-v0", sensor_noise=20.0)
     for seed in (0, 1, 2):
         a = run_episode(env, fast, seed)
@@ -168,7 +185,7 @@ def test_without_a_compiler_the_casadi_path_runs(monkeypatch):
     monkeypatch.setattr(compiled, "_memo", {})
     monkeypatch.setattr(compiled, "_state", {})
     ctrl = AdaptiveMPC.for_env("WedgeClutch-v0", model_range=((10.0, 10.0), (0.12, 0.12)))
-    assert not ctrl.ekf._f.is_compiled and not ctrl._cache[ctrl.params].track._packed.is_compiled
+    assert not ctrl.ekf._f.is_compiled and not ctrl._cache[ctrl.params].track._step.is_compiled
     assert compiled.path().startswith("CasADi virtual machine (no C compiler")
 
 

@@ -42,7 +42,12 @@ sys.path.insert(0, str(ROOT))
 CASES = (("WedgeClutch-v0", 10.0), ("WedgeClutchUnstable-v0", 6.5))
 #: rows of the adaptive MPC (mpc.adaptive, sensors + nominal, force noise ADAPTIVE_NOISE [N]):
 #: its QP with daqp, and the same QP through IPOPT
-ADAPTIVE = {"adaptive": "daqp", "adaptive-ipopt": "ipopt"}
+ADAPTIVE = {"adaptive": "daqp", "adaptive-ipopt": "ipopt", "adaptive-10ms": "daqp"}
+#: plant steps per decision of the adaptive rows (the 10 ms row: the -v1 period)
+ADAPTIVE_STEPS = {"adaptive-10ms": 10}
+#: the 10 ms row's plants: the -v1 id's (its 20 N sensor and 4096-count encoder), 1 ms steps
+#: grouped by :func:`run_decisions`
+RANDOM_V1 = "WedgeClutchRandom-v1"
 ADAPTIVE_NOISE = 20.0
 #: the adaptive rows' plants: fresh draws of this id (one per seed)
 RANDOM_ID = "WedgeClutchRandom-v0"
@@ -56,7 +61,10 @@ def build_adaptive(solver: str) -> tuple[object, float]:
     from mpc.adaptive import AdaptiveMPC
 
     t0 = time.perf_counter()
-    ctrl = AdaptiveMPC.for_env(RANDOM_ID, config=MPCConfig(solver=ADAPTIVE[solver]))
+    d = ADAPTIVE_STEPS.get(solver, 1)
+    ctrl = AdaptiveMPC.for_env(
+        RANDOM_ID, decision_steps=d, config=MPCConfig(solver=ADAPTIVE[solver])
+    )
     return ctrl, time.perf_counter() - t0
 
 
@@ -70,16 +78,25 @@ def run_case(env_id: str, solver: str, seed: int, built: tuple | None = None) ->
     from wedge_env.rollout import run_episode
 
     t0 = time.perf_counter()
+    d = ADAPTIVE_STEPS.get(solver, 1)
     if solver.startswith("adaptive"):  # the adaptive MPC from 20 N noisy sensors
-        env = gym.make(env_id, sensor_noise=ADAPTIVE_NOISE)
         ctrl, build_s = built if built is not None else build_adaptive(solver)
+        if d > 1:
+            from wedge_env.decision import plant_env
+
+            env = plant_env(RANDOM_V1, observation="sensors", sensor_noise=ADAPTIVE_NOISE)
+        else:
+            env = gym.make(env_id, sensor_noise=ADAPTIVE_NOISE)
     else:
         env = gym.make(env_id)
         ctrl = MPCController(MPCConfig(solver=solver, params=env.unwrapped.params))
         build_s = time.perf_counter() - t0  # builds the solvers
-    rec = run_episode(env, ctrl, seed)
+    if d > 1:
+        stats, metrics, termination = run_decisions(env, ctrl, seed, d)
+    else:
+        rec = run_episode(env, ctrl, seed)
+        stats, metrics, termination = rec.stats, rec.metrics, rec.termination
     env.close()
-    stats = rec.stats
     return {
         "solve": np.array([s["wall_s"] for s in stats]),
         "cpu": np.array([s["cpu_s"] for s in stats]),
@@ -88,8 +105,8 @@ def run_case(env_id: str, solver: str, seed: int, built: tuple | None = None) ->
         "phase": np.array([s["phase"] for s in stats]),
         "iters": np.array([s["iterations"] for s in stats]),
         "fallbacks": int(sum(s["fallback"] for s in stats)),
-        "rmse_pct": rec.metrics.rmse_pct,
-        "termination": rec.termination,
+        "rmse_pct": metrics.rmse_pct,
+        "termination": termination,
         "build_s": build_s,
     }
 
@@ -134,6 +151,71 @@ def run_decisions(env, ctrl, seed: int, d: int):
     base = env.unwrapped
     metrics = trace.metrics(base.reference, base.episode_seconds, termination, np.asarray(comp))
     return stats, metrics, termination
+
+
+#: the robustness cases (``--robust`` episodes each) of the 1 ms adaptive MPC of
+#: :data:`RANDOM_ID` (its nominal 8 deg / 0.12 and 20 N spec): ``(label, env id, env kwargs,
+#: target)`` with targets ``(mean RMSE %, worst RMSE %)`` (None: none; the 100 N case's
+#: target is no termination, and a flagged hand-over where it loses track)
+ROBUST_CASES = (
+    ("alpha 5.5 deg (mu_c 0.12)", "WedgeClutch-v0", {"alpha_deg": 5.5}, (2.0, None)),
+    ("alpha 12 deg (mu_c 0.12)", "WedgeClutch-v0", {"alpha_deg": 12.0}, (2.0, None)),
+    ("mu_c 0.08 (alpha 8 deg)", "WedgeClutch-v0", {"alpha_deg": 8.0, "mu_c": 0.08}, (2.0, None)),
+    (
+        "mu_c 0.17, mu_s 0.20 (alpha 8 deg)",
+        "WedgeClutch-v0",
+        {"alpha_deg": 8.0, "mu_c": 0.17, "mu_s": 0.2},
+        (2.0, None),
+    ),
+    ("60 N noise (fresh Random plants)", RANDOM_ID, {"sensor_noise": 60.0}, (1.0, 2.0)),
+    ("100 N noise (fresh Random plants)", RANDOM_ID, {"sensor_noise": 100.0}, (None, None)),
+)
+
+
+def run_robust(ctrl, episodes: int) -> list[dict]:
+    """The :data:`ROBUST_CASES`, ``episodes`` seeds each (20 N noise unless the case says),
+    with ``ctrl`` reset per episode; one summary per case."""
+    import gymnasium as gym
+
+    from wedge_env.rollout import run_episode
+
+    out = []
+    for label, env_id, kwargs, target in ROBUST_CASES:
+        env = gym.make(env_id, **{"sensor_noise": ADAPTIVE_NOISE, **kwargs})
+        recs = [run_episode(env, ctrl, seed) for seed in range(episodes)]
+        env.close()
+        rmse = [r.metrics.rmse_pct for r in recs]
+        out.append(
+            {
+                "case": label,
+                "episodes": episodes,
+                "mean": float(np.mean(rmse)) if rmse else float("nan"),
+                "worst": float(np.max(rmse)) if rmse else float("nan"),
+                "terminations": sum(bool(r.termination) for r in recs),
+                "lost": sum(any(s["lost_track"] for s in r.stats) for r in recs),
+                "target": target,
+            }
+        )
+        r = out[-1]
+        print(
+            f"  robust {label}: RMSE mean {r['mean']:.2f} % worst {r['worst']:.2f} %",
+            file=sys.stderr,
+        )
+    return out
+
+
+def _robust_row(r: dict) -> str:
+    mean_t, worst_t = r["target"]
+    parts = []
+    if mean_t is not None:
+        parts.append(f"mean <= {mean_t:g} %: {'met' if r['mean'] <= mean_t else 'missed'}")
+    if worst_t is not None:
+        parts.append(f"worst <= {worst_t:g} %: {'met' if r['worst'] <= worst_t else 'missed'}")
+    parts.append(f"0 terminations: {'met' if r['terminations'] == 0 else 'missed'}")
+    return (
+        f"| {r['case']} | {r['episodes']} | {r['mean']:.2f} | {r['worst']:.2f} | "
+        f"{r['terminations']} | {r['lost']} | {'; '.join(parts)} |"
+    )
 
 
 def _us(x: np.ndarray, q: float | str) -> float:
@@ -209,7 +291,13 @@ def _act_row(r: dict) -> str:
     )
 
 
-def report(rows: list[dict], seeds: int, load: tuple[float, float], wall: float) -> str:
+def report(
+    rows: list[dict],
+    seeds: int,
+    load: tuple[float, float],
+    wall: float,
+    robust: list[dict] | None = None,
+) -> str:
     """The markdown report of the rows of :func:`summarise` (speed-ups against ipopt)."""
     ref = next((r for r in rows if r["solver"] == "ipopt"), None)
     lines = [
@@ -264,6 +352,31 @@ def report(rows: list[dict], seeds: int, load: tuple[float, float], wall: float)
     adaptive = next((q for q in rows if q["solver"] == "adaptive"), None)
     if adaptive is not None:
         lines += ["", adaptive_verdict(adaptive)]
+    for r in rows:
+        if r["solver"] in ADAPTIVE:
+            m = np.asarray(r["rmse"])
+            lines += [
+                "",
+                f"Tracking of {r['solver']} ({ADAPTIVE_STEPS.get(r['solver'], 1)} ms decisions"
+                f", {r['episodes']} fresh plants): RMSE mean {m.mean():.2f} %, worst "
+                f"{m.max():.2f} %, {r['terminations']} terminations.",
+            ]
+    if robust:
+        lines += [
+            "",
+            "## Out-of-family plants and sensor noise",
+            "",
+            f"The 1 ms adaptive MPC of {RANDOM_ID} (nominal 8 deg, mu_c 0.12; model grid "
+            "6-10 deg, 0.09-0.15; estimates within 5-12 deg, 0.06-0.18; force-noise spec 20 N,"
+            " estimated online) on plants outside its family and on noisier force sensors "
+            "(seeds 0..n-1). `lost track`: episodes where the loss-of-track monitor handed "
+            "over to the PI baseline (flagged in `last_stats`).",
+            "",
+            "| case | episodes | RMSE mean % | RMSE worst % | terminations | lost track | "
+            "targets |",
+            "|---|---|---|---|---|---|---|",
+            *[_robust_row(r) for r in robust],
+        ]
     return "\n".join(lines) + "\n"
 
 
@@ -357,12 +470,18 @@ def main(argv: list[str] | None = None) -> int:
         help=f"QP/NLP solvers (oracle state) and the adaptive MPC rows {list(ADAPTIVE)}",
     )
     ap.add_argument("--out", default="results/bench_mpc.md", help="report file (markdown)")
+    ap.add_argument(
+        "--robust",
+        type=int,
+        default=0,
+        help="episodes per out-of-family / noise case of the adaptive MPC (0: none)",
+    )
     add_speed_csv_argument(ap, "rows: the daqp and adaptive ones")
     args = ap.parse_args(argv)
 
     load0 = os.getloadavg()
     t_start = time.perf_counter()
-    for name, n in (("--seeds", args.seeds), ("--plants", args.plants)):
+    for name, n in (("--seeds", args.seeds), ("--plants", args.plants), ("--robust", args.robust)):
         if not 0 <= n <= 10_000:
             ap.error(f"{name} must lie in 0..10000, got {n}")
     runs: dict[str, list[dict]] = {s: [] for s in args.solvers}
@@ -379,9 +498,14 @@ def main(argv: list[str] | None = None) -> int:
             runs[solver].append(run_case(RANDOM_ID, solver, seed, built[solver]))
             print(f"  {RANDOM_ID} plant {seed} {solver}: done", file=sys.stderr)
     runs = {s: rs for s, rs in runs.items() if rs}
+    robust = None
+    if args.robust:
+        ctrl = built["adaptive"][0] if "adaptive" in built else build_adaptive("adaptive")[0]
+        robust = run_robust(ctrl, args.robust)
     load1 = os.getloadavg()
     rows = [summarise(solver, rs) for solver, rs in runs.items()]
-    text = report(rows, args.seeds, (load0[0], load1[0]), time.perf_counter() - t_start)
+    wall = time.perf_counter() - t_start
+    text = report(rows, args.seeds, (load0[0], load1[0]), wall, robust)
     print(text)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
