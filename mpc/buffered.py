@@ -70,6 +70,8 @@ class BufferedFunction:
         ]
         self._in = [np.zeros(r * c) for r, c in self._shapes_in]
         self._matrix = [r > 1 and c > 1 for r, c in self._shapes_in]
+        self._fast = [(r, c) if r > 1 and c > 1 else (r * c,) for r, c in self._shapes_in]
+        self._views = [a.reshape(c, r) for a, (r, c) in zip(self._in, self._shapes_in, strict=True)]
         self._matrix_out = [len(s) > 1 for s in self._shapes_out]
         self._out = [np.zeros(int(np.prod(s))) for s in self._shapes_out]
         self._buf, self._trigger = self._dense.buffer()
@@ -85,6 +87,15 @@ class BufferedFunction:
         if len(args) != len(self._free):
             raise TypeError(f"{self.f.name()} takes {len(self._free)} arguments, got {len(args)}")
         for j, a in zip(self._free, args, strict=True):
+            if type(a) is np.ndarray and a.shape == self._fast[j]:  # the common case
+                if self._matrix[j]:
+                    self._views[j][...] = a.T  # column-major
+                else:
+                    self._in[j][:] = a
+                continue
+            if type(a) is float and self._fast[j] == (1,):
+                self._in[j][0] = a
+                continue
             dst = self._in[j]
             if np.size(a) != dst.size:
                 raise ValueError(

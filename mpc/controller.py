@@ -294,7 +294,7 @@ class MPCController:
                     np.clip(currents[j + 1], -self.config.max_current, self.config.max_current)
                 )
             y = None if rows is None else rows[j]
-            if y is not None and np.all(plausible(y)):
+            if y is not None and plausible(y).all():
                 self._kf.update(y, self._contact_hint())
                 self._y_force = float(y[0])
             else:
@@ -425,7 +425,7 @@ class MPCController:
             u = self._fallback(mach, phase, engaged, x, w, p)
             if not math.isfinite(u):  # a corrupted estimate: hold the last current
                 u = self._u_prev
-        u = float(np.clip(u, -cfg.max_current, cfg.max_current))
+        u = min(max(float(u), -cfg.max_current), cfg.max_current)
         self._u_prev = u
         if self._observer is not None:
             self._observer.applied(u)
@@ -539,7 +539,7 @@ class MPCController:
         measure = self.measure or from_observation
         y = np.asarray(measure(observation, info), dtype=float)
         self._y_last = y  # the step's reading (the adaptive MPC's EKF takes it too)
-        if y.shape == (3,) and np.all(plausible(y)):  # finite and in range
+        if y.shape == (3,) and plausible(y).all():  # finite and in range
             mode = self._kf.update(y, self._contact_hint())
             self._y_force = float(y[0])
         else:  # hold: the filter keeps its prediction from the last good sample
@@ -566,7 +566,7 @@ class MPCController:
             ) from None
         try:
             preview = np.asarray(field, dtype=float).ravel()
-            good = preview.size > 0 and bool(np.all(np.isfinite(preview)))
+            good = preview.size > 0 and bool(np.isfinite(preview).all())
         except (TypeError, ValueError):
             good = False
         if good:

@@ -494,7 +494,9 @@ class CondensedQP:
         bounds (in output units) for this call."""
         N = self.nu
         shift = self._no_shift if self._packed is None else 0.0
-        if self._has_con and np.any(bound_shift):
+        if self._has_con and (
+            bound_shift != 0.0 if type(bound_shift) is float else np.any(bound_shift)
+        ):
             shift = np.broadcast_to(bound_shift, (len(self.con_steps),))
             shift = np.concatenate([shift, shift, np.zeros(len(self.guard_steps))])
         if self._packed is None:  # the conic path: set-up, solve and check in one call
@@ -529,7 +531,9 @@ class CondensedQP:
         else:
             self.reset()
         return SolveResult(
-            plan=np.clip(z[:N] if success else np.nan_to_num(z[:N]), -self.i_max, self.i_max),
+            plan=np.minimum(
+                np.maximum(z[:N] if success else np.nan_to_num(z[:N]), -self.i_max), self.i_max
+            ),
             slack=z[N:],
             status=str(st.get("return_status", "")),
             iterations=iters,
