@@ -104,3 +104,15 @@ def test_rescue_can_be_switched_off():
     assert ctrl._rescue is None
     with pytest.raises(ValueError, match="rescue"):
         MPCConfig(rescue="yes")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("alpha", [5.5, 12.0])
+def test_plants_outside_the_family_track(alpha):
+    """The Random family's MPC (6-10 deg) on a 5.5 or 12 deg plant: it used to predict with
+    the nearest fine grid point (4-9 % RMSE); the coarse points beyond it track within 2 %."""
+    ctrl = AdaptiveMPC.for_env("WedgeClutchRandom-v0")
+    env = gym.make("WedgeClutch-v0", alpha_deg=alpha, sensor_noise=20.0)
+    rec = run_episode(env, ctrl, 1)
+    assert rec.termination == "" and rec.metrics.rmse_pct < 2.0, rec.metrics
+    assert abs(rec.stats[-1]["model"][0] - alpha) < 0.3

@@ -1,7 +1,7 @@
 """Speed of the MPC: per-step solve time of the QP path vs IPOPT on the same episodes.
 
 ``python -m experiments.speed.bench_mpc [--seeds 2] [--plants 20] [--solvers daqp qrqp osqp ipopt
-ipopt-nlp adaptive adaptive-ipopt] [--out results/bench_mpc.md]``
+ipopt-nlp adaptive adaptive-ipopt adaptive-10ms] [--robust 0] [--out results/bench_mpc.md]``
 
 Every oracle solver runs the same episodes (WedgeClutch-v0 at 10 deg and
 WedgeClutchUnstable-v0 at 6.5 deg, oracle state, the same seeds); the adaptive rows run on
@@ -18,7 +18,13 @@ solver: the solver call's wall time (``last_stats["wall_s"]``) and the whole ``a
 the open-mode model, tracking on the slip model), the RMSE (a sanity check that the loops agree)
 and the fallbacks. The whole ``act`` is also timed in CPU time (``last_stats["act_cpu_s"]``:
 estimators, QP set-up, solve, feasibility check, the adaptive MPC's EKF and model switch):
-median, p99, max and the deadline misses (calls over 1 ms and over 10 ms of CPU). The targets
+median, p99, max and the deadline misses (calls over 1 ms and over 10 ms of CPU).
+``adaptive-10ms`` is the same adaptive MPC deciding every 10 plant steps
+(``MPCConfig.decision_steps=10``, the -v1 period) on the same plants with the -v1 sensors
+(20 N, 4096-count encoder), its filters at 1 ms on each decision's readings
+(:func:`run_decisions`); its act is per 10 ms decision. ``--robust n``: the adaptive MPC
+on :data:`ROBUST_CASES` (plants outside its family, 60 N and 100 N force noise), n episodes
+each. The targets
 of issue 4: QP median <= 1 ms, p99 <= 3 ms, >= 5x faster than IPOPT; of issue 21 (adaptive
 MPC, whole act, CPU): median <= 100 us, p99 <= 300 us, max <= 1 ms.
 """
