@@ -144,7 +144,9 @@ class MPCController:
     ``rejected`` (names of the inputs rejected as non-finite, or out of range
     (:data:`mpc.measure.MEASUREMENT_LIMITS`), at this call: ``"state"``, ``"observation"``,
     ``"reference_preview"``), ``lost_track`` (the loss-of-track monitor handed over to the PI
-    baseline, :data:`LOST_TRACK`; then ``phase`` is "rescue").
+    baseline, :data:`LOST_TRACK`; then ``phase`` is "rescue"), and with ``decision_steps`` d > 1
+    ``plant_readings`` (the 1 ms readings of ``info["plant_sensors"]`` the filters took before
+    the observation's: d - 1 in a full decision, 0 without the field).
 
     In the sensors setting ``measure(observation, info) -> [F_n, theta_m, omega_m]`` extracts
     the measurements (default: :func:`mpc.measure.from_observation`).
@@ -259,6 +261,7 @@ class MPCController:
             action = self._rescue_act(observation, info)
         else:
             self._sub_rejected = ()
+            self._readings = 0
             if self.config.decision_steps > 1 and self._decided:
                 self._substeps(info)
             self._decided = True
@@ -266,6 +269,8 @@ class MPCController:
             self._after_act(observation, info)
             self._watch()
         self.last_stats["lost_track"] = self._lost
+        if self.config.decision_steps > 1:
+            self.last_stats["plant_readings"] = self._readings
         self.last_stats["act_cpu_s"] = time.process_time() - c_start
         self.last_stats["act_s"] = time.perf_counter() - t_start
         return action
@@ -304,6 +309,7 @@ class MPCController:
             self._after_substep(y, u)
         if bad:
             self._sub_rejected = ("plant_sensors",)
+        self._readings = 0 if rows is None else made - 1
 
     def _after_substep(self, y: np.ndarray | None, current: float) -> None:
         """Hook after a 1 ms filter step inside a decision (:meth:`_substeps`; the adaptive

@@ -115,6 +115,7 @@ def test_ten_ms_decisions_track_a_random_plant(mpc10):
     assert metrics.rmse_pct < 1.0
     assert not any(s["fallback"] for s in stats)
     assert not any(s["rejected"] for s in stats)
+    assert [s["plant_readings"] for s in stats] == [0] + [9] * 149
 
 
 def test_bad_plant_readings_are_rejected_and_named(mpc10):
@@ -129,11 +130,14 @@ def test_bad_plant_readings_are_rejected_and_named(mpc10):
     rows[3] = np.nan
     a = mpc10.act(obs, {**view, "plant_sensors": rows, "plant_current": np.zeros(10)})
     assert mpc10.last_stats["rejected"] == ("plant_sensors",) and np.isfinite(a).all()
+    assert mpc10.last_stats["plant_readings"] == 9
     a = mpc10.act(obs, view)  # no plant fields: prediction over the decision
     assert mpc10.last_stats["rejected"] == () and np.isfinite(a).all()
+    assert mpc10.last_stats["plant_readings"] == 0
     rows = np.full((10, 3), np.nan)
     rows[:4] = 0.0
     cur = np.full(10, np.nan)
     cur[:4] = 0.0
     a = mpc10.act(obs, {**view, "plant_sensors": rows, "plant_current": cur})
     assert mpc10.last_stats["rejected"] == () and np.isfinite(a).all()
+    assert mpc10.last_stats["plant_readings"] == 3
