@@ -10,12 +10,14 @@ filter and of the QP. The MPC predicts with the estimate: once the estimate is
 confident (std below ``switch_std``) and off the current model's grid cell, the models and QPs
 are switched to the estimate snapped to a grid (``grid`` steps, anchored at the nominal, so a
 plant equal to the nominal keeps the nominal model). Every grid point of ``model_range`` is
-built at construction (models, both slips' QPs, fill QP): ``act`` builds nothing; an estimate
-outside ``model_range`` predicts with the nearest prepared point (the disturbance estimates
-take up the rest). Construction ends with ``gc.freeze()`` (process-wide: the objects built so
-far leave the garbage collector's passes, which otherwise took milliseconds inside an act).
-At a switch the Kalman filter's state is carried over into the new model's coordinates (its
-contact anchor moves with the new contact angle) and its disturbance estimates restart at zero.
+built at construction (models, both slips' QPs, fill QP), and with the default range coarse
+points beyond its angles out to ``alpha_range`` (``outer_alpha_step``, plants outside the
+family): ``act`` builds nothing; an estimate outside the prepared points predicts with the
+nearest one (the disturbance estimates take up the rest). Construction ends with
+``gc.freeze()`` (process-wide: the objects built so far leave the garbage collector's passes,
+which otherwise took milliseconds inside an act). At a switch the Kalman filter's state is
+carried over into the new model's coordinates (its contact anchor moves with the new contact
+angle) and its disturbance estimates restart at zero.
 
 Construction needs only the nominal parameters (``AdaptiveMPC(params)``) or an env id
 (:meth:`AdaptiveMPC.for_env`: the id's parameters, centred in its randomisation ranges).

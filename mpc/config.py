@@ -70,8 +70,9 @@ class MPCConfig:
     overshoot: float = 2.0
     #: a stick holds the current at least this fraction of the static cone's width inside it
     stick_margin: float = 0.1
-    #: run the per-step CasADi functions (daqp solve, EKF model) as compiled C where a C
-    #: compiler is at hand (:mod:`mpc.compiled`); False: through CasADi (the same actions)
+    #: run the per-step CasADi functions (the QP step: vectors, daqp solve, bound check; the
+    #: parameter EKF's step; the Kalman filter's update) as compiled C where a C compiler is
+    #: at hand (:mod:`mpc.compiled`); False: through CasADi (the same actions)
     compile: bool = True
     #: sensors setting with a nominal model: hand over to the PI baseline for the rest of the
     #: episode when the loop has lost track (:data:`LOST_TRACK`), flagged in last_stats

@@ -54,6 +54,13 @@ solvable in a fraction of a millisecond; the mode changes only at the contact):
 * **Fallback**: when the solver still fails (or raises), the rest of the last successful plan
   of the same phase is used, else the phase's LQR law (clipped); ``last_stats["fallback"]`` is
   set. No exception of the solver leaves ``act``.
+* **Decisions of several plant steps** (``decision_steps`` d > 1, the -v1 ids' 10 ms, sensors
+  setting): one call per d plant steps; the tracking plan holds one current per block of d
+  steps (move blocking on the exact 1 ms model: the cost and the force bounds stay on every
+  1 ms step, which the metrics score, and the horizon keeps its length, 3 moves over 30 ms by
+  default), the fill plans at ``fill_dt`` as before; the Kalman filter (and the adaptive MPC's
+  EKF) run at 1 ms on the decision's readings ``info["plant_sensors"]`` and currents
+  ``info["plant_current"]``, the last reading being the observation.
 * **Bad samples**: a non-finite (NaN/inf) measurement, oracle state or reference preview is
   rejected at the input: the last good sample is held (the estimators skip the update), and
   ``last_stats["rejected"]`` names what was rejected (empty tuple otherwise).

@@ -8,7 +8,8 @@ copy of the equations), re-linearised at the estimate each step: its matrices an
 derivatives in ``(alpha_deg, mu_c)`` (central differences of the exact models on the grid) are
 tabulated at construction on the grid :data:`GRID` over the estimates' ranges (nothing is built
 while stepping); one CasADi function gives the expanded model's prediction, measurement
-and their Jacobians in the augmented state, and the Kalman algebra (Joseph form) is numpy.
+and their Jacobians in the augmented state, and one more the whole step on them (Joseph update,
+first-order prediction: :func:`_ekf_step_function`), compiled where a C compiler is at hand.
 
 Modes: ``open`` before contact (the friction is frozen; the angle acts, weakly, through the
 return spring's torque ``R tan(alpha) F_rs`` and the wedge inertia and damping seen in the
@@ -83,7 +84,7 @@ def _ekf_function() -> ca.Function:
 
     ``lin`` holds the packed model at a linearisation point ``(alpha_0, mu_0)`` (its last two
     entries), then its derivatives in alpha_deg and mu_c; the model at ``z`` is the first-order
-    expansion. The Kalman algebra on these is done in numpy (:meth:`ParameterEKF.step`)."""
+    expansion. :func:`_ekf_step_function` does the Kalman algebra on these."""
     z = ca.SX.sym("z", NZ)
     u = ca.SX.sym("u")
     lin = ca.SX.sym("lin", 3 * _NPACK + 2)

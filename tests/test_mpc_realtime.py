@@ -148,7 +148,8 @@ def test_coarse_points_beyond_the_family_are_prepared_and_keyed():
 
 
 def test_compiled_and_casadi_paths_give_the_same_actions(tmp_path, monkeypatch):
-    """The per-step functions as compiled C (daqp solve, EKF model) and through CasADi's
+    """The per-step functions as compiled C (the QP step: vectors, daqp solve, check; the
+    parameter EKF's step; the Kalman filter's update) and through CasADi's
     virtual machine: the same actions to 1e-9 over 3 episodes; the compiled libraries land in
     $WEDGE_ENV_CACHE, keyed by their code's hash."""
     from mpc import compiled
@@ -165,6 +166,7 @@ def test_compiled_and_casadi_paths_give_the_same_actions(tmp_path, monkeypatch):
         "WedgeClutchRandom-v0", model_range=rng, config=MPCConfig(compile=False)
     )
     assert fast.ekf._f.is_compiled and not slow.ekf._f.is_compiled
+    assert fast._kf._update.is_compiled and not slow._kf._update.is_compiled
     qp_fast, qp_slow = (c._cache[c.params].track for c in (fast, slow))
     assert qp_fast._step.is_compiled and not qp_slow._step.is_compiled
     libs = sorted(p.name for p in tmp_path.iterdir())
