@@ -10,12 +10,14 @@ filter and of the QP. The MPC predicts with the estimate: once the estimate is
 confident (std below ``switch_std``) and off the current model's grid cell, the models and QPs
 are switched to the estimate snapped to a grid (``grid`` steps, anchored at the nominal, so a
 plant equal to the nominal keeps the nominal model). Every grid point of ``model_range`` is
-built at construction (models, both slips' QPs, fill QP): ``act`` builds nothing; an estimate
-outside ``model_range`` predicts with the nearest prepared point (the disturbance estimates
-take up the rest). Construction ends with ``gc.freeze()`` (process-wide: the objects built so
-far leave the garbage collector's passes, which otherwise took milliseconds inside an act).
-At a switch the Kalman filter's state is carried over into the new model's coordinates (its
-contact anchor moves with the new contact angle) and its disturbance estimates restart at zero.
+built at construction (models, both slips' QPs, fill QP), and with the default range coarse
+points beyond its angles out to ``alpha_range`` (``outer_alpha_step``, plants outside the
+family): ``act`` builds nothing; an estimate outside the prepared points predicts with the
+nearest one (the disturbance estimates take up the rest). Construction ends with
+``gc.freeze()`` (process-wide: the objects built so far leave the garbage collector's passes,
+which otherwise took milliseconds inside an act). At a switch the Kalman filter's state is
+carried over into the new model's coordinates (its contact anchor moves with the new contact
+angle) and its disturbance estimates restart at zero.
 
 Construction needs only the nominal parameters (``AdaptiveMPC(params)``) or an env id
 (:meth:`AdaptiveMPC.for_env`: the id's parameters, centred in its randomisation ranges).
@@ -33,6 +35,7 @@ import numpy as np
 from wedge_env.modes import IN_CONTACT, TH_M, TH_WB
 from wedge_env.params import WedgeClutchParams
 
+from .config import MPCConfig
 from .controller import MPCController
 from .ekf import ParameterEKF
 from .estimator import ModeAwareKalmanFilter
@@ -62,6 +65,10 @@ class AdaptiveMPC(MPCController):
     #: ranges ((alpha lo, hi) [deg], (mu_c lo, hi)) of the grid points prepared at
     #: construction; None: the nominal +- :data:`MODEL_SPAN`, inside the estimates' bounds
     model_range: tuple[tuple[float, float], tuple[float, float]] | None = None
+    #: with the default ``model_range``: coarse wedge-angle step [deg] of further grid points
+    #: prepared beyond its angles out to ``alpha_range`` (plants outside the family: predicting
+    #: with the nearest fine point left 4-7 % RMSE at 5.5 and 12 deg); None: none
+    outer_alpha_step: float | None = 0.5
     #: the estimate's std (alpha [deg], mu_c) under which the model is switched to it
     switch_std: tuple[float, float] = (0.05, 0.002)
     #: before contact: the angle's std [deg] under which the fill's model is switched to it
@@ -119,23 +126,30 @@ class AdaptiveMPC(MPCController):
         gc.freeze()
 
     @classmethod
-    def for_env(cls, env_id: str, **options: Any) -> AdaptiveMPC:
+    def for_env(cls, env_id: str, decision_steps: int | None = None, **options: Any) -> AdaptiveMPC:
         """The adaptive MPC for a registered env id (-v0 or -v1) made with ``env_kwargs`` (an
         option): its nominal parameters are the id's, with randomised fields at the centre of
         their ranges (:func:`wedge_env.registration.nominal_params`), and its filters assume the
-        id's force-sensor noise (``sensor_noise``, at least :data:`SENSOR_NOISE`); it runs on the
-        id's 1 ms sensors plant (:func:`wedge_env.decision.plant_env` for a -v1 id)."""
+        id's force-sensor noise (``sensor_noise``, at least :data:`SENSOR_NOISE`). It decides
+        every ``decision_steps`` plant steps (None: the id's, e.g. 10 for a -v1 id: run it on
+        ``gym.make(env_id, observation="sensors")``; 1: on the id's 1 ms sensors plant,
+        :func:`wedge_env.decision.plant_env`), set into ``config`` (an option)."""
+        import gymnasium as gym
+
         from wedge_env.registration import nominal_params, registered_ids
 
         if env_id not in registered_ids():
             raise ValueError(f"unknown env id {env_id!r}; choose from {sorted(registered_ids())}")
         env_kwargs = options.pop("env_kwargs", None)
         params, max_current = nominal_params(env_id, env_kwargs)
+        kwargs = {**gym.spec(env_id).kwargs, **(env_kwargs or {})}
         if "sensor_noise" not in options:  # the id's force-noise spec, at least the tuned 20 N
-            import gymnasium as gym
-
-            noise = {**gym.spec(env_id).kwargs, **(env_kwargs or {})}.get("sensor_noise") or 0.0
+            noise = kwargs.get("sensor_noise") or 0.0
             options["sensor_noise"] = max(float(noise), SENSOR_NOISE)
+        if decision_steps is None:
+            decision_steps = kwargs.get("decision_steps", 1)
+        config = options.pop("config", None) or MPCConfig()
+        options["config"] = replace(config, information="sensors", decision_steps=decision_steps)
         return cls(params=params, **options)
 
     # ------------------------------------------------------------------ protocol
@@ -143,6 +157,7 @@ class AdaptiveMPC(MPCController):
         super().reset(seed)
         self.ekf.reset()
         self._model_key = (0, 0)
+        self._ekf_failed = False
         if self.fill_alpha_deg is not None:  # start the fill target at the nearest plate
             near = self.params.replace(alpha_deg=self.fill_alpha_deg)
             self._fill_extra = near.theta_contact / self.params.theta_contact - 1.0
@@ -152,20 +167,38 @@ class AdaptiveMPC(MPCController):
         the timed ``act``)."""
         from .measure import from_observation, plausible
 
-        y = np.asarray((self.measure or from_observation)(observation, info), dtype=float)
+        y = self._y_last  # the reading _act decoded from this observation
+        if y is None:
+            y = np.asarray((self.measure or from_observation)(observation, info), dtype=float)
+        self._y_last = None
         y = np.where(plausible(y), y, np.nan)  # the EKF skips an out-of-range entry
-        contact = self._kf is not None and IN_CONTACT[self._kf.mode]
-        if self._kf is not None and self.ekf.R[0] != self._kf.noise_std**2:
-            self.ekf.R[0] = self._kf.noise_std**2  # the online estimate of the force noise
-        try:
-            self.ekf.step(y, contact, float(self._u_prev), self._kf.mode if contact else None)
-        except (np.linalg.LinAlgError, FloatingPointError):  # keep the last good estimate
+        if not self._ekf_step(y, float(self._u_prev)) or self._ekf_failed:
             self.last_stats["rejected"] = (*self.last_stats["rejected"], "ekf")
-        self._maybe_switch()
+        self._ekf_failed = False
         self.last_stats["alpha_hat"] = self.ekf.alpha_deg
         self.last_stats["mu_hat"] = self.ekf.mu_c
         p = self._mach.models.params
         self.last_stats["model"] = (p.alpha_deg, p.mu_c)
+
+    def _after_substep(self, y: np.ndarray | None, current: float) -> None:
+        """The parameter EKF's 1 ms step inside a decision (d > 1), and the model switch."""
+        if not self._ekf_step(np.full(3, np.nan) if y is None else y, current):
+            self._ekf_failed = True
+
+    def _ekf_step(self, y: np.ndarray, current: float) -> bool:
+        """The parameter EKF's step on reading ``y`` (NaN entries skipped) with ``current``
+        [A] held over the next plant step, then the model switch; False if the EKF failed
+        (its last good estimate kept)."""
+        contact = self._kf is not None and IN_CONTACT[self._kf.mode]
+        if self._kf is not None and self.ekf.R[0] != self._kf.noise_std**2:
+            self.ekf.R[0] = self._kf.noise_std**2  # the online estimate of the force noise
+        ok = True
+        try:
+            self.ekf.step(y, contact, current, self._kf.mode if contact else None)
+        except (np.linalg.LinAlgError, FloatingPointError):  # keep the last good estimate
+            ok = False
+        self._maybe_switch()
+        return ok
 
     # ------------------------------------------------------------------ internals
     def _contact_hint(self) -> int:
@@ -202,7 +235,23 @@ class AdaptiveMPC(MPCController):
         self._key_lo = tuple(min(k, 0) for k in self._key_lo)
         self._key_hi = tuple(max(k, 0) for k in self._key_hi)
         lo_m, hi_m = self._key_lo[1], self._key_hi[1]
-        for ka in range(self._key_lo[0], self._key_hi[0] + 1):
+        inner = list(range(self._key_lo[0], self._key_hi[0] + 1))
+        outer: list[int] = []
+        if self.outer_alpha_step is not None and self.model_range is None:
+            if not self.outer_alpha_step > 0:
+                raise ValueError(f"outer_alpha_step must be > 0 deg, got {self.outer_alpha_step!r}")
+            n = max(int(round(self.outer_alpha_step / ga)), 1)
+            nominal = self.params.alpha_deg
+            k = self._key_lo[0] - n
+            while nominal + k * ga >= self.alpha_range[0] - 1e-9:
+                outer.append(k)
+                k -= n
+            k = self._key_hi[0] + n
+            while nominal + k * ga <= self.alpha_range[1] + 1e-9:
+                outer.append(k)
+                k += n
+        self._alpha_keys = sorted(inner + outer)
+        for ka in self._alpha_keys:
             row = [self._grid_params((ka, km)) for km in range(lo_m, hi_m + 1)]
             # the fill QP is shared along the friction axis (the open mode has no friction)
             first = next((self._cache[p] for p in row if p in self._cache), None)
@@ -241,8 +290,17 @@ class AdaptiveMPC(MPCController):
         """Grid index of ``value`` with a hysteresis of 0.15 steps around the current one."""
         cur = self._model_key[i]
         off = (value - nominal) / step
-        key = cur if abs(off - cur) < 0.65 else int(round(off))
-        return min(max(key, self._key_lo[i]), self._key_hi[i])
+        lo, hi = self._key_lo[i], self._key_hi[i]
+        if i == 0 and not lo <= cur <= hi:  # at a coarse outer point: its own hysteresis
+            n = max(int(round(self.outer_alpha_step / step)), 1)
+            if abs(off - cur) < 0.65 * n:
+                return cur
+        elif abs(off - cur) < 0.65:
+            return cur
+        key = int(round(off))
+        if i == 0 and not lo <= key <= hi and len(self._alpha_keys) > hi - lo + 1:
+            return min(self._alpha_keys, key=lambda k: abs(k - off))  # the nearest outer point
+        return min(max(key, lo), hi)
 
     def _switch(self, p: WedgeClutchParams) -> None:
         """Predict with ``p`` from now on; carry the Kalman filter over."""
@@ -257,6 +315,7 @@ class AdaptiveMPC(MPCController):
             np.asarray(self.config.kf_r_std),
             adapt_contact=self.config.adapt_contact,
             speed_band=self.config.speed_band,
+            compile=self.config.compile,
         )
         # once anchored at the contact, the anchor moves with the model's contact angle
         delta = mach.theta_c - old_mach.theta_c if old._anchored else 0.0

@@ -54,6 +54,13 @@ solvable in a fraction of a millisecond; the mode changes only at the contact):
 * **Fallback**: when the solver still fails (or raises), the rest of the last successful plan
   of the same phase is used, else the phase's LQR law (clipped); ``last_stats["fallback"]`` is
   set. No exception of the solver leaves ``act``.
+* **Decisions of several plant steps** (``decision_steps`` d > 1, the -v1 ids' 10 ms, sensors
+  setting): one call per d plant steps; the tracking plan holds one current per block of d
+  steps (move blocking on the exact 1 ms model: the cost and the force bounds stay on every
+  1 ms step, which the metrics score, and the horizon keeps its length, 3 moves over 30 ms by
+  default), the fill plans at ``fill_dt`` as before; the Kalman filter (and the adaptive MPC's
+  EKF) run at 1 ms on the decision's readings ``info["plant_sensors"]`` and currents
+  ``info["plant_current"]``, the last reading being the observation.
 * **Bad samples**: a non-finite (NaN/inf) measurement, oracle state or reference preview is
   rejected at the input: the last good sample is held (the estimators skip the update), and
   ``last_stats["rejected"]`` names what was rejected (empty tuple otherwise).
@@ -113,6 +120,15 @@ def _oracle_sample(info: dict[str, Any]) -> tuple[np.ndarray, int, float] | None
     return x, mode, force
 
 
+def _plant_field(info: Any, key: str, shape: tuple[int, ...]) -> np.ndarray | None:
+    """``info[key]`` as a float array of ``shape``, or None if absent or of another shape."""
+    try:
+        a = np.asarray(info[key], dtype=float)
+    except (KeyError, TypeError, ValueError, IndexError):
+        return None
+    return a if a.shape == shape else None
+
+
 def _keys(info: Any) -> list[str]:
     try:
         return [str(k) for k in info]
@@ -135,7 +151,9 @@ class MPCController:
     ``rejected`` (names of the inputs rejected as non-finite, or out of range
     (:data:`mpc.measure.MEASUREMENT_LIMITS`), at this call: ``"state"``, ``"observation"``,
     ``"reference_preview"``), ``lost_track`` (the loss-of-track monitor handed over to the PI
-    baseline, :data:`LOST_TRACK`; then ``phase`` is "rescue").
+    baseline, :data:`LOST_TRACK`; then ``phase`` is "rescue"), and with ``decision_steps`` d > 1
+    ``plant_readings`` (the 1 ms readings of ``info["plant_sensors"]`` the filters took before
+    the observation's: d - 1 in a full decision, 0 without the field).
 
     In the sensors setting ``measure(observation, info) -> [F_n, theta_m, omega_m]`` extracts
     the measurements (default: :func:`mpc.measure.from_observation`).
@@ -155,7 +173,10 @@ class MPCController:
             from wedge_env.baselines import PIController
 
             self._rescue = PIController(
-                cfg.params, cfg.max_current, dt=cfg.control_dt, information="sensors"
+                cfg.params,
+                cfg.max_current,
+                dt=cfg.control_dt * cfg.decision_steps,
+                information="sensors",
             )
         if self.config.params is not None:
             self.prepare()
@@ -168,11 +189,10 @@ class MPCController:
 
     @property
     def env_decision_steps(self) -> int:
-        """The MPC decides every plant step (its models and filters step ``control_dt``): an
-        env of several plant steps per env step is refused up front
-        (:func:`wedge_env.rollout.check_fits`; run it on the id's 1 ms sensors plant,
-        :func:`wedge_env.decision.plant_env`, as ``wedge-env evaluate`` does)."""
-        return 1
+        """Plant steps per env step the MPC is made for (``MPCConfig.decision_steps``; its
+        models and filters step ``control_dt``): an env of another period is refused up front
+        (:func:`wedge_env.rollout.check_fits`)."""
+        return self.config.decision_steps
 
     @property
     def env_observation_shape(self) -> tuple[int, ...] | None:
@@ -218,6 +238,9 @@ class MPCController:
         self._held_preview: np.ndarray | None = None
         self._y_force: float | None = None  # the last good measured force [N]
         self._lost = False  # the loop lost track: the PI baseline drives (_rescue_act)
+        self._decided = False  # a decision was made in this episode (d > 1: _substeps)
+        self._y_last: np.ndarray | None = None  # the last reading decoded by _estimate
+        self._sub_rejected: tuple[str, ...] = ()
         self._steps, self._bad, self._e_ema, self._r_ema = 0, 0, 0.0, 0.0
         self.last_stats = {}
         if self.config.params is not None:  # the episode's filter, prepared here, not in act
@@ -244,13 +267,61 @@ class MPCController:
         if self._lost:
             action = self._rescue_act(observation, info)
         else:
+            self._sub_rejected = ()
+            self._readings = 0
+            if self.config.decision_steps > 1 and self._decided:
+                self._substeps(info)
+            self._decided = True
             action = self._act(observation, info)
             self._after_act(observation, info)
             self._watch()
         self.last_stats["lost_track"] = self._lost
+        if self.config.decision_steps > 1:
+            self.last_stats["plant_readings"] = self._readings
         self.last_stats["act_cpu_s"] = time.process_time() - c_start
         self.last_stats["act_s"] = time.perf_counter() - t_start
         return action
+
+    def _substeps(self, info: dict[str, Any]) -> None:
+        """Decisions of d > 1 plant steps: the filters' 1 ms steps over the decision's plant
+        steps but the last (whose reading is the observation, taken by :meth:`_act`), on its
+        readings ``info["plant_sensors"]`` ((d, 3): ``[F_n, theta_m, omega_m]`` per plant step,
+        NaN rows after the env's last) and currents ``info["plant_current"]`` (d,). Without
+        them, the filters predict over the d - 1 steps with the held current."""
+        from .measure import plausible
+
+        d = self.config.decision_steps
+        rows = _plant_field(info, "plant_sensors", (d, 3))
+        currents = _plant_field(info, "plant_current", (d,))
+        made = d
+        if currents is not None:
+            made = int(np.sum(np.isfinite(currents)))
+        elif rows is not None:
+            made = int(np.sum(np.any(np.isfinite(rows), axis=1)))
+        bad = False
+        for j in range(made - 1):
+            u = self._u_prev
+            if currents is not None and math.isfinite(currents[j + 1]):
+                u = float(
+                    np.clip(currents[j + 1], -self.config.max_current, self.config.max_current)
+                )
+            y = None if rows is None else rows[j]
+            if y is not None and plausible(y).all():
+                self._kf.update(y, self._contact_hint())
+                self._y_force = float(y[0])
+            else:
+                bad = bad or rows is not None
+                y = None
+            self._kf.predict(u)
+            self._after_substep(y, u)
+        if bad:
+            self._sub_rejected = ("plant_sensors",)
+        self._readings = 0 if rows is None else made - 1
+
+    def _after_substep(self, y: np.ndarray | None, current: float) -> None:
+        """Hook after a 1 ms filter step inside a decision (:meth:`_substeps`; the adaptive
+        MPC's parameter EKF): reading ``y`` (None: rejected or absent), ``current`` [A] held
+        over the next plant step."""
 
     def _rescue_act(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         """The PI baseline's action once the loop has lost track (stats flag it)."""
@@ -274,7 +345,7 @@ class MPCController:
         """The loss-of-track monitor (:data:`LOST_TRACK`) on the measured force."""
         if self._rescue is None or self._y_force is None or self._held_preview is None:
             return
-        lt, dt = LOST_TRACK, self.config.control_dt
+        lt, dt = LOST_TRACK, self.config.control_dt * self.config.decision_steps
         self._steps += 1
         a = min(dt / lt["tau"], 1.0)
         ref = float(self._held_preview[0])
@@ -296,7 +367,7 @@ class MPCController:
     def _act(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         cfg = self.config
         mach = self._machinery(info)
-        rejected: list[str] = []
+        rejected: list[str] = list(self._sub_rejected)
         x, mode, force = self._estimate(mach, observation, info, rejected)
         preview = self._preview(info, rejected)
         phase = "track" if IN_CONTACT[mode] or self._approach else "fill"
@@ -367,7 +438,7 @@ class MPCController:
             u = self._fallback(mach, phase, engaged, x, w, p)
             if not math.isfinite(u):  # a corrupted estimate: hold the last current
                 u = self._u_prev
-        u = float(np.clip(u, -cfg.max_current, cfg.max_current))
+        u = min(max(float(u), -cfg.max_current), cfg.max_current)
         self._u_prev = u
         if self._observer is not None:
             self._observer.applied(u)
@@ -409,6 +480,7 @@ class MPCController:
                 np.asarray(self.config.kf_r_std),
                 adapt_contact=self.config.adapt_contact,
                 speed_band=self.config.speed_band,
+                compile=self.config.compile,
             )
         return mach
 
@@ -479,7 +551,8 @@ class MPCController:
 
         measure = self.measure or from_observation
         y = np.asarray(measure(observation, info), dtype=float)
-        if y.shape == (3,) and np.all(plausible(y)):  # finite and in range
+        self._y_last = y  # the step's reading (the adaptive MPC's EKF takes it too)
+        if y.shape == (3,) and plausible(y).all():  # finite and in range
             mode = self._kf.update(y, self._contact_hint())
             self._y_force = float(y[0])
         else:  # hold: the filter keeps its prediction from the last good sample
@@ -506,7 +579,7 @@ class MPCController:
             ) from None
         try:
             preview = np.asarray(field, dtype=float).ravel()
-            good = preview.size > 0 and bool(np.all(np.isfinite(preview)))
+            good = preview.size > 0 and bool(np.isfinite(preview).all())
         except (TypeError, ValueError):
             good = False
         if good:
@@ -532,7 +605,7 @@ class MPCController:
             self._creeping = bool(near and x[_I_OMWB] / mach.theta_c < creep)
         if not self._creeping:
             return mach.fill_target + self._fill_extra, np.zeros(N)
-        self._fill_extra += creep * cfg.control_dt
+        self._fill_extra += creep * cfg.control_dt * cfg.decision_steps
         return mach.fill_target + self._fill_extra, creep * cfg.fill_dt * np.arange(1, N + 1)
 
     def _reaches(self, mach: _Machinery, p: np.ndarray, res) -> bool:
@@ -549,11 +622,8 @@ class MPCController:
         if self._plan is not None and self._plan[0] == phase:
             _, plan, age = self._plan
             age += 1
-            per = (
-                1
-                if phase == "track"
-                else max(int(round(self.config.fill_dt / self.config.control_dt)), 1)
-            )
+            period = self.config.control_dt * self.config.decision_steps
+            per = 1 if phase == "track" else max(int(round(self.config.fill_dt / period)), 1)
             idx = age // per
             if idx < plan.size:
                 self._plan = (phase, plan, age)

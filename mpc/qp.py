@@ -25,6 +25,7 @@ slack for all, penalised alike): e.g. the region where the prediction model's mo
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass
 
@@ -102,31 +103,55 @@ def _steps(name: str, steps: tuple[int, ...] | None, N: int) -> tuple[int, ...]:
 _SHARED: dict[tuple, ca.Function] = {}
 
 
-def _shared_solve(name: str, nz: int, na: int, opts: dict, compile: bool) -> BufferedFunction:
-    """The ``casadi.conic`` solve of a dense QP with ``nz`` variables and ``na`` constraints as
-    one function ``(packed, H, A, lbx, ubx) -> [x; lam_x; lam_a]`` (``packed = [g, lba, uba,
-    x0, lam_x0, lam_a0]``), built once per shape and options in a process and shared by every
-    QP of that shape (their matrices are inputs, bound once: :meth:`BufferedFunction.fix`);
-    with ``compile`` (daqp) it runs as compiled C where a compiler is at hand."""
-    key = (name, nz, na, repr(sorted(opts.items())))
+def _shared_solve(
+    name: str, nz: int, na: int, npar: int, opts: dict, compile: bool
+) -> BufferedFunction:
+    """One control step's QP work as one function: the vectors of the dense QP with ``nz``
+    variables and ``na`` constraints from the parameters ``p`` (``g = Gp p + g0``, ``lba =
+    a_lo - Ap p + shift``, ``uba = a_hi - Ap p + shift``), its ``casadi.conic`` solve and the
+    solution's largest bound violation: ``(packed, Gp, g0, Ap, a_lo, a_hi, H, A, lbx, ubx) ->
+    [x; lam_x; lam_a; viol]`` with ``packed = [p, shift, x0, lam_x0, lam_a0]``. Built once per
+    shape and options in a process and shared by every QP of that shape (their matrices are
+    inputs, bound once: :meth:`BufferedFunction.fix`); with ``compile`` (daqp) it runs as
+    compiled C where a compiler is at hand."""
+    key = (name, nz, na, npar, repr(sorted(opts.items())))
     f = _SHARED.get(key)
     if f is None:
         solver = ca.conic(
             "mpc_qp", name, {"h": ca.Sparsity.dense(nz, nz), "a": ca.Sparsity.dense(na, nz)}, opts
         )
-        packed = ca.MX.sym("packed", 3 * nz + 3 * na)
-        h, a = ca.MX.sym("h", nz, nz), ca.MX.sym("a", na, nz)
-        lbx, ubx = ca.MX.sym("lbx", nz), ca.MX.sym("ubx", nz)
+        packed = ca.MX.sym("packed", npar + na + 2 * nz + na)
+        mats = [
+            ca.MX.sym(n, r, c)
+            for n, r, c in (
+                ("Gp", nz, npar),
+                ("g0", nz, 1),
+                ("Ap", na, npar),
+                ("a_lo", na, 1),
+                ("a_hi", na, 1),
+                ("h", nz, nz),
+                ("a", na, nz),
+                ("lbx", nz, 1),
+                ("ubx", nz, 1),
+            )
+        ]
+        Gp, g0, Ap, a_lo, a_hi, h, a, lbx, ubx = mats
         parts, o = [], 0
-        for n in (nz, na, na, nz, nz, na):
+        for n in (npar, na, nz, nz, na):
             parts.append(packed[o : o + n])
             o += n
-        g, lba, uba, z0, lx, la = parts
+        p, shift, z0, lx, la = parts
+        g = ca.mtimes(Gp, p) + g0
+        ap = ca.mtimes(Ap, p)
+        lba, uba = a_lo - ap + shift, a_hi - ap + shift
         out = solver(h=h, a=a, g=g, lbx=lbx, ubx=ubx, lba=lba, uba=uba, x0=z0, lam_x0=lx, lam_a0=la)
+        x = out["x"]
+        az = ca.mtimes(a, x)
+        viol = ca.mmax(ca.vertcat(lbx - x, x - ubx, lba - az, az - uba))
         f = _SHARED[key] = ca.Function(
-            f"packed_{name}_{nz}x{na}",
-            [packed, h, a, lbx, ubx],
-            [ca.vertcat(out["x"], out["lam_x"], out["lam_a"])],
+            f"qp_step_{name}_{nz}x{na}x{npar}",
+            [packed, *mats],
+            [ca.vertcat(x, out["lam_x"], out["lam_a"], viol)],
         )
     return BufferedFunction(f, compile=compile and name == "daqp")
 
@@ -155,6 +180,9 @@ class CondensedQP:
             equal to the call period) or unshifted (for a coarse model step).
         compile: run the daqp solve as compiled C (:mod:`mpc.compiled`) where a compiler is at
             hand (else, and for the other solvers, through CasADi: the same numbers).
+        block: move blocking: the current is held over blocks of ``block`` model steps (one
+            decision variable per block, ``nu = ceil(N / block)`` of them; the last block may
+            be shorter); the cost and the constraints stay on every model step. 1: none.
     """
 
     def __init__(
@@ -175,6 +203,7 @@ class CondensedQP:
         guards: tuple[tuple[np.ndarray, float, float], ...] = (),
         guard_steps: tuple[int, ...] | None = None,
         compile: bool = False,
+        block: int = 1,
     ) -> None:
         if N < 1:
             raise ValueError(f"horizon N must be >= 1, got {N}")
@@ -185,6 +214,9 @@ class CondensedQP:
         self.model, self.N, self.solver_name, self.i_max = model, N, solver, float(i_max)
         self.shift_warm = bool(shift_warm)
         self.compile = bool(compile)
+        if not (isinstance(block, int) and 1 <= block <= N):
+            raise ValueError(f"block must be an integer in 1..{N}, got {block!r}")
+        self.block = block
         self.nz = N + 2 + bool(guards)
         self.np_ = 2 * NX + 1 + N
         self._build_cost(out_row, out_off, target_map, weights)
@@ -199,6 +231,9 @@ class CondensedQP:
             for row, off, ref_coef in guards:
                 self._add_guard(steps, np.asarray(row, dtype=float), float(off), float(ref_coef))
             self.guard_steps = steps * len(guards)  # the horizon step of each guard row
+        self.nu = N
+        if block > 1:
+            self._block_moves()
         self._build_solver(max_iter)
         self.reset()
 
@@ -334,6 +369,23 @@ class CondensedQP:
         self.a_lo = np.concatenate([self.a_lo, lo])
         self.a_hi = np.concatenate([self.a_hi, np.full(len(lo), np.inf)])
 
+    def _block_moves(self) -> None:
+        """Substitute ``z_full = E z`` (each block's current held over its model steps, the
+        slacks kept) into the cost and the constraints."""
+        N, b = self.N, self.block
+        nu = -(-N // b)
+        ns = self.nz - N
+        E = np.zeros((self.nz, nu + ns))
+        E[np.arange(N), np.arange(N) // b] = 1.0
+        E[N:, nu:] = np.eye(ns)
+        H = E.T @ self.H @ E
+        self.H = 0.5 * (H + H.T)
+        self.Gp, self.g0 = E.T @ self.Gp, E.T @ self.g0
+        self.A = self.A @ E
+        self.lbx, self.ubx = self.lbx[N - nu :], self.ubx[N - nu :]
+        self._expand = E[:N, :nu]
+        self.nu, self.nz = nu, nu + ns
+
     def _build_solver(self, max_iter: int | None) -> None:
         self._H_dm = ca.DM(self.H)
         self._A_dm = ca.DM(self.A)
@@ -353,10 +405,14 @@ class CondensedQP:
                 opts.update(osqp=o, warm_start_primal=True, warm_start_dual=True)
             elif name == "daqp" and max_iter is not None:
                 opts["daqp"] = {"iter_limit": int(max_iter)}
-            self._packed = _shared_solve(name, self.nz, self.A.shape[0], opts, self.compile)
-            for i, value in enumerate((self.H, self.A, self.lbx, self.ubx), start=1):
-                self._packed.fix(i, value)
-            self._packed.warm()
+            na = self.A.shape[0]
+            self._step = _shared_solve(name, self.nz, na, self.np_, opts, self.compile)
+            mats = (self.Gp, self.g0, self.Ap_lo, self.a_lo, self.a_hi, self.H, self.A)
+            for i, value in enumerate((*mats, self.lbx, self.ubx), start=1):
+                self._step.fix(i, value)
+            self._step.warm()
+            self._no_shift = np.zeros(na)
+            self._packed = None
         else:  # the same QP, as an NLP for IPOPT
             z = ca.SX.sym("z", self.nz)
             g = ca.SX.sym("g", self.nz)
@@ -436,14 +492,21 @@ class CondensedQP:
         solution; a failed warm-started solve is retried once from a cold start.
         ``bound_shift`` (scalar, or one value per step of ``con_steps``) moves both soft output
         bounds (in output units) for this call."""
-        N = self.N
-        g = self.Gp @ p + self.g0
-        Ap = self.Ap_lo @ p
-        lba, uba = self.a_lo - Ap, self.a_hi - Ap
-        if self._has_con and np.any(bound_shift):
+        N = self.nu
+        shift = self._no_shift if self._packed is None else 0.0
+        if self._has_con and (
+            bound_shift != 0.0 if type(bound_shift) is float else np.any(bound_shift)
+        ):
             shift = np.broadcast_to(bound_shift, (len(self.con_steps),))
             shift = np.concatenate([shift, shift, np.zeros(len(self.guard_steps))])
-            lba, uba = lba + shift, uba + shift
+        if self._packed is None:  # the conic path: set-up, solve and check in one call
+            g = lba = uba = None
+            call = functools.partial(self._call_step, p, shift)
+        else:  # the NLP path
+            g = self.Gp @ p + self.g0
+            Ap = self.Ap_lo @ p
+            lba, uba = self.a_lo - Ap + shift, self.a_hi - Ap + shift
+            call = functools.partial(self._call, g, lba, uba)
         warm = self._have_warm
         if warm and not self.shift_warm:
             start = (self._z, self._lam_x, self._lam_a)
@@ -455,12 +518,10 @@ class CondensedQP:
             )
         else:
             start = self._cold()
-        z, lam_x, lam_a, st, wall, cpu = self._call(g, lba, uba, *start)
-        success = self._ok(st, z, lba, uba)
+        z, lam_x, lam_a, st, wall, cpu, success = call(*start)
         iters = int(st.get("iter_count", -1))
         if not success and warm:
-            z, lam_x, lam_a, st, wall2, cpu2 = self._call(g, lba, uba, *self._cold())
-            success = self._ok(st, z, lba, uba)
+            z, lam_x, lam_a, st, wall2, cpu2, success = call(*self._cold())
             wall += wall2
             cpu += cpu2
             iters = max(iters, 0) + int(st.get("iter_count", -1))
@@ -470,7 +531,9 @@ class CondensedQP:
         else:
             self.reset()
         return SolveResult(
-            plan=np.clip(np.nan_to_num(z[:N]), -self.i_max, self.i_max),
+            plan=np.minimum(
+                np.maximum(z[:N] if success else np.nan_to_num(z[:N]), -self.i_max), self.i_max
+            ),
             slack=z[N:],
             status=str(st.get("return_status", "")),
             iterations=iters,
@@ -492,6 +555,7 @@ class CondensedQP:
         return bool(viol <= FEAS_TOL)
 
     def _call(self, g, lba, uba, z0, lx, la):
+        """The NLP path: the solve on the QP's vectors, then :meth:`_ok` in numpy."""
         nz, na = self.nz, self.A.shape[0]
         packed = np.concatenate([g, lba, uba, z0, lx, la])
         c0 = time.process_time()
@@ -500,10 +564,37 @@ class CondensedQP:
         wall = time.perf_counter() - t0
         cpu = time.process_time() - c0
         st = self._packed.stats()
-        return out[:nz], out[nz : 2 * nz], out[2 * nz : 2 * nz + na], st, wall, cpu
+        z = out[:nz]
+        return (
+            z,
+            out[nz : 2 * nz],
+            out[2 * nz : 2 * nz + na],
+            st,
+            wall,
+            cpu,
+            self._ok(st, z, lba, uba),
+        )
+
+    def _call_step(self, p, shift, z0, lx, la):
+        """The conic path: the QP's vectors, the solve and its bound violation in one call
+        (:func:`_shared_solve`); success: the solver's and a finite solution within
+        :data:`FEAS_TOL` of every bound."""
+        nz, na = self.nz, self.A.shape[0]
+        packed = np.concatenate([p, shift, z0, lx, la])
+        c0 = time.process_time()
+        t0 = time.perf_counter()
+        (out,) = self._step(packed)
+        wall = time.perf_counter() - t0
+        cpu = time.process_time() - c0
+        st = self._step.stats()
+        z = out[:nz]
+        ok = bool(st.get("success", False) and out[-1] <= FEAS_TOL and np.isfinite(z).all())
+        return z, out[nz : 2 * nz], out[2 * nz : 2 * nz + na], st, wall, cpu, ok
 
     def predict_output(self, p: np.ndarray, plan: np.ndarray, row: np.ndarray, off: float):
         """Predicted ``row xr_k + off`` for ``k = 1..N`` under ``plan`` (for checks/plots)."""
         Phi, Gam, Psi_c, Psi_w = self._pred
+        if self.block > 1:
+            plan = self._expand @ plan
         X = Phi @ p[:NX] + Gam @ plan + Psi_c + Psi_w @ p[NX : 2 * NX]
         return X.reshape(self.N, NX) @ row + off

@@ -1,7 +1,7 @@
 """Speed of the MPC: per-step solve time of the QP path vs IPOPT on the same episodes.
 
 ``python -m experiments.speed.bench_mpc [--seeds 2] [--plants 20] [--solvers daqp qrqp osqp ipopt
-ipopt-nlp adaptive adaptive-ipopt] [--out results/bench_mpc.md]``
+ipopt-nlp adaptive adaptive-ipopt adaptive-10ms] [--robust 0] [--out results/bench_mpc.md]``
 
 Every oracle solver runs the same episodes (WedgeClutch-v0 at 10 deg and
 WedgeClutchUnstable-v0 at 6.5 deg, oracle state, the same seeds); the adaptive rows run on
@@ -18,7 +18,13 @@ solver: the solver call's wall time (``last_stats["wall_s"]``) and the whole ``a
 the open-mode model, tracking on the slip model), the RMSE (a sanity check that the loops agree)
 and the fallbacks. The whole ``act`` is also timed in CPU time (``last_stats["act_cpu_s"]``:
 estimators, QP set-up, solve, feasibility check, the adaptive MPC's EKF and model switch):
-median, p99, max and the deadline misses (calls over 1 ms and over 10 ms of CPU). The targets
+median, p99, max and the deadline misses (calls over 1 ms and over 10 ms of CPU).
+``adaptive-10ms`` is the same adaptive MPC deciding every 10 plant steps
+(``MPCConfig.decision_steps=10``, the -v1 period) on the same plants with the -v1 sensors
+(20 N, 4096-count encoder), its filters at 1 ms on each decision's readings
+(:func:`run_decisions`); its act is per 10 ms decision. ``--robust n``: the adaptive MPC
+on :data:`ROBUST_CASES` (plants outside its family, 60 N and 100 N force noise), n episodes
+each. The targets
 of issue 4: QP median <= 1 ms, p99 <= 3 ms, >= 5x faster than IPOPT; of issue 21 (adaptive
 MPC, whole act, CPU): median <= 100 us, p99 <= 300 us, max <= 1 ms.
 """
@@ -42,7 +48,12 @@ sys.path.insert(0, str(ROOT))
 CASES = (("WedgeClutch-v0", 10.0), ("WedgeClutchUnstable-v0", 6.5))
 #: rows of the adaptive MPC (mpc.adaptive, sensors + nominal, force noise ADAPTIVE_NOISE [N]):
 #: its QP with daqp, and the same QP through IPOPT
-ADAPTIVE = {"adaptive": "daqp", "adaptive-ipopt": "ipopt"}
+ADAPTIVE = {"adaptive": "daqp", "adaptive-ipopt": "ipopt", "adaptive-10ms": "daqp"}
+#: plant steps per decision of the adaptive rows (the 10 ms row: the -v1 period)
+ADAPTIVE_STEPS = {"adaptive-10ms": 10}
+#: the 10 ms row's plants: the -v1 id's (its 20 N sensor and 4096-count encoder), 1 ms steps
+#: grouped by :func:`run_decisions`
+RANDOM_V1 = "WedgeClutchRandom-v1"
 ADAPTIVE_NOISE = 20.0
 #: the adaptive rows' plants: fresh draws of this id (one per seed)
 RANDOM_ID = "WedgeClutchRandom-v0"
@@ -56,7 +67,10 @@ def build_adaptive(solver: str) -> tuple[object, float]:
     from mpc.adaptive import AdaptiveMPC
 
     t0 = time.perf_counter()
-    ctrl = AdaptiveMPC.for_env(RANDOM_ID, config=MPCConfig(solver=ADAPTIVE[solver]))
+    d = ADAPTIVE_STEPS.get(solver, 1)
+    ctrl = AdaptiveMPC.for_env(
+        RANDOM_ID, decision_steps=d, config=MPCConfig(solver=ADAPTIVE[solver])
+    )
     return ctrl, time.perf_counter() - t0
 
 
@@ -70,16 +84,25 @@ def run_case(env_id: str, solver: str, seed: int, built: tuple | None = None) ->
     from wedge_env.rollout import run_episode
 
     t0 = time.perf_counter()
+    d = ADAPTIVE_STEPS.get(solver, 1)
     if solver.startswith("adaptive"):  # the adaptive MPC from 20 N noisy sensors
-        env = gym.make(env_id, sensor_noise=ADAPTIVE_NOISE)
         ctrl, build_s = built if built is not None else build_adaptive(solver)
+        if d > 1:
+            from wedge_env.decision import plant_env
+
+            env = plant_env(RANDOM_V1, observation="sensors", sensor_noise=ADAPTIVE_NOISE)
+        else:
+            env = gym.make(env_id, sensor_noise=ADAPTIVE_NOISE)
     else:
         env = gym.make(env_id)
         ctrl = MPCController(MPCConfig(solver=solver, params=env.unwrapped.params))
         build_s = time.perf_counter() - t0  # builds the solvers
-    rec = run_episode(env, ctrl, seed)
+    if d > 1:
+        stats, metrics, termination = run_decisions(env, ctrl, seed, d)
+    else:
+        rec = run_episode(env, ctrl, seed)
+        stats, metrics, termination = rec.stats, rec.metrics, rec.termination
     env.close()
-    stats = rec.stats
     return {
         "solve": np.array([s["wall_s"] for s in stats]),
         "cpu": np.array([s["cpu_s"] for s in stats]),
@@ -88,10 +111,117 @@ def run_case(env_id: str, solver: str, seed: int, built: tuple | None = None) ->
         "phase": np.array([s["phase"] for s in stats]),
         "iters": np.array([s["iterations"] for s in stats]),
         "fallbacks": int(sum(s["fallback"] for s in stats)),
-        "rmse_pct": rec.metrics.rmse_pct,
-        "termination": rec.termination,
+        "rmse_pct": metrics.rmse_pct,
+        "termination": termination,
         "build_s": build_s,
     }
+
+
+def run_decisions(env, ctrl, seed: int, d: int):
+    """One episode of the 1 ms sensors env ``env`` with ``ctrl`` deciding every ``d`` plant
+    steps (the action held in between), handed what an env of ``decision_steps=d`` gives a
+    sensors controller: the sensors observation after the decision's last plant step and
+    its info (restricted to the controller's contract) plus ``"plant_sensors"`` ((d, 3): the
+    measured ``[F_n, theta_m, omega_m]`` after each plant step, NaN rows after the last) and
+    ``"plant_current"`` (d,). Scored at 1 ms like :func:`wedge_env.rollout.run_episode`;
+    returns its :class:`~wedge_env.rollout.EpisodeRecord`-like fields ``(stats, metrics,
+    termination)``."""
+    from mpc.measure import from_observation
+    from wedge_env.metrics import PlantTrace
+    from wedge_env.rollout import allowed_fields, contract_of, controller_seed
+
+    fields = allowed_fields(*contract_of(ctrl))
+    obs, info = env.reset(seed=seed)
+    ctrl.reset(controller_seed(seed))
+    trace, comp, stats, termination = PlantTrace(), [], [], ""
+    extra: dict = {}
+    done = False
+    while not done:
+        view = {k: info[k] for k in fields if k in info}
+        view.update(extra)
+        t0 = time.perf_counter()
+        action = ctrl.act(obs, view)
+        comp.append(time.perf_counter() - t0)
+        stats.append(dict(ctrl.last_stats))
+        rows, currents = np.full((d, 3), np.nan), np.full(d, np.nan)
+        for k in range(d):
+            obs, _, terminated, truncated, info = env.step(action)
+            trace.add(info)
+            rows[k] = from_observation(obs, info)
+            currents[k] = info["current"]
+            if terminated or truncated:
+                termination = info.get("termination", "") if terminated else ""
+                done = True
+                break
+        extra = {"plant_sensors": rows, "plant_current": currents}
+    base = env.unwrapped
+    metrics = trace.metrics(base.reference, base.episode_seconds, termination, np.asarray(comp))
+    return stats, metrics, termination
+
+
+#: the robustness cases (``--robust`` episodes each) of the 1 ms adaptive MPC of
+#: :data:`RANDOM_ID` (its nominal 8 deg / 0.12 and 20 N spec): ``(label, env id, env kwargs,
+#: target)`` with targets ``(mean RMSE %, worst RMSE %)`` (None: none; the 100 N case's
+#: target is no termination, and a flagged hand-over where it loses track)
+ROBUST_CASES = (
+    ("alpha 5.5 deg (mu_c 0.12)", "WedgeClutch-v0", {"alpha_deg": 5.5}, (2.0, None)),
+    ("alpha 12 deg (mu_c 0.12)", "WedgeClutch-v0", {"alpha_deg": 12.0}, (2.0, None)),
+    ("mu_c 0.08 (alpha 8 deg)", "WedgeClutch-v0", {"alpha_deg": 8.0, "mu_c": 0.08}, (2.0, None)),
+    (
+        "mu_c 0.17, mu_s 0.20 (alpha 8 deg)",
+        "WedgeClutch-v0",
+        {"alpha_deg": 8.0, "mu_c": 0.17, "mu_s": 0.2},
+        (2.0, None),
+    ),
+    ("60 N noise (fresh Random plants)", RANDOM_ID, {"sensor_noise": 60.0}, (1.0, 2.0)),
+    ("100 N noise (fresh Random plants)", RANDOM_ID, {"sensor_noise": 100.0}, (None, None)),
+)
+
+
+def run_robust(ctrl, episodes: int) -> list[dict]:
+    """The :data:`ROBUST_CASES`, ``episodes`` seeds each (20 N noise unless the case says),
+    with ``ctrl`` reset per episode; one summary per case."""
+    import gymnasium as gym
+
+    from wedge_env.rollout import run_episode
+
+    out = []
+    for label, env_id, kwargs, target in ROBUST_CASES:
+        env = gym.make(env_id, **{"sensor_noise": ADAPTIVE_NOISE, **kwargs})
+        recs = [run_episode(env, ctrl, seed) for seed in range(episodes)]
+        env.close()
+        rmse = [r.metrics.rmse_pct for r in recs]
+        out.append(
+            {
+                "case": label,
+                "episodes": episodes,
+                "mean": float(np.mean(rmse)) if rmse else float("nan"),
+                "worst": float(np.max(rmse)) if rmse else float("nan"),
+                "terminations": sum(bool(r.termination) for r in recs),
+                "lost": sum(any(s["lost_track"] for s in r.stats) for r in recs),
+                "target": target,
+            }
+        )
+        r = out[-1]
+        print(
+            f"  robust {label}: RMSE mean {r['mean']:.2f} % worst {r['worst']:.2f} %",
+            file=sys.stderr,
+        )
+    return out
+
+
+def _robust_row(r: dict) -> str:
+    mean_t, worst_t = r["target"]
+    parts = []
+    if mean_t is not None:
+        parts.append(f"mean <= {mean_t:g} %: {'met' if r['mean'] <= mean_t else 'missed'}")
+    if worst_t is not None:
+        parts.append(f"worst <= {worst_t:g} %: {'met' if r['worst'] <= worst_t else 'missed'}")
+    parts.append(f"0 terminations: {'met' if r['terminations'] == 0 else 'missed'}")
+    return (
+        f"| {r['case']} | {r['episodes']} | {r['mean']:.2f} | {r['worst']:.2f} | "
+        f"{r['terminations']} | {r['lost']} | {'; '.join(parts)} |"
+    )
 
 
 def _us(x: np.ndarray, q: float | str) -> float:
@@ -167,7 +297,13 @@ def _act_row(r: dict) -> str:
     )
 
 
-def report(rows: list[dict], seeds: int, load: tuple[float, float], wall: float) -> str:
+def report(
+    rows: list[dict],
+    seeds: int,
+    load: tuple[float, float],
+    wall: float,
+    robust: list[dict] | None = None,
+) -> str:
     """The markdown report of the rows of :func:`summarise` (speed-ups against ipopt)."""
     ref = next((r for r in rows if r["solver"] == "ipopt"), None)
     lines = [
@@ -222,6 +358,31 @@ def report(rows: list[dict], seeds: int, load: tuple[float, float], wall: float)
     adaptive = next((q for q in rows if q["solver"] == "adaptive"), None)
     if adaptive is not None:
         lines += ["", adaptive_verdict(adaptive)]
+    for r in rows:
+        if r["solver"] in ADAPTIVE:
+            m = np.asarray(r["rmse"])
+            lines += [
+                "",
+                f"Tracking of {r['solver']} ({ADAPTIVE_STEPS.get(r['solver'], 1)} ms decisions"
+                f", {r['episodes']} fresh plants): RMSE mean {m.mean():.2f} %, worst "
+                f"{m.max():.2f} %, {r['terminations']} terminations.",
+            ]
+    if robust:
+        lines += [
+            "",
+            "## Out-of-family plants and sensor noise",
+            "",
+            f"The 1 ms adaptive MPC of {RANDOM_ID} (nominal 8 deg, mu_c 0.12; model grid "
+            "6-10 deg, 0.09-0.15; estimates within 5-12 deg, 0.06-0.18; force-noise spec 20 N,"
+            " estimated online) on plants outside its family and on noisier force sensors "
+            "(seeds 0..n-1). `lost track`: episodes where the loss-of-track monitor handed "
+            "over to the PI baseline (flagged in `last_stats`).",
+            "",
+            "| case | episodes | RMSE mean % | RMSE worst % | terminations | lost track | "
+            "targets |",
+            "|---|---|---|---|---|---|---|",
+            *[_robust_row(r) for r in robust],
+        ]
     return "\n".join(lines) + "\n"
 
 
@@ -315,12 +476,18 @@ def main(argv: list[str] | None = None) -> int:
         help=f"QP/NLP solvers (oracle state) and the adaptive MPC rows {list(ADAPTIVE)}",
     )
     ap.add_argument("--out", default="results/bench_mpc.md", help="report file (markdown)")
+    ap.add_argument(
+        "--robust",
+        type=int,
+        default=0,
+        help="episodes per out-of-family / noise case of the adaptive MPC (0: none)",
+    )
     add_speed_csv_argument(ap, "rows: the daqp and adaptive ones")
     args = ap.parse_args(argv)
 
     load0 = os.getloadavg()
     t_start = time.perf_counter()
-    for name, n in (("--seeds", args.seeds), ("--plants", args.plants)):
+    for name, n in (("--seeds", args.seeds), ("--plants", args.plants), ("--robust", args.robust)):
         if not 0 <= n <= 10_000:
             ap.error(f"{name} must lie in 0..10000, got {n}")
     runs: dict[str, list[dict]] = {s: [] for s in args.solvers}
@@ -337,9 +504,14 @@ def main(argv: list[str] | None = None) -> int:
             runs[solver].append(run_case(RANDOM_ID, solver, seed, built[solver]))
             print(f"  {RANDOM_ID} plant {seed} {solver}: done", file=sys.stderr)
     runs = {s: rs for s, rs in runs.items() if rs}
+    robust = None
+    if args.robust:
+        ctrl = built["adaptive"][0] if "adaptive" in built else build_adaptive("adaptive")[0]
+        robust = run_robust(ctrl, args.robust)
     load1 = os.getloadavg()
     rows = [summarise(solver, rs) for solver, rs in runs.items()]
-    text = report(rows, args.seeds, (load0[0], load1[0]), time.perf_counter() - t_start)
+    wall = time.perf_counter() - t_start
+    text = report(rows, args.seeds, (load0[0], load1[0]), wall, robust)
     print(text)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
