@@ -36,6 +36,10 @@ from .sensors import (
 )
 from .task import TaskConfig, terminal, transition
 
+#: the columns of ``info["plant_sensors"]``: one row of sensor readings per plant step of an
+#: env step (:func:`decide`), NaN rows after its last plant step
+PLANT_SENSORS = ("F_n_measured [N]", "theta_m [rad]", "omega_m [rad/s]")
+
 
 @dataclass(eq=False, slots=True)
 class Plant:
@@ -106,6 +110,7 @@ def decide(
     stopped: np.ndarray | None = None,
     traces: np.ndarray | None = None,
     record=None,
+    sensors: np.ndarray | None = None,
 ) -> tuple:
     """One env step: ``config.decision_steps`` plant steps at the actions ``a`` (the current
     ``a max_current`` already in ``s.z[6]``), ending at the plant step that terminates
@@ -116,7 +121,11 @@ def decide(
     that ends on the way (its end state kept, the others go on). ``traces`` ((3, d) or
     (3, N, d), NaN-filled): the plant steps' time [s], ``F_n`` [N] and current [A] written in,
     NaN after an env's last plant step. ``record(s)`` is called after every plant step (the
-    render history). Updates ``s`` (``u`` = ``a``, ``phi``) and returns ``(reward, terminated,
+    render history). ``sensors`` ((d, 3) or (N, d, 3), NaN-filled): the sensor readings of the
+    plant steps written in (:data:`PLANT_SENSORS`: the measured force [N] with its noise, the
+    encoder's angle [rad] and speed [rad/s], or the exact ones), the values the sensor
+    observation and the features are built from, NaN after an env's last plant step. Updates
+    ``s`` (``u`` = ``a``, ``phi``) and returns ``(reward, terminated,
     truncated, zeno, count)`` (scalars for one env, arrays over envs for N): whether the env
     step terminated / truncated (the plant step limit or ``on_zeno``), the envs the integrator
     gave up on (one env: a bool; N: a list of env indices) and the plant steps made (>= 1).
@@ -128,6 +137,7 @@ def decide(
     encoder = config.encoder_counts is not None
     one = s.cols is None
     rows: list[tuple] | None = [] if one and traces is not None else None
+    srows: list[tuple] | None = [] if one and sensors is not None else None
     if one:
         k0 = s.k
     else:
@@ -163,11 +173,22 @@ def decide(
             enc, enc_speed = encoder_reading(config, z[0], enc)
             if not one:
                 s.enc, s.enc_speed = enc, enc_speed
-        if mem is not None:
-            if one:  # (measured(s) without a call)
-                feature_add(mem, force_reading(force if noise is None else force + noise[kr]))
-            else:
-                feature_add(mem, force_reading(measured(s)))
+        if one:
+            if mem is not None or srows is not None:  # (measured(s) without a call)
+                f_meas = force if noise is None else force + noise[kr]
+                if mem is not None:
+                    feature_add(mem, force_reading(f_meas))
+                if srows is not None:
+                    srows.append((f_meas, enc, enc_speed) if encoder else (f_meas, x[0], x[1]))
+        else:
+            if mem is not None or sensors is not None:
+                f_meas = measured(s)
+                if mem is not None:
+                    feature_add(mem, force_reading(f_meas))
+                if sensors is not None:
+                    sensors[:, j, 0] = f_meas
+                    sensors[:, j, 1] = enc if encoder else z[0]
+                    sensors[:, j, 2] = enc_speed if encoder else z[1]
         # its cost and end
         if one:
             term = force > limit  # terminal(config, force), without a call
@@ -232,6 +253,8 @@ def decide(
         left = max(s.n_ref - s.k, 0)
         if traces is not None:
             traces[:, :count] = np.array(rows).T
+        if sensors is not None:
+            sensors[:count] = srows
     else:
         for idx, snap in snaps:  # the envs that ended on the way back to their end
             cost[idx] = _restore(s, idx, snap)
@@ -241,8 +264,11 @@ def decide(
             count = 1
         else:
             count = s.k - k0
+            after = np.arange(d)[None, :] >= count[:, None]
             if traces is not None:
-                traces[:, np.arange(d)[None, :] >= count[:, None]] = np.nan
+                traces[:, after] = np.nan
+            if sensors is not None:
+                sensors[after] = np.nan
             count = np.maximum(count, 1)
         left = np.maximum(s.n_ref - s.k, 0) if terminated.any() else 0
     shaping = None
@@ -329,6 +355,7 @@ def read_sensors(mem: FeatureMemory, sens: np.ndarray) -> None:
 
 
 __all__ = [
+    "PLANT_SENSORS",
     "Plant",
     "at",
     "decide",

@@ -108,7 +108,13 @@ class WedgeClutchEnv(gym.Env):
     ``"plant_F_n"`` [N] (noise-free) and ``"plant_current"`` [A], arrays of length
     ``decision_steps`` on every step (so gymnasium's vector envs can stack them), NaN after the
     step's last plant step (a step that ends the episode early): ``np.isfinite(info["plant_t"])``
-    marks the plant steps made (the 1 ms metrics come from these).
+    marks the plant steps made (the 1 ms metrics come from these). Every step's info has
+    ``"plant_sensors"``, (``decision_steps``, 3): per plant step the sensor readings the
+    observation and the features are built from, [measured ``F_n`` with the sensor noise [N],
+    encoder angle ``theta_m`` [rad], encoder speed ``omega_m`` [rad/s]] (the exact angle and
+    speed without ``encoder_counts``), NaN rows after the step's last plant step
+    (:data:`wedge_env.decide.PLANT_SENSORS`; what a sensors controller's estimator may run on
+    at 1 ms while it decides every ``decision_steps`` ms).
 
     ## Rewards
 
@@ -302,9 +308,10 @@ class WedgeClutchEnv(gym.Env):
         s.z[6] = current
         d = cfg.decision_steps
         trace = np.full((3, d), np.nan) if d > 1 else None
+        sensors = np.full((d, 3), np.nan)
         record = self._record if self.render_mode is not None else None
         r, terminated, truncated, zeno, _ = decide(
-            cfg, self._engine, s, a, self.n_steps, traces=trace, record=record
+            cfg, self._engine, s, a, self.n_steps, traces=trace, record=record, sensors=sensors
         )
         obs = self._observe()
         termination = ""
@@ -313,6 +320,7 @@ class WedgeClutchEnv(gym.Env):
             self._done = True
         k = s.k
         info = self._info(k * self.control_dt, min(k, s.n_ref), s.x, s.force, current, termination)
+        info["plant_sensors"] = sensors
         if trace is not None:
             info["plant_t"], info["plant_F_n"], info["plant_current"] = trace
         if zeno:

@@ -19,7 +19,9 @@ least ``status`` and ``wall_s`` of the last call).
 Every contract may read the time ``"t"``, the reference ``"reference"`` and its preview
 ``"reference_preview"`` (the planned trajectory is the command, not a measurement), the applied
 current ``"current"`` (also in the observation), the episode flags ``"termination"`` and
-``"zeno"``, and of an env step of several plant steps (``decision_steps`` > 1) the plant times
+``"zeno"``, the sensor readings of every plant step of an env step ``"plant_sensors"``
+(measured force with its noise, encoder angle and speed: what the sensor observation shows,
+at 1 ms), and of an env step of several plant steps (``decision_steps`` > 1) the plant times
 ``"plant_t"`` and currents ``"plant_current"``; its noise-free plant forces ``"plant_F_n"`` are
 ``observes="state"`` fields. :func:`run_episode` hands ``act`` an :class:`InfoView`: a plain
 dict of copies of the contract's fields of the env's info (no reference to the info dict
@@ -67,6 +69,7 @@ PUBLIC_FIELDS = (
     "zeno",
     "plant_t",
     "plant_current",
+    "plant_sensors",
 )
 #: info fields of ``observes="state"`` (true state, true mode, noise-free forces)
 STATE_FIELDS = ("state", "mode", "F_n", "plant_F_n")

@@ -32,7 +32,9 @@ the way is left out of the rest of the step (its end state kept; the others go o
 autoreset modes act per env step as above. ``max_episode_steps`` counts env steps
 (``max_plant_steps`` the plant steps). The info's plant traces :data:`PLANT_KEYS` are
 ``(N, decision_steps)`` arrays, NaN after an env's last plant step of the step (and for a reset
-env), so a batch evaluation can score the 1 ms metrics.
+env), so a batch evaluation can score the 1 ms metrics. Every step's info (``full_info``) has
+``"plant_sensors"``, ``(N, decision_steps, 3)``: the single env's sensor readings per plant step
+(:data:`wedge_env.decide.PLANT_SENSORS`), NaN in the same places.
 """
 
 from __future__ import annotations
@@ -281,9 +283,10 @@ class WedgeClutchVectorEnv(VectorEnv):
         s.z[6] = a * self.max_current
         d = cfg.decision_steps
         traces = np.full((3, self.num_envs, d), np.nan) if self.full_info and d > 1 else None
+        sensors = np.full((self.num_envs, d, 3), np.nan) if self.full_info else None
         stopped = self._done if mode_ar == AutoresetMode.NEXT_STEP else None
         reward, terminated, truncated, zeno, _ = decide(
-            cfg, self.kernel, s, a, self._max_plant, stopped, traces
+            cfg, self.kernel, s, a, self._max_plant, stopped, traces, sensors=sensors
         )
         f_ref = self._refs()
         term_code = None
@@ -304,12 +307,14 @@ class WedgeClutchVectorEnv(VectorEnv):
                 current[redo] = 0.0
                 if traces is not None:
                     traces[:, redo] = np.nan  # a reset step: no plant steps
+                if sensors is not None:
+                    sensors[redo] = np.nan
             self._done = ended
             obs = self._observe()
-            info = self._info(current, term_code, f_ref, traces)
+            info = self._info(current, term_code, f_ref, traces, sensors)
         elif mode_ar == AutoresetMode.SAME_STEP:
             obs = self._observe()
-            info = self._info(current, term_code, f_ref, traces)
+            info = self._info(current, term_code, f_ref, traces, sensors)
             done = np.flatnonzero(ended)
             if done.size:
                 final_obs = np.full(self.num_envs, None, dtype=object)
@@ -322,7 +327,7 @@ class WedgeClutchVectorEnv(VectorEnv):
                 for key, value in reset_info.items():
                     if not key.startswith("_"):
                         info[key][done] = value[done]
-                for key in PLANT_KEYS:
+                for key in (*PLANT_KEYS, "plant_sensors"):
                     if key in info:
                         info[key][done] = np.nan
                 info["final_obs"], info["_final_obs"] = final_obs, ended.copy()
@@ -330,7 +335,7 @@ class WedgeClutchVectorEnv(VectorEnv):
         else:  # DISABLED
             self._done = ended
             obs = self._observe()
-            info = self._info(current, term_code, f_ref, traces)
+            info = self._info(current, term_code, f_ref, traces, sensors)
         if zeno:
             info["zeno"] = np.zeros(self.num_envs, dtype=bool)
             info["zeno"][zeno] = True
@@ -362,6 +367,7 @@ class WedgeClutchVectorEnv(VectorEnv):
         term_code: np.ndarray | None,
         f_ref: np.ndarray,
         traces: np.ndarray | None = None,
+        sensors: np.ndarray | None = None,
     ):
         n = self.num_envs
         term = self._blank.copy() if term_code is None else _TERM_ARR[term_code]
@@ -395,6 +401,8 @@ class WedgeClutchVectorEnv(VectorEnv):
         if traces is not None:
             for key, trace in zip(PLANT_KEYS, traces, strict=True):
                 info[key], info[f"_{key}"] = trace, np.ones(n, dtype=bool)
+        if sensors is not None:
+            info["plant_sensors"], info["_plant_sensors"] = sensors, np.ones(n, dtype=bool)
         return info
 
     @property
