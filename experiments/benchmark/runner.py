@@ -14,7 +14,7 @@ import numpy as np
 from wedge_env.params import WedgeClutchParams
 from wedge_env.rollout import EpisodeRecord, run_episode
 
-from ..controllers import ERROR, Unavailable, build_controller
+from ..controllers import ERROR, Unavailable, build_controller, spec_of
 from .scenarios import Scenario
 
 
@@ -73,7 +73,7 @@ class TaskResult:
 def run_task(task: Task) -> TaskResult:
     """Build the controller and run the task's episodes (a controller that raises ends the task
     with an ``error`` note; the episodes before it are kept)."""
-    env = task.scenario.make_env()
+    env = task.scenario.make_env(spec_of(task.controller).decision_steps)
     try:
         try:
             ctrl = build_controller(task.controller, env, task.scenario)
@@ -151,6 +151,9 @@ def _row(
     cpu = _solver_cpu(rec)
     cpu_med = "" if cpu is None else float(np.median(cpu)) * 1e6
     cpu_p99 = "" if cpu is None else float(np.percentile(cpu, 99)) * 1e6
+    period = decision_period_s(env)
+    comp = np.asarray(rec.compute_s, dtype=float)
+    plant_steps = len(rec.plant_t) if rec.plant_t is not None else len(rec.t)
     return {
         "controller": name,
         "observes": ctrl.observes,
@@ -173,15 +176,31 @@ def _row(
         "self_lock": int(m.termination == "self_lock"),
         "overload": int(m.termination == "overload"),
         "success": int(m.success),
+        "period_ms": period * 1e3,
         "compute_us_median": m.compute_us_median,
         "compute_us_p99": m.compute_us_p99,
+        "compute_us_max": float(comp.max()) * 1e6 if comp.size else 0.0,
+        "deadline_misses": deadline_misses(comp, period),
         "solver_cpu_us_median": cpu_med,
         "solver_cpu_us_p99": cpu_p99,
         "fallbacks": n_fallback,
         "policy": str(getattr(ctrl, "env_id", "")),
-        "steps": len(rec.t),
+        "steps": plant_steps,
+        "decisions": len(rec.t),
         "wall_s": wall,
     }
+
+
+def decision_period_s(env: gym.Env) -> float:
+    """The decision period [s] of ``env``: ``decision_steps`` plant steps of ``control_dt``."""
+    base = env.unwrapped
+    d = int(getattr(getattr(base, "config", None), "decision_steps", 1))
+    return d * float(base.control_dt)
+
+
+def deadline_misses(compute_s: np.ndarray, period_s: float) -> int:
+    """Decisions whose compute (the whole ``act``, [s]) took longer than the period [s]."""
+    return int(np.count_nonzero(np.asarray(compute_s, dtype=float) > period_s))
 
 
 def _solver_cpu(rec: EpisodeRecord) -> np.ndarray | None:

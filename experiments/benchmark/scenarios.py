@@ -69,8 +69,21 @@ class Scenario:
         plant, _ = nominal_params(self.env_id, self.env_kwargs)
         return plant.with_changes(**(self.model or {}))
 
-    def make_env(self) -> gym.Env:
-        return gym.make(self.env_id, **self.env_kwargs)
+    def make_env(self, decision_steps: int | None = None) -> gym.Env:
+        """The plant's env; with ``decision_steps`` (a controller's decision period in plant
+        steps) made with it unless the scenario's kwargs set one (the same physics, sensors
+        and episodes; one env step per decision, the episode's length in env steps)."""
+        kwargs = dict(self.env_kwargs)
+        if decision_steps is None or "decision_steps" in kwargs:
+            return gym.make(self.env_id, **kwargs)
+        from wedge_env.task import make_config
+
+        spec = gym.spec(self.env_id)
+        if int(spec.kwargs.get("decision_steps", 1)) == decision_steps:
+            return gym.make(self.env_id, **kwargs)
+        kwargs["decision_steps"] = int(decision_steps)
+        n = make_config(**{**spec.kwargs, **kwargs}).n_steps
+        return gym.make(self.env_id, max_episode_steps=-(-n // int(decision_steps)), **kwargs)
 
 
 def override(p: WedgeClutchParams, changes: dict[str, float]) -> WedgeClutchParams:

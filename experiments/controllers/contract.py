@@ -38,6 +38,11 @@ class Build:
     nominal: WedgeClutchParams | None
 
     @property
+    def decision_steps(self) -> int:
+        """Plant steps per env step of the env (its decision period over ``control_dt``)."""
+        return int(getattr(getattr(self.env.unwrapped, "config", None), "decision_steps", 1))
+
+    @property
     def limits(self) -> dict[str, float]:
         base = self.env.unwrapped
         return {

@@ -93,18 +93,44 @@ def policy_name(variant: str, given: str) -> str:
     return f"{variant}/{given}"
 
 
+def fit_sensors(ctrl: Any, env: gym.Env) -> Controller:
+    """A controller that reads the sensor observation, fitted to ``env``: as it is on a sensors
+    env; on an env of the feature observation (the -v1 ids) through
+    :class:`wedge_env.decision.SensorsFromFeatures` (the sensor observation rebuilt, bit for
+    bit, from the features and the info)."""
+    from wedge_env.decision import SensorsFromFeatures
+
+    config = getattr(env.unwrapped, "config", None)
+    if config is not None and config.observation == "features":
+        return SensorsFromFeatures(ctrl, config)
+    return ctrl
+
+
 def fit_policy(ctrl: Any, env: gym.Env) -> Controller:
-    """A loaded policy as a controller of ``env``: a decision-level policy (trained on the
-    feature observation of a -v1 id) through :class:`wedge_env.decision.DecisionAdapter` at its
-    own decision period on a 1 ms sensors env; any other as it is. ``ValueError`` naming the
-    policy and the env if they do not fit (:func:`wedge_env.rollout.check_fits`)."""
+    """A loaded policy as a controller of ``env``. A decision-level policy (trained on the
+    feature observation of a -v1 id): as it is on an env of its own design (features at its
+    decision period), else through :class:`wedge_env.decision.DecisionAdapter` (its features
+    built from the sensors, ``info["plant_sensors"]``: one call per decision on a sensors env of
+    its period, as the benchmark runs it), on a features env of another period inside
+    :func:`fit_sensors`. A policy of the sensor observation: :func:`fit_sensors` (on an env of
+    longer steps it acts once per env step, the action held). ``ValueError`` naming the policy
+    and the env if they do not fit (:func:`wedge_env.rollout.check_fits`)."""
     from wedge_env.decision import DecisionAdapter
     from wedge_env.rollout import check_fits
 
     cfg = ctrl.spec.training_config()
+    config = getattr(env.unwrapped, "config", None)
     out = ctrl
     if cfg is not None and cfg.observation == "features":
-        out = DecisionAdapter(ctrl, cfg.decision_steps, cfg.control_dt, cfg.episode_seconds)
+        own = config is not None and (config.observation, config.decision_steps) == (
+            "features",
+            cfg.decision_steps,
+        )
+        if not own:
+            adapter = DecisionAdapter(ctrl, cfg.decision_steps, cfg.control_dt, cfg.episode_seconds)
+            out = fit_sensors(adapter, env)
+    elif config is not None and config.observation == "features":
+        out = fit_sensors(_AnyPeriod(ctrl), env)
     try:
         check_fits(env, out)
     except ValueError as exc:
@@ -113,10 +139,31 @@ def fit_policy(ctrl: Any, env: gym.Env) -> Controller:
     return out
 
 
+class _AnyPeriod:
+    """A policy of the sensor observation acting once per env step of any length (its
+    ``env_decision_steps`` left out of :func:`wedge_env.rollout.check_fits`)."""
+
+    def __init__(self, policy: Any) -> None:
+        self.policy = policy
+        self.env_observation_shape = policy.env_observation_shape
+
+    def __getattr__(self, name: str) -> Any:
+        if name == "policy":
+            raise AttributeError(name)
+        return getattr(self.policy, name)
+
+    def reset(self, seed: int | None = None) -> None:
+        self.policy.reset(seed)
+
+    def act(self, observation, info):
+        return self.policy.act(observation, info)
+
+
 def rl_factory(variant: str, policy_of: Callable[[Scenario], str], prior_only: bool = False):
     """The factory of an RL controller: the policy ``policy_of(scenario)`` (the scenario's
     ``ppo_policy`` if set, else the automatic choice), fitted to the env (:func:`fit_policy`);
-    with ``prior_only`` its physics prior alone. The controller's ``policy_name`` names the
+    with ``prior_only`` its physics prior alone (:func:`fit_sensors`: a static map of the
+    sensor observation, at the env's period). The controller's ``policy_name`` names the
     policy."""
 
     def factory(b: Build) -> Controller:
@@ -130,9 +177,7 @@ def rl_factory(variant: str, policy_of: Callable[[Scenario], str], prior_only: b
         except (FileNotFoundError, KeyError, ValueError, OSError) as exc:
             raise Unavailable(f"no usable {variant} policy ({exc})") from exc
         try:
-            out = fit_policy(ctrl, b.env)
-            if prior_only:
-                out = PriorOnly(ctrl)
+            out = fit_sensors(PriorOnly(ctrl), b.env) if prior_only else fit_policy(ctrl, b.env)
         except ValueError as exc:
             raise Unavailable(str(exc)) from exc
         out.policy_name = ctrl.name

@@ -6,11 +6,18 @@ mode-aware MPC on the true state as the oracle)."""
 from __future__ import annotations
 
 import inspect
+from typing import Any
 
 from wedge_env.rollout import Controller
 
 from .contract import Build, Unavailable
 from .gain_scheduled import GainScheduledPI
+from .sampled import (
+    GAINS_10MS,
+    SampledFeedforward,
+    SampledGainScheduledPI,
+    SampledPI,
+)
 
 
 def _information(b: Build) -> dict[str, str]:
@@ -23,11 +30,29 @@ def _information(b: Build) -> dict[str, str]:
     return {"information": "oracle" if b.nominal is None else "sensors"}
 
 
+def _period(b: Build) -> tuple[int, float]:
+    """``(decision_steps, decision period [s])`` of the env the controller is built for."""
+    d = b.decision_steps
+    return d, d * b.limits["control_dt"]
+
+
+def _sampled(d: int) -> dict[str, Any]:
+    """The gains and ``lead`` of a baseline at ``d`` plant steps per decision (the 10 ms ones,
+    :data:`~.sampled.GAINS_10MS`, for every ``d`` > 1; ``lead`` at most ``d``)."""
+    g = dict(GAINS_10MS)
+    g["lead"] = min(int(g["lead"]), d)
+    return g
+
+
 def feedforward(b: Build) -> Controller:
     from wedge_env.baselines import FeedforwardController
 
     info = _information(b)
-    return FeedforwardController(b.nominal, b.limits["max_current"], **info)
+    d, _ = _period(b)
+    if d == 1:
+        return FeedforwardController(b.nominal, b.limits["max_current"], **info)
+    lead = _sampled(d)["lead"]
+    return SampledFeedforward(b.nominal, b.limits["max_current"], steps=d, lead=lead, **info)
 
 
 def pi(b: Build) -> Controller:
@@ -35,13 +60,25 @@ def pi(b: Build) -> Controller:
 
     lim = b.limits
     info = _information(b)
-    return PIController(b.nominal, lim["max_current"], dt=lim["control_dt"], **info)
+    d, period = _period(b)
+    if d == 1:
+        return PIController(b.nominal, lim["max_current"], dt=lim["control_dt"], **info)
+    g = _sampled(d)
+    lead = g.pop("lead")
+    return SampledPI(b.nominal, lim["max_current"], dt=period, steps=d, lead=lead, **g, **info)
 
 
 def gs_pi(b: Build) -> Controller:
     lim = b.limits
     info = _information(b)
-    return GainScheduledPI(b.nominal, lim["max_current"], dt=lim["control_dt"], **info)
+    d, period = _period(b)
+    if d == 1:
+        return GainScheduledPI(b.nominal, lim["max_current"], dt=lim["control_dt"], **info)
+    g = _sampled(d)
+    lead = g.pop("lead")
+    return SampledGainScheduledPI(
+        b.nominal, lim["max_current"], dt=period, steps=d, lead=lead, **g, **info
+    )
 
 
 def _import_mpc():
@@ -56,20 +93,43 @@ def _import_mpc():
     return mpc
 
 
+def _mpc_config(mpc, b: Build):
+    """The MPC's configuration for the env's decision period: ``decision_steps`` plant steps
+    held per decision (the MPC plans with the hold, its estimator runs on the 1 ms readings
+    ``info["plant_sensors"]``); :class:`Unavailable` if the installed ``mpc.MPCConfig`` has no
+    ``decision_steps`` (it decides every plant step only)."""
+    import dataclasses
+
+    d = b.decision_steps
+    fields = {f.name for f in dataclasses.fields(mpc.MPCConfig)}
+    if "decision_steps" not in fields:
+        if d == 1:
+            return {}
+        raise Unavailable(
+            f"the installed mpc.MPCConfig has no decision_steps: the MPC decides every 1 ms "
+            f"plant step only, not every {d} (issue 21 item 1)"
+        )
+    return {"decision_steps": d}
+
+
 def mpc_sensors(b: Build) -> Controller:
     """The adaptive MPC (:mod:`mpc.adaptive`: estimates angle and friction online from the
     sensors) where it exists, else the mode-aware MPC with a Kalman filter on the nominal
-    model."""
+    model; at the env's decision period (:func:`_mpc_config`)."""
     mpc = _import_mpc()
+    period = _mpc_config(mpc, b)
     try:
         from mpc.adaptive import SENSOR_NOISE, AdaptiveMPC
     except ImportError:
-        return mpc.MPCController.make(information="sensors", params=b.nominal, **b.limits)
+        return mpc.MPCController.make(information="sensors", params=b.nominal, **b.limits, **period)
     noise = float(getattr(getattr(b.env.unwrapped, "config", None), "sensor_noise", 0.0))
     noise = max(noise, SENSOR_NOISE)  # the env's force-noise spec, at least the tuned 20 N
-    return AdaptiveMPC(config=mpc.MPCConfig(**b.limits), params=b.nominal, sensor_noise=noise)
+    config = mpc.MPCConfig(**b.limits, **period)
+    return AdaptiveMPC(config=config, params=b.nominal, sensor_noise=noise)
 
 
 def mpc_oracle(b: Build) -> Controller:
     """The mode-aware MPC on the true state and the episode's true parameters."""
-    return _import_mpc().MPCController.make(information="oracle", params=None, **b.limits)
+    mpc = _import_mpc()
+    period = _mpc_config(mpc, b)
+    return mpc.MPCController.make(information="oracle", params=None, **b.limits, **period)

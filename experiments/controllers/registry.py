@@ -22,12 +22,16 @@ from typing import Any
 
 import gymnasium as gym
 
+from wedge_env.registration import registered_ids
 from wedge_env.rollout import Controller
 
 from ..benchmark.scenarios import Scenario
 from .contract import KNOWS, OBSERVES, Build
 from .learned import from_scratch_policy_for, plain_policy_for, residual_policy_for, rl_factory
 from .model_based import feedforward, gs_pi, mpc_oracle, mpc_sensors, pi
+
+#: the plant step of every benchmark env [ms] (``control_dt``)
+PLANT_STEP_MS = 1.0
 
 
 @dataclass(frozen=True)
@@ -40,12 +44,23 @@ class ControllerSpec:
     observes: str
     knows: str
     description: str
+    #: the decision period in plant steps of 1 ms: the benchmark runs the controller on an env
+    #: of this ``decision_steps`` (one ``act`` per decision)
+    decision_steps: int = 10
 
     def __post_init__(self) -> None:
         if self.observes not in OBSERVES:
             raise ValueError(f"observes must be one of {OBSERVES}, got {self.observes!r}")
         if self.knows not in KNOWS:
             raise ValueError(f"knows must be one of {KNOWS}, got {self.knows!r}")
+        d = self.decision_steps
+        if isinstance(d, bool) or not isinstance(d, int) or d < 1:
+            raise ValueError(f"decision_steps must be an int >= 1, got {d!r}")
+
+    @property
+    def period_ms(self) -> float:
+        """The decision period [ms] (plant steps of 1 ms)."""
+        return float(self.decision_steps) * PLANT_STEP_MS
 
     @property
     def variant(self) -> str | None:
@@ -61,21 +76,16 @@ class ControllerSpec:
 
 def _specs() -> dict[str, ControllerSpec]:
     s, n = "sensors", "nominal"
+    at_1ms = " (the same at 1 ms decisions)"
     entries = [
-        ControllerSpec(
-            "feedforward",
-            feedforward,
-            s,
-            n,
-            "open loop: braked fill to contact, then the static-balance current of F_ref",
-        ),
+        # ---- every controller at one decision period, 10 ms: the comparison
         ControllerSpec(
             "pi",
             pi,
             s,
             n,
             "force PI + static feedforward + motor-speed damping, anti-windup; fixed gains "
-            "tuned once at 10 deg",
+            "(sampled.GAINS_10MS at 10 ms, tuned on validation seeds)",
         ),
         ControllerSpec(
             "gs-pi",
@@ -85,12 +95,20 @@ def _specs() -> dict[str, ControllerSpec]:
             "the PI with kp, ki scheduled on the model's tan(alpha) and tan(alpha) - mu_c",
         ),
         ControllerSpec(
+            "feedforward",
+            feedforward,
+            s,
+            n,
+            "open loop: braked fill to contact, then the static-balance current of F_ref",
+        ),
+        ControllerSpec(
             "mpc",
             mpc_sensors,
             s,
             n,
             "mode-aware linear MPC on the sensors with the nominal model: adaptive (online "
-            "estimates of angle and friction, mpc.adaptive) where installed, else a Kalman filter",
+            "estimates of angle and friction, mpc.adaptive) where installed, else a Kalman "
+            "filter; plans with the 10 ms hold, its estimator on the 1 ms readings",
         ),
         ControllerSpec(
             "ppo",
@@ -123,6 +141,25 @@ def _specs() -> dict[str, ControllerSpec]:
             "RecurrentPPO (LSTM) from scratch on the -v1 design (as ppo; where shipped)",
         ),
         ControllerSpec(
+            "prior",
+            rl_factory("residual", residual_policy_for, prior_only=True),
+            s,
+            n,
+            "the physics prior of the ppo-residual-1ms policy alone (its learned residual set "
+            "to 0), held for the 10 ms decision",
+        ),
+        ControllerSpec(
+            "ppo-residual",
+            rl_factory("residual", partial(from_scratch_policy_for, variant="residual")),
+            s,
+            n,
+            "residual PPO on a physics prior trained at 10 ms decisions (a residual/<-v1 id> "
+            "policy, where shipped; the 1 ms one is ppo-residual-1ms)",
+        ),
+        # ---- 1 ms decisions
+        ControllerSpec("pi-1ms", pi, s, n, "the PI at 1 ms decisions (gains tuned at 1 ms)", 1),
+        ControllerSpec("mpc-1ms", mpc_sensors, s, n, "the MPC" + at_1ms, 1),
+        ControllerSpec(
             "ppo-1ms",
             rl_factory("ppo-1ms", plain_policy_for),
             s,
@@ -130,35 +167,41 @@ def _specs() -> dict[str, ControllerSpec]:
             "PPO from scratch on the raw 1 ms observation and reward of the v0 env (the earlier "
             "design, agents/policies/ppo-1ms): the policy of the scenario's id where one is "
             "shipped, else the 10 deg one",
+            1,
         ),
         ControllerSpec(
-            "ppo-residual",
+            "ppo-residual-1ms",
             rl_factory("residual", residual_policy_for),
             s,
             n,
-            "residual PPO on a physics prior: the shipped policy of the scenario's id where the "
-            "geometry matches (10 and 6.5 deg), else the randomised-scenario one",
+            "residual PPO on a physics prior at 1 ms: the shipped policy of the scenario's id "
+            "where the geometry matches (10 and 6.5 deg), else the randomised-scenario one",
+            1,
         ),
         ControllerSpec(
-            "prior",
+            "prior-1ms",
             rl_factory("residual", residual_policy_for, prior_only=True),
             s,
             n,
-            "the physics prior of the ppo-residual policy alone (its learned residual set to 0)",
+            "the physics prior of the ppo-residual-1ms policy alone, at 1 ms",
+            1,
         ),
+        # ---- upper bounds
         ControllerSpec(
             "mpc-oracle",
             mpc_oracle,
             "state",
             "true",
-            "the same MPC on the true state and the episode's true parameters (upper bound)",
+            "the MPC (1 ms) on the true state and the episode's true parameters (upper bound)",
+            1,
         ),
         ControllerSpec(
             "pi-oracle",
             pi,
             "state",
             "true",
-            "the PI on the true state and the episode's true parameters (upper bound)",
+            "the PI (1 ms) on the true state and the episode's true parameters (upper bound)",
+            1,
         ),
     ]
     return {c.name: c for c in entries}
@@ -205,7 +248,10 @@ def make_controller(
     policy: str | None = None,
 ) -> Controller:
     """The benchmark controller ``name`` for ``env_id`` (with ``env_kwargs``), carrying its
-    information contract (``observes``, ``knows``).
+    information contract (``observes``, ``knows``); it runs on ``gym.make(env_id,
+    **env_kwargs)`` at that env's decision period (a -v1 id: 10 ms, the sensor observation
+    rebuilt from the features where the controller reads it), whatever period the registry
+    declares for the benchmark (:attr:`ControllerSpec.decision_steps`).
 
     ``model``: fields of the nominal model that differ from the plant's (friction mismatch);
     ``policy``: the policy of an RL controller (:func:`policy_name`: a shipped
@@ -214,6 +260,8 @@ def make_controller(
     for an unknown name.
     """
     spec_of(name)
+    if env_id not in registered_ids():
+        raise ValueError(f"unknown env id {env_id!r}; choose from {list(registered_ids())}")
     sc = Scenario(name, env_id, dict(env_kwargs or {}), None if model is None else dict(model))
     if policy is not None:
         sc = Scenario(sc.name, env_id, sc.env_kwargs, sc.model, policy)
