@@ -319,7 +319,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         bm.override(WedgeClutchParams(), model)  # validate: ValueError names the field
     plant_id, plant_kwargs = _plant(args.env, env_kwargs)
     scenario = bm.Scenario("evaluate", plant_id, plant_kwargs, model, policy, "command line")
-    env = scenario.make_env()
+    env = scenario.make_env(bm.spec_of(args.controller).decision_steps)  # (its period)
     try:  # the controller fits the env (a policy its observation and period), else exit 2
         ctrl = build_controller(args.controller, env, scenario)
     except bm.Unavailable as exc:

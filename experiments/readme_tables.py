@@ -6,7 +6,9 @@
 exits 1 naming the stale pages and blocks. Blocks and their sources:
 
 * ``benchmark``: ``docs/results/benchmark/`` (``benchmark.csv``, ``controllers.csv``,
-  ``benchmark_meta.json``: a ``wedge-env benchmark --quick --out docs/results/benchmark`` run);
+  ``benchmark_meta.json``: a ``wedge-env benchmark --quick --out docs/results/benchmark`` run):
+  the main (10 ms), 1 ms and upper-bound tables; ``benchmark-controllers``: its per-controller
+  table (compute per decision, deadline misses);
 * ``speed``: ``docs/results/speed.csv`` (one row per measurement of the ``bench_*`` scripts);
 * ``rl``: ``docs/results/rl/<env-id>/<algo>.json`` (every from-scratch training run: held-out
   numbers, steps, wall time, written by :mod:`experiments.rl.rl_results`); ``rl-shipped``: the
@@ -38,7 +40,10 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
 README = ROOT / "README.md"
 #: the pages with generated blocks
-PAGES = (README, *(ROOT / "docs" / f"{name}.md" for name in ("rl", "speed", "running")))
+PAGES = (
+    README,
+    *(ROOT / "docs" / f"{name}.md" for name in ("benchmark", "rl", "speed", "running")),
+)
 BLOCK = re.compile(
     r"(<!-- BEGIN generated:(?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- END generated:(?P=name) -->)",
     re.S,
@@ -86,7 +91,6 @@ def benchmark_block(folder: Path = RESULTS / "benchmark") -> str:
         raise ValueError(f"{folder}: the run is not complete (benchmark_meta.json)")
     rows = _read_csv(folder / "benchmark.csv")
     per_ctrl = _read_csv(folder / "controllers.csv")
-    controllers = [r["controller"] for r in per_ctrl]
     scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
     sensors = ", ".join(f"`{k}={v}`" for k, v in meta["sensors"].items()) or "exact sensors"
     seeds = meta["seeds"]
@@ -98,8 +102,31 @@ def benchmark_block(folder: Path = RESULTS / "benchmark") -> str:
         f"success-map episodes in {meta['wall_s']['total']:.0f} s; seeds {seeds[0]}-{seeds[-1]}"
         f"; sensors {sensors}{_load(meta)}. Files: `docs/results/benchmark/`.*"
     )
-    tables = benchmark_tables(_aggregates(rows), per_ctrl, controllers, scenarios)
+    periods = {r["controller"]: float(r["period_ms"]) for r in per_ctrl if "period_ms" in r}
+    tables = benchmark_tables(
+        _aggregates(rows),
+        None,
+        [c for c in meta["controllers"] if c in periods or c in meta.get("not_run", {})],
+        scenarios,
+        {**_registry_periods(meta["controllers"]), **periods},
+        meta.get("not_run", {}),
+    )
     return head + "\n\n" + tables
+
+
+def benchmark_controllers_block(folder: Path = RESULTS / "benchmark") -> str:
+    """The per-controller table of the committed benchmark run (``controllers.csv``): the
+    decision period, compute per decision (median, p99, max) and the deadline misses."""
+    from .benchmark.report import controller_table
+
+    return controller_table(_read_csv(folder / "controllers.csv"))
+
+
+def _registry_periods(names) -> dict[str, float]:
+    """The registry's decision period [ms] of the controllers ``names`` it knows."""
+    from .controllers import CONTROLLERS
+
+    return {n: CONTROLLERS[n].period_ms for n in names if n in CONTROLLERS}
 
 
 def _load(meta: dict) -> str:
@@ -175,6 +202,7 @@ def rl_speed_block() -> str:
 #: generated block name -> its text
 BLOCKS: dict[str, Callable[[], str]] = {
     "benchmark": benchmark_block,
+    "benchmark-controllers": benchmark_controllers_block,
     "speed": speed_block,
     "executors": executors_block,
     "rl": rl_block,

@@ -15,11 +15,13 @@ RL = {
     "tqc": ("tqc", True, "WedgeClutchRandom-v1"),
     "recurrentppo": ("recurrentppo", True, "WedgeClutchRandom-v1"),
     "ppo-1ms": ("ppo-1ms", False, "WedgeClutch-v0"),
-    "ppo-residual": ("residual", False, "WedgeClutchRandom-v0"),
+    "ppo-residual": ("residual", True, "WedgeClutchRandom-v1"),
+    "ppo-residual-1ms": ("residual", False, "WedgeClutchRandom-v0"),
     "prior": ("residual", False, "WedgeClutchRandom-v0"),
+    "prior-1ms": ("residual", False, "WedgeClutchRandom-v0"),
 }
 #: controllers that need casadi
-MPC = ("mpc", "mpc-oracle")
+MPC = ("mpc", "mpc-1ms", "mpc-oracle")
 
 
 def policy_for(controller: str, env_id: str) -> str | None:
@@ -36,7 +38,19 @@ def policy_for(controller: str, env_id: str) -> str | None:
 def must_run(controller: str, env_id: str) -> bool:
     """Whether ``controller`` must build for ``env_id`` here (its package and policy exist)."""
     if controller in MPC:
-        return importlib.util.find_spec("casadi") is not None
+        if importlib.util.find_spec("casadi") is None:
+            return False
+        return controller != "mpc" or mpc_has_decision_steps()
     if controller in RL:
         return policy_for(controller, env_id) is not None
     return True  # the classical controllers need nothing
+
+
+def mpc_has_decision_steps() -> bool:
+    """Whether the installed ``mpc.MPCConfig`` plans with a hold of several plant steps (the
+    10 ms ``mpc`` row: issue 21 item 1)."""
+    import dataclasses
+
+    import mpc
+
+    return "decision_steps" in {f.name for f in dataclasses.fields(mpc.MPCConfig)}

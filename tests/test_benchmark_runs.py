@@ -124,7 +124,7 @@ def test_from_scratch_policy_choice(monkeypatch):
     assert reg.from_scratch_policy_for(sc["alpha=10"]) == "plain/WedgeClutchRandom-v1"
     assert reg.from_scratch_policy_for(sc["alpha=7.3"]) == "plain/WedgeClutchRandom-v1"
     assert reg.from_scratch_policy_for(sc["random"]) == "plain/WedgeClutchRandom-v1"
-    with pytest.raises(ValueError, match="no shipped sac policy"):
+    with pytest.raises(ValueError, match="no sac policy shipped for this plant"):
         reg.from_scratch_policy_for(sc["alpha=6.5"], "sac")
     assert reg.v1_twin("WedgeClutchRandom-v0") == "WedgeClutchRandom-v1"
 

@@ -158,6 +158,7 @@ class SensorsFromFeatures:
         self.knows = getattr(controller, "knows", "nominal")
         self.name = getattr(controller, "name", None) or type(controller).__name__
         self.env_observation_shape = (len(FEATURE_OBS),)
+        self.env_decision_steps = None  # (any: the controller acts once per env step)
         #: indices of the preview offsets in ``info["reference_preview"]`` (``F_ref(t + k dt)``,
         #: ``k = 1..``)
         self._preview = np.array(config.preview_steps) - 1

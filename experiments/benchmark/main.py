@@ -15,9 +15,15 @@ for all controllers. Metrics are those of docs/task.md (:mod:`wedge_env.metrics`
   ``observes`` and ``knows``. All metrics are finite except ``settle_s``, written ``inf`` when
   the force never stays in the 5 % band; a terminated episode scores its RMSE with the force
   held at its last value to the end of the episode (docs/task.md).
-* ``benchmark.md``: the main table (sensors + nominal model), the upper-bound table (true
-  state and parameters), the per-controller table and the aggregates over seeds;
+* ``benchmark.md``: the main table (sensors + nominal model, every controller deciding every
+  10 ms), the 1 ms table, the upper-bound table (true state and parameters), each row with its
+  decision period, the per-controller table (compute per decision: median, p99, max of the
+  whole ``act`` against the period, ``deadline_misses``) and the aggregates over seeds;
   ``controllers.csv``: the per-controller table.
+
+Each controller runs on an env of its decision period (:attr:`ControllerSpec.decision_steps`:
+one ``act`` per decision, the action held for its plant steps); the metrics are at the 1 ms
+plant steps for every period.
 * ``success_map.csv`` and PNGs: ``tracking_<scenario>.png`` (all controllers, first seed),
   ``tracking_overview.png``, ``tracking_highlights.png``, ``metric_by_angle.png``,
   ``success_map.png`` (per controller over (alpha, mu_c), critical line ``mu_c = tan(alpha)``).
@@ -58,6 +64,7 @@ from ..controllers import (  # noqa: F401  (re-exported: the benchmark's public 
     ControllerSpec,
     Unavailable,
     make_controller,
+    spec_of,
 )
 from .executors import EXECUTORS, ExecutorUnavailable, check_ray_address, execute, import_ray
 from .presets import PRESETS, BenchmarkConfig, check_episodes
@@ -69,6 +76,7 @@ from .report import (
     benchmark_tables,
     controller_rows,
     skip_line,
+    skipped_by_controller,
     write_csv,
 )
 from .report import success_cells as _success_map
@@ -146,7 +154,10 @@ def _run_benchmark(cfg, out_dir, executor, workers, ray_address, overwrite, resu
         "sensor_notes": sensor_notes,
         "scenarios": {s.name: asdict(s) for s in scenarios},
         "controllers": {
-            n: {k: getattr(CONTROLLERS[n], k) for k in ("observes", "knows", "description")}
+            n: {
+                k: getattr(CONTROLLERS[n], k)
+                for k in ("observes", "knows", "period_ms", "description")
+            }
             for n in cfg.controllers
         },
         "executor": executor,
@@ -212,7 +223,8 @@ def _run_benchmark(cfg, out_dir, executor, workers, ray_address, overwrite, resu
     skipped = _skipped({k: v for k, v in notes.items() if not v.startswith(ERROR)})
     errors = _skipped({k: v for k, v in notes.items() if v.startswith(ERROR)})
     per_controller = controller_rows(results, cfg.controllers)
-    summary = benchmark_tables(agg, per_controller, cfg.controllers, cfg.scenarios)
+    not_run = skipped_by_controller({k: v for k, v in notes.items() if not v.startswith(ERROR)})
+    summary = benchmark_tables(agg, per_controller, cfg.controllers, cfg.scenarios, skipped=not_run)
 
     files = [csv_path, out / "success_map.csv", out / "controllers.csv", out / "benchmark.md"]
     write_csv(files[0], [r.row for r in results])
@@ -220,6 +232,7 @@ def _run_benchmark(cfg, out_dir, executor, workers, ray_address, overwrite, resu
     write_csv(files[2], per_controller)
     meta.update(
         skipped=skipped,
+        not_run=not_run,
         errors=errors,
         episodes=len(results),
         map_episodes=len(map_results),

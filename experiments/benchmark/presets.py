@@ -102,7 +102,7 @@ PRESETS: dict[str, BenchmarkConfig] = {
         n_seeds=1,
         map_alpha_deg=(3.0, 10.0),
         map_mu_c=(0.12,),
-        map_controllers=("pi", "mpc", "ppo-residual"),
+        map_controllers=("pi", "mpc-1ms", "ppo-residual-1ms"),
         progress=False,
     ),
     "quick": BenchmarkConfig(
@@ -111,7 +111,15 @@ PRESETS: dict[str, BenchmarkConfig] = {
         map_alpha_deg=(3.0, 4.5, 6.0, 7.0, 8.0, 10.0),
         map_mu_c=(0.08, 0.10, 0.12, 0.14, 0.16),
         map_seeds=2,
-        map_controllers=("feedforward", "pi", "gs-pi", "mpc", "ppo", "ppo-residual"),
+        map_controllers=(
+            "feedforward",
+            "pi",
+            "gs-pi",
+            "mpc",
+            "mpc-1ms",
+            "ppo",
+            "ppo-residual-1ms",
+        ),
     ),
     "full": BenchmarkConfig(
         name="full",

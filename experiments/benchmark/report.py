@@ -74,19 +74,26 @@ _NUMERIC = (
 )
 
 
-def summary_table(agg: Sequence[dict], controllers: Sequence[str], scenarios: Sequence[str]):
+def summary_table(
+    agg: Sequence[dict],
+    controllers: Sequence[str],
+    scenarios: Sequence[str],
+    periods: dict[str, float] | None = None,
+):
     """Markdown pivot: RMSE % mean per controller (rows) and scenario (columns); a cell marks
-    ``SL k/n`` / ``OL k/n`` terminations and ``*`` = success in every episode."""
+    ``SL k/n`` / ``OL k/n`` terminations and ``*`` = success in every episode. ``periods``
+    (controller -> decision period [ms]): a ``period ms`` column after the controller."""
     index = {(a["controller"], a["scenario"]): a for a in agg}
     scen = [s for s in scenarios if any((c, s) in index for c in controllers)]
+    per = periods is not None
     lines = [
-        "| controller | " + " | ".join(scen) + " |",
-        "|---|" + "---:|" * len(scen),
+        "| controller | " + ("period ms | " if per else "") + " | ".join(scen) + " |",
+        "|---|" + ("---:|" if per else "") + "---:|" * len(scen),
     ]
     for c in controllers:
         if not any((c, s) in index for s in scen):
             continue
-        cells = []
+        cells = [_fmt(float(periods[c]), 0)] if per else []
         for s in scen:
             a = index.get((c, s))
             if a is None:
@@ -105,37 +112,100 @@ def summary_table(agg: Sequence[dict], controllers: Sequence[str], scenarios: Se
     return "\n".join(lines)
 
 
-def benchmark_tables(
-    agg: Sequence[dict],
-    per_controller: Sequence[dict],
-    controllers: Sequence[str],
-    scenarios: Sequence[str],
-) -> str:
-    """The main table (sensors + nominal model), the upper-bound table (controllers that read
-    the true state or parameters) and the per-controller table, as markdown."""
+#: the decision period of the main table [ms]: every controller compared at it
+MAIN_PERIOD_MS = 10.0
+
+
+def table_groups(
+    controllers: Sequence[str], periods: dict[str, float]
+) -> list[tuple[str, list[str]]]:
+    """The benchmark's tables, ``(title, controllers)``: the main one (sensors + nominal model
+    at :data:`MAIN_PERIOD_MS`), one per other decision period (the 1 ms rows) and the upper
+    bound (the oracles, whatever their period)."""
     from ..controllers import CONTROLLERS
 
     fair = [c for c in controllers if not CONTROLLERS[c].oracle]
     oracle = [c for c in controllers if CONTROLLERS[c].oracle]
+    main = [c for c in fair if periods[c] == MAIN_PERIOD_MS]
+    groups = [
+        (
+            f"Sensors + nominal model, every controller deciding every {MAIN_PERIOD_MS:g} ms "
+            "(the comparison):",
+            main,
+        )
+    ]
+    for p in sorted({periods[c] for c in fair} - {MAIN_PERIOD_MS}):
+        rows = [c for c in fair if periods[c] == p]
+        groups.append((f"Sensors + nominal model at {p:g} ms decisions:", rows))
+    groups.append(
+        ("Upper bound (true state and true parameters, not a peer of the rows above):", oracle)
+    )
+    return groups
+
+
+def benchmark_tables(
+    agg: Sequence[dict],
+    per_controller: Sequence[dict] | None,
+    controllers: Sequence[str],
+    scenarios: Sequence[str],
+    periods: dict[str, float] | None = None,
+    skipped: dict[str, str] | None = None,
+) -> str:
+    """The main table (sensors + nominal model at 10 ms), the tables of the other decision
+    periods (1 ms), the upper-bound table (controllers that read the true state or
+    parameters), each row with its period, one line per controller of a table that did not run
+    (``skipped``: controller -> why) and, unless ``per_controller`` is None, the per-controller
+    table, as markdown. ``periods``: controller -> decision period [ms] (default: the
+    registry's)."""
+    from ..controllers import CONTROLLERS
+
+    controllers = [c for c in controllers if c in CONTROLLERS]
+    if periods is None:
+        periods = {c: CONTROLLERS[c].period_ms for c in controllers}
+    ran = {a["controller"] for a in agg}
     parts = []
-    if fair and any(a["controller"] in fair for a in agg):
-        parts.append(
-            "Sensors + nominal model (the comparison):\n\n" + summary_table(agg, fair, scenarios)
-        )
-    if oracle and any(a["controller"] in oracle for a in agg):
-        parts.append(
-            "Upper bound (true state and true parameters, not a peer of the rows above):\n\n"
-            + summary_table(agg, oracle, scenarios)
-        )
-    parts.append("Per controller, over all scenarios:\n\n" + controller_table(per_controller))
+    for title, rows in table_groups(controllers, periods):
+        if not any(c in ran for c in rows):
+            continue
+        text = title + "\n\n" + summary_table(agg, rows, scenarios, periods)
+        why = [f"- `{c}`: {_one_line(skipped[c])}" for c in rows if c in (skipped or {})]
+        if why:
+            text += "\n\nNot run (`n/a`, or no row):\n\n" + "\n".join(why)
+        parts.append(text)
+    if per_controller is not None:
+        parts.append("Per controller, over all scenarios:\n\n" + controller_table(per_controller))
     return "\n\n".join(parts)
 
 
+def _one_line(text: str, width: int = 160) -> str:
+    """``text`` on one line, at most ``width`` characters."""
+    text = " ".join(str(text).split())
+    return text if len(text) <= width else text[: width - 3] + "..."
+
+
+def skipped_by_controller(notes: dict[str, str]) -> dict[str, str]:
+    """One reason per controller from the ``controller@scenario`` notes of skipped cells: the
+    most common one, with the count of the cells it stands for (map cells left out)."""
+    by: dict[str, list[str]] = {}
+    for key, reason in notes.items():
+        ctrl, scen = key.split("@", 1)
+        if not scen.startswith("map:"):
+            by.setdefault(ctrl, []).append(reason)
+    out = {}
+    for ctrl, reasons in by.items():
+        top = max(set(reasons), key=reasons.count)
+        n = len(reasons)
+        out[ctrl] = f"{top} ({n} scenario{'s' * (n != 1)})"
+    return out
+
+
 def controller_rows(results: Sequence[Result], controllers: Sequence[str]) -> list[dict]:
-    """Per controller over the whole sweep: episodes, successes, terminations, median RMSE,
-    compute time per action pooled over every call (median, p99) [us]: wall time of ``act``,
-    and the solver's CPU time where the controller reports it (MPC; wall time minus what the OS
-    gave to other processes, so less sensitive to a loaded machine; ``""`` if not reported)."""
+    """Per controller over the whole sweep: its decision period, episodes, successes,
+    terminations, median RMSE, compute per decision pooled over every call (median, p99, max)
+    [us]: wall time of the whole ``act``, the decisions that took longer than the period
+    (``deadline_misses``), and the solver's CPU time where the controller reports it (MPC;
+    wall time minus what the OS gave to other processes, so less sensitive to a loaded machine;
+    ``""`` if not reported)."""
     from ..controllers import CONTROLLERS
 
     out = []
@@ -146,18 +216,23 @@ def controller_rows(results: Sequence[Result], controllers: Sequence[str]) -> li
         us = np.concatenate([r.compute_s for r in rs]) * 1e6
         cpus = [r.solver_cpu_s for r in rs if r.solver_cpu_s is not None]
         cu = np.concatenate(cpus) * 1e6 if cpus and len(cpus) == len(rs) else None
+        spec = CONTROLLERS.get(c)
         out.append(
             {
                 "controller": c,
-                "observes": CONTROLLERS[c].observes if c in CONTROLLERS else "",
-                "knows": CONTROLLERS[c].knows if c in CONTROLLERS else "",
+                "observes": spec.observes if spec else "",
+                "knows": spec.knows if spec else "",
+                "period_ms": float(rs[0].row["period_ms"]),
                 "episodes": len(rs),
                 "success": int(sum(r.row["success"] for r in rs)),
                 "self_lock": int(sum(r.row["self_lock"] for r in rs)),
                 "overload": int(sum(r.row["overload"] for r in rs)),
                 "rmse_pct_median": float(np.median([r.row["rmse_pct"] for r in rs])),
-                "act_us_median": float(np.median(us)),
-                "act_us_p99": float(np.percentile(us, 99)),
+                "decisions": int(us.size),
+                "compute_us_median": float(np.median(us)),
+                "compute_us_p99": float(np.percentile(us, 99)),
+                "compute_us_max": float(us.max()),
+                "deadline_misses": int(sum(int(r.row["deadline_misses"]) for r in rs)),
                 "solver_cpu_us_median": "" if cu is None else float(np.median(cu)),
                 "solver_cpu_us_p99": "" if cu is None else float(np.percentile(cu, 99)),
             }
@@ -168,9 +243,10 @@ def controller_rows(results: Sequence[Result], controllers: Sequence[str]) -> li
 def controller_table(rows: Sequence[dict]) -> str:
     """Markdown of :func:`controller_rows` (values as read back from CSV work too)."""
     lines = [
-        "| controller | episodes | success | self-lock | overload | RMSE % median "
-        "| act wall us median / p99 | solver CPU us median / p99 |",
-        "|---|---:|---:|---:|---:|---:|---|---|",
+        "| controller | period ms | episodes | success | self-lock | overload | RMSE % median "
+        "| compute per decision us median / p99 / max | deadline_misses "
+        "| solver CPU us median / p99 |",
+        "|---|---:|---:|---:|---:|---:|---:|---|---:|---|",
     ]
     for r in rows:
         cpu = "-"
@@ -178,11 +254,14 @@ def controller_table(rows: Sequence[dict]) -> str:
             med, p99 = float(r["solver_cpu_us_median"]), float(r["solver_cpu_us_p99"])
             cpu = f"{_fmt(med, 1)} / {_fmt(p99, 1)}"
         n = int(r["episodes"])
+        comp = " / ".join(
+            _fmt(float(r[k]), 1) for k in ("compute_us_median", "compute_us_p99", "compute_us_max")
+        )
         lines.append(
-            f"| {r['controller']} | {n} | {int(r['success'])}/{n} | {int(r['self_lock'])} "
+            f"| {r['controller']} | {_fmt(float(r['period_ms']), 0)} | {n} "
+            f"| {int(r['success'])}/{n} | {int(r['self_lock'])} "
             f"| {int(r['overload'])} | {_fmt(float(r['rmse_pct_median']))} "
-            f"| {_fmt(float(r['act_us_median']), 1)} / {_fmt(float(r['act_us_p99']), 1)} "
-            f"| {cpu} |"
+            f"| {comp} | {int(r['deadline_misses'])} of {int(r['decisions'])} | {cpu} |"
         )
     return "\n".join(lines)
 
@@ -296,6 +375,12 @@ def _provenance(git: dict[str, Any]) -> str:
     return f"wedge-env {git.get('version') or 'unknown version'} (installed, no git checkout)"
 
 
+def _period(d: dict[str, Any]) -> str:
+    """``"10 ms"``: the decision period of a controller's metadata (``"?"`` if absent)."""
+    p = d.get("period_ms")
+    return "period ?" if p is None else f"{float(p):g} ms"
+
+
 def _markdown(cfg, agg, summary, skipped, meta) -> str:
     seeds = meta["seeds"]
     lines = [
@@ -318,7 +403,7 @@ def _markdown(cfg, agg, summary, skipped, meta) -> str:
     lines += [f"- `{s['name']}`: {s['description']}" for s in meta["scenarios"].values()]
     lines += ["", "## Controllers", ""]
     lines += [
-        f"- `{n}` ({d['observes']} + {d['knows']}): {d['description']}"
+        f"- `{n}` ({d['observes']} + {d['knows']}, {_period(d)}): {d['description']}"
         for n, d in meta["controllers"].items()
     ]
     sensors = ", ".join(f"{k} = {v}" for k, v in meta["sensors"].items()) or "none"

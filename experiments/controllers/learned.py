@@ -78,7 +78,11 @@ def from_scratch_policy_for(sc: Scenario, variant: str = "plain") -> str:
         return f"{variant}/{own}"
     if v1_twin(RANDOM_POLICY) in have:
         return f"{variant}/{v1_twin(RANDOM_POLICY)}"
-    raise ValueError(f"no shipped {variant} policy for {sc.name} ({own} or the Random one)")
+    random = f"{variant}/{v1_twin(RANDOM_POLICY)}"
+    mine = f"{variant}/{own} or " if _matches_id(sc) else ""
+    raise ValueError(
+        f"no {variant} policy shipped for this plant ({mine}{random}, trained over it)"
+    )
 
 
 def policy_name(variant: str, given: str) -> str:
@@ -146,6 +150,7 @@ class _AnyPeriod:
     def __init__(self, policy: Any) -> None:
         self.policy = policy
         self.env_observation_shape = policy.env_observation_shape
+        self.env_decision_steps = None
 
     def __getattr__(self, name: str) -> Any:
         if name == "policy":

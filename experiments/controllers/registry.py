@@ -27,7 +27,13 @@ from wedge_env.rollout import Controller
 
 from ..benchmark.scenarios import Scenario
 from .contract import KNOWS, OBSERVES, Build
-from .learned import from_scratch_policy_for, plain_policy_for, residual_policy_for, rl_factory
+from .learned import (
+    fit_sensors,
+    from_scratch_policy_for,
+    plain_policy_for,
+    residual_policy_for,
+    rl_factory,
+)
 from .model_based import feedforward, gs_pi, mpc_oracle, mpc_sensors, pi
 
 #: the plant step of every benchmark env [ms] (``control_dt``)
@@ -228,6 +234,8 @@ def build_controller(name: str, env: gym.Env, scenario: Scenario) -> Controller:
     spec = spec_of(name)
     nominal = scenario.nominal_params() if spec.knows == "nominal" else None
     ctrl = spec.factory(Build(env, scenario, nominal))
+    if spec.variant is None:  # (the RL factories fit their policies to the env themselves)
+        ctrl = fit_sensors(ctrl, env)
     for attr, want in (("observes", spec.observes), ("knows", spec.knows)):
         have = getattr(ctrl, attr, None)
         if have is None:

@@ -23,8 +23,10 @@ from wedge_env.baselines import FeedforwardController, PIController
 from .gain_scheduled import GainScheduledPI
 
 #: the PI at 10 ms decisions: ``kp`` [A/N], ``ki`` [A/(N s)], ``kd`` [A/(rad/s)], ``lead``
-#: [plant steps] (tune_pi_10ms.py, validation seeds)
-GAINS_10MS: dict[str, float] = {"kp": 7.5e-3, "ki": 0.1, "kd": 0.3, "lead": 5}
+#: [plant steps]: 1.5 x, 0.5 x, 1 x the 1 ms gains, the reference 5 ms into the hold
+#: (tune_pi_10ms.py, 2 validation seeds x 8 scenarios: mean RMSE 2.70 % against 2.85 % with
+#: the 1 ms gains; 2 x kp with 1.5 x kd gave 2.66 %, inside the seed spread, not taken)
+GAINS_10MS: dict[str, float] = {"kp": 1.125e-2, "ki": 0.05, "kd": 0.3, "lead": 5}
 
 
 class _OnDecisionGrid:
