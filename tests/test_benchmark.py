@@ -44,7 +44,7 @@ def test_tiny_writes_every_output(tiny):
         data = (out / name).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000, name
     md = (out / "benchmark.md").read_text()
-    assert "| controller | alpha=10 | alpha=6.5 |" in md
+    assert "| controller | period ms | alpha=10 | alpha=6.5 |" in md
     assert "| pi |" in md and "Aggregates over seeds" in md
     meta = json.loads((out / "benchmark_meta.json").read_text())
     assert meta["seeds"] == cfg.seeds
@@ -129,7 +129,7 @@ def test_every_controller_runs_where_its_package_and_policy_are(tiny):
         assert not sc.randomized and "alpha_deg" not in sc.env_kwargs  # the id's own geometry
         for c in cfg.controllers:
             assert ((c, s) in ran) == shipped.must_run(c, sc.env_id), (c, s, res.meta["skipped"])
-    assert {("ppo", "alpha=6.5"), ("ppo-residual", "alpha=10"), ("pi", "alpha=10")} <= ran
+    assert {("ppo", "alpha=6.5"), ("ppo-residual-1ms", "alpha=10"), ("pi", "alpha=10")} <= ran
 
 
 def test_rows_carry_the_information_contract(tiny):

@@ -20,7 +20,7 @@ from experiments.benchmark.runner import Task, run_task
 
 #: columns that measure time and so differ between runs
 TIMING = ("compute_us_median", "compute_us_p99", "solver_cpu_us_median", "solver_cpu_us_p99")
-TIMING += ("wall_s",)
+TIMING += ("wall_s", "compute_us_max", "deadline_misses")
 
 SMALL = replace(
     bm.PRESETS["tiny"],
@@ -86,7 +86,7 @@ def test_registry_names_and_oracles():
 def test_the_expected_policies_are_the_shipped_files():
     """The expectation above is not vacuous: the main cells are shipped."""
     assert shipped.policy_for("ppo", "WedgeClutchUnstable-v0") == "plain/WedgeClutchUnstable-v1"
-    assert shipped.policy_for("ppo-residual", "WedgeClutch-v0") == "residual/WedgeClutch-v0"
+    assert shipped.policy_for("ppo-residual-1ms", "WedgeClutch-v0") == "residual/WedgeClutch-v0"
     assert shipped.policy_for("sac", "WedgeClutch-v0") == "sac/WedgeClutch-v1"
     assert shipped.policy_for("ppo-1ms", "WedgeClutchNearCritical-v0") == "ppo-1ms/WedgeClutch-v0"
 

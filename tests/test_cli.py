@@ -72,7 +72,7 @@ def test_evaluate_prints_a_metrics_table(capsys, tmp_path):
         [
             "evaluate",
             "--controller",
-            "pi",
+            "pi-1ms",
             "--env",
             "WedgeClutch-v0",
             "--seeds",
@@ -205,9 +205,12 @@ BAD_ARGUMENTS = [
     (["train", "--env", "WedgeClutch-v0", "--out", "{tmp}/r", "--seed", "x"], "--seed"),
     # issue 23: --policy for every RL controller, any id, a policy that does not fit is refused
     (["evaluate", "--controller", "pi", "--policy", "WedgeClutch-v1"], "pi takes no policy"),
-    (["evaluate", "--controller", "ppo-residual", "--policy", "NoSuch-v0"], "residual/NoSuch-v0"),
+    (
+        ["evaluate", "--controller", "ppo-residual-1ms", "--policy", "NoSuch-v0"],
+        "residual/NoSuch-v0",
+    ),
     (["evaluate", "--controller", "sac", "--policy", "sac/NoSuch-v1"], "sac/NoSuch-v1"),
-    (["evaluate", "--controller", "ppo", "--policy", "{tmp}/v1sensors"], "v1sensors"),
+    (["evaluate", "--controller", "ppo-1ms", "--policy", "{tmp}/v1sensors"], "v1sensors"),
     (
         [
             "evaluate",
@@ -496,15 +499,20 @@ POLICY_CASES = [
         "ppo-1ms/WedgeClutchUnstable-v0",
         "ppo-1ms/WedgeClutchUnstable-v0",
     ),
-    ("ppo-residual", "WedgeClutch-v0", "WedgeClutchUnstable-v0", "residual/WedgeClutchUnstable-v0"),
     (
-        "ppo-residual",
+        "ppo-residual-1ms",
+        "WedgeClutch-v0",
+        "WedgeClutchUnstable-v0",
+        "residual/WedgeClutchUnstable-v0",
+    ),
+    (
+        "ppo-residual-1ms",
         "WedgeClutch-v0",
         "residual/WedgeClutchUnstable-v0",
         "residual/WedgeClutchUnstable-v0",
     ),
     (
-        "ppo-residual",
+        "ppo-residual-1ms",
         "WedgeClutch-v0",
         "{root}/residual/WedgeClutchUnstable-v0",
         "residual/WedgeClutchUnstable-v0",
@@ -537,14 +545,16 @@ ANY_ON_ANY = [
     for c in (
         "feedforward",
         "pi",
+        "pi-1ms",
         "gs-pi",
-        "mpc",
+        "mpc-1ms",
         "ppo",
         "sac",
         "recurrentppo",
         "ppo-1ms",
-        "ppo-residual",
+        "ppo-residual-1ms",
         "prior",
+        "prior-1ms",
         "mpc-oracle",
         "pi-oracle",
     )
@@ -577,7 +587,7 @@ def test_evaluate_runs_any_controller_on_a_v1_id(controller, env_id, tmp_path, c
 def test_evaluate_refuses_a_policy_that_does_not_fit_naming_both(tmp_path, capsys):
     folder = tmp_path / "v1sensors"  # made by _one_line_error
     code, err, out = _one_line_error(
-        ["evaluate", "--controller", "ppo", "--policy", "{tmp}/v1sensors"], tmp_path, capsys
+        ["evaluate", "--controller", "ppo-1ms", "--policy", "{tmp}/v1sensors"], tmp_path, capsys
     )
     assert code == 2 and len(err) == 1, err
     assert str(folder) in err[0] and "WedgeClutch-v1" in err[0] and "WedgeClutch-v0" in err[0]

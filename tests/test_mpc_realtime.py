@@ -182,7 +182,8 @@ def test_mpc_of_every_id_runs_on_its_1ms_sensors_plant(env_id):
     from wedge_env.decision import plant_env
     from wedge_env.registration import nominal_params
 
-    ctrl = make_controller("mpc", env_id)
+    one_ms = {"decision_steps": 1, "observation": "sensors"} if env_id.endswith("-v1") else {}
+    ctrl = make_controller("mpc-1ms", env_id, env_kwargs=one_ms)  # (the id at 1 ms)
     p, max_current = nominal_params(env_id)
     assert (ctrl.params.alpha_deg, ctrl.params.mu_c) == (p.alpha_deg, p.mu_c)
     assert ctrl.config.max_current == max_current and ctrl.sensor_noise >= 20.0

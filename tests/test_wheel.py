@@ -148,7 +148,7 @@ def test_wheel_with_all_extras_works_as_users_call_it(tmp_path, wheel):
     assert "success 100%" in res.stdout
     # 2: a bare id is the residual controller's own variant
     res = cli(
-        "evaluate --env WedgeClutchUnstable-v1 --controller ppo-residual "
+        "evaluate --env WedgeClutchUnstable-v1 --controller ppo-residual-1ms "
         "--policy WedgeClutchUnstable-v0 --seeds 1"
     )
     assert res.returncode == 0, res.stderr[-3000:]

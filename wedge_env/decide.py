@@ -121,7 +121,8 @@ def decide(
     that ends on the way (its end state kept, the others go on). ``traces`` ((3, d) or
     (3, N, d), NaN-filled): the plant steps' time [s], ``F_n`` [N] and current [A] written in,
     NaN after an env's last plant step. ``record(s)`` is called after every plant step (the
-    render history). ``sensors`` ((d, 3) or (N, d, 3), NaN-filled): the sensor readings of the
+    render history). ``sensors`` ((d, 3) or (N, d, 3), NaN-filled; one env: or a list, the
+    rows appended): the sensor readings of the
     plant steps written in (:data:`PLANT_SENSORS`: the measured force [N] with its noise, the
     encoder's angle [rad] and speed [rad/s], or the exact ones), the values the sensor
     observation and the features are built from, NaN after an env's last plant step. Updates
@@ -137,7 +138,9 @@ def decide(
     encoder = config.encoder_counts is not None
     one = s.cols is None
     rows: list[tuple] | None = [] if one and traces is not None else None
-    srows: list[tuple] | None = [] if one and sensors is not None else None
+    srows: list[tuple] | None = None
+    if one and sensors is not None:  # (one env: a list is filled in place, the cheap path)
+        srows = sensors if isinstance(sensors, list) else []
     if one:
         k0 = s.k
     else:
@@ -253,7 +256,7 @@ def decide(
         left = max(s.n_ref - s.k, 0)
         if traces is not None:
             traces[:, :count] = np.array(rows).T
-        if sensors is not None:
+        if sensors is not None and srows is not sensors:
             sensors[:count] = srows
     else:
         for idx, snap in snaps:  # the envs that ended on the way back to their end

@@ -40,6 +40,16 @@ def action_to_unit(action: Any) -> float:
     return -1.0 if a < -1.0 else (1.0 if a > 1.0 else a)
 
 
+def _rows(rows: list[tuple], d: int) -> np.ndarray:
+    """``rows`` (the plant steps' readings) as a (d, 3) array, NaN rows after the last one."""
+    out = np.array(rows)
+    if len(rows) == d:
+        return out
+    pad = np.full((d, 3), np.nan)
+    pad[: len(rows)] = out
+    return pad
+
+
 class WedgeClutchEnv(gym.Env):
     """Clamp-force tracking with a self-reinforcing wedge clutch (exact hybrid simulation).
 
@@ -308,7 +318,7 @@ class WedgeClutchEnv(gym.Env):
         s.z[6] = current
         d = cfg.decision_steps
         trace = np.full((3, d), np.nan) if d > 1 else None
-        sensors = np.full((d, 3), np.nan)
+        sensors: list[tuple] = []
         record = self._record if self.render_mode is not None else None
         r, terminated, truncated, zeno, _ = decide(
             cfg, self._engine, s, a, self.n_steps, traces=trace, record=record, sensors=sensors
@@ -320,7 +330,7 @@ class WedgeClutchEnv(gym.Env):
             self._done = True
         k = s.k
         info = self._info(k * self.control_dt, min(k, s.n_ref), s.x, s.force, current, termination)
-        info["plant_sensors"] = sensors
+        info["plant_sensors"] = _rows(sensors, d)
         if trace is not None:
             info["plant_t"], info["plant_F_n"], info["plant_current"] = trace
         if zeno:
