@@ -124,12 +124,16 @@ def mpc_sensors(b: Build) -> Controller:
         return mpc.MPCController.make(information="sensors", params=b.nominal, **b.limits, **period)
     noise = float(getattr(getattr(b.env.unwrapped, "config", None), "sensor_noise", 0.0))
     noise = max(noise, SENSOR_NOISE)  # the env's force-noise spec, at least the tuned 20 N
-    config = mpc.MPCConfig(**b.limits, **period)
+    config = mpc.MPCConfig(**b.limits, information="sensors", **period)
     return AdaptiveMPC(config=config, params=b.nominal, sensor_noise=noise)
 
 
 def mpc_oracle(b: Build) -> Controller:
     """The mode-aware MPC on the true state and the episode's true parameters."""
     mpc = _import_mpc()
-    period = _mpc_config(mpc, b)
-    return mpc.MPCController.make(information="oracle", params=None, **b.limits, **period)
+    if b.decision_steps > 1:  # (mpc.MPCConfig: decision_steps > 1 needs information="sensors")
+        raise Unavailable(
+            f"the oracle MPC decides every 1 ms plant step only, not every {b.decision_steps} "
+            "(its state comes from info['state'] at the decision, no 1 ms filter to run)"
+        )
+    return mpc.MPCController.make(information="oracle", params=None, **b.limits)
