@@ -8,8 +8,8 @@ one env step (the action held, the cost summed, the sensors read after every pla
 that ends on the way left out of the rest) and gives its reward; :func:`observe` and
 :func:`sensor_observation` read the sensors after it (force noise, encoder, features, the fill
 potential: :mod:`wedge_env.sensors`). The single env is the ``N = 1`` path of these functions;
-:class:`wedge_env.decision.DecisionAdapter` builds the same features from a 1 ms env's sensor
-observations with the same memory (:func:`read_sensors`).
+:class:`wedge_env.decision.DecisionAdapter` builds the same features from the readings of every
+plant step that :func:`decide` reports (``info["plant_sensors"]``) with the same memory.
 """
 
 from __future__ import annotations

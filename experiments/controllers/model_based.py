@@ -13,6 +13,7 @@ from wedge_env.rollout import Controller
 from .contract import Build, Unavailable
 from .gain_scheduled import GainScheduledPI
 from .sampled import (
+    FILL_KEYS,
     GAINS_10MS,
     SampledFeedforward,
     SampledGainScheduledPI,
@@ -51,8 +52,11 @@ def feedforward(b: Build) -> Controller:
     d, _ = _period(b)
     if d == 1:
         return FeedforwardController(b.nominal, b.limits["max_current"], **info)
-    lead = _sampled(d)["lead"]
-    return SampledFeedforward(b.nominal, b.limits["max_current"], steps=d, lead=lead, **info)
+    g = _sampled(d)
+    fill = {k: g[k] for k in FILL_KEYS}
+    return SampledFeedforward(
+        b.nominal, b.limits["max_current"], steps=d, lead=g["lead"], **fill, **info
+    )
 
 
 def pi(b: Build) -> Controller:

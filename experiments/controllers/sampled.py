@@ -25,8 +25,20 @@ from .gain_scheduled import GainScheduledPI
 #: the PI at 10 ms decisions: ``kp`` [A/N], ``ki`` [A/(N s)], ``kd`` [A/(rad/s)], ``lead``
 #: [plant steps]: 1.5 x, 0.5 x, 1 x the 1 ms gains, the reference 5 ms into the hold
 #: (tune_pi_10ms.py, 2 validation seeds x 8 scenarios: mean RMSE 2.70 % against 2.85 % with
-#: the 1 ms gains; 2 x kp with 1.5 x kd gave 2.66 %, inside the seed spread, not taken)
-GAINS_10MS: dict[str, float] = {"kp": 1.125e-2, "ki": 0.05, "kd": 0.3, "lead": 5}
+#: the 1 ms gains); and the braked fill's ``speed_gain`` [A/(rad/s)] and ``brake_fraction``
+#: (the feedforward's too): its 1 ms speed loop (1.0, 0.8) overshoots at a 10 ms hold (worst
+#: episode 13 % RMSE); 0.2 and 0.65 gave a mean of 1.6 % against 3.8 % (worst 6.8 %) on 4
+#: validation seeds x the 7 fixed-plant scenarios (a grid of 0.1-1.0 x 0.5-0.8)
+GAINS_10MS: dict[str, float] = {
+    "kp": 1.125e-2,
+    "ki": 0.05,
+    "kd": 0.3,
+    "lead": 5,
+    "speed_gain": 0.2,
+    "brake_fraction": 0.65,
+}
+#: the entries of :data:`GAINS_10MS` that are the fill's (every baseline takes them)
+FILL_KEYS = ("speed_gain", "brake_fraction")
 
 
 class _OnDecisionGrid:

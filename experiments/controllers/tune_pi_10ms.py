@@ -4,7 +4,8 @@
 multiples of the 1 ms gains, ``lead``) of :class:`~.sampled.SampledPI` over every benchmark
 scenario (with the benchmark's sensors) on seeds of the ``select`` block of :mod:`agents.seeds`
 (validation, shared: never the benchmark's own seeds) and prints the mean RMSE per setting, best
-first (a terminated episode counts its RMSE as the metric scores it).
+first (a terminated episode counts its RMSE as the metric scores it). The fill's settings are
+those of :data:`~.sampled.GAINS_10MS` (chosen after the gains, on a grid of their own).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from wedge_env.baselines import PIController
 from wedge_env.rollout import run_episode
 
 from ..benchmark.scenarios import SCENARIOS, SENSORS, with_sensors
-from .sampled import SampledPI
+from .sampled import FILL_KEYS, GAINS_10MS, SampledPI
 
 #: first seed of the ``select`` block (agents.seeds: validation, 5,000,000 .. 5,999,999)
 SELECT_SEED0 = 5_000_000
@@ -36,7 +37,7 @@ def score(gains: dict[str, float], seeds: list[int], steps: int = 10) -> float:
         sc = with_sensors(sc, SENSORS)
         env = sc.make_env(steps)
         p = sc.nominal_params()
-        g = dict(gains)
+        g = {**{k: GAINS_10MS[k] for k in FILL_KEYS}, **gains}  # (the fill: GAINS_10MS's)
         lead = int(g.pop("lead"))
         ctrl = SampledPI(p, 5.0, dt=steps * 1e-3, steps=steps, lead=lead, **g)
         for seed in seeds:
