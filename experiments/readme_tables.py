@@ -99,7 +99,8 @@ def benchmark_block(folder: Path = RESULTS / "benchmark") -> str:
         f"*`wedge-env benchmark --{meta['config']['name']}` started {meta['started_utc']} at "
         f"commit {git[:10]}{' (dirty)' if meta['git']['dirty'] else ''}, executor "
         f"`{meta['executor']}`: {meta['episodes']} episodes + {meta['map_episodes']} "
-        f"success-map episodes in {meta['wall_s']['total']:.0f} s; seeds {seeds[0]}-{seeds[-1]}"
+        f"success-map episodes in {meta['wall_s']['total']:.0f} s{_resumed(meta)}; seeds "
+        f"{seeds[0]}-{seeds[-1]}"
         f"; sensors {sensors}{_load(meta)}. Files: `docs/results/benchmark/`.*"
     )
     periods = {r["controller"]: float(r["period_ms"]) for r in per_ctrl if "period_ms" in r}
@@ -127,6 +128,14 @@ def _registry_periods(names) -> dict[str, float]:
     from .controllers import CONTROLLERS
 
     return {n: CONTROLLERS[n].period_ms for n in names if n in CONTROLLERS}
+
+
+def _resumed(meta: dict) -> str:
+    """`` (the last of N sessions, resumed at ...)`` for a resumed run, else ``""``."""
+    resumed = meta.get("resumed_utc") or []
+    if not resumed:
+        return ""
+    return f" (the last of {len(resumed) + 1} sessions, resumed {resumed[-1]})"
 
 
 def _load(meta: dict) -> str:
