@@ -8,9 +8,14 @@ exits 1 naming the stale pages and blocks. Blocks and their sources:
 * ``benchmark``: ``docs/results/benchmark/`` (``benchmark.csv``, ``controllers.csv``,
   ``benchmark_meta.json``: a ``wedge-env benchmark --quick --out docs/results/benchmark`` run);
 * ``speed``: ``docs/results/speed.csv`` (one row per measurement of the ``bench_*`` scripts);
-* ``rl``: ``docs/results/rl/<env-id>/<algo>.json`` (every from-scratch training run: held-out
-  numbers, steps, wall time, written by :mod:`experiments.rl.rl_results`); ``rl-shipped``: the
-  rows of the runs shipped as policies;
+* ``rl-cells``: ``docs/results/rl/<env-id>/<algo>-cell.json`` (one row per algorithm and -v1
+  id, over its training seeds on the test block: IQM with its 95 % bootstrap interval, share
+  meeting the target, the shipped seed; written by ``rl_results cell``,
+  :mod:`experiments.rl.cells`);
+  ``rl-seeds``: the same files, one row per seed;
+* ``rl``: ``docs/results/rl/<env-id>/<algo>-s<seed>-<k>k.json`` (every from-scratch training
+  run: validation numbers, steps, wall time, written by :mod:`experiments.rl.rl_results`);
+  ``rl-shipped``: the rows of the runs shipped as policies;
 * ``rl-speed``: ``docs/results/rl/throughput.csv`` (training throughput per algorithm on the
   native vector env, written by :mod:`experiments.speed.bench_agents`);
 * ``executors``: ``docs/results/executors.csv`` (wall time of one benchmark configuration per
@@ -168,6 +173,76 @@ def rl_block(folder: Path = RESULTS / "rl", shipped_only: bool = False) -> str:
     return "\n".join(lines)
 
 
+def _ci(ci: list[float] | None) -> str:
+    return "(one seed: no CI)" if ci is None else f"[{ci[0]:.2f}, {ci[1]:.2f}]"
+
+
+def rl_cells_block(folder: Path = RESULTS / "rl") -> str:
+    """One row per (algorithm, -v1 id) cell from ``<env-id>/<algo>-cell.json``
+    (:mod:`experiments.rl.cells`); a cell without its file says so, one with fewer seeds than
+    issue 22 asks says how many."""
+    from .rl.cells import CELL_ENVS, SEEDS_WANTED, cells
+    from .rl.rl_results import VARIANT, target_of
+
+    have = {(c["algo"], c["env_id"]): c for c in cells(folder)}
+    lines = [
+        "| algorithm | env id | training seeds | IQM of the seeds' test mean rmse_pct [95 % CI] "
+        "| seeds meeting the target | shipped seed (best on validation): test mean / worst "
+        "| wall time per run (median, range) | target mean / worst |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for algo in VARIANT:
+        for env_id in CELL_ENVS:
+            tm, tx = target_of(env_id)
+            c = have.pop((algo, env_id), None)
+            if c is None:
+                lines.append(
+                    f"| {algo} | {env_id} | 0 of {SEEDS_WANTED[algo]} seeds (no cell file) "
+                    f"| - | - | - | - | {tm:g} / {tx:g} % |"
+                )
+                continue
+            n, want = c["n_seeds"], c["n_seeds_wanted"]
+            s, w = c["shipped"], c["wall_s_per_run"]
+            t = s["test"]
+            where = {True: "", False: "; not exported (shipped policy better on validation)"}
+            lines.append(
+                f"| {algo} | {env_id} | {n if n >= want else f'{n} of {want} seeds'} "
+                f"| {c['iqm_rmse_pct_mean']:.2f} {_ci(c['iqm_ci95'])} "
+                f"| {c['n_meeting_target']} of {n} "
+                f"| seed {s['seed']}: {t['rmse_pct_mean']:.2f} / {t['rmse_pct_max']:.2f}"
+                + (f" ({t['terminations']} terminations)" if t["terminations"] else "")
+                + where.get(s.get("exported"), "")
+                + f" | {w['median'] / 60:.1f} min ({w['min'] / 60:.1f}-{w['max'] / 60:.1f}) "
+                f"| {tm:g} / {tx:g} % |"
+            )
+    for algo, env_id in have:  # a cell of another id
+        raise ValueError(f"{folder}: cell {algo} on {env_id} is not a -v1 cell of the table")
+    return "\n".join(lines)
+
+
+def rl_seeds_block(folder: Path = RESULTS / "rl") -> str:
+    """One row per training seed of every cell file: validation (select) and test numbers."""
+    from .rl.cells import cells
+
+    lines = [
+        "| algorithm | env id | seed | validation (select) mean / worst | test mean / worst "
+        "| test terminations | target met | wall time | env-steps (1 ms) | shipped |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for c in cells(folder):
+        for r in c["runs"]:
+            v, t = r["select"], r["test"]
+            shipped = "yes" if r["seed"] == c["shipped"]["seed"] else "-"
+            lines.append(
+                f"| {c['algo']} | {c['env_id']} | {r['seed']} "
+                f"| {v['rmse_pct_mean']:.2f} / {v['rmse_pct_max']:.2f} "
+                f"| {t['rmse_pct_mean']:.2f} / {t['rmse_pct_max']:.2f} | {t['terminations']} "
+                f"| {'yes' if t['target_met'] else 'no'} | {r['wall_s'] / 60:.1f} min "
+                f"| {r['plant_steps'] / 1e6:.1f} M | {shipped} |"
+            )
+    return "\n".join(lines)
+
+
 def rl_speed_block() -> str:
     return csv_table(RESULTS / "rl" / "throughput.csv")
 
@@ -178,6 +253,8 @@ BLOCKS: dict[str, Callable[[], str]] = {
     "speed": speed_block,
     "executors": executors_block,
     "rl": rl_block,
+    "rl-cells": rl_cells_block,
+    "rl-seeds": rl_seeds_block,
     "rl-shipped": lambda: rl_block(shipped_only=True),
     "rl-speed": rl_speed_block,
 }

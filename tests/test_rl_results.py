@@ -42,7 +42,7 @@ def test_collect_writes_the_validation_summary_and_curve(tiny_v1_run, tmp_path):
     assert "heldout" not in s and "test" not in s
     assert s["validation"]["block"] == "tracking block 2000000-2000001"
     assert h["rmse_pct_mean"] > 20.0  # untrained: it stays at home (about 70 %)
-    assert s["target"] == {"rmse_pct_mean": 2.0, "rmse_pct_max": 5.0, "terminations": 0}
+    assert s["target"] == {"rmse_pct_mean": 1.5, "rmse_pct_max": 4.0, "terminations": 0}
     assert s["target_block"] == "select"
     assert s["target_met"] is False and s["shipped"] is None  # a miss is never shipped
     assert s["ship_decision"] == "misses its target on the select block"
@@ -51,7 +51,7 @@ def test_collect_writes_the_validation_summary_and_curve(tiny_v1_run, tmp_path):
     assert on_disk == s
     curve = rl_results.read_curve(tmp_path / "WedgeClutch-v1" / "ppo-s0-1k.csv")
     assert len(curve["plant_steps"]) >= 2 and curve["plant_steps"][0] > 0
-    assert [p.name for p in rl_results.plot(tmp_path)] == ["WedgeClutch-v1.png"]
+    assert rl_results.plot(tmp_path) == []  # curves are drawn per cell (test_rl_cells)
     block = readme_tables.rl_block(tmp_path)
     # the yml entry's training weight is named after the algorithm; the block is named
     assert "| WedgeClutch-v1 | ppo (w_pre 1) | 0 |" in block
@@ -185,8 +185,8 @@ def test_settings_of_a_run_name_what_differs():
 
 
 def test_targets_and_first_reached():
-    assert rl_results.target_of("WedgeClutchRandom-v1") == (5.0, 10.0)
-    assert rl_results.target_of("WedgeClutchUnstable-v1") == (2.0, 5.0)
+    assert rl_results.target_of("WedgeClutchRandom-v1") == (3.0, 8.0)
+    assert rl_results.target_of("WedgeClutchUnstable-v1") == (1.5, 4.0)
     hist = [
         {"plant_steps": 10, "wall_s": 1.0, "heldout_rmse_pct_mean": 9.0},
         {"plant_steps": 20, "wall_s": 2.0, "heldout_rmse_pct_mean": 4.0},

@@ -33,6 +33,43 @@ def test_trials_cover_grid_times_seeds_in_their_own_folders(tmp_path):
     assert all(t.out.startswith(str(tmp_path)) for t in trials)
 
 
+@pytest.mark.parametrize(
+    ("extra", "want", "absent"),
+    [
+        (["--algo", "sac"], ["--algo", "sac", "--seed", "1"], ["--timesteps", "--eval-freq"]),
+        (
+            ["--algo", "tqc", "--timesteps", "4000"],
+            ["--algo", "tqc", "--timesteps", "4000", "--eval-freq", "1000"],
+            [],
+        ),
+        ([], ["--algo", "ppo"], ["--timesteps"]),
+    ],
+)
+def test_a_trial_is_the_train_command_of_its_algorithm(tmp_path, monkeypatch, extra, want, absent):
+    """Every algorithm; without --timesteps a trial is the yml recipe's own run (its budget and
+    evaluation settings), one run folder per seed."""
+    import agents.train
+
+    args = sweep.build_parser().parse_args([*extra, "--seeds", "0,1", "--out", str(tmp_path)])
+    sweep._check(args)
+    trials = sweep.make_trials(args)
+    assert [t.seed for t in trials] == [0, 1] and len({t.out for t in trials}) == 2
+    seen = []
+
+    def fake_run(argv):
+        seen.append(list(argv))
+        raise RuntimeError("stop")
+
+    monkeypatch.setattr(agents.train, "run", fake_run)
+    with pytest.raises(RuntimeError, match="stop"):
+        sweep.run_trial(trials[1])
+    argv = seen[0]
+    pairs = list(zip(argv, argv[1:], strict=False))
+    assert all((a, b) in pairs for a, b in zip(want[::2], want[1::2], strict=True)), argv
+    assert not set(absent) & set(argv)
+    assert ("--out", trials[1].out) in pairs
+
+
 def _doc(group, seed, rmse, worst, terms=0):
     return {
         "group": group,
@@ -67,6 +104,7 @@ def test_summary_is_mean_and_spread_over_seeds_and_curves_per_group(tmp_path):
         (["--grid", "lr"], "--grid"),
         (["--env", "CartPole-v1"], "--env"),
         (["--workers", "0"], "--workers"),
+        (["--algo", "a2c"], "--algo"),
     ],
 )
 def test_bad_arguments_exit_2_with_one_line(capsys, tmp_path, args, name):

@@ -23,8 +23,14 @@ from-scratch -v1 policies' numbers there. Result files written before issue 22
 hold ``heldout`` numbers on 3,000,000+, which is now the curve block: they keep them, labelled
 ``curve block (old held-out)`` (it was seen by the shipping rule then).
 
-``python -m experiments.rl.rl_results plot`` draws ``docs/results/rl/<env-id>.png`` per env: the
-curve-block mean of every algorithm against plant steps and against wall time.
+``python -m experiments.rl.rl_results cell RUN_DIR [RUN_DIR ...] [--ship]``: the per-cell result of
+one algorithm's seeds on one env id on the test block (IQM over seeds with its bootstrap
+confidence interval, share meeting the target, the shipped seed chosen on validation), written
+to ``docs/results/rl/<env-id>/<algo>-cell.json`` + ``.csv`` (:mod:`experiments.rl.cells`).
+
+``python -m experiments.rl.rl_results plot`` draws ``docs/results/rl/<env-id>.png`` per env with a
+cell file: per algorithm, the median over the cell's seeds of the curve-block mean with the
+interquartile band, against plant steps and against wall time.
 """
 
 from __future__ import annotations
@@ -39,13 +45,19 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from wedge_env.files import read_json
 
 ROOT = Path(__file__).resolve().parents[2]
 RL_RESULTS = ROOT / "docs" / "results" / "rl"
-#: issue 10's targets, rmse_pct (mean, max); 0 terminations always
-TARGETS = {"WedgeClutchRandom": (5.0, 10.0)}
-DEFAULT_TARGET = (2.0, 5.0)
+#: the targets (issue 22), the one place they are defined: rmse_pct (mean, worst) of a policy
+#: over the test block's episodes (100 seeds, 20 N noise), 0 terminations always; the IQM over a
+#: cell's seeds has the mean's target. Per env family; every other id (the known geometries
+#: WedgeClutch, NearCritical, Unstable) has DEFAULT_TARGET. (Result files written before issue
+#: 22 hold issue 10's targets, 2 / 5 % and 5 / 10 % for Random, in their ``target`` field.)
+TARGETS = {"WedgeClutchRandom": (3.0, 8.0)}
+DEFAULT_TARGET = (1.5, 4.0)
 #: the policy variant directory of an algorithm (agents.policy.VARIANTS)
 VARIANT = {"ppo": "plain", "sac": "sac", "tqc": "tqc", "recurrentppo": "recurrentppo"}
 #: the level of "first reached" in the learning curve [rmse_pct]
@@ -233,7 +245,7 @@ def collect(
     stem = _free_stem(out, _stem(summary), summary)
     if summary["shipped"]:  # the policy folder now holds this run: no other run claims it
         for other in out.glob("*.json"):
-            if other.stem != stem:
+            if other.stem != stem and not other.stem.endswith("-cell"):
                 rec = read_json(other, "RL result")
                 if rec.get("shipped") == summary["shipped"]:
                     rec["shipped"] = None
@@ -285,42 +297,71 @@ def read_curve(path: Path) -> dict[str, list[float]]:
     return {k: [float(r[k]) for r in rows] for k in keys}
 
 
+def cell_curves(env_dir: Path, cell: dict[str, Any]) -> dict[str, np.ndarray] | None:
+    """The learning curve of a cell: at each evaluation its seeds share (the first ``k`` of
+    every seed's ``eval_log.csv``, at the same plant steps), the median and the quartiles over
+    seeds of the curve-block mean, and the median wall time; None if no seed has a curve."""
+
+    curves = [read_curve(env_dir / f"{r['run']}.csv") for r in cell["runs"]]
+    curves = [c for c in curves if c["plant_steps"]]
+    if not curves:
+        return None
+    k = min(len(c["plant_steps"]) for c in curves)
+    steps = np.array([c["plant_steps"][:k] for c in curves])
+    if not np.all(steps == steps[0]):
+        raise ValueError(
+            f"{env_dir}: the {cell['algo']} cell's seeds were evaluated at other steps"
+        )
+    y = np.array([c["heldout_rmse_pct_mean"][:k] for c in curves])
+    q25, med, q75 = np.percentile(y, [25, 50, 75], axis=0)
+    wall = np.median(np.array([c["wall_s"][:k] for c in curves]), axis=0)
+    return {"plant_steps": steps[0], "wall_s": wall, "median": med, "q25": q25, "q75": q75}
+
+
 def plot(results: Path = RL_RESULTS) -> list[Path]:
-    """One PNG per env folder of ``results``: every algorithm's curve-block curve (3,000,000+:
-    the held-out block before issue 22)."""
+    """One PNG per env folder of ``results`` with a cell file: per algorithm, the median over
+    the cell's seeds of the curve-block mean (3,000,000+, 20 episodes) with the interquartile
+    band, against plant steps and wall time."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from .cells import cells
+
+    by_env: dict[str, list[dict[str, Any]]] = {}
+    for c in cells(results):
+        by_env.setdefault(c["env_id"], []).append(c)
     written = []
-    for env_dir in sorted(p for p in results.iterdir() if p.is_dir()):
-        curves = {}
-        for c in sorted(env_dir.glob("*.csv")):
-            js = c.with_suffix(".json")
-            tags = settings_of(read_json(js, "RL result")) if js.exists() else []
-            curves[c.stem + (f" ({', '.join(tags)})" if tags else "")] = read_curve(c)
-        curves = {k: v for k, v in curves.items() if v["plant_steps"]}
-        if not curves:
-            continue
+    for env_id, docs in by_env.items():
+        env_dir = results / env_id
         fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), sharey=True)
-        for ax, key, label in (
-            (axes[0], "plant_steps", "env-steps (1 ms plant steps)"),
-            (axes[1], "wall_s", "wall time [s] (2 shared cores)"),
+        for j, doc in enumerate(docs):
+            cv = cell_curves(env_dir, doc)
+            if cv is None:
+                continue
+            n = f"{doc['n_seeds']} of {doc['n_seeds_wanted']} seeds"
+            for ax, key in ((axes[0], "plant_steps"), (axes[1], "wall_s")):
+                ax.fill_between(cv[key], cv["q25"], cv["q75"], color=f"C{j}", alpha=0.25, lw=0)
+                ax.semilogy(cv[key], cv["median"], f"C{j}-", label=f"{doc['algo']} ({n})")
+        tm, tx = target_of(env_id)
+        for ax, label in (
+            (axes[0], "env-steps (1 ms plant steps)"),
+            (axes[1], "wall time [s] (median over seeds; 2 shared cores)"),
         ):
-            for j, (run, c) in enumerate(curves.items()):
-                ax.semilogy(c[key], c["heldout_rmse_pct_mean"], f"C{j % 10}-", label=run)
-                ax.semilogy(c[key], c["heldout_rmse_pct_max"], f"C{j % 10}:", lw=0.8)
-            tm, tx = target_of(env_dir.name)
             ax.axhline(tm, color="k", ls="-.", lw=0.7)
             ax.axhline(tx, color="k", ls="--", lw=0.7)
             ax.set_xlabel(label)
             ax.grid(True, which="both", alpha=0.3)
-        axes[0].set_ylabel("rmse_pct, 20 curve-block seeds (dotted: max)")
+        axes[0].set_ylabel("rmse_pct mean, 20 curve-block seeds")
         axes[0].legend(fontsize=8)
-        fig.suptitle(f"{env_dir.name}: from scratch (targets dash-dot mean, dashed max)")
+        fig.suptitle(
+            f"{env_id}: from scratch, median over training seeds, band: interquartile range "
+            "(targets: dash-dot mean, dashed worst)",
+            fontsize=9,
+        )
         fig.tight_layout()
-        path = results / f"{env_dir.name}.png"
+        path = results / f"{env_id}.png"
         fig.savefig(path, dpi=90)
         plt.close(fig)
         written.append(path)
@@ -328,8 +369,10 @@ def plot(results: Path = RL_RESULTS) -> list[Path]:
 
 
 def summaries(results: Path = RL_RESULTS) -> list[dict[str, Any]]:
-    """Every ``<env>/<algo>.json`` of ``results``."""
-    return [read_json(p, "RL result") for p in sorted(results.glob("*/*.json"))]
+    """Every run's result file ``<env>/<algo>-s<seed>-<k>k.json`` of ``results`` (not the cell
+    files)."""
+    files = sorted(p for p in results.glob("*/*.json") if not p.stem.endswith("-cell"))
+    return [read_json(p, "RL result") for p in files]
 
 
 def _stem(summary: dict[str, Any]) -> str:
@@ -412,9 +455,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     r.add_argument(
         "--shipped", action="store_true", help="score the shipped -v1 policies (no runs needed)"
     )
+    k = sub.add_parser("cell", help="a cell's seeds on the test block: IQM, CI, shipped seed")
+    k.add_argument("runs", nargs="+", help="the run folders of one algorithm on one env id")
+    k.add_argument("--ship", action="store_true", help="export the seed best on validation")
+    k.add_argument("--episodes", type=int, default=N_TEST, help="test-block episodes")
     sub.add_parser("plot", help="learning-curve PNGs from docs/results/rl")
     args = ap.parse_args(argv)
-    if args.cmd in ("collect", "report") and not 1 <= args.episodes <= 1000:
+    if args.cmd in ("collect", "report", "cell") and not 1 <= args.episodes <= 1000:
         print(f"--episodes must be in [1, 1000], got {args.episodes}", file=sys.stderr)
         return 2
     if args.cmd == "collect":
@@ -442,6 +489,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f"{run}: {exc}", file=sys.stderr)
                 return 2
             print(_run_line(s, s["test"], s["test"]["target_met"]))
+    elif args.cmd == "cell":
+        from .cells import cell, cell_line
+
+        try:
+            doc = cell(args.runs, n_test=args.episodes, ship=args.ship)
+        except (ValueError, FileNotFoundError) as exc:
+            print(f"cell: {' '.join(str(exc).split())}", file=sys.stderr)
+            return 2
+        print(cell_line(doc))
     else:
         for p in plot():
             print(p)

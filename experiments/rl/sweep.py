@@ -1,13 +1,19 @@
-"""``wedge-env sweep``: PPO training over seeds and a small hyperparameter grid, one trial per
-task on an executor (``serial``, ``process`` or ``ray``, as the benchmark), each trial scored on
-validation episodes (the ``select`` block of :mod:`agents.seeds`; never the test block).
+"""``wedge-env sweep``: training of any algorithm (``--algo ppo|sac|tqc|recurrentppo``) over
+seeds and a small hyperparameter grid, one trial per task on an executor (``serial``,
+``process`` or ``ray``, as the benchmark), each trial scored on validation episodes (the
+``select`` block of :mod:`agents.seeds`; never the test block).
 
 A trial trains with :func:`agents.train.run` (the ``wedge-env train`` command line:
-``--env``, ``--variant``, ``--seed``, ``--timesteps``, ``--hyperparams K=V ...``,
+``--env``, ``--algo``, ``--variant``, ``--seed``, ``--timesteps``, ``--hyperparams K=V ...``,
 ``--export``), then runs its exported policy on ``--eval-episodes`` seeded episodes from
 ``--eval-seed0`` (default 5,000,000; never the training or test block) and reports their
-``rmse_pct`` (docs/task.md). Outputs in ``--out``: ``trials/<trial>/`` (the training run,
-``policy/``, ``trial.json`` written last: the trial is done), ``sweep.csv`` (one row per trial),
+``rmse_pct`` (docs/task.md). Without ``--timesteps`` a trial is exactly the yml recipe's
+``wedge-env train`` run (its budget, evaluation frequency and validation episodes); with it, a
+short trial with :data:`EVALS_PER_TRIAL` evaluations of :data:`TRACK_EPISODES` episodes.
+Outputs in ``--out``: ``trials/<trial>/`` (one training run folder per seed and grid point, as
+``wedge-env train`` writes it, for ``python -m experiments.rl.rl_results collect`` and
+``cell``; ``policy/``; ``trial.json`` written last: the trial is done), ``sweep.csv`` (one row
+per trial),
 ``sweep.md`` (mean and spread over seeds per hyperparameter group) and ``curve_<group>.png``
 (the training-time tracking RMSE of every seed of the group against the steps). ``--resume``
 skips finished trials.
@@ -54,17 +60,18 @@ TRACK_EPISODES = 4
 
 @dataclass(frozen=True)
 class Trial:
-    """One training: env id (and variant), seed, hyperparameter overrides, budget, held-out
-    evaluation; ``out``: its folder."""
+    """One training: env id (and variant), seed, hyperparameter overrides, budget (None: the yml
+    recipe's), validation evaluation, algorithm; ``out``: its folder."""
 
     env_id: str
     variant: str | None
     seed: int
     hyperparams: tuple[tuple[str, str], ...]
-    timesteps: int
+    timesteps: int | None
     eval_episodes: int
     eval_seed0: int
     out: str
+    algo: str = "ppo"
 
     @property
     def group(self) -> str:
@@ -103,6 +110,7 @@ def make_trials(args: argparse.Namespace) -> list[Trial]:
                 args.eval_episodes,
                 args.eval_seed0,
                 "",
+                args.algo,
             )
             trials.append(Trial(**{**asdict(t), "out": str(out / t.name)}))
     return trials
@@ -117,11 +125,14 @@ def run_trial(trial: Trial) -> dict[str, Any]:
 
     out = Path(trial.out)
     shutil.rmtree(out, ignore_errors=True)  # a trial interrupted before its trial.json
-    argv = ["--env", trial.env_id, "--seed", str(trial.seed), "--out", str(out)]
-    argv += ["--timesteps", str(trial.timesteps), "--no-progress", "--export", str(out / "policy")]
-    # a few training-time evaluations: the learning curve, and the checkpoint that is exported
-    argv += ["--eval-freq", str(max(trial.timesteps // EVALS_PER_TRIAL, 1))]
-    argv += ["--track-episodes", str(TRACK_EPISODES)]
+    argv = ["--env", trial.env_id, "--algo", trial.algo, "--seed", str(trial.seed)]
+    argv += ["--out", str(out), "--no-progress", "--export", str(out / "policy")]
+    if trial.timesteps is not None:
+        # a short trial: a few training-time evaluations (the learning curve, and the
+        # checkpoint that is exported); without --timesteps the recipe's own settings
+        argv += ["--timesteps", str(trial.timesteps)]
+        argv += ["--eval-freq", str(max(trial.timesteps // EVALS_PER_TRIAL, 1))]
+        argv += ["--track-episodes", str(TRACK_EPISODES)]
     if trial.variant:
         argv += ["--variant", trial.variant]
     if trial.hyperparams:
@@ -143,6 +154,7 @@ def run_trial(trial: Trial) -> dict[str, Any]:
     ]
     doc = {
         "trial": asdict(trial),
+        "algo": trial.algo,
         "group": trial.group,
         "seed": trial.seed,
         "timesteps": int(result.record["timesteps"]),
@@ -254,7 +266,10 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser(prog: str = "wedge-env sweep") -> argparse.ArgumentParser:
     ap = _Parser(prog=prog, description=__doc__.split("\n\n")[0])
+    from agents.algos import ALGOS
+
     ap.add_argument("--env", default="WedgeClutch-v0", help="registered env id")
+    ap.add_argument("--algo", default="ppo", choices=tuple(ALGOS), help="default: ppo")
     ap.add_argument("--variant", help="ppo.yml entry <env>-<variant> (e.g. plain)")
     ap.add_argument("--seeds", default="0,1", help="comma-separated training seeds (default 0,1)")
     ap.add_argument(
@@ -264,7 +279,12 @@ def build_parser(prog: str = "wedge-env sweep") -> argparse.ArgumentParser:
         metavar="KEY=V1,V2",
         help="a hyperparameter axis, repeatable (every combination is a group)",
     )
-    ap.add_argument("--timesteps", type=int, default=50_000, help="steps per trial")
+    ap.add_argument(
+        "--timesteps",
+        type=int,
+        default=None,
+        help="steps per trial (default: the yml recipe's n_timesteps and evaluation settings)",
+    )
     ap.add_argument("--eval-episodes", type=int, default=10, help="held-out episodes per trial")
     ap.add_argument(
         "--eval-seed0", type=int, default=EVAL_SEED0, help="first validation seed (agents.seeds)"
@@ -297,7 +317,7 @@ def _check(args: argparse.Namespace) -> None:
     if twice:
         raise ValueError(f"--seeds: seed(s) {twice} given twice (each trial needs its own seed)")
     for flag, v, lo in (
-        ("--timesteps", args.timesteps, 1),
+        ("--timesteps", 1 if args.timesteps is None else args.timesteps, 1),
         ("--eval-episodes", args.eval_episodes, 1),
         ("--eval-seed0", args.eval_seed0, 0),
     ):
@@ -319,7 +339,7 @@ def _check(args: argparse.Namespace) -> None:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
     check_requirements()  # the rl extra: 'pip install "wedge-env[rl]"', before --out is made
     for combo in parse_grid(args.grid):
-        check_hyperparams(args.env, args.variant, combo)
+        check_hyperparams(args.env, args.variant, combo, args.algo)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out}: exists and is not a directory")
@@ -330,12 +350,14 @@ def _check(args: argparse.Namespace) -> None:
         raise ValueError(f"--resume: {out} holds no sweep to resume (no trials/)")
 
 
-def check_hyperparams(env_id: str, variant: str | None, combo: tuple[tuple[str, str], ...]):
+def check_hyperparams(
+    env_id: str, variant: str | None, combo: tuple[tuple[str, str], ...], algo: str = "ppo"
+):
     """ValueError naming ``--grid`` if ``wedge-env train`` would refuse these hyperparameters
     (unknown key, wrong type, out of range): checked before any trial starts."""
     from agents.train import build_parser, load_config
 
-    argv = ["--env", env_id, "--out", "unused", "--timesteps", "1"]
+    argv = ["--env", env_id, "--algo", algo, "--out", "unused", "--timesteps", "1"]
     argv += ["--variant", variant] if variant else []
     argv += ["--hyperparams", *(f"{k}={v}" for k, v in combo)] if combo else []
     try:
@@ -411,7 +433,8 @@ def _run(args: argparse.Namespace, executor: str, prog: str) -> int:
 
     write_text_atomic(
         out / "sweep.md",
-        f"# Sweep: {args.env}{' (' + args.variant + ')' if args.variant else ''}\n\n"
+        f"# Sweep: {args.algo} on {args.env}"
+        f"{' (' + args.variant + ')' if args.variant else ''}\n\n"
         f"Validation episodes: seeds {seeds[0]}-{seeds[1]} "
         f"({SEEDS.block_of(seeds[0]).name} block, agents.seeds) per trial.\n\n{table}\n",
     )
