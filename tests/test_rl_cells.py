@@ -408,15 +408,18 @@ def test_committed_cells_read_and_their_numbers_recompute():
 
 # --------------------------------------------------------------------------- slow: real sweep
 @pytest.mark.slow
-def test_short_multi_seed_sweep_writes_the_iqm_table(tmp_path):
-    """``wedge-env sweep`` trains 2 seeds on the process executor (one run folder each), they
-    are collected on validation, the cell on the test block, and the table says 2 of 5."""
+@pytest.mark.parametrize("executor", ["process", "ray"])
+def test_short_multi_seed_sweep_writes_the_iqm_table(tmp_path, executor):
+    """``wedge-env sweep`` trains 2 seeds on the executor (one run folder each), they are
+    collected on validation, the cell on the test block, and the table says 2 of 5."""
     pytest.importorskip("stable_baselines3")
+    if executor == "ray":
+        pytest.importorskip("ray")
     from experiments.rl import sweep
 
     out = tmp_path / "sweep"
     argv = ["--env", ENV, "--algo", "ppo", "--seeds", "0,1", "--timesteps", "2048"]
-    argv += ["--eval-episodes", "2", "--executor", "process", "--workers", "2"]
+    argv += ["--eval-episodes", "2", "--executor", executor, "--workers", "2"]
     argv += ["--no-progress", "--out", str(out)]
     argv += ["--grid", "n_envs=4", "--grid", "n_steps=128", "--grid", "batch_size=128"]
     assert sweep.main(argv) == 0
