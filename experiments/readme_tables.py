@@ -204,14 +204,17 @@ def rl_cells_block(folder: Path = RESULTS / "rl") -> str:
             n, want = c["n_seeds"], c["n_seeds_wanted"]
             s, w = c["shipped"], c["wall_s_per_run"]
             t = s["test"]
-            where = {True: "", False: "; not exported (shipped policy better on validation)"}
+            kept = "; not exported: the policy shipped there is as good on validation"
+            if str(s.get("ship_decision") or "").startswith("already shipped"):
+                kept = ""  # the policy shipped there has this seed's weights
+            where = {True: "", False: kept, None: "; not exported (cell without --ship)"}
             lines.append(
                 f"| {algo} | {env_id} | {n if n >= want else f'{n} of {want} seeds'} "
                 f"| {c['iqm_rmse_pct_mean']:.2f} {_ci(c['iqm_ci95'])} "
                 f"| {c['n_meeting_target']} of {n} "
                 f"| seed {s['seed']}: {t['rmse_pct_mean']:.2f} / {t['rmse_pct_max']:.2f}"
                 + (f" ({t['terminations']} terminations)" if t["terminations"] else "")
-                + where.get(s.get("exported"), "")
+                + where[s.get("exported")]
                 + f" | {w['median'] / 60:.1f} min ({w['min'] / 60:.1f}-{w['max'] / 60:.1f}) "
                 f"| {tm:g} / {tx:g} % |"
             )

@@ -305,7 +305,7 @@ def test_cell_with_fewer_seeds_says_so_in_the_tables(fake_cell):
     row = next(r for r in table if r.startswith(f"| ppo | {ENV} |"))
     assert "| 2 of 5 seeds |" in row and "| 1 of 2 |" in row
     assert "| 1.30 [1.00, 1.60] |" in row  # IQM of 1.6 and 1.0 (mean), CI by hand
-    assert "| seed 3: 1.60 / 3.00 |" in row  # seed 3 is better on validation
+    assert "| seed 3: 1.60 / 3.00; not exported (cell without --ship) |" in row  # validation
     assert "| 1.5 / 4 % |" in row
     assert "| sac | WedgeClutch-v1 | 0 of 3 seeds (no cell file) |" in table[2 + 4]
     order = [r.split("|")[1:3] for r in table[2:]]
@@ -314,6 +314,36 @@ def test_cell_with_fewer_seeds_says_so_in_the_tables(fake_cell):
     seeds = rt.rl_seeds_block(results).splitlines()
     assert [r.split("|")[3].strip() for r in seeds[2:]] == ["0", "3"]
     assert seeds[3].endswith("| yes |") and seeds[2].endswith("| - |")
+
+
+@pytest.mark.parametrize(
+    ("exported", "why", "says"),
+    [
+        (True, "nothing shipped there", "| seed 4: 1.40 / 4.00 |"),
+        (
+            False,
+            "already shipped: the policy there has this run's weights",
+            "| seed 4: 1.40 / 4.00 |",
+        ),
+        (False, "select mean 0.900 >= shipped mean 0.800: kept", "; not exported: the policy"),
+        (None, None, "; not exported (cell without --ship) |"),
+    ],
+)
+def test_the_row_says_whether_the_shipped_seed_is_in_agents_policies(tmp_path, exported, why, says):
+    doc = _cell_doc()
+    doc["shipped"] |= {"exported": exported, "ship_decision": why}
+    cells.write_cell(doc, tmp_path)
+    row = next(r for r in rt.rl_cells_block(tmp_path).splitlines() if r.startswith("| ppo | W"))
+    assert says in row
+
+
+def test_same_weights_compares_the_exported_arrays(tmp_path):
+    for name, w in (("a", 1.0), ("b", 1.0), ("c", 2.0)):
+        (tmp_path / name).mkdir()
+        np.savez(tmp_path / name / "policy.npz", w0=np.full((2, 2), w), b0=np.zeros(2))
+    assert cells.same_weights(tmp_path / "a", tmp_path / "b")
+    assert not cells.same_weights(tmp_path / "a", tmp_path / "c")
+    assert not cells.same_weights(tmp_path / "a", tmp_path / "missing")
 
 
 def test_plot_draws_median_and_band_per_cell(fake_cell):
@@ -380,6 +410,7 @@ BAD_CELLS = [
     (lambda d: d["runs"].pop(), "n_seeds runs"),
     (lambda d: d["shipped"].update(seed=17), "shipped"),
     (lambda d: d.update(env_id="WedgeClutchUnstable-v1"), "do not match its path"),
+    (lambda d: d["shipped"].update(exported="yes"), "shipped.exported"),
 ]
 
 
@@ -428,8 +459,19 @@ def test_short_multi_seed_sweep_writes_the_iqm_table(tmp_path, executor):
     results = tmp_path / "results"
     for r in runs:
         rl_results.collect(r, results=results, n_select=3)
-    doc = cells.cell(runs, results=results, n_test=3, n_resamples=500)
+    policies = tmp_path / "policies"
+    doc = cells.cell(
+        runs, results=results, n_test=3, n_resamples=500, ship=True, policy_root=policies
+    )
     assert doc["seeds"] == [0, 1] and len(doc["iqm_ci95"]) == 2
+    assert doc["shipped"]["exported"] is True  # nothing was shipped there
+    meta = json.loads((policies / "plain" / ENV / "policy.json").read_text())
+    assert meta["seed"] == doc["shipped"]["seed"] and meta["evaluation"]["seeds"][0] == 5_000_000
+    again = cells.cell(
+        runs, results=results, n_test=3, n_resamples=500, ship=True, policy_root=policies
+    )
+    assert again["shipped"]["exported"] is False
+    assert again["shipped"]["ship_decision"].startswith("already shipped")
     assert doc["test_block"] == "test block 6000000-6000002"
     row = next(r for r in rt.rl_cells_block(results).splitlines() if r.startswith("| ppo | W"))
     assert "| 2 of 5 seeds |" in row and f"[{doc['iqm_ci95'][0]:.2f}, " in row

@@ -372,6 +372,10 @@ def read_cell(path: Path) -> dict[str, Any]:
     if not isinstance(ship, dict) or ship.get("seed") not in [r.get("seed") for r in runs]:
         raise ValueError(f"{src}: field 'shipped' must name one of its seeds")
     _scores_ok(ship.get("test"), f"{src}: shipped.test")
+    if ship.get("exported") not in (True, False, None) or not isinstance(
+        ship.get("ship_decision") or "", str
+    ):
+        raise ValueError(f"{src}: shipped.exported must be true/false/null, ship_decision a text")
     _number(doc.get("wall_s_per_run") or {}, "median", f"{src}: wall_s_per_run")
     return doc
 
@@ -416,11 +420,25 @@ def score_on(run_dir: Path, seeds: Sequence[int]) -> dict[str, Any]:
         return _scores(evaluate_export(Path(tmp) / "policy", seeds=seeds))
 
 
+def same_weights(a: Path, b: Path) -> bool:
+    """Whether two exported policy folders hold the same arrays (``policy.npz``, no pickle)."""
+    from agents.policy import NPZ_NAME
+
+    if not (a / NPZ_NAME).is_file() or not (b / NPZ_NAME).is_file():
+        return False
+    with (
+        np.load(a / NPZ_NAME, allow_pickle=False) as x,
+        np.load(b / NPZ_NAME, allow_pickle=False) as y,
+    ):
+        return set(x.files) == set(y.files) and all(np.array_equal(x[k], y[k]) for k in x.files)
+
+
 def ship_cell(
     run_dir: Path, chosen_select: dict[str, Any], policy_root: Path | None = None
 ) -> tuple[bool, str, str]:
     """Export the chosen seed's run to ``<policy_root>/<variant>/<env-id>`` if
-    :func:`cell_ship_decision` says so: (exported, why, "variant/env-id")."""
+    :func:`cell_ship_decision` says so: (exported, why, "variant/env-id"); ``why`` starts with
+    ``already shipped`` if the policy there has the chosen run's weights."""
     from agents.checkpoint import read_record
     from agents.export import export_run
     from agents.policy import POLICY_ROOT
@@ -432,13 +450,17 @@ def ship_cell(
     dest = (policy_root or POLICY_ROOT) / name
     seeds = list(range(chosen_select["seeds"][0], chosen_select["seeds"][1] + 1))
     go, why = cell_ship_decision(chosen_select, incumbent_select(dest, seeds))
-    if go:
-        with tempfile.TemporaryDirectory() as tmp:
-            export_run(run_dir, Path(tmp) / "policy", which="best_rmse", n_episodes=len(seeds))
-            if dest.exists():
-                shutil.rmtree(dest)
-            shutil.copytree(Path(tmp) / "policy", dest)
-    return go, why, name
+    with tempfile.TemporaryDirectory() as tmp:
+        if not go:
+            export_run(run_dir, Path(tmp) / "policy", which="best_rmse", evaluate=False)
+            if same_weights(Path(tmp) / "policy", dest):
+                why = "already shipped: the policy there has this run's weights"
+            return False, why, name
+        export_run(run_dir, Path(tmp) / "policy", which="best_rmse", n_episodes=len(seeds))
+        if dest.exists():
+            shutil.rmtree(dest)
+        shutil.copytree(Path(tmp) / "policy", dest)
+    return True, why, name
 
 
 def _claim(results: Path, env_id: str, stem: str, name: str) -> None:
