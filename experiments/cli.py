@@ -25,7 +25,7 @@ DELEGATED: dict[str, tuple[str, str]] = {
     "benchmark": ("experiments.benchmark.main", "benchmark the controllers (tables, plots)"),
     "sweep": (
         "experiments.rl.sweep",
-        "PPO over seeds x a hyperparameter grid (serial/process/ray)",
+        "train --algo over seeds x a hyperparameter grid (serial/process/ray)",
     ),
     "train": ("agents.train", "train an agent (PPO, SAC, TQC, RecurrentPPO) on an env id"),
     "reproduce": ("experiments.paper.reproduce_paper", "reproduce the paper's figures and table"),

@@ -223,6 +223,13 @@ def _read_sweep_record(tmp: Path):
     return load_trial(trial)
 
 
+def _read_rl_cell(tmp: Path):
+    from experiments.rl.cells import read_cell
+
+    path = _write(tmp / "WedgeClutch-v1" / "ppo-cell.json", {"kind": "rl-cell", "env_id": BAD_ID})
+    return read_cell(path)
+
+
 def _read_yml(tmp: Path):
     from agents.hyperparams import load_hyperparams
 
@@ -245,6 +252,7 @@ READERS = {
     "benchmark meta": (_read_benchmark_meta, "benchmark_meta.json"),
     "benchmark episode": (_read_benchmark_episode, "episodes/"),
     "sweep record": (_read_sweep_record, "trial.json"),
+    "rl cell result": (_read_rl_cell, "ppo-cell.json"),
     "yml key": (_read_yml, "mine.yml"),
     "project.yml variant key": (_read_project_yml, "project.yml"),
 }
