@@ -400,6 +400,9 @@ def train(args: argparse.Namespace | None = None, **options: Any) -> TrainingRun
     claim = None  # --out is held by this run (wedge_env.atomic.claim_folder) until the end
     try:
         model = make_model(cfg, args, venv)
+        # SB3's model seeds its env with ``--seed`` (envs S + i, shared by runs S and S + 1):
+        # the first reset of the training envs uses the run's own seeds (agents.seeds) instead
+        venv.seed(cfg.train_seeds[0])
         claim = claim_folder(args.out)
         out = prepare_out(args)
         record = start_record(args, cfg)

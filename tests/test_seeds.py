@@ -189,3 +189,37 @@ def test_only_the_report_command_reads_the_test_block():
         ("experiments/rl/rl_results.py", "report"),
         ("experiments/rl/rl_results.py", "report_shipped"),
     }
+
+
+def test_a_training_resets_its_envs_with_its_own_train_seeds(tmp_path, monkeypatch):
+    """The first reset of run S's training envs uses 1000 S + i (agents.seeds), not SB3's model
+    seed S + i (which runs S and S + 1 would share): the spy sees every seeded reset."""
+    pytest.importorskip("stable_baselines3")
+    from gymnasium.utils import seeding
+
+    from agents.seeds import SEEDS
+    from agents.train import train
+
+    seen: list[int] = []
+    real = seeding.np_random
+
+    def spy(seed=None):
+        if seed is not None:
+            seen.append(int(seed))
+        return real(seed)
+
+    monkeypatch.setattr(seeding, "np_random", spy)
+    run = train(
+        env="WedgeClutch-v1",
+        out=str(tmp_path / "run"),
+        seed=3,
+        timesteps=256,
+        eval_freq=10_000,
+        curve_episodes=0,
+        no_progress=True,
+        hyperparams={"n_envs": 4, "n_steps": 64, "batch_size": 64},
+    )
+    train_seeds = sorted(s for s in seen if s in SEEDS.blocks["train"])
+    # 3: SB3 seeds the action space with the model seed (no env stream); the envs 3000 + i
+    assert train_seeds == [3, 3000, 3001, 3002, 3003], train_seeds
+    assert run.record["train_seeds"] == [3000, 3003]
