@@ -177,14 +177,15 @@ def _ci(ci: list[float] | None) -> str:
     return "(one seed: no CI)" if ci is None else f"[{ci[0]:.2f}, {ci[1]:.2f}]"
 
 
-def rl_cells_block(folder: Path = RESULTS / "rl") -> str:
+def rl_cells_block(folder: Path = RESULTS / "rl", short: bool = False) -> str:
     """One row per (algorithm, -v1 id) cell from ``<env-id>/<algo>-cell.json``
-    (:mod:`experiments.rl.cells`); a cell without its file says so, one with fewer seeds than
-    issue 22 asks says how many."""
+    (:mod:`experiments.rl.cells`); a cell without its file says so (``short``: in one line
+    under the table, for the README), one with fewer seeds than issue 22 asks says how many."""
     from .rl.cells import CELL_ENVS, SEEDS_WANTED, cells
     from .rl.rl_results import VARIANT, target_of
 
     have = {(c["algo"], c["env_id"]): c for c in cells(folder)}
+    missing = []
     lines = [
         "| algorithm | env id | training seeds | IQM of the seeds' test mean rmse_pct [95 % CI] "
         "| seeds meeting the target | shipped seed (best on validation): test mean / worst "
@@ -195,6 +196,9 @@ def rl_cells_block(folder: Path = RESULTS / "rl") -> str:
         for env_id in CELL_ENVS:
             tm, tx = target_of(env_id)
             c = have.pop((algo, env_id), None)
+            if c is None and short:
+                missing.append((algo, env_id))
+                continue
             if c is None:
                 lines.append(
                     f"| {algo} | {env_id} | 0 of {SEEDS_WANTED[algo]} seeds (no cell file) "
@@ -220,6 +224,13 @@ def rl_cells_block(folder: Path = RESULTS / "rl") -> str:
             )
     for algo, env_id in have:  # a cell of another id
         raise ValueError(f"{folder}: cell {algo} on {env_id} is not a -v1 cell of the table")
+    if missing:
+        per = {a: [e for b, e in missing if b == a] for a in dict.fromkeys(a for a, _ in missing)}
+        text = "; ".join(
+            f"{a} on {'every -v1 id' if len(es) == len(CELL_ENVS) else ', '.join(es)}"
+            for a, es in per.items()
+        )
+        lines += ["", f"No runs yet (no cell file): {text}."]
     return "\n".join(lines)
 
 
@@ -257,6 +268,7 @@ BLOCKS: dict[str, Callable[[], str]] = {
     "executors": executors_block,
     "rl": rl_block,
     "rl-cells": rl_cells_block,
+    "rl-cells-short": lambda: rl_cells_block(short=True),
     "rl-seeds": rl_seeds_block,
     "rl-shipped": lambda: rl_block(shipped_only=True),
     "rl-speed": rl_speed_block,

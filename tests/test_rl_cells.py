@@ -311,6 +311,13 @@ def test_cell_with_fewer_seeds_says_so_in_the_tables(fake_cell):
     order = [r.split("|")[1:3] for r in table[2:]]
     assert [a.strip() for a, _ in order[::4]] == ["ppo", "sac", "tqc", "recurrentppo"]
     assert [e.strip() for _, e in order[:4]] == list(cells.CELL_ENVS)
+    short = rt.rl_cells_block(results, short=True).splitlines()
+    assert short[2].startswith(f"| ppo | {ENV} | 2 of 5 seeds |") and short[3] == ""
+    assert short[4] == (
+        "No runs yet (no cell file): ppo on WedgeClutchNearCritical-v1, WedgeClutchUnstable-v1, "
+        "WedgeClutchRandom-v1; sac on every -v1 id; tqc on every -v1 id; recurrentppo on every "
+        "-v1 id."
+    )
     seeds = rt.rl_seeds_block(results).splitlines()
     assert [r.split("|")[3].strip() for r in seeds[2:]] == ["0", "3"]
     assert seeds[3].endswith("| yes |") and seeds[2].endswith("| - |")
