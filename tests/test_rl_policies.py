@@ -1,8 +1,10 @@
 """Every shipped from-scratch policy (PPO, SAC, TQC, RecurrentPPO on a -v1 id) reproduces its
-recorded numbers on its 20 held-out seeds (3 000 000 + i: the held-out block of its time, now the
-curve block of agents.seeds; never used in training or to choose a checkpoint, but it chose which
-run to ship) and meets issue 10's target; through the DecisionAdapter it is the same controller on
-the 1 ms sensors env of the benchmark."""
+recorded numbers on the seeds it was exported with and meets issue 10's target there: the 20
+held-out seeds 3 000 000 + i of the policies shipped before issue 22 (now the curve block of
+agents.seeds; never used in training or to choose a checkpoint, but it chose which run to ship),
+or the 100 validation (select) seeds of those shipped since by ``rl_results cell --ship``;
+through the DecisionAdapter it is the same controller on the 1 ms sensors env of the
+benchmark."""
 
 from __future__ import annotations
 
@@ -44,13 +46,16 @@ def test_shipped_policy_meets_its_target_on_its_heldout_seeds(variant, env_id):
     assert meta["action_mode"] == "direct"
     assert "contact_start_prob" not in meta["env_kwargs"]  # evaluated from home, as the id
     ev = meta["evaluation"]
-    assert ev["seeds"] == [SEEDS[0], SEEDS[-1]]
+    # the seeds it was exported with: the old held-out (now curve) block of the policies shipped
+    # before issue 22, or the validation (select) block of those shipped by ``rl_results cell``
+    seeds = list(range(ev["seeds"][0], ev["seeds"][1] + 1))
+    assert seeds in (SEEDS, PROTOCOL.select(100)), ev["seeds"]
     env = gym.make(env_id, **meta["env_kwargs"])
-    recs = [run_episode(env, ctrl, seed=s) for s in SEEDS]
+    recs = [run_episode(env, ctrl, seed=s) for s in seeds]
     rmse = np.array([r.metrics.rmse_pct for r in recs])
     # the numbers recorded at export are reproduced (numpy actor, same episodes)
     np.testing.assert_allclose(rmse, ev["rmse_pct_per_episode"], atol=2e-3)
-    assert [r.termination for r in recs] == [""] * len(SEEDS)
+    assert [r.termination for r in recs] == [""] * len(seeds)
     mean_t, max_t = TARGETS.get(env_id.split("-")[0], DEFAULT_TARGET)
     assert rmse.mean() <= mean_t and rmse.max() <= max_t, (rmse.mean(), rmse.max())
 
