@@ -183,11 +183,13 @@ def _test_block_readers() -> set[tuple[str, str]]:
 
 def test_only_the_report_command_reads_the_test_block():
     """A static guard beside the run-time one (test_rl_results): no training, callback, sweep,
-    export or shipping code names the test block; experiments.rl.rl_results.report does."""
+    export or shipping code names the test block; the final reports do (rl_results.report and
+    report_shipped, and cells.cell after its shipping rule has run)."""
     readers = {(f, n) for f, n in _test_block_readers() if n != "<module>"}
     assert readers == {
         ("experiments/rl/rl_results.py", "report"),
         ("experiments/rl/rl_results.py", "report_shipped"),
+        ("experiments/rl/cells.py", "cell"),
     }
 
 
