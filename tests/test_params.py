@@ -43,7 +43,19 @@ def test_defaults_are_model_md_table():
         "mu_c": 0.12,
         "mu_s": 0.15,
         "slip_speed": 100.0,
+        # the varying-friction model of docs/model.md (issue 24), off by default
+        "J_d": 0.0,
+        "c_d": 0.0,
+        "n_faces": 1.0,
+        "dmu_v": 0.0,
+        "omega_v": 50.0,
+        "dmu_dT": 0.0,
+        "C_th": 500.0,
+        "h_th": 10.0,
+        "T_amb": 353.15,
+        "T_0": 353.15,
     }
+    assert not P.friction_varies
     assert P.to_dict() == expected
     assert P.field_names() == tuple(expected)
 

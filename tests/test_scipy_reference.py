@@ -25,6 +25,7 @@ from experiments.paper.radau_reference import (
     reference_simulate,
 )
 from wedge_env import WedgeClutchParams, simulate
+from wedge_env.params import FRICTION_MODEL_FIELDS
 
 DATA = Path(__file__).parent / "data" / "radau_reference.npz"
 STORED = load_reference_data(str(DATA))
@@ -41,7 +42,10 @@ def pair(request):
     name = request.param
     ref = STORED[name]
     p = case_params(name)
-    np.testing.assert_array_equal(ref["params"], [getattr(p, f) for f in p.field_names()])
+    # the paper's fields (the varying-friction ones of issue 24 are off here)
+    assert not p.friction_varies
+    values = [getattr(p, f) for f in p.field_names() if f not in FRICTION_MODEL_FIELDS]
+    np.testing.assert_array_equal(ref["params"], values)
     ours = _ours(name)
     np.testing.assert_allclose(ours.t, ref["t"], rtol=0, atol=1e-12)
     return name, ours, ref

@@ -11,6 +11,7 @@ from gymnasium import spaces
 
 from . import task
 from .decide import Plant, at, decide, observe, potential
+from .drive import DriveKernel, uses_drive
 from .modes import MODE_KEYS, output_force
 from .params import WedgeClutchParams
 from .stepping import BatchKernel, Discretisation
@@ -222,6 +223,8 @@ class WedgeClutchEnv(gym.Env):
         self.episode: Episode | None = None
         self._discs: OrderedDict = OrderedDict()
         self._engine_for(cfg.params)  # the nominal discretisation: bad step sizes fail here
+        #: varying friction (docs/model.md): a DriveKernel per episode holds omega_s and T
+        self._drive = uses_drive(cfg.params, cfg.randomize)
         self._s = Plant(np.array([0.0] * 7 + [1.0]), 0, n_ref=cfg.n_steps)
         self._features = cfg.observation == "features"
         self._history: dict[str, list] = {}
@@ -258,7 +261,11 @@ class WedgeClutchEnv(gym.Env):
         self.episode = ep
         self.params = ep.params
         self.reference = ep.reference
-        self._engine = self._engine_for(ep.params)
+        if self._drive:
+            self._engine = DriveKernel(1, self.control_dt, cfg.on_zeno)
+            self._engine.set_envs(np.zeros(1, dtype=np.intp), [ep.params])
+        else:
+            self._engine = self._engine_for(ep.params)
         z = np.zeros(8)
         z[:6] = ep.x0
         z[7] = 1.0
@@ -310,6 +317,8 @@ class WedgeClutchEnv(gym.Env):
         termination = ""
         if terminated:
             termination = self._term_kind
+            if self._drive:  # the slip model's stability at that instant
+                termination = "overload" if self._engine.slip_stable()[0] else "self_lock"
             self._done = True
         k = s.k
         info = self._info(k * self.control_dt, min(k, s.n_ref), s.x, s.force, current, termination)
@@ -338,7 +347,10 @@ class WedgeClutchEnv(gym.Env):
     def _info(self, t: float, k: int, x: np.ndarray, force: float, current: float, term: str):
         preview = self._grid[k + 1 : k + 1 + INFO_PREVIEW_STEPS].copy()
         mode = MODE_KEYS[self._s.mode]
-        return task.info(t, x, mode, force, self._s.grid[k], preview, current, self.params, term)
+        out = task.info(t, x, mode, force, self._s.grid[k], preview, current, self.params, term)
+        if self._drive:
+            out.update(self._engine.info(0))
+        return out
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:

@@ -47,7 +47,33 @@ RANGES: Mapping[str, tuple[float, float]] = MappingProxyType(
         "mu_c": (0.0, 1.0),
         "mu_s": (0.0, 1.0),
         "slip_speed": (-1e4, 1e4),
+        # the driveline, mu-v curve and pack temperature (docs/model.md, "Friction that
+        # changes during an engagement"); the defaults switch them off
+        "J_d": (0.0, 1e3),
+        "c_d": (0.0, 1e3),
+        "n_faces": (1.0, 32.0),
+        "dmu_v": (-0.5, 0.5),
+        "omega_v": (0.1, 1e4),
+        "dmu_dT": (-1e-2, 1e-2),
+        "C_th": (1.0, 1e6),
+        "h_th": (0.0, 1e5),
+        "T_amb": (200.0, 700.0),
+        "T_0": (200.0, 1000.0),
     }
+)
+
+#: fields of the varying-friction model (docs/model.md): all but these are the paper's
+FRICTION_MODEL_FIELDS = (
+    "J_d",
+    "c_d",
+    "n_faces",
+    "dmu_v",
+    "omega_v",
+    "dmu_dT",
+    "C_th",
+    "h_th",
+    "T_amb",
+    "T_0",
 )
 
 #: smallest accepted slip inertia ``J_w + e t R^2 M_cp`` as a share of ``J_w`` (both slip signs)
@@ -135,7 +161,21 @@ class WedgeClutchParams:
     mu_c          0.12       [0, 1]           -
     mu_s          0.15       [0, 1], >= mu_c  -
     slip_speed    100        [-1e4, 1e4]      rad/s
+    J_d           0 (off)    [0, 1e3]         kg m^2
+    c_d           0          [0, 1e3]         N m s/rad
+    n_faces       1          [1, 32]          -
+    dmu_v         0 (off)    [-0.5, 0.5]      -
+    omega_v       50         [0.1, 1e4]       rad/s
+    dmu_dT        0 (off)    [-1e-2, 1e-2]    1/K
+    C_th          500        [1, 1e6]         J/K
+    h_th          10         [0, 1e5]         W/K
+    T_amb         353.15     [200, 700]       K
+    T_0           353.15     [200, 1000]      K
     ============  =========  ===============  ===================================
+
+    The last ten fields are the varying-friction model of docs/model.md (a driveline the clutch
+    decelerates, a mu-v curve, a pack temperature); it is on when :attr:`friction_varies`
+    (``J_d``, ``dmu_v`` or ``dmu_dT`` non-zero), else the plant is the paper's, bit for bit.
 
     Beyond the fields, the slip inertia :meth:`slip_inertia` must stay at least
     :data:`MIN_SLIP_INERTIA` times ``J_w`` for both slip signs.
@@ -162,6 +202,17 @@ class WedgeClutchParams:
     mu_c: float = 0.12  #: dynamic (Coulomb) friction coefficient [-]
     mu_s: float = 0.15  #: static friction coefficient [-]
     slip_speed: float = 100.0  #: friction plate speed relative to the housing [rad/s]
+    #: driveline inertia on the friction plate's side [kg m^2]; 0 = off (slip speed held)
+    J_d: float = 0.0
+    c_d: float = 0.0  #: driveline drag [N m s/rad]
+    n_faces: float = 1.0  #: friction faces of the pack that brake the driveline [-]
+    dmu_v: float = 0.0  #: mu at zero slip minus mu at high slip (mu-v curve) [-]
+    omega_v: float = 50.0  #: decay speed of the mu-v curve [rad/s]
+    dmu_dT: float = 0.0  #: friction change per kelvin of pack temperature [1/K]
+    C_th: float = 500.0  #: heat capacity of the clutch pack [J/K]
+    h_th: float = 10.0  #: cooling conductance, pack to oil [W/K]
+    T_amb: float = 353.15  #: oil (ambient) temperature [K]
+    T_0: float = 353.15  #: pack temperature at the episode start [K]
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -176,13 +227,15 @@ class WedgeClutchParams:
                 f"WedgeClutchParams.mu_s ({self.mu_s}) must be >= mu_c ({self.mu_c}): "
                 "static friction cannot be below dynamic friction"
             )
-        for s in (1, -1):
-            if not self.slip_inertia(s) >= MIN_SLIP_INERTIA * self.J_w:
+        # with varying friction mu sweeps [0, 1] (clipped): the slip inertia must hold for all
+        mus = (self.mu_c, 0.0, 1.0) if self.friction_varies else (self.mu_c,)
+        for s, mu in ((s, mu) for s in (1, -1) for mu in mus):
+            if not self._slip_inertia(s, mu) >= MIN_SLIP_INERTIA * self.J_w:
                 raise ValueError(
-                    f"WedgeClutchParams: the slip inertia J_w + e t R^2 M_cp (s={s:+d}) is "
-                    f"{self.slip_inertia(s):.3g} kg m^2, below {MIN_SLIP_INERTIA:g} J_w: M_cp, "
-                    "R_cp, mu_c and alpha_deg make the plate's reflected mass cancel the wedge's "
-                    "inertia (the contact problem becomes ill-posed)"
+                    f"WedgeClutchParams: the slip inertia J_w + e t R^2 M_cp (s={s:+d}, "
+                    f"mu={mu:g}) is {self._slip_inertia(s, mu):.3g} kg m^2, below "
+                    f"{MIN_SLIP_INERTIA:g} J_w: M_cp, R_cp, mu_c and alpha_deg make the plate's "
+                    "reflected mass cancel the wedge's inertia (the contact problem is ill-posed)"
                 )
 
     # ----------------------------------------------------------------- construction helpers
@@ -262,6 +315,57 @@ class WedgeClutchParams:
         """Inertia ``J = J_w + e t R^2 M_cp`` of the slip model with the plate eliminated
         (docs/model.md; the paper's (26) with (14) corrected) [kg m^2]."""
         return self.J_w + self.e(s) * self.tan_alpha * self.R_cp**2 * self.M_cp
+
+    def _slip_inertia(self, s: int, mu: float) -> float:
+        t = self.tan_alpha
+        return self.J_w + (t - s * mu) * t * self.R_cp**2 * self.M_cp
+
+    # ----------------------------------------------------------------- varying friction
+    @property
+    def friction_varies(self) -> bool:
+        """Whether the varying-friction model of docs/model.md is on: a driveline (``J_d``
+        > 0), a mu-v curve (``dmu_v``) or a temperature term (``dmu_dT``)."""
+        return self.J_d > 0.0 or self.dmu_v != 0.0 or self.dmu_dT != 0.0
+
+    def friction(self, slip_speed: Any, temperature: Any) -> Any:
+        """Dynamic friction ``mu(omega_s, T) = mu_c + dmu_v exp(-|omega_s| / omega_v) +
+        dmu_dT (T - T_amb)``, clipped to [0, 1] [-] (docs/model.md); elementwise."""
+        mu = (
+            self.mu_c
+            + self.dmu_v * np.exp(-np.abs(slip_speed) / self.omega_v)
+            + self.dmu_dT * (np.asarray(temperature, dtype=float) - self.T_amb)
+        )
+        out = np.clip(mu, 0.0, 1.0)
+        return float(out) if out.ndim == 0 else out
+
+    def critical_angle_deg_at(self, slip_speed: Any, temperature: Any) -> Any:
+        """``alpha* = arctan(mu(omega_s, T))`` [deg] at a slip speed [rad/s] and pack
+        temperature [K]; elementwise."""
+        out = np.degrees(np.arctan(self.friction(slip_speed, temperature)))
+        return float(out) if np.ndim(out) == 0 else out
+
+    def slip_stable_at(self, slip_speed: Any, temperature: Any) -> Any:
+        """Whether the reinforcing slip model is stable at that slip speed and temperature,
+        ``tan(alpha) > mu(omega_s, T)``; elementwise."""
+        out = self.tan_alpha > self.friction(slip_speed, temperature)
+        return bool(out) if np.ndim(out) == 0 else out
+
+    def held(self, slip_speed: float, temperature: float) -> WedgeClutchParams:
+        """The paper's plant over one step with the friction held (docs/model.md): ``mu_c`` =
+        ``mu(omega_s, T)``, ``slip_speed`` = ``omega_s``, ``mu_s`` raised to at least ``mu_c``,
+        the varying-friction model off. Itself when the model is off."""
+        if not self.friction_varies:
+            return self
+        mu = self.friction(slip_speed, temperature)
+        return dataclasses.replace(
+            self,
+            mu_c=mu,
+            mu_s=max(self.mu_s, mu),
+            slip_speed=float(slip_speed),
+            J_d=0.0,
+            dmu_v=0.0,
+            dmu_dT=0.0,
+        )
 
     def slip_damping(self, s: int = 1) -> float:
         """Damping ``c_w + e t R^2 c_wp`` of the slip model [N m s/rad]."""

@@ -70,6 +70,10 @@ PUBLIC_FIELDS = (
 )
 #: info fields of ``observes="state"`` (true state, true mode, noise-free forces)
 STATE_FIELDS = ("state", "mode", "F_n", "plant_F_n")
+#: the true friction state of a plant whose friction varies (docs/model.md, issue 24): the
+#: friction in effect, the slip speed, whether the slip model is stable now, the pack
+#: temperature (``wedge_env.drive.FRICTION_INFO``), ``observes="state"`` fields as well
+STATE_FIELDS += ("mu_c", "slip_speed", "slip_stable", "temperature")
 #: info fields of ``knows="true"`` (the episode's parameters)
 TRUE_FIELDS = ("params",)
 #: the contract of a controller that declares none (the strictest)

@@ -402,7 +402,8 @@ def initial(
     params = sample_params(config, rng)
     reference = sample_reference(config, rng)
     grid = reference_grid(config, reference)
-    x0, mode0 = initial_condition(params, config.start, options)
+    # varying friction: the initial state of the plant with its friction at t = 0
+    x0, mode0 = initial_condition(params.held(params.slip_speed, params.T_0), config.start, options)
     noise = None
     if config.sensor_noise > 0:
         noise = rng.standard_normal(config.n_steps + 1) * config.sensor_noise

@@ -48,6 +48,7 @@ from gymnasium.vector.utils import batch_space
 
 from . import task
 from .decide import Plant, at, decide, observe, potential
+from .drive import DriveKernel, uses_drive
 from .env import REAL_KINDS
 from .limits import check_vector_size
 from .modes import MODE_KEYS, output_force
@@ -129,8 +130,14 @@ class WedgeClutchVectorEnv(VectorEnv):
         self._obs_dim = self.single_observation_space.shape[0]
         self._offsets = np.array((0, *cfg.preview_steps))
         self._randomized = bool(cfg.randomize)
-        shared = None if self._randomized else Discretisation(cfg.params)
-        self.kernel = BatchKernel(n, cfg.control_dt, shared, cfg.on_zeno)
+        #: varying friction (docs/model.md): the DriveKernel, the single env's stepping
+        self._drive = uses_drive(cfg.params, cfg.randomize)
+        if self._drive:
+            Discretisation(cfg.params).n_sub(cfg.control_dt)  # bad step sizes fail here
+            self.kernel = DriveKernel(n, cfg.control_dt, cfg.on_zeno)
+        else:
+            shared = None if self._randomized else Discretisation(cfg.params)
+            self.kernel = BatchKernel(n, cfg.control_dt, shared, cfg.on_zeno)
         self._rngs: list[np.random.Generator | None] = [None] * n
         self._arange = np.arange(n)
         z = np.zeros((8, n))
@@ -184,7 +191,7 @@ class WedgeClutchVectorEnv(VectorEnv):
         eps = [task.initial(cfg, self._rngs[i], options, False) for i in idx.tolist()]
         if not eps:
             return
-        if self._randomized:
+        if self._randomized or self._drive:
             self.kernel.set_envs(idx, [ep.params for ep in eps])
         s = self._s
         grids = np.array([ep.grid for ep in eps])  # (n, L): written column-wise in one go
@@ -288,6 +295,8 @@ class WedgeClutchVectorEnv(VectorEnv):
         f_ref = self._refs()
         term_code = None
         if terminated.any():
+            if self._drive:  # the slip model's stability at that instant
+                self._self_lock = ~self.kernel.slip_stable()
             term_code = terminated * (1 + self._self_lock)
         ended = terminated | truncated
         current = s.z[6].copy()
@@ -392,6 +401,9 @@ class WedgeClutchVectorEnv(VectorEnv):
         for key in INFO_KEYS:
             if key != "termination":
                 info[f"_{key}"] = np.ones(n, dtype=bool)
+        if self._drive:
+            for key, value in self.kernel.info().items():
+                info[key], info[f"_{key}"] = value, np.ones(n, dtype=bool)
         if traces is not None:
             for key, trace in zip(PLANT_KEYS, traces, strict=True):
                 info[key], info[f"_{key}"] = trace, np.ones(n, dtype=bool)

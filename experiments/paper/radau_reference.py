@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from wedge_env.params import WedgeClutchParams
+from wedge_env.params import FRICTION_MODEL_FIELDS, WedgeClutchParams
 
 CurrentSpec = Sequence[tuple[float, float]] | Callable[[float], float]
 #: typical magnitude of each state component (for the absolute tolerance)
@@ -411,7 +411,8 @@ def case_params(name: str) -> WedgeClutchParams:
 def reference_arrays(name: str, dt: float = 1e-3, rtol: float = REFERENCE_RTOL) -> dict:
     """The Radau run of case ``name`` sampled on the ``dt`` grid: ``t`` [s], ``state`` (n, 6),
     ``force`` [N], ``mode`` (names, slip signs kept), ``event_t`` [s], ``event_kind`` and the
-    ``params`` (field values, in :meth:`WedgeClutchParams.field_names` order)."""
+    ``params`` (field values, in :meth:`WedgeClutchParams.field_names` order, the paper's
+    fields only)."""
     changes, current, t_end, start = REFERENCE_CASES[name]
     p = case_params(name)
     run = reference_simulate(p, current, t_end, dt=dt, start=start, rtol=rtol)
@@ -423,7 +424,10 @@ def reference_arrays(name: str, dt: float = 1e-3, rtol: float = REFERENCE_RTOL) 
         "mode": np.array(run.mode_at(t)),
         "event_t": np.array([e[0] for e in run.events], dtype=float),
         "event_kind": np.array([e[1] for e in run.events]),
-        "params": np.array([getattr(p, f) for f in p.field_names()]),
+        # the paper's fields (this reference has no varying friction: FRICTION_MODEL_FIELDS off)
+        "params": np.array(
+            [getattr(p, f) for f in p.field_names() if f not in FRICTION_MODEL_FIELDS]
+        ),
     }
 
 
