@@ -7,8 +7,9 @@ as states beside the wedge's six, and ``mu(omega_s, T)``.
 interface the task core uses: ``step_one``, ``step``, ``modes``, ``set_envs``, ``last_zeno``,
 ``last_slow``). Each 1 ms plant step holds the friction at its value at the step start: the
 wedge is stepped exactly by the engine (:func:`~wedge_env.stepping.advance`) on the paper's
-plant :meth:`WedgeClutchParams.held` (``mu_c = mu(omega_s, T)``, ``slip_speed = omega_s``);
-then ``omega_s`` and ``T`` are advanced over the step with the clamp force linear between its
+plant :meth:`WedgeClutchParams.held` (``mu_c = mu(omega_s, T)`` at the step start, the plate
+at ``omega_s`` of the step's middle, :meth:`DriveKernel.plate_speed`); then ``omega_s`` and
+``T`` are advanced over the step with the clamp force linear between its
 values at the step's ends (exponential integrators of the drag and of the cooling, the force
 and slip power by the trapezoid rule). Lock-up (``omega_s`` reaches 0) is absorbing: the slip
 speed stays 0 and the wedge sticks or slips on a resting plate (the paper's bench case).
@@ -70,6 +71,7 @@ class DriveKernel:
         self.omega = np.zeros(n)
         self.temp = np.zeros(n)
         self.mu = np.zeros(n)
+        self.force = np.zeros(n)  # clamp force at the end of the last step [N]
         self.last_zeno: list[int] = []
         self.last_slow = np.arange(n)
         self._discs: OrderedDict = OrderedDict()
@@ -82,14 +84,27 @@ class DriveKernel:
             self.omega[i] = p.slip_speed
             self.temp[i] = p.T_0
             self.mu[i] = p.friction(p.slip_speed, p.T_0)
+            self.force[i] = 0.0  # the envs set the initial force after their reset
+
+    def plate_speed(self, i: int) -> float:
+        """The plate speed the wedge sees over env ``i``'s next step [rad/s]: ``omega_s`` at the
+        step's middle, predicted with the clamp force of the last step's end (second order for
+        the wedge's angle in ``stick``; 0 after lock-up)."""
+        p, omega = self.params[i], float(self.omega[i])
+        if p.J_d == 0.0 or omega == 0.0:
+            return omega
+        f = float(self.force[i])
+        return drive_step(p, float(self.mu[i]), omega, float(self.temp[i]), f, f, 0.5 * self.h)[0]
 
     def held(self, i: int) -> WedgeClutchParams:
-        """Env ``i``'s plant over the next step (friction held: :meth:`WedgeClutchParams.held`)."""
-        return self.params[i].held(float(self.omega[i]), float(self.temp[i]))
+        """Env ``i``'s plant over the next step (:meth:`WedgeClutchParams.held`): the friction
+        at the step start, the plate at :meth:`plate_speed`."""
+        return self.params[i].held(float(self.omega[i]), float(self.temp[i]), self.plate_speed(i))
 
-    def disc(self, i: int) -> Discretisation:
-        """The discretisation of env ``i``'s held plant (cached, least recently used)."""
-        q = self.held(i)
+    def disc(self, i: int, q: WedgeClutchParams | None = None) -> Discretisation:
+        """The discretisation of env ``i``'s held plant ``q`` (default :meth:`held`; cached,
+        least recently used)."""
+        q = self.held(i) if q is None else q
         d = self._discs.get(q)
         if d is None:
             d = self._discs[q] = Discretisation(q)
@@ -131,17 +146,19 @@ class DriveKernel:
     ) -> tuple[np.ndarray, int, float]:
         """One plant step of env ``i`` from ``z = [x, I, 1]`` in ``mode``."""
         p = self.params[i]
-        disc = self.disc(i)
+        q = self.held(i)
+        disc = self.disc(i, q)
         x = z[:6].copy()
         omega = float(self.omega[i])
         if mode == STICK:
-            x[OM_WB] = omega  # the wedge turns with the plate
+            x[OM_WB] = q.slip_speed  # the wedge turns with the plate
         f0 = output_force(disc.modes, mode, x)
         x, mode = advance(disc, x, mode, float(z[6]), self.h, t0)
         f1 = output_force(disc.modes, mode, x)
         mu = float(self.mu[i])
         self.omega[i], self.temp[i] = drive_step(p, mu, omega, float(self.temp[i]), f0, f1, self.h)
         self.mu[i] = p.friction(self.omega[i], self.temp[i])
+        self.force[i] = f1
         return x, mode, f1
 
     def step_one(self, z: np.ndarray, mode: int, t0: float = 0.0) -> tuple[np.ndarray, int, float]:

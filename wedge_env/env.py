@@ -280,6 +280,8 @@ class WedgeClutchEnv(gym.Env):
         )
         s.x = ep.x0.copy()
         s.force = output_force(self._engine.modes(0), ep.mode0, s.x)
+        if self._drive:
+            self._engine.force[0] = s.force
         if cfg.encoder_counts is not None:
             s.enc = task.encoder_angle(cfg, z[0])  # no earlier reading: speed 0
         if self._features:

@@ -350,10 +350,13 @@ class WedgeClutchParams:
         out = self.tan_alpha > self.friction(slip_speed, temperature)
         return bool(out) if np.ndim(out) == 0 else out
 
-    def held(self, slip_speed: float, temperature: float) -> WedgeClutchParams:
+    def held(
+        self, slip_speed: float, temperature: float, plate_speed: float | None = None
+    ) -> WedgeClutchParams:
         """The paper's plant over one step with the friction held (docs/model.md): ``mu_c`` =
-        ``mu(omega_s, T)``, ``slip_speed`` = ``omega_s``, ``mu_s`` raised to at least ``mu_c``,
-        the varying-friction model off. Itself when the model is off."""
+        ``mu(slip_speed, temperature)``, ``mu_s`` raised to at least that, ``slip_speed`` =
+        ``plate_speed`` (default ``slip_speed``), the varying-friction model off. Itself when
+        the model is off."""
         if not self.friction_varies:
             return self
         mu = self.friction(slip_speed, temperature)
@@ -361,7 +364,7 @@ class WedgeClutchParams:
             self,
             mu_c=mu,
             mu_s=max(self.mu_s, mu),
-            slip_speed=float(slip_speed),
+            slip_speed=float(slip_speed if plate_speed is None else plate_speed),
             J_d=0.0,
             dmu_v=0.0,
             dmu_dT=0.0,

@@ -208,6 +208,8 @@ class WedgeClutchVectorEnv(VectorEnv):
             self.params[i] = ep.params
             self.references[i] = ep.reference
             s.force[i] = output_force(self.kernel.modes(i), ep.mode0, ep.x0)
+            if self._drive:
+                self.kernel.force[i] = s.force[i]
         s.z[6, idx] = 0.0
         if cfg.encoder_counts is not None:
             s.enc[idx] = task.encoder_angle(cfg, s.z[0, idx])
