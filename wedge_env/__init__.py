@@ -2,7 +2,7 @@
 
 from .modes import MODE_KEYS, MODE_NAMES, STATE_NAMES, build_modes, initial_state
 from .params import WedgeClutchParams
-from .registration import DESIGN_V1, SCENARIOS, SCENARIOS_V1, register_envs
+from .registration import DESIGN_V1, SCENARIOS, SCENARIOS_FADE, SCENARIOS_V1, register_envs
 from .simulate import Trajectory, simulate
 from .stepping import Discretisation, advance
 
@@ -13,6 +13,7 @@ __all__ = [
     "MODE_KEYS",
     "MODE_NAMES",
     "SCENARIOS",
+    "SCENARIOS_FADE",
     "SCENARIOS_V1",
     "STATE_NAMES",
     "Discretisation",

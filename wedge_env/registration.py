@@ -54,6 +54,40 @@ SCENARIOS_V1: dict[str, dict[str, Any]] = {
 }
 
 
+#: the plant of the fade ids (issue 24, docs/model.md "Friction that changes during an
+#: engagement"): at 7.0 deg a driveline of 0.5 kg m^2 slipping at 100 rad/s, a mu-v curve that
+#: rises from 0.118 (alpha* = 6.73 deg) at 100 rad/s through tan(7 deg) = 0.1228 near 60 rad/s
+#: to 0.146 at rest, and a pack that heats (mu falls by 3e-4 per K)
+FADE_PLANT: dict[str, Any] = {
+    "alpha_deg": 7.0,
+    "mu_c": 0.1137,
+    "dmu_v": 0.032,
+    "omega_v": 50.0,
+    "J_d": 0.5,
+    "c_d": 0.02,
+    "n_faces": 1.0,
+    "dmu_dT": -3e-4,
+    "C_th": 345.0,
+    "h_th": 10.0,
+}
+
+#: registered ids of plants whose friction changes inside an engagement (issue 24), on the
+#: v1 task design; the random family draws the driveline and the curve per episode
+SCENARIOS_FADE: dict[str, dict[str, Any]] = {
+    "WedgeClutchFade-v1": {**FADE_PLANT, **DESIGN_V1},
+    "WedgeClutchFadeRandom-v1": {
+        **FADE_PLANT,
+        "randomize": {
+            "mu_c": [0.110, 0.116],
+            "dmu_v": [0.026, 0.038],
+            "J_d": [0.4, 0.6],
+            "slip_speed": [90.0, 110.0],
+        },
+        **DESIGN_V1,
+    },
+}
+
+
 def max_episode_steps(kwargs: dict[str, Any]) -> int:
     """Env steps per episode of ids with ``kwargs``: ``ceil(1500 / decision_steps)``."""
     d = int(kwargs.get("decision_steps", 1))
@@ -82,7 +116,8 @@ def nominal_params(
 
 
 def register_envs() -> None:
-    """Register every id of :data:`SCENARIOS` and :data:`SCENARIOS_V1` (idempotent).
+    """Register every id of :data:`SCENARIOS`, :data:`SCENARIOS_V1` and :data:`SCENARIOS_FADE`
+    (idempotent).
 
     The -v0 ids are not deprecated by their -v1 twins (v1 presents the same task differently;
     the benchmark stays on v0): gymnasium's "out of date, consider upgrading" warning of
@@ -92,7 +127,7 @@ def register_envs() -> None:
         message=r".*The environment WedgeClutch\w*-v0 is out of date",
         category=DeprecationWarning,
     )
-    for env_id, kwargs in {**SCENARIOS, **SCENARIOS_V1}.items():
+    for env_id, kwargs in {**SCENARIOS, **SCENARIOS_V1, **SCENARIOS_FADE}.items():
         if env_id in gym.registry:
             continue
         gym.register(
@@ -105,8 +140,9 @@ def register_envs() -> None:
 
 
 def registered_ids() -> tuple[str, ...]:
-    """Every id :mod:`wedge_env` registers (:data:`SCENARIOS` and :data:`SCENARIOS_V1`)."""
-    return (*SCENARIOS, *SCENARIOS_V1)
+    """Every id :mod:`wedge_env` registers (:data:`SCENARIOS`, :data:`SCENARIOS_V1` and
+    :data:`SCENARIOS_FADE`)."""
+    return (*SCENARIOS, *SCENARIOS_V1, *SCENARIOS_FADE)
 
 
 def checked_env_id(value: Any, source: str, field: str = "env_id") -> str:

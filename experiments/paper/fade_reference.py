@@ -283,6 +283,17 @@ def _initial(model: FadeModel, start: str) -> tuple[str, np.ndarray]:
     return mode, z
 
 
+def _event(g: Callable[[float, np.ndarray], float]) -> Callable[[float, np.ndarray], float]:
+    """A terminal event of ``solve_ivp`` that fires when ``g`` rises through zero."""
+
+    def ev(t: float, y: np.ndarray) -> float:
+        return g(t, y)
+
+    ev.terminal = True  # type: ignore[attr-defined]
+    ev.direction = 1.0  # type: ignore[attr-defined]
+    return ev
+
+
 def fade_reference(
     params: WedgeClutchParams,
     currents: Sequence[float],
@@ -306,11 +317,7 @@ def fade_reference(
         t_stop = (k + 1) * dt
         while t < t_stop - 1e-15:
             guards = model.guards(mode)
-            events = []
-            for _kind, g in guards:
-                ev = (lambda g: lambda tt, yy: g(tt, yy))(g)
-                ev.terminal, ev.direction = True, 1.0
-                events.append(ev)
+            events = [_event(g) for _kind, g in guards]
             sol = solve_ivp(
                 model.rhs(mode, float(amps)),
                 (t, t_stop),
