@@ -110,6 +110,11 @@ class WedgeClutchEnv(gym.Env):
     ``decision_steps`` on every step (so gymnasium's vector envs can stack them), NaN after the
     step's last plant step (a step that ends the episode early): ``np.isfinite(info["plant_t"])``
     marks the plant steps made (the 1 ms metrics come from these).
+    A plant whose friction varies (``params.friction_varies``: the fade ids, docs/model.md) also
+    has ``"mu_c"`` (the friction in effect over the next plant step), ``"slip_speed"`` [rad/s]
+    (the driveline's, a state), ``"slip_stable"`` (whether the slip model is stable now,
+    ``tan(alpha) > mu_c``) and ``"temperature"`` [K] (the pack's); true information
+    (``observes="state"`` fields of :mod:`wedge_env.rollout`).
 
     ## Rewards
 
@@ -145,8 +150,9 @@ class WedgeClutchEnv(gym.Env):
     ## Episode End
 
     Terminated when ``F_n > force_limit`` (default 25 kN); ``info["termination"]`` is
-    ``"self_lock"`` if the episode's slip model is unstable (``params.slip_stable`` False), else
-    ``"overload"``; ``step()`` then raises ``RuntimeError`` until ``reset()``. Truncated after
+    ``"self_lock"`` if the episode's slip model is unstable (``params.slip_stable`` False; with
+    varying friction: at that instant, ``info["slip_stable"]``), else ``"overload"``; ``step()``
+    then raises ``RuntimeError`` until ``reset()``. Truncated after
     ``episode_seconds`` (1.5 s = 1500 plant steps; the registered -v0 ids also have
     ``max_episode_steps=1500``). With ``decision_steps`` > 1 an env step ends at the plant step
     that terminates (or truncates), and the episode has ``ceil(1500 / decision_steps)`` env
@@ -186,6 +192,16 @@ class WedgeClutchEnv(gym.Env):
 
     ## Version History
 
+    * v1, the fade ids (issue 24): ``WedgeClutchFade-v1`` and ``WedgeClutchFadeRandom-v1``, the
+      v1 design on a plant whose friction changes inside an engagement (docs/model.md):
+      at 7.0 deg a driveline of 0.5 kg m^2 slipping at 100 rad/s is braked by the clutch, and
+      the mu-v curve raises ``mu`` from 0.118 (``alpha*`` 6.73 deg, stable) through tan(7 deg)
+      = 0.1228 as the slip speed falls below about 60 rad/s (self-locking before the end of
+      the engagement); the pack heats and ``mu`` falls by 3e-4 per K. The random family draws
+      ``mu_c``, ``dmu_v``, ``J_d`` and ``slip_speed`` per episode. New params fields (default
+      off: every other id unchanged, bit for bit): ``J_d``, ``c_d``, ``n_faces``, ``dmu_v``,
+      ``omega_v``, ``dmu_dT``, ``C_th``, ``h_th``, ``T_amb``, ``T_0``; new info fields
+      ``mu_c``, ``slip_speed``, ``slip_stable``, ``temperature`` on these plants only.
     * v1: the task design for RL from scratch (issue 10), same physics as v0 and the same
       metrics (at 1 ms): ``decision_steps=10`` (10 ms decisions: the credit for the fill is 20
       decisions away, not 200), ``observation="features"`` (what a tracking controller needs;
