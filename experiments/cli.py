@@ -201,10 +201,62 @@ def _plot_trajectory(traj, path: str) -> None:
 
 
 # --------------------------------------------------------------------------- stability
+def _stability_params(args: argparse.Namespace):
+    """The parameters of ``stability``: ``--env``'s nominal ones (or the defaults), then
+    ``--alpha``, ``--mu-c`` and ``--param``."""
+    if args.env is None:
+        return _params(args)
+    from wedge_env.registration import checked_env_id, nominal_params
+
+    base, _ = nominal_params(checked_env_id(args.env, "wedge-env stability", "--env"))
+    changes: dict[str, float] = {k: _number(f"--param {k}", v) for k, v in args.param}
+    if args.alpha is not None:
+        changes["alpha_deg"] = args.alpha
+    if args.mu_c is not None:
+        changes["mu_c"] = args.mu_c
+    return base.with_changes(**changes)
+
+
+def _state_stability(args: argparse.Namespace, p) -> Any:
+    """Stability at the state ``--slip-speed`` / ``--temperature`` (varying friction): prints
+    the state's friction and critical angle, returns the plant with that friction held."""
+    from wedge_env import stability
+
+    for name, value in (("--slip-speed", args.slip_speed), ("--temperature", args.temperature)):
+        if value is not None and not math.isfinite(value):
+            raise ValueError(f"{name} must be finite, got {value!r}")
+    if args.temperature is not None and args.temperature <= 0.0:
+        raise ValueError(f"--temperature is in kelvin and must be > 0, got {args.temperature!r}")
+    st = stability.state_stability(p, args.slip_speed, args.temperature, args.sign)
+    print(
+        f"state: slip speed omega_s = {st.slip_speed:g} rad/s, pack temperature T = "
+        f"{st.temperature:g} K -> mu = {st.mu:.6f}"
+    )
+    side = "stable" if st.margin_deg > 0 else "self-locking"
+    print(
+        f"alpha* = arctan(mu) = {st.critical_angle_deg:.4f} deg against alpha = "
+        f"{st.alpha_deg:g} deg: margin {st.margin_deg:+.4f} deg ({side})"
+    )
+    return p.held(st.slip_speed, st.temperature)
+
+
 def _cmd_stability(args: argparse.Namespace) -> int:
     from wedge_env import stability
 
-    p = _params(args)
+    p = _stability_params(args)
+    state = p.friction_varies or args.slip_speed is not None or args.temperature is not None
+    if args.episode is not None:
+        if args.env is None:
+            raise ValueError("--episode needs --env (an id whose friction varies)")
+        from experiments.paper.fade_crossing import episode_trace, plot
+
+        trace = episode_trace(args.env, args.seed)
+        plot(trace, args.episode, f"{args.env}, seed {args.seed}: alpha*(t) against alpha")
+        cross = float(trace["crossing_s"])
+        when = f"crosses alpha at t = {cross:.3f} s" if math.isfinite(cross) else "never crosses"
+        print(f"episode (seed {args.seed}, PI baseline): alpha*(t) {when}; wrote {args.episode}")
+    if state:
+        p = _state_stability(args, p)
     s = args.sign
     lam = stability.slip_eigenvalues(p, s)
     routh = stability.routh_array(p, s)
@@ -416,6 +468,22 @@ def build_parser() -> argparse.ArgumentParser:
     _add_param_args(s)
     s.add_argument("--sign", type=int, choices=(1, -1), default=1, help="slip sign s (+1)")
     s.add_argument("--modes", action="store_true", help="also every mode's eigenvalues")
+    s.add_argument("--env", metavar="ID", help="start from a registered id's nominal parameters")
+    s.add_argument(
+        "--slip-speed",
+        type=float,
+        metavar="RAD_S",
+        help="the state's slip speed (varying friction: mu(omega_s, T); default slip_speed)",
+    )
+    s.add_argument(
+        "--temperature", type=float, metavar="K", help="the state's pack temperature (T_0)"
+    )
+    s.add_argument(
+        "--episode",
+        metavar="PNG",
+        help="plot alpha*(t) against alpha over an episode of --env (PI baseline)",
+    )
+    s.add_argument("--seed", type=int, default=0, help="the --episode seed (0)")
     s.set_defaults(func=_cmd_stability)
 
     s = sub.add_parser(

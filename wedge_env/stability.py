@@ -44,6 +44,10 @@ from .params import WedgeClutchParams
 
 __all__ = [
     "RouthArray",
+    "StateStability",
+    "along_trajectory",
+    "first_crossing",
+    "state_stability",
     "characteristic_polynomial",
     "characteristic_polynomial_closed_form",
     "critical_angle",
@@ -271,3 +275,77 @@ def mode_eigenvalues(p: WedgeClutchParams, reduced: bool = False) -> dict[str, n
         lam = np.linalg.eigvals(A)
         out[MODE_KEYS[mid]] = lam[np.argsort(-lam.real, kind="stable")]
     return out
+
+
+# ----------------------------------------------------------------- along a trajectory (issue 24)
+@dataclass(frozen=True)
+class StateStability:
+    """Stability of the slip model at one state of a plant whose friction varies
+    (docs/model.md): the friction ``mu`` = ``mu(omega_s, T)`` in effect, ``alpha* =
+    arctan(mu)`` against ``alpha`` [deg], and the eigenvalues of the slip model with that
+    friction held [1/s]."""
+
+    slip_speed: float
+    temperature: float
+    mu: float
+    alpha_deg: float
+    critical_angle_deg: float
+    stable: bool
+    eigenvalues: np.ndarray
+
+    @property
+    def margin_deg(self) -> float:
+        """``alpha - alpha*`` [deg]: positive where the slip model is stable."""
+        return self.alpha_deg - self.critical_angle_deg
+
+
+def state_stability(
+    p: WedgeClutchParams,
+    slip_speed: float | None = None,
+    temperature: float | None = None,
+    s: int = 1,
+) -> StateStability:
+    """:class:`StateStability` of ``p`` at the slip speed [rad/s] (default ``p.slip_speed``) and
+    pack temperature [K] (default ``p.T_0``); for a constant-friction plant the state changes
+    nothing (``mu = mu_c``)."""
+    w = p.slip_speed if slip_speed is None else float(slip_speed)
+    T = p.T_0 if temperature is None else float(temperature)
+    if not (np.isfinite(w) and np.isfinite(T)):
+        raise ValueError(f"slip speed and temperature must be finite, got {w!r}, {T!r}")
+    q = p.held(w, T)
+    return StateStability(
+        slip_speed=w,
+        temperature=T,
+        mu=q.mu_c,
+        alpha_deg=p.alpha_deg,
+        critical_angle_deg=q.critical_angle_deg,
+        stable=bool(stable(q, s)),
+        eigenvalues=slip_eigenvalues(q, s),
+    )
+
+
+def along_trajectory(
+    p: WedgeClutchParams, slip_speeds: Sequence[float], temperatures: Sequence[float]
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(alpha*(t) [deg], slip_stable(t))`` along sampled slip speeds [rad/s] and pack
+    temperatures [K] (arrays of one length)."""
+    w = np.asarray(slip_speeds, dtype=float)
+    T = np.asarray(temperatures, dtype=float)
+    if w.shape != T.shape:
+        raise ValueError(f"slip speeds {w.shape} and temperatures {T.shape} differ in shape")
+    crit = np.atleast_1d(p.critical_angle_deg_at(w, T))
+    return crit, np.atleast_1d(p.tan_alpha > np.atleast_1d(p.friction(w, T)))
+
+
+def first_crossing(t: Sequence[float], critical_deg: Sequence[float], alpha_deg: float):
+    """The first time [s] at which ``alpha*`` rises through ``alpha`` (linear between samples),
+    or None."""
+    t, c = np.asarray(t, dtype=float), np.asarray(critical_deg, dtype=float)
+    above = c >= alpha_deg
+    if not above.any():
+        return None
+    k = int(np.argmax(above))
+    if k == 0:
+        return float(t[0])
+    f = (alpha_deg - c[k - 1]) / (c[k] - c[k - 1])
+    return float(t[k - 1] + f * (t[k] - t[k - 1]))
