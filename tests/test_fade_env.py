@@ -171,3 +171,16 @@ def test_a_flat_curve_with_a_driveline_steps_the_wedge_as_the_paper_plant():
         assert abs(ia["F_n"] - ib["F_n"]) <= 1e-6, k
         assert ia["mode"] == ib["mode"]
     assert 90.0 < ib["slip_speed"] < 100.0 and ib["temperature"] > b.params.T_0
+
+
+def test_the_v0_twins_are_the_1ms_plants_of_the_v1_ids():
+    from experiments.cli import _plant
+    from wedge_env.registration import DESIGN_V1
+
+    for v1 in ("WedgeClutchFade-v1", "WedgeClutchFadeRandom-v1"):
+        v0 = v1.replace("-v1", "-v0")
+        assert SCENARIOS_FADE[v1] == {**SCENARIOS_FADE[v0], **DESIGN_V1}
+        twin, kwargs = _plant(v1, {})
+        assert twin == v0 and kwargs["sensor_noise"] == 20.0
+        env = gym.make(v0)
+        assert env.spec.max_episode_steps == 1500 and env.observation_space.shape == (9,)

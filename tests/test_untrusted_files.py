@@ -161,7 +161,7 @@ def test_only_ids_wedge_env_registers_are_accepted(value):
 
 def test_every_registered_id_is_accepted():
     ids = registered_ids()
-    assert len(ids) == 10 and all(i in gym.registry for i in ids)
+    assert len(ids) == 12 and all(i in gym.registry for i in ids)
     assert [checked_env_id(i, "f") for i in ids] == list(ids)
     assert set(ids) == set(wedge_env.SCENARIOS) | set(wedge_env.SCENARIOS_V1) | set(
         wedge_env.SCENARIOS_FADE

@@ -192,8 +192,10 @@ class WedgeClutchEnv(gym.Env):
 
     ## Version History
 
-    * v1, the fade ids (issue 24): ``WedgeClutchFade-v1`` and ``WedgeClutchFadeRandom-v1``, the
-      v1 design on a plant whose friction changes inside an engagement (docs/model.md):
+    * v0 and v1, the fade ids (issue 24): ``WedgeClutchFade-v1`` and
+      ``WedgeClutchFadeRandom-v1``, the v1 design on a plant whose friction changes inside an
+      engagement (docs/model.md), and their 1 ms twins ``WedgeClutchFade-v0`` and
+      ``WedgeClutchFadeRandom-v0`` (v0 design):
       at 7.0 deg a driveline of 0.5 kg m^2 slipping at 100 rad/s is braked by the clutch, and
       the mu-v curve raises ``mu`` from 0.118 (``alpha*`` 6.73 deg, stable) through tan(7 deg)
       = 0.1228 as the slip speed falls below about 60 rad/s (self-locking before the end of

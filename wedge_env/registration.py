@@ -71,20 +71,22 @@ FADE_PLANT: dict[str, Any] = {
     "h_th": 10.0,
 }
 
-#: registered ids of plants whose friction changes inside an engagement (issue 24), on the
-#: v1 task design; the random family draws the driveline and the curve per episode
+#: the random fade family's draws per episode
+FADE_RANDOMIZE: dict[str, list[float]] = {
+    "mu_c": [0.110, 0.116],
+    "dmu_v": [0.026, 0.038],
+    "J_d": [0.4, 0.6],
+    "slip_speed": [90.0, 110.0],
+}
+
+#: registered ids of plants whose friction changes inside an engagement (issue 24): the -v1
+#: ids on the v1 task design, their -v0 twins the same plants as 1 ms sensors envs (the task
+#: of docs/task.md: what ``wedge-env evaluate`` and the benchmark run every controller on)
 SCENARIOS_FADE: dict[str, dict[str, Any]] = {
+    "WedgeClutchFade-v0": {**FADE_PLANT},
+    "WedgeClutchFadeRandom-v0": {**FADE_PLANT, "randomize": FADE_RANDOMIZE},
     "WedgeClutchFade-v1": {**FADE_PLANT, **DESIGN_V1},
-    "WedgeClutchFadeRandom-v1": {
-        **FADE_PLANT,
-        "randomize": {
-            "mu_c": [0.110, 0.116],
-            "dmu_v": [0.026, 0.038],
-            "J_d": [0.4, 0.6],
-            "slip_speed": [90.0, 110.0],
-        },
-        **DESIGN_V1,
-    },
+    "WedgeClutchFadeRandom-v1": {**FADE_PLANT, "randomize": FADE_RANDOMIZE, **DESIGN_V1},
 }
 
 
