@@ -184,3 +184,15 @@ def test_the_v0_twins_are_the_1ms_plants_of_the_v1_ids():
         assert twin == v0 and kwargs["sensor_noise"] == 20.0
         env = gym.make(v0)
         assert env.spec.max_episode_steps == 1500 and env.observation_space.shape == (9,)
+
+
+def test_the_benchmark_has_a_scenario_per_fade_plant():
+    from experiments.benchmark.scenarios import SCENARIOS as BENCH
+
+    fade, rand = BENCH["fade"], BENCH["fade-random"]
+    assert fade.env_id == "WedgeClutchFade-v0" and not fade.randomized
+    assert fade.alpha_deg == 7.0 and fade.nominal_params().friction_varies
+    assert rand.randomized and rand.alpha_deg is None
+    assert set(rand.ranges) == {"mu_c", "dmu_v", "J_d", "slip_speed"}
+    centre = rand.nominal_params()
+    assert centre.J_d == pytest.approx(0.5) and centre.mu_c == pytest.approx(0.113)

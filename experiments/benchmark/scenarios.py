@@ -41,7 +41,7 @@ class Scenario:
     @property
     def randomized(self) -> bool:
         """Whether the plant is drawn per episode."""
-        reg = wedge_env.SCENARIOS.get(self.env_id, {})
+        reg = _registered_kwargs(self.env_id)
         return bool(self.env_kwargs.get("randomize", reg.get("randomize")))
 
     @property
@@ -49,9 +49,7 @@ class Scenario:
         """Plant wedge angle [deg] if fixed."""
         if self.randomized:
             return None
-        return float(
-            self.env_kwargs.get("alpha_deg", wedge_env.SCENARIOS[self.env_id]["alpha_deg"])
-        )
+        return float(self.env_kwargs.get("alpha_deg", _registered_kwargs(self.env_id)["alpha_deg"]))
 
     @property
     def nominal_friction(self) -> bool:
@@ -60,7 +58,7 @@ class Scenario:
     @property
     def ranges(self) -> dict[str, tuple[float, float]]:
         """The randomised fields and their ranges (empty for a fixed plant)."""
-        reg = wedge_env.SCENARIOS.get(self.env_id, {})
+        reg = _registered_kwargs(self.env_id)
         spec = self.env_kwargs.get("randomize", reg.get("randomize")) or {}
         return {k: (float(lo), float(hi)) for k, (lo, hi) in dict(spec).items()}
 
@@ -71,6 +69,12 @@ class Scenario:
 
     def make_env(self) -> gym.Env:
         return gym.make(self.env_id, **self.env_kwargs)
+
+
+def _registered_kwargs(env_id: str) -> dict[str, Any]:
+    """The kwargs ``wedge_env`` registers ``env_id`` with (the -v0 ids' and the fade ids'),
+    ``{}`` for another id."""
+    return dict({**wedge_env.SCENARIOS, **wedge_env.SCENARIOS_FADE}.get(env_id, {}))
 
 
 def override(p: WedgeClutchParams, changes: dict[str, float]) -> WedgeClutchParams:
@@ -156,6 +160,25 @@ SCENARIOS: dict[str, Scenario] = {
             None,
             "alpha U[6,10] deg, mu_c U[0.10,0.14] per episode, unknown to the controllers "
             "(their nominal model is the centre: 8 deg, 0.12)",
+        ),
+        # issue 24: friction that changes inside the engagement (docs/model.md)
+        Scenario(
+            "fade",
+            "WedgeClutchFade-v0",
+            {},
+            None,
+            None,
+            "alpha 7 deg, mu rises from 0.118 (stable) through tan(7 deg) as the driveline slows "
+            "(self-locking before the end); the controllers' model has mu_c at its start",
+        ),
+        Scenario(
+            "fade-random",
+            "WedgeClutchFadeRandom-v0",
+            {},
+            None,
+            None,
+            "the fade plant with mu_c, dmu_v, J_d and slip_speed drawn per episode, unknown to "
+            "the controllers (their model: the centre of the ranges)",
         ),
     ]
 }
