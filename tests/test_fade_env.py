@@ -141,7 +141,8 @@ def test_single_and_vector_env_agree(env_id):
             assert np.array_equal(o, vo[i]) and r == vr[i] and (t, tr) == (vt[i], vtr[i])
             for key in (*FRICTION_INFO, "F_n", "termination"):
                 assert info[key] == vi[key][i], (key, k, i)
-            np.testing.assert_array_equal(info["plant_F_n"], vi["plant_F_n"][i])
+            if "plant_F_n" in info:  # (the -v1 ids: the plant steps of a decision)
+                np.testing.assert_array_equal(info["plant_F_n"], vi["plant_F_n"][i])
             done[i] = t or tr
     assert steps > 100
 
@@ -196,3 +197,9 @@ def test_the_benchmark_has_a_scenario_per_fade_plant():
     assert set(rand.ranges) == {"mu_c", "dmu_v", "J_d", "slip_speed"}
     centre = rand.nominal_params()
     assert centre.J_d == pytest.approx(0.5) and centre.mu_c == pytest.approx(0.113)
+
+
+def test_simulate_refuses_a_plant_whose_friction_varies():
+    p = WedgeClutchParams(J_d=0.5)
+    with pytest.raises(ValueError, match="friction_varies"):
+        wedge_env.simulate(p, [(0.0, 1.0)], 0.01)

@@ -187,6 +187,12 @@ def simulate(
     """
     if not isinstance(params, WedgeClutchParams):
         raise TypeError(f"params must be a WedgeClutchParams, got {type(params).__name__}")
+    if params.friction_varies:
+        raise ValueError(
+            "simulate runs the paper's constant-friction plant; these params have "
+            "friction_varies (J_d, dmu_v or dmu_dT non-zero, docs/model.md): run a WedgeClutchEnv "
+            "with them instead"
+        )
     max_current = check_current(max_current, "max_current")
     n = _grid_steps(t_end, dt)
     ts = np.arange(n + 1) * dt
