@@ -23,9 +23,20 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .modes import OM_WB, STICK, output_force
+from .modes import (
+    HOME,
+    IN_CONTACT,
+    OM_WB,
+    OPEN,
+    SLIP_NEG,
+    SLIP_POS,
+    STICK,
+    build_modes,
+    output_force,
+)
 from .params import WedgeClutchParams
-from .stepping import Discretisation, ZenoError, advance
+from .stepping import Discretisation, ZenoError, advance, balance, expm_pade, taylor_order
+from .stepping.flows import TAYLOR_RADIUS, _Kernel
 
 #: held-friction discretisations a kernel keeps (a flat curve or a locked plate reuses them)
 DISC_CACHE = 16
@@ -60,13 +71,238 @@ def drive_step(
     return math.copysign(u1, omega) if u1 > 0.0 else 0.0, temp1
 
 
+# ---------------------------------------------------------------------- the held plant, fast
+#: kernels of held plants a DriveKernel keeps (keyed by the exact friction and plate speed)
+KERNEL_CACHE = 64
+#: parameter sets whose held-mode functions (:class:`HeldModes`) a DriveKernel keeps
+FIT_CACHE = 16
+#: largest relative difference of :class:`HeldModes` from :func:`build_modes` at its check
+FIT_RTOL = 1e-11
+
+
+def _raw_held(p: WedgeClutchParams, mu: float, mu_s: float, plate: float) -> WedgeClutchParams:
+    """``p`` as the paper's plant with ``mu_c = mu``, ``mu_s`` and ``slip_speed = plate``, the
+    varying-friction model off, without the validation of ``__post_init__`` (``p`` was
+    validated, and its slip inertia for every ``mu`` in [0, 1] with it)."""
+    q = object.__new__(WedgeClutchParams)
+    q.__dict__.update(p.__dict__)
+    q.__dict__.update(mu_c=mu, mu_s=mu_s, slip_speed=plate, J_d=0.0, dmu_v=0.0, dmu_dT=0.0)
+    return q
+
+
+def _pack(modes, m: int) -> np.ndarray:
+    """Mode ``m``'s augmented matrix, guards ``G, g0`` and force ``F, f0`` as one vector."""
+    a = modes[m]
+    g = np.zeros((3, 8))  # the guard rows acting on z = [x, I, 1]
+    g[:, :6], g[:, 7] = a.G, a.g0
+    return np.concatenate([a.augmented.ravel(), g.ravel(), a.F, [a.f0]])
+
+
+class HeldModes:
+    """The affine modes of ``p``'s held plant (:meth:`WedgeClutchParams.held`) as closed-form
+    functions of the held friction ``mu``, the plate speed ``w`` and ``mu_s' = max(mu_s, mu)``,
+    built from :func:`~wedge_env.modes.build_modes` at a few points (the modes stay defined in
+    one place): ``home`` and ``open`` do not depend on them; in ``slip`` (sign ``s``) every
+    entry times the slip inertia ``J(mu) = J_w + (t - s mu) t R^2 M_cp`` is affine in ``mu``
+    and ``w`` enters one guard offset linearly; in ``stick`` the entries are bilinear in ``w``
+    and ``mu_s'``. ``ok``: the functions reproduce ``build_modes`` at the start of an episode
+    to :data:`FIT_RTOL` (else the DriveKernel rebuilds every mode per step)."""
+
+    def __init__(self, p: WedgeClutchParams) -> None:
+        self.p = p
+        mus0 = max(p.mu_s, 1.0)
+
+        def at(mu: float, mu_s: float, w: float) -> tuple:
+            return build_modes(_raw_held(p, mu, mu_s, w))
+
+        m00, m10, m01 = at(0.0, mus0, 0.0), at(1.0, mus0, 0.0), at(0.0, mus0, 1.0)
+        self.const = {HOME: _pack(m00, HOME), OPEN: _pack(m00, OPEN)}
+        self.slip = {}
+        for m, s in ((SLIP_POS, 1), (SLIP_NEG, -1)):
+            y0 = p._slip_inertia(s, 0.0) * _pack(m00, m)
+            y1 = p._slip_inertia(s, 1.0) * _pack(m10, m)
+            self.slip[m] = (s, y0, y1 - y0, _pack(m01, m) - _pack(m00, m))
+        a00, a10 = _pack(at(0.0, 0.0, 0.0), STICK), _pack(at(0.0, 0.0, 1.0), STICK)
+        a01, a11 = _pack(at(0.0, 1.0, 0.0), STICK), _pack(at(0.0, 1.0, 1.0), STICK)
+        self.stick = (a00, a10 - a00, a01 - a00, a11 - a10 - a01 + a00)
+        q = p.held(p.slip_speed, p.T_0, 0.5 * p.slip_speed)
+        ref = build_modes(q)
+        self.ok = all(
+            np.allclose(self.pack(m, q.mu_c, q.slip_speed), _pack(ref, m), rtol=0.0,
+                        atol=FIT_RTOL * float(np.abs(_pack(ref, m)).max()))
+            for m in range(5)
+        )  # fmt: skip
+
+    def pack(self, mode: int, mu: float, w: float) -> np.ndarray:
+        """Packed mode ``mode`` of the held plant at friction ``mu`` and plate speed ``w``."""
+        if mode in self.const:
+            return self.const[mode]
+        if mode == STICK:
+            a0, aw, am, awm = self.stick
+            mus = max(self.p.mu_s, mu)
+            return a0 + w * aw + mus * am + (w * mus) * awm
+        s, y0, y1, yw = self.slip[mode]
+        return (y0 + mu * y1) / self.p._slip_inertia(s, mu) + w * yw
+
+    def key(self, mode: int, mu: float, w: float) -> tuple:
+        """What mode ``mode``'s held kernel depends on (a cache key)."""
+        if mode in self.const:
+            return (self, mode)
+        if mode == STICK:
+            return (self, mode, w, max(self.p.mu_s, mu))
+        return (self, mode, mu, w)
+
+
+class _LazyKernel(_Kernel):
+    """A :class:`~wedge_env.stepping.flows._Kernel` whose local Taylor series (needed only
+    where a switch is located) is made on first use, of the order for the norm ``norm``."""
+
+    def __init__(self, n_sub, delta, powers, rows, Mb, d, norm) -> None:
+        self._taylor = self._k = None
+        self._Mb, self._d, self._norm = Mb, d, norm
+        super().__init__(n_sub, delta, powers, rows, None, None)
+
+    def _series(self) -> None:
+        order = taylor_order(self._norm * self.delta)
+        P = [np.eye(8)]
+        for k in range(1, order + 1):
+            P.append(P[-1] @ self._Mb / k)
+        d = self._d
+        self._taylor = np.array(P) * d[None, :, None] / d[None, None, :]
+        self._k = np.arange(order + 1, dtype=float)
+
+    @property
+    def taylor(self) -> np.ndarray:
+        if self._taylor is None:
+            self._series()
+        return self._taylor
+
+    @taylor.setter
+    def taylor(self, value) -> None:
+        if value is not None:
+            self._taylor = value
+
+    @property
+    def k(self) -> np.ndarray:
+        if self._k is None:
+            self._series()
+        return self._k
+
+    @k.setter
+    def k(self, value) -> None:
+        if value is not None:
+            self._k = value
+
+
+def _balance(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`~wedge_env.stepping.balance` of one matrix by LAPACK's ``dgebal`` called
+    directly (the routine ``balance`` calls through ``scipy.linalg.matrix_balance``, without
+    its checks: the same numbers, tests/test_fade_fast.py)."""
+    from scipy.linalg.lapack import dgebal  # lazy: scipy.linalg is slow to import
+
+    Mb, _, _, d, info = dgebal(M, scale=1, permute=0)
+    return (Mb, d) if info == 0 else balance(M)
+
+
+class _Unfit(Exception):
+    """The held kernel needs more sub-intervals than the episode's grid: rebuild instead."""
+
+
+class _LazyModes:
+    """The five modes of a held plant, built by :func:`build_modes` on first use (a switch)."""
+
+    __slots__ = ("_modes", "_q")
+
+    def __init__(self, q: WedgeClutchParams) -> None:
+        self._q, self._modes = q, None
+
+    def __getitem__(self, m):
+        if self._modes is None:
+            self._modes = build_modes(self._q)
+        return self._modes[m]
+
+    def __len__(self) -> int:
+        return 5
+
+
+class _GuardRows:
+    __slots__ = ("_disc",)
+
+    def __init__(self, disc: HeldDiscretisation) -> None:
+        self._disc = disc
+
+    def __getitem__(self, mode: int) -> np.ndarray:
+        return self._disc.kernel(mode, self._disc.h).rows
+
+
+class HeldDiscretisation:
+    """What :func:`~wedge_env.stepping.advance` reads of a
+    :class:`~wedge_env.stepping.Discretisation` (``params``, ``modes``, ``kernel``, the guard
+    rows), for one step of a held plant: only the kernels of the modes the step visits, from
+    :class:`HeldModes` at the held friction ``mu`` and plate speed ``w``, each by one balancing
+    and the engine's exponential (:func:`~wedge_env.stepping.flows.balanced_flow`), cached by
+    exact ``(mode, mu, w)`` in ``cache``. The sub-interval grid ``n_sub`` and the Taylor
+    order's norm are the episode's (its start plant, :class:`Discretisation`); a mode whose
+    series would need a finer grid raises :class:`_Unfit`."""
+
+    def __init__(self, fit, q, mu, w, h, n_sub, norm, cache) -> None:
+        self.fit, self.params, self.mu, self.w, self.h = fit, q, mu, w, h
+        self.n_sub, self.norm, self.cache = n_sub, norm, cache
+        self.modes = _LazyModes(q)
+        self._guard_rows = _GuardRows(self)
+        self._packs: dict[int, np.ndarray] = {}
+
+    def force(self, mode: int, x: np.ndarray) -> float:
+        """Clamp force [N] in ``mode`` at ``x`` (as :func:`~wedge_env.modes.output_force`)."""
+        if not IN_CONTACT[mode]:
+            return 0.0
+        pk = self._packs.get(mode)
+        if pk is None:
+            pk = self._packs[mode] = self.fit.pack(mode, self.mu, self.w)
+        return max(float(pk[88:94] @ x + pk[94]), 0.0)
+
+    def kernel(self, mode: int, h: float) -> _Kernel:
+        key = (*self.fit.key(mode, self.mu, self.w), h)
+        kern = self.cache.get(key)
+        if kern is not None:
+            self.cache.move_to_end(key)
+            return kern
+        pk = self._packs.get(mode)
+        if pk is None:
+            pk = self._packs[mode] = self.fit.pack(mode, self.mu, self.w)
+        M, g = pk[:64].reshape(8, 8), pk[64:88].reshape(3, 8)
+        dg = g @ M  # the guards' rates
+        Mb, d = _balance(M)
+        norm = max(self.norm, float(np.abs(Mb).sum(axis=0).max()))
+        n_sub = self.n_sub if h == self.h else math.ceil(self.n_sub * h / self.h)
+        delta = h / n_sub
+        if norm * delta > TAYLOR_RADIUS * (1.0 + 1e-12):
+            raise _Unfit
+        # balanced_flow(Mb, d, held, delta), the rows without dynamics kept exactly
+        E = expm_pade(Mb * delta) * d[:, None] / d[None, :]
+        held = ~M.any(axis=1)
+        E[held] = np.eye(8)[held]
+        P = np.empty((n_sub + 1, 8, 8))
+        P[0], P[1] = np.eye(8), E
+        for k in range(2, n_sub + 1):
+            np.matmul(E, P[k - 1], out=P[k])  # (the end state too: one exponential)
+        kern = _LazyKernel(n_sub, delta, list(P), np.concatenate([g, dg]), Mb, d, norm)
+        c = 2.0 * delta
+        bounds = np.matmul(np.stack([g + c * dg, g - c * dg])[:, None], P)  # Kernel.screen
+        kern.screens[n_sub] = np.concatenate([P[n_sub, :6], bounds.reshape(-1, 8)])
+        self.cache[key] = kern
+        if len(self.cache) > KERNEL_CACHE:
+            self.cache.popitem(last=False)
+        return kern
+
+
 class DriveKernel:
     """Steps ``n`` clutches with varying friction (module docstring), one at a time on the
     engine's scalar path: the single env (``n = 1``) and the vector env share every line, so
     they agree exactly. Per env it holds the parameters, ``omega_s`` [rad/s] and ``T`` [K]."""
 
-    def __init__(self, n: int, h: float, on_zeno: str = "raise") -> None:
-        self.n, self.h, self.on_zeno = n, h, on_zeno
+    def __init__(self, n: int, h: float, on_zeno: str = "raise", fast: bool = True) -> None:
+        self.n, self.h, self.on_zeno, self.fast = n, h, on_zeno, fast
         self.params: list[WedgeClutchParams | None] = [None] * n
         self.omega = np.zeros(n)
         self.temp = np.zeros(n)
@@ -75,6 +311,9 @@ class DriveKernel:
         self.last_zeno: list[int] = []
         self.last_slow = np.arange(n)
         self._discs: OrderedDict = OrderedDict()
+        self._fits: OrderedDict = OrderedDict()  # HeldModes and the episode grid, per params
+        self._kernels: OrderedDict = OrderedDict()  # held kernels (HeldDiscretisation.cache)
+        self._env_fits: list[tuple[HeldModes, int, float] | None] = [None] * n
 
     # ------------------------------------------------------------------ episodes
     def set_envs(self, idx: np.ndarray, params: Sequence[WedgeClutchParams]) -> None:
@@ -85,6 +324,38 @@ class DriveKernel:
             self.temp[i] = p.T_0
             self.mu[i] = p.friction(p.slip_speed, p.T_0)
             self.force[i] = 0.0  # the envs set the initial force after their reset
+            self._env_fits[i] = self._fit(p) if self.fast else None
+
+    def _fit(self, p: WedgeClutchParams) -> tuple[HeldModes, int, float] | None:
+        """``p``'s :class:`HeldModes` with the sub-interval count and norm of its start plant
+        (cached, least recently used); ``None`` if the functions fail their check."""
+        fit = self._fits.get(p)
+        if fit is None:
+            modes = HeldModes(p)
+            start = self.disc(0, p.held(p.slip_speed, p.T_0))
+            fit = self._fits[p] = (modes, start.n_sub(self.h), start._norm) if modes.ok else None
+            if len(self._fits) > FIT_CACHE:
+                self._fits.popitem(last=False)
+        else:
+            self._fits.move_to_end(p)
+        return fit
+
+    def held_disc(self, i: int) -> HeldDiscretisation | None:
+        """Env ``i``'s plant over the next step as a :class:`HeldDiscretisation` (the fast
+        path; ``None`` where it does not apply: then :meth:`disc`)."""
+        if not self.fast:
+            return None
+        p, fit = self.params[i], self._env_fits[i]
+        if fit is None:
+            return None
+        mu, w = float(self.mu[i]), self.plate_speed(i)
+        q = _raw_held(p, mu, max(p.mu_s, mu), w)
+        return HeldDiscretisation(fit[0], q, mu, w, self.h, fit[1], fit[2], self._kernels)
+
+    def output_force(self, i: int, mode: int, x: np.ndarray) -> float:
+        """Clamp force [N] of env ``i`` in ``mode`` at ``x`` with the friction held now."""
+        hd = self.held_disc(i)
+        return output_force(self.modes(i), mode, x) if hd is None else hd.force(mode, x)
 
     def plate_speed(self, i: int) -> float:
         """The plate speed the wedge sees over env ``i``'s next step [rad/s]: ``omega_s`` at the
@@ -144,7 +415,34 @@ class DriveKernel:
     def _advance(
         self, i: int, z: np.ndarray, mode: int, t0: float
     ) -> tuple[np.ndarray, int, float]:
-        """One plant step of env ``i`` from ``z = [x, I, 1]`` in ``mode``."""
+        """One plant step of env ``i`` from ``z = [x, I, 1]`` in ``mode``: on the fast path
+        (:meth:`held_disc`) where it applies, else on a :class:`Discretisation` of the held
+        plant (:meth:`_advance_rebuild`, the same plant and step)."""
+        hd = self.held_disc(i)
+        if hd is None:
+            return self._advance_rebuild(i, z, mode, t0)
+        p = self.params[i]
+        x = z[:6].copy()
+        omega = float(self.omega[i])
+        if mode == STICK:
+            x[OM_WB] = hd.w  # the wedge turns with the plate
+        try:
+            f0 = hd.force(mode, x)
+            x, mode = advance(hd, x, mode, float(z[6]), self.h, t0)
+        except _Unfit:
+            return self._advance_rebuild(i, z, mode, t0)
+        f1 = hd.force(mode, x)
+        mu = float(self.mu[i])
+        self.omega[i], self.temp[i] = drive_step(p, mu, omega, float(self.temp[i]), f0, f1, self.h)
+        self.mu[i] = p.friction(self.omega[i], self.temp[i])
+        self.force[i] = f1
+        return x, mode, f1
+
+    def _advance_rebuild(
+        self, i: int, z: np.ndarray, mode: int, t0: float
+    ) -> tuple[np.ndarray, int, float]:
+        """:meth:`_advance` on a full :class:`Discretisation` of the held plant (every mode
+        rebuilt: the reference of the fast path, ``fast=False``)."""
         p = self.params[i]
         q = self.held(i)
         disc = self.disc(i, q)
@@ -182,7 +480,7 @@ class DriveKernel:
         self.last_zeno = []
         for i in range(self.n):
             if skip is not None and skip[i]:
-                F[i] = output_force(self.modes(i), int(mode[i]), Zt[:6, i])
+                F[i] = self.output_force(i, int(mode[i]), Zt[:6, i])
                 continue
             try:
                 x, m, f = self._advance(i, Zt[:, i], int(mode[i]), 0.0)
@@ -191,7 +489,7 @@ class DriveKernel:
                     raise
                 self.last_zeno.append(i)
                 x, m = Zt[:6, i].copy(), int(mode[i])
-                f = output_force(self.modes(i), m, x)
+                f = self.output_force(i, m, x)
             Zt[:6, i] = x
             mode[i] = m
             F[i] = f
@@ -208,4 +506,11 @@ def uses_drive(params: WedgeClutchParams, randomize: Sequence = ()) -> bool:
     )
 
 
-__all__ = ["FRICTION_INFO", "DriveKernel", "drive_step", "uses_drive"]
+__all__ = [
+    "FRICTION_INFO",
+    "DriveKernel",
+    "HeldDiscretisation",
+    "HeldModes",
+    "drive_step",
+    "uses_drive",
+]
