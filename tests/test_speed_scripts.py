@@ -34,6 +34,7 @@ CASES = [
     ),
     ("bench_env", ["--seconds", "0.01", "--sizes", "2"], "bench_env.md", {"bench_env:single"}, ()),
     ("bench_import", ["--runs", "1"], "bench_import.md", {"bench_import:import"}, ()),
+    ("bench_fade", ["--episodes", "1", "--steps", "5"], "bench_fade.md", {"bench_fade:single"}, ()),
     (
         "bench_render",
         ["--steps", "20", "--slow-frames", "2"],

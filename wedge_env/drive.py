@@ -13,6 +13,15 @@ at ``omega_s`` of the step's middle, :meth:`DriveKernel.plate_speed`); then ``om
 values at the step's ends (exponential integrators of the drag and of the cooling, the force
 and slip power by the trapezoid rule). Lock-up (``omega_s`` reaches 0) is absorbing: the slip
 speed stays 0 and the wedge sticks or slips on a resting plate (the paper's bench case).
+
+The held plant changes every step, so its discretisation cannot be cached whole. The fast path
+(:class:`HeldDiscretisation`, the default) builds only the kernels of the modes a step visits
+(an event's new mode when it is located), at the held ``mu`` and plate speed, from closed forms
+of the modes in them (:class:`HeldModes`), with one balancing and one engine exponential each,
+cached by their exact arguments (``home`` and ``open`` never change, ``stick`` on a locked
+plate neither). ``DriveKernel(fast=False)`` rebuilds every mode per step instead (a full
+:class:`~wedge_env.stepping.Discretisation`): the same plant and steps, to 1e-10 relative
+(tests/test_fade_fast.py), about 30x the CPU (experiments/speed/bench_fade.py).
 """
 
 from __future__ import annotations

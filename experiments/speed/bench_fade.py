@@ -1,0 +1,106 @@
+"""CPU per plant step of the varying-friction plant (issue 24), before and after its fast path.
+
+Run: ``python -m experiments.speed.bench_fade [--episodes N] [--steps S] [--out DIR]
+[--speed-csv docs/results/speed.csv]``.
+Prints a markdown table and writes ``results/bench_fade.md``: the single env (``gymnasium.make``)
+of ``WedgeClutchFade-v0`` and ``WedgeClutchFadeRandom-v0`` on the fast path
+(:class:`wedge_env.drive.HeldDiscretisation`) and on the rebuild of every mode per step
+(``DriveKernel(fast=False)``, the stepping before it), beside ``WedgeClutch-v0`` (constant
+friction), all in one run and one process. Every row steps the same episodes (seeds 0..N-1) with
+the noisy force P controller of :mod:`experiments.speed.bench_env` (contact, slip, lock-up) and
+times only ``env.step()`` in process CPU time (``time.process_time``: the machine's load does
+not count); one env step is one 1 ms plant step on these ids.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import wedge_env  # noqa: F401  (registers the ids)
+
+from .bench_env import _engaging_policy
+from .speed_csv import add_speed_csv_argument, csv_row, update_speed_csv
+
+#: (id, fast path): the rows of the table, the reference first
+ROWS = (
+    ("WedgeClutch-v0", None),
+    ("WedgeClutchFade-v0", False),
+    ("WedgeClutchFade-v0", True),
+    ("WedgeClutchFadeRandom-v0", False),
+    ("WedgeClutchFadeRandom-v0", True),
+)
+
+
+def cpu_per_step(env_id: str, fast: bool | None, episodes: int, steps: int) -> tuple[float, int]:
+    """(CPU seconds per plant step, plant steps) of ``episodes`` episodes of at most ``steps``."""
+    env = gym.make(env_id)
+    busy, n = 0.0, 0
+    for seed in range(episodes):
+        obs, _ = env.reset(seed=seed)
+        if fast is not None:
+            env.unwrapped._engine.fast = fast
+        rng = np.random.default_rng(seed)
+        for _ in range(steps):
+            a = _engaging_policy(obs[None], rng)[0]
+            t0 = time.process_time()
+            obs, _, term, trunc, _ = env.step(a)
+            busy += time.process_time() - t0
+            n += 1
+            if term or trunc:
+                break
+    env.close()
+    return busy / n, n
+
+
+def main(argv: list[str] | None = None) -> str:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--episodes", type=int, default=2, help="episodes per row (seeds 0..N-1)")
+    ap.add_argument("--steps", type=int, default=1500, help="most plant steps per episode")
+    ap.add_argument("--out", type=Path, default=Path("results"))
+    add_speed_csv_argument(ap, "row (the fade plant's single env)")
+    args = ap.parse_args(argv)
+    if args.episodes < 1 or args.steps < 1:
+        ap.error("--episodes and --steps must be positive")
+    res = {row: cpu_per_step(*row, args.episodes, args.steps) for row in ROWS}
+    ref = res[ROWS[0]][0]
+    lines = ["# CPU per plant step, varying-friction plant (one run, one process)", ""]
+    lines += [
+        f"{args.episodes} episode(s) of at most {args.steps} steps per row, engaging policy, "
+        "`env.step()` in process CPU time.",
+        "",
+        "| env | stepping | plant steps | CPU per plant step | ratio to WedgeClutch-v0 |",
+        "|---|---|---:|---:|---:|",
+    ]
+    for (env_id, fast), (sec, n) in res.items():
+        how = "engine" if fast is None else ("fast path" if fast else "rebuild every mode")
+        lines.append(f"| {env_id} | {how} | {n} | {sec * 1e6:,.0f} us | {sec / ref:.1f} |")
+    text = "\n".join(lines) + "\n"
+    print(text)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "bench_fade.md").write_text(text)
+    if args.speed_csv is not None:
+        before, after = res[ROWS[1]][0], res[ROWS[2]][0]
+        argv_used = sys.argv[1:] if argv is None else list(argv)
+        row = csv_row(
+            "bench_fade",
+            "single",
+            "single env plant step, `WedgeClutchFade-v0` (varying friction), CPU",
+            f"{after * 1e6:.0f} us",
+            f"rebuild of every mode per step, {before * 1e6:,.0f} us",
+            f"{before / after:.0f}x faster",
+            argv_used,
+            note=f"`WedgeClutch-v0` {ref * 1e6:.0f} us in the same run",
+        )
+        update_speed_csv(args.speed_csv, [row])
+        print(f"updated {args.speed_csv}", file=sys.stderr)
+    return text
+
+
+if __name__ == "__main__":
+    main()
