@@ -89,6 +89,10 @@ FIT_CACHE = 16
 FIT_RTOL = 1e-11
 
 
+_EYE8 = np.eye(8)
+_EYE8.flags.writeable = False
+
+
 def _raw_held(p: WedgeClutchParams, mu: float, mu_s: float, plate: float) -> WedgeClutchParams:
     """``p`` as the paper's plant with ``mu_c = mu``, ``mu_s`` and ``slip_speed = plate``, the
     varying-friction model off, without the validation of ``__post_init__`` (``p`` was
@@ -290,14 +294,17 @@ class HeldDiscretisation:
         # balanced_flow(Mb, d, held, delta), the rows without dynamics kept exactly
         E = expm_pade(Mb * delta) * d[:, None] / d[None, :]
         held = ~M.any(axis=1)
-        E[held] = np.eye(8)[held]
+        E[held] = _EYE8[held]
         P = np.empty((n_sub + 1, 8, 8))
-        P[0], P[1] = np.eye(8), E
+        P[0], P[1] = _EYE8, E
         for k in range(2, n_sub + 1):
             np.matmul(E, P[k - 1], out=P[k])  # (the end state too: one exponential)
         kern = _LazyKernel(n_sub, delta, list(P), np.concatenate([g, dg]), Mb, d, norm)
         c = 2.0 * delta
-        bounds = np.matmul(np.stack([g + c * dg, g - c * dg])[:, None], P)  # Kernel.screen
+        ud = np.empty((2, 1, 3, 8))
+        np.add(g, c * dg, out=ud[0, 0])
+        np.subtract(g, c * dg, out=ud[1, 0])
+        bounds = np.matmul(ud, P)  # the rows of Kernel.screen(n_sub)
         kern.screens[n_sub] = np.concatenate([P[n_sub, :6], bounds.reshape(-1, 8)])
         self.cache[key] = kern
         if len(self.cache) > KERNEL_CACHE:
