@@ -81,7 +81,8 @@ def drive_step(
 
 
 # ---------------------------------------------------------------------- the held plant, fast
-#: kernels of held plants a DriveKernel keeps (keyed by the exact friction and plate speed)
+#: kernels of held slip and stick modes a DriveKernel keeps (keyed by the exact friction and
+#: plate speed; those of home and open stay with their HeldModes)
 KERNEL_CACHE = 64
 #: parameter sets whose held-mode functions (:class:`HeldModes`) a DriveKernel keeps
 FIT_CACHE = 16
@@ -130,6 +131,7 @@ class HeldModes:
 
         m00, m10, m01 = at(0.0, mus0, 0.0), at(1.0, mus0, 0.0), at(0.0, mus0, 1.0)
         self.const = {HOME: _pack(m00, HOME), OPEN: _pack(m00, OPEN)}
+        self.kernels: dict = {}  # the kernels of the constant modes (HeldDiscretisation)
         self.slip = {}
         for m, s in ((SLIP_POS, 1), (SLIP_NEG, -1)):
             y0 = p._slip_inertia(s, 0.0) * _pack(m00, m)
@@ -275,10 +277,12 @@ class HeldDiscretisation:
         return max(float(pk[88:94] @ x + pk[94]), 0.0)
 
     def kernel(self, mode: int, h: float) -> _Kernel:
+        const = mode in self.fit.const  # home and open: kept by the HeldModes, for good
         key = (*self.fit.key(mode, self.mu, self.w), h)
-        kern = self.cache.get(key)
+        kern = self.fit.kernels.get(key) if const else self.cache.get(key)
         if kern is not None:
-            self.cache.move_to_end(key)
+            if not const:
+                self.cache.move_to_end(key)
             return kern
         pk = self._packs.get(mode)
         if pk is None:
@@ -306,6 +310,9 @@ class HeldDiscretisation:
         np.subtract(g, c * dg, out=ud[1, 0])
         bounds = np.matmul(ud, P)  # the rows of Kernel.screen(n_sub)
         kern.screens[n_sub] = np.concatenate([P[n_sub, :6], bounds.reshape(-1, 8)])
+        if const:
+            self.fit.kernels[key] = kern
+            return kern
         self.cache[key] = kern
         if len(self.cache) > KERNEL_CACHE:
             self.cache.popitem(last=False)
