@@ -110,3 +110,26 @@ def test_the_vector_kernel_skips_envs_with_the_held_force():
     np.testing.assert_allclose(out[0][0], out[1][0], rtol=RTOL, atol=1e-12)
     np.testing.assert_allclose(out[0][1], out[1][1], rtol=RTOL)
     assert out[0][1][1] > 0.0
+
+
+@pytest.mark.parametrize("mode", range(5))
+def test_held_kernel_is_the_engines_kernel(mode):
+    """The kernel of a held mode: the engine's flow, screen and Taylor series of that matrix."""
+    from wedge_env.stepping import Discretisation
+
+    p = WedgeClutchParams(**FADE_PLANT)
+    k = DriveKernel(1, 1e-3)
+    k.set_envs(np.zeros(1, dtype=np.intp), [p])
+    k.omega[0], k.temp[0] = 60.0, 380.0
+    k.mu[0] = p.friction(60.0, 380.0)
+    hd = k.held_disc(0)
+    kern = hd.kernel(mode, 1e-3)
+    ref = Discretisation(hd.params).kernel(mode, 1e-3)
+    assert kern.n_sub == ref.n_sub
+    scale = np.abs(ref.powers[-1]).max()
+    np.testing.assert_allclose(kern.powers[-1], ref.powers[-1], rtol=0, atol=1e-12 * scale)
+    S, S0 = kern.screen(kern.n_sub), ref.screen(ref.n_sub)
+    np.testing.assert_allclose(S, S0, rtol=0, atol=1e-12 * np.abs(S0).max())
+    n = min(len(kern.k), len(ref.k))
+    np.testing.assert_allclose(kern.taylor[:n], ref.taylor[:n], rtol=0,
+                               atol=1e-12 * np.abs(ref.taylor[:n]).max())  # fmt: skip

@@ -94,6 +94,18 @@ _EYE8 = np.eye(8)
 _EYE8.flags.writeable = False
 
 
+def _powers(E: np.ndarray, n: int) -> np.ndarray:
+    """``(n + 1, 8, 8)``: ``E^k`` for ``k = 0..n``, by doubling (one product per doubling)."""
+    P = np.empty((n + 1, 8, 8))
+    P[0], P[1] = _EYE8, E
+    k = 1
+    while k < n:
+        m = min(k, n - k)
+        np.matmul(P[k], P[1 : m + 1], out=P[k + 1 : k + m + 1])
+        k += m
+    return P
+
+
 def _raw_held(p: WedgeClutchParams, mu: float, mu_s: float, plate: float) -> WedgeClutchParams:
     """``p`` as the paper's plant with ``mu_c = mu``, ``mu_s`` and ``slip_speed = plate``, the
     varying-friction model off, without the validation of ``__post_init__`` (``p`` was
@@ -296,20 +308,19 @@ class HeldDiscretisation:
         if norm * delta > TAYLOR_RADIUS * (1.0 + 1e-12):
             raise _Unfit
         # balanced_flow(Mb, d, held, delta), the rows without dynamics kept exactly
-        E = expm_pade(Mb * delta) * d[:, None] / d[None, :]
+        E = expm_pade(Mb * delta)
+        E *= d[:, None] / d[None, :]  # (powers of two: exact)
         held = ~M.any(axis=1)
         E[held] = _EYE8[held]
-        P = np.empty((n_sub + 1, 8, 8))
-        P[0], P[1] = _EYE8, E
-        for k in range(2, n_sub + 1):
-            np.matmul(E, P[k - 1], out=P[k])  # (the end state too: one exponential)
+        P = _powers(E, n_sub)
         kern = _LazyKernel(n_sub, delta, list(P), np.concatenate([g, dg]), Mb, d, norm)
         c = 2.0 * delta
-        ud = np.empty((2, 1, 3, 8))
-        np.add(g, c * dg, out=ud[0, 0])
-        np.subtract(g, c * dg, out=ud[1, 0])
-        bounds = np.matmul(ud, P)  # the rows of Kernel.screen(n_sub)
-        kern.screens[n_sub] = np.concatenate([P[n_sub, :6], bounds.reshape(-1, 8)])
+        ud = np.concatenate([g + c * dg, g - c * dg])  # (6, 8): the screen's bounds
+        # ud @ P_k for every k in one product, ordered as Kernel.screen (bound, sample, guard)
+        bounds = (ud @ P.transpose(1, 0, 2).reshape(8, -1)).reshape(2, 3, n_sub + 1, 8)
+        kern.screens[n_sub] = np.concatenate(
+            [P[n_sub, :6], bounds.transpose(0, 2, 1, 3).reshape(-1, 8)]
+        )
         if const:
             self.fit.kernels[key] = kern
             return kern
