@@ -11,6 +11,7 @@ from gymnasium import spaces
 
 from . import task
 from .decide import Plant, at, decide, observe, potential
+from .drive import DriveKernel, uses_drive
 from .modes import MODE_KEYS, output_force
 from .params import WedgeClutchParams
 from .stepping import BatchKernel, Discretisation
@@ -125,6 +126,11 @@ class WedgeClutchEnv(gym.Env):
     speed without ``encoder_counts``), NaN rows after the step's last plant step
     (:data:`wedge_env.decide.PLANT_SENSORS`; what a sensors controller's estimator may run on
     at 1 ms while it decides every ``decision_steps`` ms).
+    A plant whose friction varies (``params.friction_varies``: the fade ids, docs/model.md) also
+    has ``"mu_c"`` (the friction in effect over the next plant step), ``"slip_speed"`` [rad/s]
+    (the driveline's, a state), ``"slip_stable"`` (whether the slip model is stable now,
+    ``tan(alpha) > mu_c``) and ``"temperature"`` [K] (the pack's); true information
+    (``observes="state"`` fields of :mod:`wedge_env.rollout`).
 
     ## Rewards
 
@@ -160,8 +166,9 @@ class WedgeClutchEnv(gym.Env):
     ## Episode End
 
     Terminated when ``F_n > force_limit`` (default 25 kN); ``info["termination"]`` is
-    ``"self_lock"`` if the episode's slip model is unstable (``params.slip_stable`` False), else
-    ``"overload"``; ``step()`` then raises ``RuntimeError`` until ``reset()``. Truncated after
+    ``"self_lock"`` if the episode's slip model is unstable (``params.slip_stable`` False; with
+    varying friction: at that instant, ``info["slip_stable"]``), else ``"overload"``; ``step()``
+    then raises ``RuntimeError`` until ``reset()``. Truncated after
     ``episode_seconds`` (1.5 s = 1500 plant steps; the registered -v0 ids also have
     ``max_episode_steps=1500``). With ``decision_steps`` > 1 an env step ends at the plant step
     that terminates (or truncates), and the episode has ``ceil(1500 / decision_steps)`` env
@@ -201,6 +208,18 @@ class WedgeClutchEnv(gym.Env):
 
     ## Version History
 
+    * v0 and v1, the fade ids (issue 24): ``WedgeClutchFade-v1`` and
+      ``WedgeClutchFadeRandom-v1``, the v1 design on a plant whose friction changes inside an
+      engagement (docs/model.md), and their 1 ms twins ``WedgeClutchFade-v0`` and
+      ``WedgeClutchFadeRandom-v0`` (v0 design):
+      at 7.0 deg a driveline of 0.5 kg m^2 slipping at 100 rad/s is braked by the clutch, and
+      the mu-v curve raises ``mu`` from 0.118 (``alpha*`` 6.73 deg, stable) through tan(7 deg)
+      = 0.1228 as the slip speed falls below about 60 rad/s (self-locking before the end of
+      the engagement); the pack heats and ``mu`` falls by 3e-4 per K. The random family draws
+      ``mu_c``, ``dmu_v``, ``J_d`` and ``slip_speed`` per episode. New params fields (default
+      off: every other id unchanged, bit for bit): ``J_d``, ``c_d``, ``n_faces``, ``dmu_v``,
+      ``omega_v``, ``dmu_dT``, ``C_th``, ``h_th``, ``T_amb``, ``T_0``; new info fields
+      ``mu_c``, ``slip_speed``, ``slip_stable``, ``temperature`` on these plants only.
     * v1: the task design for RL from scratch (issue 10), same physics as v0 and the same
       metrics (at 1 ms): ``decision_steps=10`` (10 ms decisions: the credit for the fill is 20
       decisions away, not 200), ``observation="features"`` (what a tracking controller needs;
@@ -238,6 +257,8 @@ class WedgeClutchEnv(gym.Env):
         self.episode: Episode | None = None
         self._discs: OrderedDict = OrderedDict()
         self._engine_for(cfg.params)  # the nominal discretisation: bad step sizes fail here
+        #: varying friction (docs/model.md): a DriveKernel per episode holds omega_s and T
+        self._drive = uses_drive(cfg.params, cfg.randomize)
         self._s = Plant(np.array([0.0] * 7 + [1.0]), 0, n_ref=cfg.n_steps)
         self._features = cfg.observation == "features"
         self._history: dict[str, list] = {}
@@ -274,7 +295,11 @@ class WedgeClutchEnv(gym.Env):
         self.episode = ep
         self.params = ep.params
         self.reference = ep.reference
-        self._engine = self._engine_for(ep.params)
+        if self._drive:
+            self._engine = DriveKernel(1, self.control_dt, cfg.on_zeno)
+            self._engine.set_envs(np.zeros(1, dtype=np.intp), [ep.params])
+        else:
+            self._engine = self._engine_for(ep.params)
         z = np.zeros(8)
         z[:6] = ep.x0
         z[7] = 1.0
@@ -289,6 +314,8 @@ class WedgeClutchEnv(gym.Env):
         )
         s.x = ep.x0.copy()
         s.force = output_force(self._engine.modes(0), ep.mode0, s.x)
+        if self._drive:
+            self._engine.force[0] = s.force
         if cfg.encoder_counts is not None:
             s.enc = task.encoder_angle(cfg, z[0])  # no earlier reading: speed 0
         if self._features:
@@ -327,6 +354,8 @@ class WedgeClutchEnv(gym.Env):
         termination = ""
         if terminated:
             termination = self._term_kind
+            if self._drive:  # the slip model's stability at that instant
+                termination = "overload" if self._engine.slip_stable()[0] else "self_lock"
             self._done = True
         k = s.k
         info = self._info(k * self.control_dt, min(k, s.n_ref), s.x, s.force, current, termination)
@@ -356,7 +385,10 @@ class WedgeClutchEnv(gym.Env):
     def _info(self, t: float, k: int, x: np.ndarray, force: float, current: float, term: str):
         preview = self._grid[k + 1 : k + 1 + INFO_PREVIEW_STEPS].copy()
         mode = MODE_KEYS[self._s.mode]
-        return task.info(t, x, mode, force, self._s.grid[k], preview, current, self.params, term)
+        out = task.info(t, x, mode, force, self._s.grid[k], preview, current, self.params, term)
+        if self._drive:
+            out.update(self._engine.info(0))
+        return out
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
