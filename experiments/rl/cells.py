@@ -393,15 +393,10 @@ def cells(results: Path) -> list[dict[str, Any]]:
 # --------------------------------------------------------------------------- the command
 def _collected(run_dir: Path, rec: dict[str, Any], results: Path) -> tuple[str, dict[str, Any]]:
     """(stem, result) of ``rl_results collect`` for the run (FileNotFoundError if none)."""
-    from .rl_results import _free_stem, _stem
+    from .rl_results import collected_path
 
-    out = results / rec["env_id"]
-    probe = {"algo": rec["algo"], "seed": rec["seed"], "env_steps": int(rec["timesteps"])}
-    probe["wall_s"] = round(float(rec["wall_s"]), 1)
-    stem = _free_stem(out, _stem(probe), probe)
-    path = out / f"{stem}.json"
-    if not path.is_file():
-        raise FileNotFoundError(f"{run_dir}: not collected yet (no {path}); run collect first")
+    path = collected_path(run_dir, rec, results)
+    stem = path.stem
     summary = read_json(path, "RL result")
     if "select" not in summary:
         raise ValueError(f"{path}: no select-block numbers (collected before issue 22)")

@@ -251,7 +251,7 @@ def collect(
                     rec["shipped"] = None
                     other.write_text(json.dumps(rec, indent=1) + "\n")
     old = out / f"{stem}.json"
-    if old.exists() and "test" in (prev := json.loads(old.read_text())):
+    if old.exists() and "test" in (prev := read_json(old, "RL result")):
         summary["test"] = prev["test"]  # collected again: the report stays
     (out / f"{stem}.json").write_text(json.dumps(summary, indent=1) + "\n")
     shutil.copyfile(run_dir / "eval_log.csv", out / f"{stem}.csv")
@@ -379,6 +379,18 @@ def _stem(summary: dict[str, Any]) -> str:
     return f"{summary['algo']}-s{summary['seed']}-{round(summary['env_steps'] / 1e3)}k"
 
 
+def collected_path(run_dir: Path, rec: dict[str, Any], results: Path = RL_RESULTS) -> Path:
+    """The result file ``collect`` wrote for the run of record ``rec`` (FileNotFoundError if
+    none): the one lookup of a run's result, for ``report`` and the cells."""
+    out = results / rec["env_id"]
+    probe = {"algo": rec["algo"], "seed": rec["seed"], "env_steps": int(rec["timesteps"])}
+    probe["wall_s"] = round(float(rec["wall_s"]), 1)
+    path = out / f"{_free_stem(out, _stem(probe), probe)}.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"{run_dir}: not collected yet (no {path}); run collect first")
+    return path
+
+
 def report(run_dir: str | Path, results: Path = RL_RESULTS, n_test: int = N_TEST) -> dict:
     """The final report of a collected run: its best_rmse checkpoint on the test block, added as
     ``test`` to its result file (the only reader of the test block)."""
@@ -388,14 +400,8 @@ def report(run_dir: str | Path, results: Path = RL_RESULTS, n_test: int = N_TEST
 
     run_dir = Path(run_dir)
     rec = read_record(run_dir)
-    out = results / rec["env_id"]
-    probe = {"algo": rec["algo"], "seed": rec["seed"], "env_steps": int(rec["timesteps"])}
-    probe["wall_s"] = round(float(rec["wall_s"]), 1)
-    stem = _free_stem(out, _stem(probe), probe)
-    path = out / f"{stem}.json"
-    if not path.is_file():
-        raise FileNotFoundError(f"{run_dir}: not collected yet (no {path}); run collect first")
-    summary = json.loads(path.read_text())
+    path = collected_path(run_dir, rec, results)
+    summary = read_json(path, "RL result")
     with tempfile.TemporaryDirectory() as tmp:
         export_run(run_dir, Path(tmp) / "policy", which="best_rmse", evaluate=False)
         with SEEDS.open_test("rl_results report"):
