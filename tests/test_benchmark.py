@@ -244,3 +244,18 @@ def test_gain_schedule_is_identity_at_10_deg_and_compensates_below():
     assert kp == pytest.approx(7.5e-3 * TUNED_AT.tan_alpha / p.tan_alpha + extra)
     assert ki / kp == pytest.approx(0.1 / 7.5e-3)
     assert kp > 7.5e-3
+
+
+def test_every_registry_controller_has_its_own_plot_colour():
+    """No controller is drawn in the fallback black; a 1 ms row is dotted (in its sibling's
+    colour unless it has its own: ``ppo-1ms`` is another policy), so the plots tell the two
+    periods apart."""
+    from experiments.benchmark import plots
+    from experiments.controllers.registry import CONTROLLERS
+
+    for name in CONTROLLERS:
+        assert plots._colour(name) != "#000000", name
+        base = name.removesuffix("-1ms")
+        if base != name:
+            assert name in plots.COLOURS or plots._colour(name) == plots._colour(base)
+            assert plots._linestyle(name) == ":" and plots._linestyle(base) == "-"

@@ -4,6 +4,7 @@ chart and the success map over (alpha, mu_c) with the critical line ``mu_c = tan
 from __future__ import annotations
 
 import math
+import textwrap
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -36,7 +37,13 @@ DPI = 110
 
 
 def _colour(name: str) -> str:
-    return COLOURS.get(name, "#000000")
+    """A controller's colour; a 1 ms row (``pi-1ms``) takes its 10 ms sibling's."""
+    return COLOURS.get(name, COLOURS.get(name.removesuffix("-1ms"), "#000000"))
+
+
+def _linestyle(name: str) -> str:
+    """Dotted for the 1 ms rows, solid for the rest (the reference is dashed)."""
+    return ":" if name.endswith("-1ms") else "-"
 
 
 def _safe(name: str) -> str:
@@ -54,9 +61,10 @@ def _tracking_axes(ax_f, ax_i, traces: Mapping, scen: str, controllers: Sequence
             ax_f.plot(rec.t, rec.reference / 1e3, "k--", lw=1.2, label="reference", zorder=5)
             ref_done = True
         label = c + (f" ({rec.termination})" if rec.termination else "")
-        ax_f.plot(rec.t, rec.force / 1e3, color=_colour(c), lw=1.0, label=label)
+        style = {"color": _colour(c), "ls": _linestyle(c)}
+        ax_f.plot(rec.t, rec.force / 1e3, lw=1.0, label=label, **style)
         if ax_i is not None:
-            ax_i.plot(rec.t, rec.current, color=_colour(c), lw=0.8)
+            ax_i.plot(rec.t, rec.current, lw=0.8, **style)
         drawn = True
     return drawn
 
@@ -80,7 +88,7 @@ def tracking_plots(
         ref_max = max(float(np.max(r.reference)) for (s, _), r in traces.items() if s == sc.name)
         ax_f.set_ylim(-0.2, 1.6 * ref_max / 1e3)
         ax_f.set_ylabel("clamp force F_n [kN]")
-        ax_f.set_title(f"{sc.name}: {sc.description}", fontsize=9)
+        ax_f.set_title(textwrap.fill(f"{sc.name}: {sc.description}", 110), fontsize=9)
         ax_f.legend(fontsize=7, loc="upper left", ncol=2)
         ax_f.grid(alpha=0.3)
         ax_i.set_ylabel("current [A]")
@@ -159,10 +167,20 @@ def metric_by_angle(
         m = np.array([p[1]["rmse_pct_mean"] for p in pts])
         lo = m - np.array([p[1]["rmse_pct_min"] for p in pts])
         hi = np.array([p[1]["rmse_pct_max"] for p in pts]) - m
-        ax_r.errorbar(x, m, yerr=[lo, hi], color=_colour(c), marker="o", ms=4, lw=1, capsize=2)
-        ax_r.plot([], [], color=_colour(c), marker="o", label=c)
+        ax_r.errorbar(
+            x,
+            m,
+            yerr=[lo, hi],
+            color=_colour(c),
+            ls=_linestyle(c),
+            marker="o",
+            ms=4,
+            lw=1,
+            capsize=2,
+        )
+        ax_r.plot([], [], color=_colour(c), ls=_linestyle(c), marker="o", label=c)
         term = np.array([p[1]["self_lock_rate"] + p[1]["overload_rate"] for p in pts])
-        ax_t.plot(x, 100 * term, color=_colour(c), marker="s", ms=4, lw=1)
+        ax_t.plot(x, 100 * term, color=_colour(c), ls=_linestyle(c), marker="s", ms=4, lw=1)
     for ax in (ax_r, ax_t):
         ax.axvline(crit, color="k", ls=":", lw=1)
         ax.grid(alpha=0.3, which="both")
