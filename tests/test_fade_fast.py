@@ -10,7 +10,7 @@ import pytest
 
 import wedge_env  # noqa: F401  (registers the ids)
 from wedge_env import WedgeClutchParams
-from wedge_env.drive import DriveKernel, HeldModes, _balance, _pack, _raw_held
+from wedge_env.drive import DriveKernel, HeldModes, _pack, _raw_held
 from wedge_env.modes import build_modes
 from wedge_env.registration import FADE_PLANT
 from wedge_env.stepping import balance
@@ -85,11 +85,15 @@ def test_held_modes_are_build_modes(mode, mu, w):
 
 
 @pytest.mark.parametrize("mode", range(5))
-def test_direct_balancing_is_the_engines(mode):
+def test_direct_balancing_is_scipys(mode):
+    """The engine's one-matrix balancing (LAPACK dgebal called directly) gives scipy's
+    ``matrix_balance(permute=False)`` bit for bit, on the held fade plant's modes."""
+    from scipy.linalg import matrix_balance
+
     p = WedgeClutchParams(**FADE_PLANT).held(40.0, 400.0)
     M = build_modes(p)[mode].augmented
-    Mb, d = _balance(M)
-    Mb0, d0 = balance(M)
+    Mb, d = balance(M)
+    Mb0, (d0, _) = matrix_balance(M, permute=False, separate=True)
     assert np.array_equal(Mb, Mb0) and np.array_equal(d, d0)
 
 

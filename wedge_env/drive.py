@@ -44,8 +44,8 @@ from .modes import (
     output_force,
 )
 from .params import WedgeClutchParams
-from .stepping import Discretisation, ZenoError, advance, balance, expm_pade, taylor_order
-from .stepping.flows import TAYLOR_RADIUS, _Kernel
+from .stepping import Discretisation, ZenoError, advance, balance, taylor_order
+from .stepping.flows import TAYLOR_RADIUS, _Kernel, balanced_flow, screen_rows
 
 #: held-friction discretisations a kernel keeps (a flat curve or a locked plate reuses them)
 DISC_CACHE = 16
@@ -221,16 +221,6 @@ class _LazyKernel(_Kernel):
             self._k = value
 
 
-def _balance(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`~wedge_env.stepping.balance` of one matrix by LAPACK's ``dgebal`` called
-    directly (the routine ``balance`` calls through ``scipy.linalg.matrix_balance``, without
-    its checks: the same numbers, tests/test_fade_fast.py)."""
-    from scipy.linalg.lapack import dgebal  # lazy: scipy.linalg is slow to import
-
-    Mb, _, _, d, info = dgebal(M, scale=1, permute=0)
-    return (Mb, d) if info == 0 else balance(M)
-
-
 class _Unfit(Exception):
     """The held kernel needs more sub-intervals than the episode's grid: rebuild instead."""
 
@@ -301,21 +291,15 @@ class HeldDiscretisation:
             pk = self._packs[mode] = self.fit.pack(mode, self.mu, self.w)
         M, g = pk[:64].reshape(8, 8), pk[64:88].reshape(3, 8)
         dg = g @ M  # the guards' rates
-        Mb, d = _balance(M)
+        Mb, d = balance(M)
         norm = max(self.norm, float(np.abs(Mb).sum(axis=0).max()))
         n_sub = self.n_sub if h == self.h else math.ceil(self.n_sub * h / self.h)
         delta = h / n_sub
         if norm * delta > TAYLOR_RADIUS * (1.0 + 1e-12):
             raise _Unfit
-        # balanced_flow(Mb, d, held, delta), the rows without dynamics kept exactly
-        E = expm_pade(Mb * delta)
-        E *= d[:, None] / d[None, :]  # (powers of two: exact)
-        held = ~M.any(axis=1)
-        E[held] = _EYE8[held]
-        P = _powers(E, n_sub)
+        P = _powers(balanced_flow(Mb, d, ~M.any(axis=1), delta), n_sub)
         kern = _LazyKernel(n_sub, delta, list(P), np.concatenate([g, dg]), Mb, d, norm)
-        c = 2.0 * delta
-        ud = np.concatenate([g + c * dg, g - c * dg])  # (6, 8): the screen's bounds
+        ud = screen_rows(g, dg, delta)  # (6, 8): the screen's bounds
         # ud @ P_k for every k in one product, ordered as Kernel.screen (bound, sample, guard)
         bounds = (ud @ P.transpose(1, 0, 2).reshape(8, -1)).reshape(2, 3, n_sub + 1, 8)
         kern.screens[n_sub] = np.concatenate(

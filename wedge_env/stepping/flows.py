@@ -151,9 +151,13 @@ def balance(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     loops in closed form and 0.95 acceptance: bit-identical to LAPACK, tests/test_simulate.py).
     Returns ``(Mb, d)``."""
     if M.ndim == 2:
-        from scipy.linalg import matrix_balance  # lazy: scipy.linalg is slow to import
+        # LAPACK's dgebal itself (what matrix_balance(permute=False) calls, without its checks
+        # and copies: the same numbers); lazy: scipy.linalg is slow to import
+        from scipy.linalg.lapack import dgebal
 
-        Mb, (d, _) = matrix_balance(M, permute=False, separate=True)
+        Mb, _, _, d, info = dgebal(np.asarray(M, dtype=float), scale=1, permute=0)
+        if info != 0:
+            raise ValueError(f"balance: LAPACK dgebal failed (info {info})")
         return Mb, d
     Mb = np.array(M, dtype=float, copy=True)
     d = np.ones(Mb.shape[:-1])
