@@ -159,3 +159,16 @@ WedgeClutchRandom-v1:
   <<: *v1
   n_timesteps: !!float 1.2e6
   env_kwargs: {contact_start_prob: 0.3}
+
+# 7 deg with friction that rises as the slip slows and falls as the pack heats (issue 24): the
+# slip model turns unstable inside the engagement. The WedgeClutch-v1 settings, no tuning.
+WedgeClutchFade-v1:
+  <<: *v1
+  env_kwargs: {contact_start_prob: 0.3}
+
+# the fade family (friction, its slip-speed rise, driveline inertia and initial slip speed drawn
+# per episode, not observed): the WedgeClutchRandom-v1 settings.
+WedgeClutchFadeRandom-v1:
+  <<: *v1
+  n_timesteps: !!float 1.2e6
+  env_kwargs: {contact_start_prob: 0.3}
