@@ -120,6 +120,11 @@ def test_from_scratch_policy_choice(monkeypatch):
     sc = bm.SCENARIOS
     have = {"plain": ["WedgeClutchUnstable-v1", "WedgeClutchRandom-v1"], "sac": []}
     monkeypatch.setattr(agents, "shipped_policies", lambda v=None: have[v or "plain"])
+    # a randomised family uses its own twin's policy once one is shipped, else the Random one
+    assert reg.from_scratch_policy_for(sc["fade-random"]) == "plain/WedgeClutchRandom-v1"
+    have["plain"].append("WedgeClutchFadeRandom-v1")
+    assert reg.from_scratch_policy_for(sc["fade-random"]) == "plain/WedgeClutchFadeRandom-v1"
+    assert reg.from_scratch_policy_for(sc["fade"]) == "plain/WedgeClutchRandom-v1"
     assert reg.from_scratch_policy_for(sc["alpha=6.5"]) == "plain/WedgeClutchUnstable-v1"
     assert reg.from_scratch_policy_for(sc["alpha=10"]) == "plain/WedgeClutchRandom-v1"
     assert reg.from_scratch_policy_for(sc["alpha=7.3"]) == "plain/WedgeClutchRandom-v1"

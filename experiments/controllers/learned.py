@@ -27,6 +27,15 @@ def _matches_id(sc: Scenario) -> bool:
     return not sc.randomized and "alpha_deg" not in sc.env_kwargs
 
 
+def _own_family(sc: Scenario) -> bool:
+    """Whether the plant is its env id's own: a fixed plant of the id's geometry
+    (:func:`_matches_id`) or the id's own randomised family (no ``randomize`` or parameter
+    override in the scenario's kwargs)."""
+    if not sc.randomized:
+        return _matches_id(sc)
+    return not {"randomize", "alpha_deg", "mu_c"} & set(sc.env_kwargs)
+
+
 def residual_policy_for(sc: Scenario) -> str:
     """The residual policy ``ppo-residual`` runs on ``sc``: ``sc.ppo_policy`` if set
     (:func:`policy_name`); else the shipped policy of the scenario's env id where the plant has
@@ -65,21 +74,22 @@ def v1_twin(env_id: str) -> str:
 def from_scratch_policy_for(sc: Scenario, variant: str = "plain") -> str:
     """The from-scratch policy of ``variant`` (``plain`` = PPO, ``sac``, ``tqc``,
     ``recurrentppo``) for ``sc``: ``sc.ppo_policy`` if set (:func:`policy_name`); else the one
-    trained on the -v1 twin of the scenario's id when the plant has that id's geometry and such
-    a policy is shipped, else the ``WedgeClutchRandom-v1`` one (trained over 6-10 deg and mu_c
-    0.10-0.14). ValueError if neither is shipped."""
+    trained on the -v1 twin of the scenario's id when the plant is that id's own (its geometry,
+    or its own randomised family: ``WedgeClutchFadeRandom-v1`` on the fade-random scenario) and
+    such a policy is shipped, else the ``WedgeClutchRandom-v1`` one (trained over 6-10 deg and
+    mu_c 0.10-0.14). ValueError if neither is shipped."""
     from agents import shipped_policies
 
     if sc.ppo_policy is not None:
         return policy_name(variant, sc.ppo_policy)
     have = shipped_policies(variant)
     own = v1_twin(sc.env_id)
-    if _matches_id(sc) and own in have:
+    if _own_family(sc) and own in have:
         return f"{variant}/{own}"
     if v1_twin(RANDOM_POLICY) in have:
         return f"{variant}/{v1_twin(RANDOM_POLICY)}"
     random = f"{variant}/{v1_twin(RANDOM_POLICY)}"
-    mine = f"{variant}/{own} or " if _matches_id(sc) else ""
+    mine = f"{variant}/{own} or " if _own_family(sc) and own != v1_twin(RANDOM_POLICY) else ""
     raise ValueError(
         f"no {variant} policy shipped for this plant ({mine}{random}, trained over it)"
     )

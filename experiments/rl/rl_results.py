@@ -56,7 +56,12 @@ RL_RESULTS = ROOT / "docs" / "results" / "rl"
 #: cell's seeds has the mean's target. Per env family; every other id (the known geometries
 #: WedgeClutch, NearCritical, Unstable) has DEFAULT_TARGET. (Result files written before issue
 #: 22 hold issue 10's targets, 2 / 5 % and 5 / 10 % for Random, in their ``target`` field.)
-TARGETS = {"WedgeClutchRandom": (3.0, 8.0)}
+TARGETS = {
+    "WedgeClutchRandom": (3.0, 8.0),
+    # issue 24: "best from-scratch RL: mean <= 3 %" on the fade plant; worst as for Random
+    "WedgeClutchFade": (3.0, 8.0),
+    "WedgeClutchFadeRandom": (3.0, 8.0),
+}
 DEFAULT_TARGET = (1.5, 4.0)
 #: the policy variant directory of an algorithm (agents.policy.VARIANTS)
 VARIANT = {"ppo": "plain", "sac": "sac", "tqc": "tqc", "recurrentppo": "recurrentppo"}
