@@ -5,11 +5,12 @@
 #   wedge-env train --env WedgeClutch-v1 --algo tqc --out runs/tqc
 # Not tuned separately: the settings of sac.yml (chosen for SAC on validation seeds) with TQC's
 # default critics (2 nets x 25 quantiles, the top 2 per net dropped), and sac.yml's preload
-# weight w_pre 1.0 in training. Budget 250k decisions (about 20 min on one of the 2 cores:
-# TQC's gradient step costs more than SAC's).
+# weight w_pre 1.0 in training. Budget 450k decisions, SAC's: at 250k seed 0 was still improving
+# (6.0 % mean on its tracking seeds, docs/results/rl/WedgeClutch-v1/tqc-s0-250k.csv; TQC's
+# gradient step costs more than SAC's).
 WedgeClutch-v1: &v1
   n_envs: 16
-  n_timesteps: !!float 2.5e5
+  n_timesteps: !!float 4.5e5
   policy: MlpPolicy
   learning_rate: !!float 1e-3
   buffer_size: 1000000
