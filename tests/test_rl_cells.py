@@ -301,22 +301,25 @@ def test_cell_with_fewer_seeds_says_so_in_the_tables(fake_cell):
     dirs, results, _ = fake_cell
     cells.cell(dirs[:2], results=results, n_test=100, n_resamples=1000)  # seeds 3 and 0
     table = rt.rl_cells_block(results).splitlines()
-    assert len(table) == 2 + 16  # every algorithm x -v1 id
+    assert len(table) == 2 + 4 * len(cells.CELL_ENVS)  # every algorithm x cell id
     row = next(r for r in table if r.startswith(f"| ppo | {ENV} |"))
     assert "| 2 of 5 seeds |" in row and "| 1 of 2 |" in row
     assert "| 1.30 [1.00, 1.60] |" in row  # IQM of 1.6 and 1.0 (mean), CI by hand
     assert "| seed 3: 1.60 / 3.00; not exported (cell without --ship) |" in row  # validation
     assert "| 1.5 / 4 % |" in row
-    assert "| sac | WedgeClutch-v1 | 0 of 3 seeds (no cell file) |" in table[2 + 4]
+    assert (
+        "| sac | WedgeClutch-v1 | 0 of 3 seeds (no cell file) |" in table[2 + len(cells.CELL_ENVS)]
+    )
     order = [r.split("|")[1:3] for r in table[2:]]
-    assert [a.strip() for a, _ in order[::4]] == ["ppo", "sac", "tqc", "recurrentppo"]
-    assert [e.strip() for _, e in order[:4]] == list(cells.CELL_ENVS)
+    n_ids = len(cells.CELL_ENVS)
+    assert [a.strip() for a, _ in order[::n_ids]] == ["ppo", "sac", "tqc", "recurrentppo"]
+    assert [e.strip() for _, e in order[:n_ids]] == list(cells.CELL_ENVS)
     short = rt.rl_cells_block(results, short=True).splitlines()
     assert short[2].startswith(f"| ppo | {ENV} | 2 of 5 seeds |") and short[3] == ""
     assert short[4] == (
         "No runs yet (no cell file): ppo on WedgeClutchNearCritical-v1, WedgeClutchUnstable-v1, "
-        "WedgeClutchRandom-v1; sac on every -v1 id; tqc on every -v1 id; recurrentppo on every "
-        "-v1 id."
+        "WedgeClutchRandom-v1, WedgeClutchFade-v1, WedgeClutchFadeRandom-v1; sac on every -v1 "
+        "id; tqc on every -v1 id; recurrentppo on every -v1 id."
     )
     seeds = rt.rl_seeds_block(results).splitlines()
     assert [r.split("|")[3].strip() for r in seeds[2:]] == ["0", "3"]

@@ -60,6 +60,8 @@ CELL_ENVS = (
     "WedgeClutchNearCritical-v1",
     "WedgeClutchUnstable-v1",
     "WedgeClutchRandom-v1",
+    "WedgeClutchFade-v1",  # issue 24: friction that changes inside the engagement
+    "WedgeClutchFadeRandom-v1",
 )
 #: a cell file's name: ``<algo>-cell.json``
 CELL_SUFFIX = "-cell"
