@@ -237,18 +237,30 @@ class EpisodeRecord:
     plant_current: np.ndarray | None = None  # [A]
 
 
-def run_episode(env, controller: Controller, seed: int | None = None) -> EpisodeRecord:
+def run_episode(
+    env,
+    controller: Controller,
+    seed: int | None = None,
+    on_step: Callable[[Mapping[str, Any], Mapping[str, Any] | None], None] | None = None,
+) -> EpisodeRecord:
     """Run ``controller`` on ``env`` (a ``WedgeClutchEnv``, possibly wrapped) for one episode.
 
     ``act`` gets the observation and the info restricted to the controller's contract
     (:func:`restrict`); reading a field outside it raises ``KeyError``. The metrics are those
     of docs/task.md at the plant step (1 ms): from the plant samples of the info
     (``"plant_t"``, ``"plant_F_n"``, ``"plant_current"``) when the env has them. A controller
-    that does not fit the env (:func:`check_fits`) raises ``ValueError`` before the reset."""
+    that does not fit the env (:func:`check_fits`) raises ``ValueError`` before the reset.
+
+    ``on_step(info, stats)``, if given, records the episode (the caller's hook, not the
+    controller's: it sees the env's whole info): called after the reset with ``stats`` None and
+    after each step with the controller's ``last_stats`` of the decision that led to it (None
+    if it has none); it changes nothing of the episode."""
     contract = contract_of(controller)
     check_fits(env, controller)
     obs, info = env.reset(seed=seed)
     controller.reset(controller_seed(seed))
+    if on_step is not None:
+        on_step(info, None)
     base = env.unwrapped
     ts, fs, refs, cur, modes, states, comp, stats = [], [], [], [], [], [], [], []
     trace = PlantTrace()
@@ -263,6 +275,8 @@ def run_episode(env, controller: Controller, seed: int | None = None) -> Episode
         if st is not None:
             stats.append(dict(st))
         obs, reward, terminated, truncated, info = env.step(action)
+        if on_step is not None:
+            on_step(info, None if st is None else stats[-1])
         total += float(reward)
         ts.append(info["t"])
         fs.append(info["F_n"])

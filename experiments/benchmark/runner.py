@@ -5,7 +5,9 @@ inside the task from its registry name, so only names, seeds and scenario data t
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import gymnasium as gym
@@ -70,9 +72,10 @@ class TaskResult:
     note: str | None = None
 
 
-def run_task(task: Task) -> TaskResult:
+def run_task(task: Task, on_step: Callable[..., None] | None = None) -> TaskResult:
     """Build the controller and run the task's episodes (a controller that raises ends the task
-    with an ``error`` note; the episodes before it are kept)."""
+    with an ``error`` note; the episodes before it are kept). ``on_step(seed, info, stats)``:
+    a recording hook, ``run_episode``'s ``on_step`` with the episode's seed first."""
     env = task.scenario.make_env(spec_of(task.controller).decision_steps)
     try:
         try:
@@ -84,7 +87,8 @@ def run_task(task: Task) -> TaskResult:
         for i, seed in enumerate(task.seeds):
             t0 = time.perf_counter()
             try:
-                rec = run_episode(env, ctrl, seed)
+                hook = None if on_step is None else partial(on_step, seed)
+                rec = run_episode(env, ctrl, seed, hook)
             except Exception as exc:  # a broken controller must not stop the sweep
                 out.note = f"{ERROR} at seed {seed}: {type(exc).__name__}: {exc}"
                 break
