@@ -434,13 +434,13 @@ def ekf_block(path: Path = RESULTS / "fade_episode_ekf.json") -> str:
     mu0 = [p["mu_c_start"] for p in m["per_seed"]]
     mu1 = [p["mu_c_end"] for p in m["per_seed"]]
     return (
-        f"From `docs/results/{Path(path).name}` (`python -m experiments.paper.fade_episode`): "
+        f"From `docs/results/{Path(path).name}` "
+        "(`python -m experiments.paper.fade_episode --docs`): "
         f"the `{m['controller']}` on `{m['scenario']}` ({m['env_id']}, benchmark sensors), "
         f"seeds {s[0]}-{s[-1]} ({len(s)}); the EKF's random walk per 1 ms step: "
         f"alpha_deg {rw['alpha_deg_std_per_step']:g} deg, mu_c {rw['mu_c_std_per_step']:g}; "
         f"the estimate starts at the nominal model's mu_c {m['ekf_start_mu_c']:g}, the friction "
-        f"at first contact is {min(mu0):.4f}-{max(mu0):.4f}, at the end "
-        f"{min(mu1):.4f}-{max(mu1):.4f}.\n\n"
+        f"at first contact is {_span(mu0)}, at the end {_span(mu1)}.\n\n"
         "| EKF mu_c error after first contact: RMS (mean over seeds) | max abs | mean "
         "(bias) | max abs before the crossing | after it | at the last decision (mean) | "
         "MPC RMSE mean | worst | terminations |\n"
@@ -450,6 +450,11 @@ def ekf_block(path: Path = RESULTS / "fade_episode_ekf.json") -> str:
         f"{m['last_error_mean']:+.4f} | "
         f"{m['rmse_pct_mean']:.2f} % | {m['rmse_pct_worst']:.2f} % | {m['terminations']} |\n"
     )
+
+
+def _span(xs: Sequence[float]) -> str:
+    lo, hi = f"{min(xs):.4f}", f"{max(xs):.4f}"
+    return lo if lo == hi else f"{lo}-{hi}"
 
 
 def _num(x: float | None) -> str:
