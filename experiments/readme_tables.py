@@ -47,7 +47,7 @@ README = ROOT / "README.md"
 #: the pages with generated blocks
 PAGES = (
     README,
-    *(ROOT / "docs" / f"{name}.md" for name in ("benchmark", "rl", "speed", "running")),
+    *(ROOT / "docs" / f"{name}.md" for name in ("benchmark", "rl", "speed", "running", "task")),
 )
 BLOCK = re.compile(
     r"(<!-- BEGIN generated:(?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- END generated:(?P=name) -->)",
@@ -298,6 +298,13 @@ def rl_speed_block() -> str:
 
 
 #: generated block name -> its text
+def _fade_ekf_block() -> str:
+    """docs/task.md's fade-ekf block (the adaptive MPC's EKF on the fade plant)."""
+    from .paper.fade_episode import ekf_block
+
+    return ekf_block()
+
+
 BLOCKS: dict[str, Callable[[], str]] = {
     "benchmark": benchmark_block,
     "benchmark-controllers": benchmark_controllers_block,
@@ -309,6 +316,7 @@ BLOCKS: dict[str, Callable[[], str]] = {
     "rl-seeds": rl_seeds_block,
     "rl-shipped": lambda: rl_block(shipped_only=True),
     "rl-speed": rl_speed_block,
+    "fade-ekf": _fade_ekf_block,
 }
 
 

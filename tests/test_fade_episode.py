@@ -141,15 +141,16 @@ def test_ekf_errors_refuses_an_episode_it_cannot_score(mode, hat, match):
 
 
 def test_the_task_page_block_is_generated_from_the_committed_numbers():
+    from experiments import readme_tables as rt
+
     text = (ROOT / "docs" / "task.md").read_text()
-    assert fe.render_doc(text, fe.ekf_block()) == text
+    assert rt.render(text) == (text, [])
+    assert fe.ekf_block() in text
     m = json.loads((RESULTS / "fade_episode_ekf.json").read_text())
     assert len(m["seeds"]) == len(m["per_seed"]) >= 5
     assert m["seeds"] == fe.benchmark_seeds(len(m["seeds"]))
     assert m["rms_mean"] == pytest.approx(np.mean([p["rms"] for p in m["per_seed"]]))
     assert m["max_abs"] == max(p["max_abs"] for p in m["per_seed"])
-    with pytest.raises(ValueError, match="fade-ekf"):
-        fe.render_doc("no block here", "x")
 
 
 @pytest.mark.parametrize(

@@ -35,7 +35,6 @@ import csv
 import inspect
 import json
 import math
-import re
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -64,7 +63,6 @@ ESTIMATOR = "mpc"
 FRICTION_OF = ESTIMATOR
 #: the generated block of docs/task.md (:func:`ekf_block`)
 DOC = ROOT / "docs" / "task.md"
-BLOCK_NAME = "fade-ekf"
 #: the fixed columns of the CSV, before one ``F_n_<controller>`` and one ``mu_c_<controller>``
 #: per controller
 COLUMNS = ("t_s", "reference_N", "mu_c", "alpha_star_deg", "alpha_deg", "slip_stable", "mu_hat")
@@ -461,18 +459,6 @@ def _num(x: float | None) -> str:
     return "-" if x is None else f"{x:.4f}"
 
 
-_BLOCK = re.compile(
-    rf"(<!-- BEGIN generated:{BLOCK_NAME} -->\n)(.*?)(<!-- END generated:{BLOCK_NAME} -->)", re.S
-)
-
-
-def render_doc(text: str, block: str) -> str:
-    """``text`` with its ``fade-ekf`` block replaced by ``block`` (ValueError if it has none)."""
-    if not _BLOCK.search(text):
-        raise ValueError(f"no generated:{BLOCK_NAME} block in the page")
-    return _BLOCK.sub(lambda m: m.group(1) + block + m.group(3), text)
-
-
 # --------------------------------------------------------------------------- command line
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):
@@ -528,9 +514,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         m = measure_ekf(args.ekf_seeds, progress)
         write_text(ekf_json, json.dumps(m, indent=1) + "\n")
         print(f"wrote {ekf_json}")
-    if args.docs:
-        write_text(DOC, render_doc(DOC.read_text(), ekf_block(ekf_json)))
-        print(f"rewrote the generated:{BLOCK_NAME} block of {DOC}")
+    if args.docs:  # the one block generator (its fade-ekf block is ekf_block)
+        from ..readme_tables import main as render_pages
+
+        render_pages(["--page", str(DOC)])
     return 0
 
 
