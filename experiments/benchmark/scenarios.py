@@ -182,7 +182,8 @@ SCENARIOS: dict[str, Scenario] = {
             None,
             None,
             "alpha 7 deg, mu rises from 0.118 (stable) through tan(7 deg) as the driveline slows "
-            "(self-locking before the end); the controllers' model has mu_c at its start",
+            "(self-locking before the end); the controllers' model has the mu-v curve's base "
+            "mu_c 0.1137 (the friction at high slip speed)",
         ),
         Scenario(
             "fade-random",
