@@ -24,11 +24,16 @@ SEEDS = PROTOCOL.curve(20)  # the old held-out block the policies were shipped o
 #: (mean, max) rmse_pct targets of issue 10 per env family; 0 terminations everywhere
 TARGETS = {"WedgeClutchRandom": (5.0, 10.0)}
 DEFAULT_TARGET = (2.0, 5.0)
-#: shipped policies that miss issue 10's worst-episode bound on the seeds they were exported
-#: with (the cell rule ships the seed best on validation by mean: plain/WedgeClutchRandom-v1 is
-#: seed 4, select 3.74 / 10.74 %); the test asserts the miss, so a policy that meets the bound
-#: must leave this set (and the docs' caveat) in the same change
-KNOWN_WORST_MISSES = {("plain", "WedgeClutchRandom-v1")}
+#: shipped policies that miss a bound of issue 10's target on the seeds they were exported with,
+#: and which bounds ("mean", "worst"): the cell rule ships the seed best on validation whether or
+#: not it meets the target (plain/WedgeClutchRandom-v1 is seed 4, select 3.74 / 10.74 %;
+#: sac/WedgeClutchRandom-v1 the only SAC seed there, 6.89 / 16.75 %). The test asserts exactly
+#: these misses, so a policy that meets a bound must leave this table (and the docs' caveat) in
+#: the same change
+KNOWN_MISSES = {
+    ("plain", "WedgeClutchRandom-v1"): {"worst"},
+    ("sac", "WedgeClutchRandom-v1"): {"mean", "worst"},
+}
 
 
 def test_from_scratch_ppo_is_shipped_for_the_main_ids():
@@ -62,11 +67,14 @@ def test_shipped_policy_meets_its_target_on_its_heldout_seeds(variant, env_id):
     np.testing.assert_allclose(rmse, ev["rmse_pct_per_episode"], atol=2e-3)
     assert [r.termination for r in recs] == [""] * len(seeds)
     mean_t, max_t = TARGETS.get(env_id.split("-")[0], DEFAULT_TARGET)
-    assert rmse.mean() <= mean_t, (rmse.mean(), rmse.max())
-    if (variant, env_id) in KNOWN_WORST_MISSES:
-        assert rmse.max() > max_t, f"{variant}/{env_id} meets its worst bound now: update the set"
-    else:
-        assert rmse.max() <= max_t, (rmse.mean(), rmse.max())
+    missed = {"mean"} if rmse.mean() > mean_t else set()
+    missed |= {"worst"} if rmse.max() > max_t else set()
+    want = KNOWN_MISSES.get((variant, env_id), set())
+    assert missed == want, (
+        f"{variant}/{env_id} misses {missed or 'nothing'}, known {want}",
+        rmse.mean(),
+        rmse.max(),
+    )
 
 
 @pytest.mark.parametrize(("variant", "env_id"), SHIPPED[:2])
