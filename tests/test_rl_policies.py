@@ -27,12 +27,14 @@ DEFAULT_TARGET = (2.0, 5.0)
 #: shipped policies that miss a bound of issue 10's target on the seeds they were exported with,
 #: and which bounds ("mean", "worst"): the cell rule ships the seed best on validation whether or
 #: not it meets the target (plain/WedgeClutchRandom-v1 is seed 4, select 3.74 / 10.74 %;
-#: sac/WedgeClutchRandom-v1 the only SAC seed there, 6.89 / 16.75 %). The test asserts exactly
+#: sac/ and tqc/WedgeClutchRandom-v1 the only seed there, 6.89 / 16.75 and 5.81 / 14.37 %).
+#: The test asserts exactly
 #: these misses, so a policy that meets a bound must leave this table (and the docs' caveat) in
 #: the same change
 KNOWN_MISSES = {
     ("plain", "WedgeClutchRandom-v1"): {"worst"},
     ("sac", "WedgeClutchRandom-v1"): {"mean", "worst"},
+    ("tqc", "WedgeClutchRandom-v1"): {"mean", "worst"},
 }
 
 
