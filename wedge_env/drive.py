@@ -314,6 +314,103 @@ class HeldDiscretisation:
         return kern
 
 
+#: the per-env constants of DriveKernel's batched step (:func:`_constants`)
+_CONSTS = (
+    "J_d", "E_h", "phi_h", "E_half", "phi_half", "n_faces", "R_cp", "E_g", "psi", "T_amb",
+    "mu_c", "dmu_v", "omega_v", "dmu_dT", "mu_s", "tan_alpha", "J_w", "R2", "M_cp", "J_div",
+)  # fmt: skip
+_C = {name: k for k, name in enumerate(_CONSTS)}
+
+
+def _constants(p: WedgeClutchParams, h: float) -> tuple[float, ...]:
+    """The :data:`_CONSTS` of ``p`` for steps of ``h`` [s]: the factors of :func:`drive_step`
+    that do not change over an episode (its exponentials over ``h`` and ``h / 2``, by the same
+    expressions), the friction curve's and the slip inertia's parameters."""
+    out = []
+    for hh in (h, 0.5 * h):
+        if p.J_d > 0.0:
+            a = p.c_d / p.J_d
+            out += [math.exp(-a * hh), -math.expm1(-a * hh) / a if a > 0.0 else hh]
+        else:
+            out += [1.0, 0.0]
+    g = p.h_th * h / p.C_th
+    psi = -math.expm1(-g) / p.h_th if p.h_th > 0.0 else h / p.C_th
+    E_h, phi_h, E_half, phi_half = out
+    return (
+        p.J_d, E_h, phi_h, E_half, phi_half, p.n_faces, p.R_cp, math.exp(-g), psi, p.T_amb,
+        p.mu_c, p.dmu_v, p.omega_v, p.dmu_dT, p.mu_s, p.tan_alpha, p.J_w, p.R_cp**2, p.M_cp,
+        p.J_d if p.J_d > 0.0 else 1.0,  # (J_d to divide by: no 0 where it is not used)
+    )  # fmt: skip
+
+
+def _build_kernels(fits: list, packs: np.ndarray, h: float):
+    """The held kernels of :meth:`HeldDiscretisation.kernel` for many (mode, friction, plate
+    speed) at once, all on one sub-interval grid: ``fits`` the ``(HeldModes, n_sub, norm)`` of
+    each, ``packs`` ``(G, 95)`` their packed modes. The same operations as the one-kernel
+    build, batched over the first axis (each matrix product the same BLAS call per kernel, the
+    balancing LAPACK's per matrix): the same floats. Returns ``(n_sub, delta, P, rows, Mb, d,
+    norm, S, fit)``: the powers ``(G, n_sub + 1, 8, 8)``, guard rows ``(G, 6, 8)``, balanced
+    matrices and scalings, norms ``(G,)``, the screens ``(G, 6 + 6 (n_sub + 1), 8)`` and
+    whether each fits the grid (else :class:`_Unfit`)."""
+    G = len(packs)
+    n_sub = fits[0][1]
+    delta = h / n_sub
+    M = packs[:, :64].reshape(G, 8, 8)
+    g = packs[:, 64:88].reshape(G, 3, 8)
+    dg = g @ M  # the guards' rates
+    Mb, d = np.empty((G, 8, 8)), np.empty((G, 8))
+    dgebal = _lapack_dgebal()
+    for r in range(G):  # balance(M[r]): LAPACK's dgebal, called as balance calls it
+        Mb[r], _, _, d[r], info = dgebal(M[r], scale=1, permute=0)
+        if info != 0:
+            raise ValueError(f"balance: LAPACK dgebal failed (info {info})")
+    norm = np.abs(Mb).sum(axis=1).max(axis=1)
+    norm = np.maximum(np.array([f[2] for f in fits]), norm)
+    fit = ~(norm * delta > TAYLOR_RADIUS * (1.0 + 1e-12))
+    P = np.empty((G, n_sub + 1, 8, 8))
+    P[:, 0] = _EYE8
+    P[:, 1] = balanced_flow(Mb, d, ~M.any(axis=2), delta)
+    k = 1
+    while k < n_sub:  # _powers, batched
+        m = min(k, n_sub - k)
+        np.matmul(P[:, k : k + 1], P[:, 1 : m + 1], out=P[:, k + 1 : k + m + 1])
+        k += m
+    ud = screen_rows(g, dg, delta)  # (G, 6, 8)
+    bounds = (ud @ P.transpose(0, 2, 1, 3).reshape(G, 8, -1)).reshape(G, 2, 3, n_sub + 1, 8)
+    S = np.concatenate([P[:, n_sub, :6], bounds.transpose(0, 1, 3, 2, 4).reshape(G, -1, 8)], axis=1)
+    rows = np.concatenate([g, dg], axis=1)
+    return n_sub, delta, P, rows, Mb, d, norm, S, fit
+
+
+def _lapack_dgebal():
+    """LAPACK's dgebal (scipy.linalg, imported on first use: slow to import)."""
+    global _DGEBAL
+    if _DGEBAL is None:
+        from scipy.linalg.lapack import dgebal
+
+        _DGEBAL = dgebal
+    return _DGEBAL
+
+
+_DGEBAL = None
+
+
+def _kernel_of(built, r: int) -> _LazyKernel:
+    """Kernel ``r`` of a :func:`_build_kernels` batch as the :class:`_LazyKernel` that
+    :meth:`HeldDiscretisation.kernel` builds (its own copies of the arrays)."""
+    n_sub, delta, P, rows, Mb, d, norm, S, _ = built
+    kern = _LazyKernel(
+        n_sub, delta, list(P[r].copy()), rows[r].copy(), Mb[r].copy(), d[r].copy(), float(norm[r])
+    )
+    kern.screens[n_sub] = S[r].copy()
+    return kern
+
+
+def _max0(v: np.ndarray) -> np.ndarray:
+    """``max(v, 0.0)`` of Python, elementwise (``v`` unless ``0.0 > v``: -0.0 and NaN kept)."""
+    return np.where(0.0 > v, 0.0, v)
+
+
 class DriveKernel:
     """Steps ``n`` clutches with varying friction (module docstring), one at a time on the
     engine's scalar path: the single env (``n = 1``) and the vector env share every line, so
@@ -332,6 +429,20 @@ class DriveKernel:
         self._fits: OrderedDict = OrderedDict()  # HeldModes and the episode grid, per params
         self._kernels: OrderedDict = OrderedDict()  # held kernels (HeldDiscretisation.cache)
         self._env_fits: list[tuple[HeldModes, int, float] | None] = [None] * n
+        #: per-env constants of the batched step (:meth:`_set_table`), one row per env
+        self._c = np.zeros((len(_CONSTS), n))
+        self._c[[_C["R2"], _C["J_div"], _C["omega_v"]]] = 1.0  # (envs not yet started)
+        #: per-env closed forms of the held slip and stick modes (HeldModes: slip y0, y1, yw
+        #: for slip+ and slip-, then stick a0, aw, am, awm), (10, n, 95)
+        self._forms: np.ndarray | None = None
+        #: envs on the batched fast path (a HeldModes fit)
+        self._batched = np.zeros(n, dtype=bool)
+        #: the screens of the modes home and open of each env (their kernels do not change
+        #: over an episode): an index into ``_screens`` per mode and env; equal screens (of
+        #: equal parameters of these modes) share one, so that one product serves their envs
+        self._screen_of = np.zeros((2, n), dtype=np.intp)
+        self._screens: list[np.ndarray] = []
+        self._screen_ids: dict[tuple, int] = {}
 
     # ------------------------------------------------------------------ episodes
     def set_envs(self, idx: np.ndarray, params: Sequence[WedgeClutchParams]) -> None:
@@ -342,7 +453,42 @@ class DriveKernel:
             self.temp[i] = p.T_0
             self.mu[i] = p.friction(p.slip_speed, p.T_0)
             self.force[i] = 0.0  # the envs set the initial force after their reset
-            self._env_fits[i] = self._fit(p) if self.fast else None
+            self._env_fits[i] = fit = self._fit(p) if self.fast else None
+            self._batched[i] = self._set_table(i, p, fit)
+
+    def _set_table(self, i: int, p: WedgeClutchParams, fit) -> bool:
+        """Env ``i``'s row of the batched step's tables: the constants of :func:`drive_step`
+        over a step and half a step, of ``friction`` and of the slip inertia (each computed as
+        :func:`drive_step` and :class:`WedgeClutchParams` compute them, so that the batched
+        step gives the same floats), its held modes' closed forms and the screens of its
+        constant modes. Returns whether the env can be stepped batched (a fit whose constant
+        modes' kernels fit the episode's grid)."""
+        self._c[:, i] = _constants(p, self.h)
+        if fit is None:
+            return False
+        if self._forms is None:
+            self._forms = np.zeros((10, self.n, 95))
+        modes = fit[0]
+        for r, m in enumerate((SLIP_POS, SLIP_NEG)):
+            _, y0, y1, yw = modes.slip[m]
+            self._forms[3 * r : 3 * r + 3, i] = (y0, y1, yw)
+        self._forms[6:, i] = modes.stick
+        for m in (HOME, OPEN):  # the constant modes' kernels, built once per HeldModes
+            key = (modes, m, self.h)
+            kern = modes.kernels.get(key)
+            if kern is None:
+                built = _build_kernels([fit], modes.const[m][None], self.h)
+                if not built[-1][0]:
+                    return False  # (_Unfit: the env is stepped alone, and rebuilt)
+                kern = modes.kernels[key] = _kernel_of(built, 0)
+            S = kern.screen(kern.n_sub)
+            sk = (m, kern.n_sub, S.tobytes())
+            sid = self._screen_ids.get(sk)
+            if sid is None:
+                sid = self._screen_ids[sk] = len(self._screens)
+                self._screens.append(S)
+            self._screen_of[m, i] = sid
+        return True
 
     def _fit(self, p: WedgeClutchParams) -> tuple[HeldModes, int, float] | None:
         """``p``'s :class:`HeldModes` with the sub-interval count and norm of its start plant
@@ -492,14 +638,30 @@ class DriveKernel:
         skip: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """One plant step of every env not in ``skip``: ``Zt`` (8, N) and ``mode`` (N,) updated
-        in place; returns ``(Zt, F_n)`` (the skipped envs keep their state and drive)."""
-        del uniform  # (every env is stepped on its own)
+        in place; returns ``(Zt, F_n)`` (the skipped envs keep their state and drive).
+
+        On the fast path the envs are stepped together (:meth:`_step_batch`: the held modes,
+        kernels, end states, forces and the drive as arrays over envs); an env whose step may
+        switch mode is stepped alone, as the single env (:meth:`_advance`). Either way the
+        same floats as stepping each env alone."""
+        del uniform  # (each env's own mode)
         F = np.empty(self.n)
         self.last_zeno = []
-        for i in range(self.n):
-            if skip is not None and skip[i]:
-                F[i] = self.output_force(i, int(mode[i]), Zt[:6, i])
-                continue
+        run = np.ones(self.n, dtype=bool) if skip is None else ~np.asarray(skip, dtype=bool)
+        if self.fast:
+            fits = self._batched
+            held = np.flatnonzero(~run & fits)
+            if len(held):  # the skipped envs' forces, with the friction held now
+                F[held] = self._held_forces(held, mode[held], np.ascontiguousarray(Zt[:6, held].T))
+            batch = np.flatnonzero(run & fits)
+            each = np.flatnonzero(run & ~fits)
+            slow = self._step_batch(batch, Zt, mode, F) if len(batch) else []
+            rest = np.flatnonzero(~run & ~fits).tolist()
+        else:
+            slow, each, rest = [], np.flatnonzero(run), np.flatnonzero(~run).tolist()
+        for i in rest:
+            F[i] = self.output_force(i, int(mode[i]), Zt[:6, i])
+        for i in (*slow, *each.tolist()):
             try:
                 x, m, f = self._advance(i, Zt[:, i], int(mode[i]), 0.0)
             except ZenoError:
@@ -511,7 +673,183 @@ class DriveKernel:
             Zt[:6, i] = x
             mode[i] = m
             F[i] = f
+        if len(self.last_zeno) > 1:
+            self.last_zeno.sort()
         return Zt, F
+
+    # ------------------------------------------------------------------ the batched step
+    def _plate_batch(self, c: np.ndarray, mu, omega, temp, f) -> np.ndarray:
+        """:meth:`plate_speed` of envs with the constants ``c`` (``_c[:, idx]``) and drive
+        ``mu, omega, temp``, ``f`` the force at the last step's end (the same floats)."""
+        half = self._drive_batch(c, mu, omega, temp, f, f, half=True)[0]
+        return np.where((c[_C["J_d"]] == 0.0) | (omega == 0.0), omega, half)
+
+    @staticmethod
+    def _drive_batch(c: np.ndarray, mu, omega, temp, f0, f1, half: bool = False):
+        """:func:`drive_step` of envs with the constants ``c`` over a step (``half``: half a
+        step), elementwise with the same operations in the same order: ``(omega_s, T)``
+        (``T`` None for half a step)."""
+        E, phi = (c[_C["E_half"]], c[_C["phi_half"]]) if half else (c[_C["E_h"]], c[_C["phi_h"]])
+        torque = c[_C["n_faces"]] * mu * c[_C["R_cp"]]
+        u0 = np.abs(omega)
+        u1 = E * u0 - torque * 0.5 * (f0 + f1) / c[_C["J_div"]] * phi
+        u1 = np.where(c[_C["J_d"]] > 0.0, np.where(0.0 > u1, 0.0, u1), u0)  # (max(u1, 0.0))
+        u1 = np.where(u0 > 0.0, u1, u0)
+        omega1 = np.where(u1 > 0.0, np.copysign(u1, omega), 0.0)
+        if half:
+            return omega1, None
+        power = 0.5 * torque * (f0 * u0 + f1 * u1)
+        T_amb = c[_C["T_amb"]]
+        return omega1, T_amb + c[_C["E_g"]] * (temp - T_amb) + c[_C["psi"]] * power
+
+    @staticmethod
+    def _friction_batch(c: np.ndarray, omega, temp) -> np.ndarray:
+        """``params.friction`` of envs with the constants ``c`` (the same operations)."""
+        mu = (
+            c[_C["mu_c"]]
+            + c[_C["dmu_v"]] * np.exp(-np.abs(omega) / c[_C["omega_v"]])
+            + c[_C["dmu_dT"]] * (temp - c[_C["T_amb"]])
+        )
+        return np.clip(mu, 0.0, 1.0)
+
+    def _packs(self, idx, c, mode, mu, w) -> np.ndarray:
+        """``(len(idx), 95)``: :meth:`HeldModes.pack` of envs ``idx`` (constants ``c``) in the
+        contact modes ``mode`` (slip or stick) at friction ``mu`` and plate speed ``w``
+        (elementwise, the same operations)."""
+        out = np.empty((len(idx), 95))
+        forms = self._forms
+        for m in (SLIP_POS, SLIP_NEG, STICK):
+            sel = np.flatnonzero(mode == m)
+            if not len(sel):
+                continue
+            e, mu_m, w_m = idx[sel], mu[sel, None], w[sel, None]
+            if m == STICK:
+                a0, aw, am, awm = forms[6:, e]
+                mus = np.maximum(c[_C["mu_s"], sel], mu[sel])[:, None]  # max(mu_s, mu)
+                out[sel] = a0 + w_m * aw + mus * am + (w_m * mus) * awm
+                continue
+            r, s = (0, 1) if m == SLIP_POS else (3, -1)
+            y0, y1, yw = forms[r : r + 3, e]
+            t = c[_C["tan_alpha"], sel]
+            J = c[_C["J_w"], sel] + (t - s * mu[sel]) * t * c[_C["R2"], sel] * c[_C["M_cp"], sel]
+            out[sel] = (y0 + mu_m * y1) / J[:, None] + w_m * yw
+        return out
+
+    @staticmethod
+    def _forces(touch: np.ndarray, X: np.ndarray, packs: np.ndarray) -> np.ndarray:
+        """:meth:`HeldDiscretisation.force` at the rows ``X`` (n, 6): 0 off contact, else
+        ``max(F x + f0, 0)`` of the packed modes ``packs`` of the rows ``touch``."""
+        F = np.zeros(len(X))
+        if len(touch):
+            pk = packs[touch]
+            v = np.matmul(pk[:, None, 88:94], X[touch, :, None])[:, 0, 0] + pk[:, 94]
+            F[touch] = _max0(v)
+        return F
+
+    def _held_forces(self, idx: np.ndarray, mode: np.ndarray, X: np.ndarray) -> np.ndarray:
+        """:meth:`output_force` of envs ``idx`` (on the fast path) in ``mode`` at ``X``."""
+        c = self._c[:, idx]
+        mu = self.mu[idx]
+        w = self._plate_batch(c, mu, self.omega[idx], self.temp[idx], self.force[idx])
+        touch = np.flatnonzero(mode >= SLIP_POS)
+        packs = np.zeros((len(idx), 95))
+        packs[touch] = self._packs(idx[touch], c[:, touch], mode[touch], mu[touch], w[touch])
+        return self._forces(touch, X, packs)
+
+    def _step_batch(self, idx: np.ndarray, Zt: np.ndarray, mode: np.ndarray, F: np.ndarray):
+        """One plant step of the envs ``idx`` (all on the fast path) as :meth:`_advance` makes
+        it, batched: the plate speeds, held packs, forces at the start, kernels (the slip
+        ones built together, :func:`_build_kernels`) and end states of all envs at once (each
+        end state the BLAS product of its own kernel's screen, as ``advance`` makes it). The
+        envs whose screen sees a possible switch (or whose kernel does not fit its grid) are
+        returned, unstepped, for :meth:`_advance` (their kernels cached for it); the others'
+        states, forces and drive are written (``Zt``, ``F``, ``omega``, ``temp``, ``mu``,
+        ``force``)."""
+        G, h = len(idx), self.h
+        c = self._c[:, idx]
+        mu, omega, temp = self.mu[idx], self.omega[idx], self.temp[idx]
+        w = self._plate_batch(c, mu, omega, temp, self.force[idx])
+        md = mode[idx]
+        Z = np.ascontiguousarray(Zt[:, idx].T)  # (G, 8): [x, I, 1]
+        stick = np.flatnonzero(md == STICK)
+        if len(stick):
+            Z[stick, OM_WB] = w[stick]  # the wedge turns with the plate
+        touch = np.flatnonzero(md >= SLIP_POS)
+        packs = np.zeros((G, 95))
+        if len(touch):
+            packs[touch] = self._packs(idx[touch], c[:, touch], md[touch], mu[touch], w[touch])
+        f0 = self._forces(touch, Z[:, :6], packs)
+        X = np.empty((G, 6))
+        quiet = np.zeros(G, dtype=bool)
+
+        def product(rows, S) -> None:  # ``S @ z`` of each row: one gemv each (np.matmul)
+            Y = np.matmul(S, Z[rows][:, :, None])[..., 0]
+            X[rows] = Y[:, :6]
+            quiet[rows] = Y[:, 6:].max(axis=1) <= 0.0  # no guard can reach zero in the step
+
+        # home and open: the episode's kernels, one product per distinct screen
+        const = np.flatnonzero(md < SLIP_POS)
+        if len(const):
+            sid = self._screen_of[md[const], idx[const]]
+            for k in np.unique(sid).tolist():
+                product(const[sid == k], self._screens[k][None])
+        # stick: cached by (plate speed, mu_s') (a locked plate repeats); slip: new each step
+        build, fits, cached = [], [], {}
+        for r in stick.tolist():
+            fit = self._env_fits[idx[r]]
+            key = (*fit[0].key(STICK, float(mu[r]), float(w[r])), h)
+            kern = self._kernels.get(key)
+            if kern is None:
+                build.append(r)
+                fits.append(fit)
+            else:
+                self._kernels.move_to_end(key)
+                cached.setdefault(id(kern), (kern, []))[1].append(r)
+        for kern, rows in cached.values():
+            product(rows, kern.screen(kern.n_sub)[None])
+        slip = touch[md[touch] != STICK].tolist()
+        build += slip
+        fits += [self._env_fits[i] for i in idx[slip].tolist()]
+        built = {}
+        if build:
+            by_grid: dict[int, list[int]] = {}
+            for q, fit in enumerate(fits):
+                by_grid.setdefault(fit[1], []).append(q)
+            for qs in by_grid.values():
+                rows = [build[q] for q in qs]
+                b = _build_kernels([fits[q] for q in qs], packs[rows], h)
+                ok = np.flatnonzero(b[-1])  # (the others: _Unfit, rebuilt by _advance)
+                if len(ok):
+                    product(np.array(rows)[ok], b[7][ok])
+                for q, r in enumerate(rows):
+                    built[r] = (b, q)
+            for r in build:
+                if md[r] == STICK and built[r][0][-1][built[r][1]]:
+                    self._cache_kernel(idx[r], r, md, mu, w, built)
+        slow = np.flatnonzero(~quiet)
+        for r in slow.tolist():  # (the kernels _advance will look up)
+            if r in built and built[r][0][-1][built[r][1]] and md[r] != STICK:
+                self._cache_kernel(idx[r], r, md, mu, w, built)
+        done = np.flatnonzero(quiet)
+        if len(done):
+            e, Xd, cd = idx[done], X[done], c[:, done]
+            f1 = self._forces(np.flatnonzero(md[done] >= SLIP_POS), Xd, packs[done])
+            omega1, temp1 = self._drive_batch(cd, mu[done], omega[done], temp[done], f0[done], f1)
+            self.omega[e], self.temp[e] = omega1, temp1
+            self.mu[e] = self._friction_batch(cd, omega1, temp1)
+            self.force[e] = f1
+            Zt[:6, e] = Xd.T
+            F[e] = f1
+        return idx[slow].tolist()
+
+    def _cache_kernel(self, i: int, r: int, md, mu, w, built) -> None:
+        """Put row ``r``'s (env ``i``'s) built kernel in the held-kernel cache."""
+        b, q = built[r]
+        modes = self._env_fits[i][0]
+        cache = self._kernels
+        cache[(*modes.key(int(md[r]), float(mu[r]), float(w[r])), self.h)] = _kernel_of(b, q)
+        if len(cache) > KERNEL_CACHE:
+            cache.popitem(last=False)
 
 
 def uses_drive(params: WedgeClutchParams, randomize: Sequence = ()) -> bool:

@@ -1,15 +1,21 @@
-"""CPU per plant step of the varying-friction plant (issue 24), before and after its fast path.
+"""CPU per plant step of the varying-friction plant (issue 24), before and after its fast path,
+and CPU / wall per decision of its vector env.
 
-Run: ``python -m experiments.speed.bench_fade [--episodes N] [--steps S] [--out DIR]
-[--speed-csv docs/results/speed.csv]``.
-Prints a markdown table and writes ``results/bench_fade.md``: the single env (``gymnasium.make``)
-of ``WedgeClutchFade-v0`` and ``WedgeClutchFadeRandom-v0`` on the fast path
+Run: ``python -m experiments.speed.bench_fade [--episodes N] [--steps S] [--sizes 1 32 256]
+[--decisions D] [--out DIR] [--speed-csv docs/results/speed.csv]``.
+Prints two markdown tables and writes ``results/bench_fade.md``. The first: the single env
+(``gymnasium.make``) of ``WedgeClutchFade-v0`` and ``WedgeClutchFadeRandom-v0`` on the fast path
 (:class:`wedge_env.drive.HeldDiscretisation`) and on the rebuild of every mode per step
 (``DriveKernel(fast=False)``, the stepping before it), beside ``WedgeClutch-v0`` (constant
 friction), all in one run and one process. Every row steps the same episodes (seeds 0..N-1) with
 the noisy force P controller of :mod:`experiments.speed.bench_env` (contact, slip, lock-up) and
 times only ``env.step()`` in process CPU time (``time.process_time``: the machine's load does
-not count); one env step is one 1 ms plant step on these ids.
+not count); one env step is one 1 ms plant step on these ids. The second: the native vector env
+(``make_vec(..., vectorization_mode="vector_entry_point")``, full info) of every fade id and of
+``WedgeClutch-v1`` at ``--sizes`` envs over ``--decisions`` env steps from ``reset(seed=0)``
+(default: one episode and the autoreset step; envs that end earlier are autoreset) with the same
+policy: CPU (process time) and wall time of ``step()`` per env and decision (a decision is
+``decision_steps`` plant steps: 10 on the -v1 ids, 1 on the -v0 ids).
 """
 
 from __future__ import annotations
@@ -35,6 +41,15 @@ ROWS = (
     ("WedgeClutchFadeRandom-v0", False),
     ("WedgeClutchFadeRandom-v0", True),
 )
+#: the vector env's rows (ids), the constant-friction reference first
+VECTOR_IDS = (
+    "WedgeClutch-v1",
+    "WedgeClutchFade-v1",
+    "WedgeClutchFadeRandom-v1",
+    "WedgeClutchFade-v0",
+    "WedgeClutchFadeRandom-v0",
+)
+SIZES = (1, 32, 256)
 
 
 def cpu_per_step(env_id: str, fast: bool | None, episodes: int, steps: int) -> tuple[float, int]:
@@ -58,15 +73,62 @@ def cpu_per_step(env_id: str, fast: bool | None, episodes: int, steps: int) -> t
     return busy / n, n
 
 
+def vector_per_decision(env_id: str, n: int, decisions: int | None) -> tuple[float, float]:
+    """(CPU seconds, wall seconds) of ``step()`` per env and decision of ``make_vec(env_id, n)``
+    over ``decisions`` env steps from ``reset(seed=0)`` (None: one episode and one more)."""
+    env = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point")
+    if decisions is None:
+        decisions = env.unwrapped.max_episode_steps + 1
+    obs, _ = env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    cpu = wall = 0.0
+    for _ in range(decisions):
+        a = _engaging_policy(obs, rng)
+        c0, w0 = time.process_time(), time.perf_counter()
+        obs, *_ = env.step(a)
+        cpu += time.process_time() - c0
+        wall += time.perf_counter() - w0
+    env.close()
+    return cpu / (n * decisions), wall / (n * decisions)
+
+
+def vector_table(sizes, decisions: int | None) -> list[str]:
+    """The markdown lines of the vector env's table."""
+    span = "one episode" if decisions is None else f"{decisions} decisions"
+    lines = [
+        f"## Vector env, {span} from reset, CPU / wall of `step()` per env and decision",
+        "",
+        "| env | decision_steps | " + " | ".join(f"N = {n}" for n in sizes) + " |",
+        "|---|---:|" + "---:|" * len(sizes),
+    ]
+    for env_id in VECTOR_IDS:
+        d = gym.spec(env_id).kwargs.get("decision_steps", 1)
+        cells = []
+        for n in sizes:
+            cpu, wall = vector_per_decision(env_id, n, decisions)
+            cells.append(f"{cpu * 1e6:,.1f} / {wall * 1e6:,.1f} us")
+        lines.append(f"| {env_id} | {d} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def main(argv: list[str] | None = None) -> str:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--episodes", type=int, default=2, help="episodes per row (seeds 0..N-1)")
     ap.add_argument("--steps", type=int, default=1500, help="most plant steps per episode")
+    ap.add_argument("--sizes", type=int, nargs="*", default=list(SIZES), help="vector env sizes")
+    ap.add_argument(
+        "--decisions", type=int, default=None, help="vector env steps (default: one episode)"
+    )
     ap.add_argument("--out", type=Path, default=Path("results"))
     add_speed_csv_argument(ap, "row (the fade plant's single env)")
     args = ap.parse_args(argv)
-    if args.episodes < 1 or args.steps < 1:
-        ap.error("--episodes and --steps must be positive")
+    if (
+        args.episodes < 1
+        or args.steps < 1
+        or (args.decisions or 1) < 1
+        or min(args.sizes, default=1) < 1
+    ):
+        ap.error("--episodes, --steps, --decisions and --sizes must be positive")
     res = {row: cpu_per_step(*row, args.episodes, args.steps) for row in ROWS}
     ref = res[ROWS[0]][0]
     lines = ["# CPU per plant step, varying-friction plant (one run, one process)", ""]
@@ -80,6 +142,8 @@ def main(argv: list[str] | None = None) -> str:
     for (env_id, fast), (sec, n) in res.items():
         how = "engine" if fast is None else ("fast path" if fast else "rebuild every mode")
         lines.append(f"| {env_id} | {how} | {n} | {sec * 1e6:,.0f} us | {sec / ref:.1f} |")
+    if args.sizes:
+        lines += ["", *vector_table(args.sizes, args.decisions)]
     text = "\n".join(lines) + "\n"
     print(text)
     args.out.mkdir(parents=True, exist_ok=True)
