@@ -124,6 +124,19 @@ def _pack(modes, m: int) -> np.ndarray:
     return np.concatenate([a.augmented.ravel(), g.ravel(), a.F, [a.f0]])
 
 
+#: the fields that :func:`_raw_held` sets: :class:`HeldModes`' functions do not depend on them
+#: (but for ``mu_s`` through ``max(mu_s, 1)``)
+_HELD_FIELDS = frozenset(("mu_c", "mu_s", "slip_speed", "J_d", "dmu_v", "dmu_dT"))
+
+
+def held_key(p: WedgeClutchParams) -> tuple:
+    """What the closed forms of :class:`HeldModes` are made of: every field of ``p`` but those
+    :func:`_raw_held` sets, and ``max(mu_s, 1)`` (plants with equal keys, e.g. draws of the
+    random fade family, have equal functions: the same held plants go into them)."""
+    d = p.__dict__
+    return (*((k, v) for k, v in d.items() if k not in _HELD_FIELDS), max(p.mu_s, 1.0))
+
+
 class HeldModes:
     """The affine modes of ``p``'s held plant (:meth:`WedgeClutchParams.held`) as closed-form
     functions of the held friction ``mu``, the plate speed ``w`` and ``mu_s' = max(mu_s, mu)``,
@@ -134,16 +147,32 @@ class HeldModes:
     and ``mu_s'``. ``ok``: the functions reproduce ``build_modes`` at the start of an episode
     to :data:`FIT_RTOL` (else the DriveKernel rebuilds every mode per step)."""
 
-    def __init__(self, p: WedgeClutchParams) -> None:
+    def __init__(self, p: WedgeClutchParams, like: HeldModes | None = None) -> None:
         self.p = p
+        self.kernels: dict = {}  # the kernels of the constant modes (HeldDiscretisation)
+        if like is not None:  # the same functions (see :func:`held_key`)
+            self.const, self.slip, self.stick = like.const, like.slip, like.stick
+            self.kinds = like.kinds
+        else:
+            self._fit_forms(p)
+        q = p.held(p.slip_speed, p.T_0, 0.5 * p.slip_speed)
+        ref = build_modes(q)
+        self.ok = all(
+            np.allclose(self.pack(m, q.mu_c, q.slip_speed), _pack(ref, m), rtol=0.0,
+                        atol=FIT_RTOL * float(np.abs(_pack(ref, m)).max()))
+            for m in range(5)
+        )  # fmt: skip
+
+    def _fit_forms(self, p: WedgeClutchParams) -> None:
+        """The closed forms, from :func:`build_modes` at a few held plants of ``p``."""
         mus0 = max(p.mu_s, 1.0)
 
         def at(mu: float, mu_s: float, w: float) -> tuple:
             return build_modes(_raw_held(p, mu, mu_s, w))
 
         m00, m10, m01 = at(0.0, mus0, 0.0), at(1.0, mus0, 0.0), at(0.0, mus0, 1.0)
+        self.kinds = tuple(m.guard_kinds for m in m00)  # (the same in every held plant)
         self.const = {HOME: _pack(m00, HOME), OPEN: _pack(m00, OPEN)}
-        self.kernels: dict = {}  # the kernels of the constant modes (HeldDiscretisation)
         self.slip = {}
         for m, s in ((SLIP_POS, 1), (SLIP_NEG, -1)):
             y0 = p._slip_inertia(s, 0.0) * _pack(m00, m)
@@ -152,13 +181,6 @@ class HeldModes:
         a00, a10 = _pack(at(0.0, 0.0, 0.0), STICK), _pack(at(0.0, 0.0, 1.0), STICK)
         a01, a11 = _pack(at(0.0, 1.0, 0.0), STICK), _pack(at(0.0, 1.0, 1.0), STICK)
         self.stick = (a00, a10 - a00, a01 - a00, a11 - a10 - a01 + a00)
-        q = p.held(p.slip_speed, p.T_0, 0.5 * p.slip_speed)
-        ref = build_modes(q)
-        self.ok = all(
-            np.allclose(self.pack(m, q.mu_c, q.slip_speed), _pack(ref, m), rtol=0.0,
-                        atol=FIT_RTOL * float(np.abs(_pack(ref, m)).max()))
-            for m in range(5)
-        )  # fmt: skip
 
     def pack(self, mode: int, mu: float, w: float) -> np.ndarray:
         """Packed mode ``mode`` of the held plant at friction ``mu`` and plate speed ``w``."""
@@ -198,6 +220,12 @@ class _LazyKernel(_Kernel):
         self._taylor = np.array(P) * d[None, :, None] / d[None, None, :]
         self._k = np.arange(order + 1, dtype=float)
 
+    def with_norm(self, norm: float) -> _LazyKernel:
+        """This kernel (its arrays shared) with the local series for the norm ``norm``."""
+        kern = _LazyKernel(self.n_sub, self.delta, self.powers, self.rows, self._Mb, self._d, norm)
+        kern.screens[self.n_sub] = self.screens[self.n_sub]
+        return kern
+
     @property
     def taylor(self) -> np.ndarray:
         if self._taylor is None:
@@ -226,20 +254,39 @@ class _Unfit(Exception):
 
 
 class _LazyModes:
-    """The five modes of a held plant, built by :func:`build_modes` on first use (a switch)."""
+    """The five modes of a held plant, built by :func:`build_modes` on first use (a switch):
+    before that, ``modes[m].guard_kinds`` (what the engine reads of a mode where no switch
+    happens) comes from ``kinds`` without building them."""
 
-    __slots__ = ("_modes", "_q")
+    __slots__ = ("_kinds", "_modes", "_q")
 
-    def __init__(self, q: WedgeClutchParams) -> None:
-        self._q, self._modes = q, None
+    def __init__(self, q: WedgeClutchParams, kinds: tuple | None = None) -> None:
+        self._q, self._modes, self._kinds = q, None, kinds
 
-    def __getitem__(self, m):
+    def built(self) -> tuple:
         if self._modes is None:
             self._modes = build_modes(self._q)
-        return self._modes[m]
+        return self._modes
+
+    def __getitem__(self, m):
+        if self._modes is None and self._kinds is not None:
+            return _LazyMode(self, m)
+        return self.built()[m]
 
     def __len__(self) -> int:
         return 5
+
+
+class _LazyMode:
+    """Mode ``m`` of a :class:`_LazyModes`: its guard kinds, anything else from the built mode."""
+
+    __slots__ = ("_m", "_owner", "guard_kinds")
+
+    def __init__(self, owner: _LazyModes, m: int) -> None:
+        self._owner, self._m, self.guard_kinds = owner, m, owner._kinds[m]
+
+    def __getattr__(self, name: str):
+        return getattr(self._owner.built()[self._m], name)
 
 
 class _GuardRows:
@@ -265,7 +312,7 @@ class HeldDiscretisation:
     def __init__(self, fit, q, mu, w, h, n_sub, norm, cache) -> None:
         self.fit, self.params, self.mu, self.w, self.h = fit, q, mu, w, h
         self.n_sub, self.norm, self.cache = n_sub, norm, cache
-        self.modes = _LazyModes(q)
+        self.modes = _LazyModes(q, fit.kinds)
         self._guard_rows = _GuardRows(self)
         self._packs: dict[int, np.ndarray] = {}
 
@@ -312,6 +359,26 @@ class HeldDiscretisation:
         if len(self.cache) > KERNEL_CACHE:
             self.cache.popitem(last=False)
         return kern
+
+
+class _Grid:
+    """What :meth:`Discretisation.n_sub` reads of a :class:`Discretisation`."""
+
+    __slots__ = ("_norm", "_rate")
+
+    def __init__(self, norm: float, rate: float) -> None:
+        self._norm, self._rate = norm, rate
+
+
+def _start_grid(q: WedgeClutchParams, h: float) -> tuple[int, float]:
+    """``(Discretisation(q).n_sub(h), Discretisation(q)._norm)``, from the same balancing and
+    eigenvalues without the rest of a :class:`Discretisation` (its local series)."""
+    aug = [m.augmented for m in build_modes(q)]
+    if not all(np.isfinite(M).all() for M in aug):
+        Discretisation(q)  # (raises the ValueError naming the parameters)
+    norm = max(float(np.abs(balance(M)[0]).sum(axis=0).max()) for M in aug)
+    rate = max(float(np.max(np.abs(np.linalg.eigvals(M)))) for M in aug)
+    return Discretisation.n_sub(_Grid(norm, rate), h), norm
 
 
 #: the per-env constants of DriveKernel's batched step (:func:`_constants`)
@@ -427,6 +494,8 @@ class DriveKernel:
         self.last_slow = np.arange(n)
         self._discs: OrderedDict = OrderedDict()
         self._fits: OrderedDict = OrderedDict()  # HeldModes and the episode grid, per params
+        self._forms_of: OrderedDict = OrderedDict()  # HeldModes per held_key (their functions)
+        self._modes: OrderedDict = OrderedDict()  # build_modes of held plants (:meth:`modes`)
         self._kernels: OrderedDict = OrderedDict()  # held kernels (HeldDiscretisation.cache)
         self._env_fits: list[tuple[HeldModes, int, float] | None] = [None] * n
         #: per-env constants of the batched step (:meth:`_set_table`), one row per env
@@ -435,13 +504,17 @@ class DriveKernel:
         #: per-env closed forms of the held slip and stick modes (HeldModes: slip y0, y1, yw
         #: for slip+ and slip-, then stick a0, aw, am, awm), (10, n, 95)
         self._forms: np.ndarray | None = None
-        #: envs on the batched fast path (a HeldModes fit)
+        #: envs on the batched fast path (a HeldModes fit), as a mask, their indices and the
+        #: others' (a list)
         self._batched = np.zeros(n, dtype=bool)
+        self._batch = np.zeros(0, dtype=np.intp)
+        self._each: list[int] = list(range(n))
         #: the screens of the modes home and open of each env (their kernels do not change
         #: over an episode): an index into ``_screens`` per mode and env; equal screens (of
         #: equal parameters of these modes) share one, so that one product serves their envs
         self._screen_of = np.zeros((2, n), dtype=np.intp)
         self._screens: list[np.ndarray] = []
+        self._screen_kernels: list[_LazyKernel] = []  # a kernel of each screen
         self._screen_ids: dict[tuple, int] = {}
 
     # ------------------------------------------------------------------ episodes
@@ -455,6 +528,8 @@ class DriveKernel:
             self.force[i] = 0.0  # the envs set the initial force after their reset
             self._env_fits[i] = fit = self._fit(p) if self.fast else None
             self._batched[i] = self._set_table(i, p, fit)
+        self._batch = self._batched.nonzero()[0]
+        self._each = (~self._batched).nonzero()[0].tolist()
 
     def _set_table(self, i: int, p: WedgeClutchParams, fit) -> bool:
         """Env ``i``'s row of the batched step's tables: the constants of :func:`drive_step`
@@ -473,31 +548,45 @@ class DriveKernel:
             _, y0, y1, yw = modes.slip[m]
             self._forms[3 * r : 3 * r + 3, i] = (y0, y1, yw)
         self._forms[6:, i] = modes.stick
-        for m in (HOME, OPEN):  # the constant modes' kernels, built once per HeldModes
-            key = (modes, m, self.h)
-            kern = modes.kernels.get(key)
-            if kern is None:
-                built = _build_kernels([fit], modes.const[m][None], self.h)
-                if not built[-1][0]:
-                    return False  # (_Unfit: the env is stepped alone, and rebuilt)
-                kern = modes.kernels[key] = _kernel_of(built, 0)
-            S = kern.screen(kern.n_sub)
-            sk = (m, kern.n_sub, S.tobytes())
+        for m in (HOME, OPEN):  # the constant modes' screens (equal ones shared)
+            pk = modes.const[m]
+            sk = (m, fit[1], pk.tobytes())
             sid = self._screen_ids.get(sk)
             if sid is None:
+                built = _build_kernels([fit], pk[None], self.h)
                 sid = self._screen_ids[sk] = len(self._screens)
-                self._screens.append(S)
+                self._screens.append(built[7][0])
+                self._screen_kernels.append(_kernel_of(built, 0))
+            # the kernel's norm and grid check, as _build_kernels (the fit's norm may differ)
+            shared = self._screen_kernels[sid]
+            norm = max(fit[2], float(np.abs(shared._Mb).sum(axis=0).max()))
+            if norm * (self.h / fit[1]) > TAYLOR_RADIUS * (1.0 + 1e-12):
+                return False  # (_Unfit: the env is stepped alone, and rebuilt)
+            key = (modes, m, self.h)
+            if key not in modes.kernels:  # (for _advance: the same arrays, the fit's norm)
+                modes.kernels[key] = shared.with_norm(norm)
             self._screen_of[m, i] = sid
         return True
 
     def _fit(self, p: WedgeClutchParams) -> tuple[HeldModes, int, float] | None:
         """``p``'s :class:`HeldModes` with the sub-interval count and norm of its start plant
-        (cached, least recently used); ``None`` if the functions fail their check."""
+        (cached, least recently used); ``None`` if the functions fail their check. Plants of
+        one :func:`held_key` share the functions (built once)."""
         fit = self._fits.get(p)
         if fit is None:
-            modes = HeldModes(p)
-            start = self.disc(0, p.held(p.slip_speed, p.T_0))
-            fit = self._fits[p] = (modes, start.n_sub(self.h), start._norm) if modes.ok else None
+            key = held_key(p)
+            like = self._forms_of.get(key)
+            modes = HeldModes(p, like)
+            if like is None:
+                self._forms_of[key] = modes
+                if len(self._forms_of) > FIT_CACHE:
+                    self._forms_of.popitem(last=False)
+            else:
+                self._forms_of.move_to_end(key)
+            if modes.ok:
+                n_sub, norm = _start_grid(p.held(p.slip_speed, p.T_0), self.h)
+                fit = (modes, n_sub, norm)
+            self._fits[p] = fit
             if len(self._fits) > FIT_CACHE:
                 self._fits.popitem(last=False)
         else:
@@ -550,8 +639,20 @@ class DriveKernel:
         return d
 
     def modes(self, i: int):
-        """Env ``i``'s affine modes now (friction held at its present value)."""
-        return self.disc(i).modes
+        """Env ``i``'s affine modes now (friction held at its present value): those of
+        :meth:`disc` (built alone, cached, least recently used)."""
+        q = self.held(i)
+        d = self._discs.get(q)
+        if d is not None:
+            return d.modes
+        modes = self._modes.get(q)
+        if modes is None:
+            modes = self._modes[q] = build_modes(q)
+            if len(self._modes) > DISC_CACHE:
+                self._modes.popitem(last=False)
+        else:
+            self._modes.move_to_end(q)
+        return modes
 
     def slip_stable(self) -> np.ndarray:
         """Whether each env's reinforcing slip model is stable now, ``tan(alpha) > mu``."""
@@ -647,21 +748,27 @@ class DriveKernel:
         del uniform  # (each env's own mode)
         F = np.empty(self.n)
         self.last_zeno = []
-        run = np.ones(self.n, dtype=bool) if skip is None else ~np.asarray(skip, dtype=bool)
-        if self.fast:
-            fits = self._batched
-            held = np.flatnonzero(~run & fits)
-            if len(held):  # the skipped envs' forces, with the friction held now
-                F[held] = self._held_forces(held, mode[held], np.ascontiguousarray(Zt[:6, held].T))
-            batch = np.flatnonzero(run & fits)
-            each = np.flatnonzero(run & ~fits)
-            slow = self._step_batch(batch, Zt, mode, F) if len(batch) else []
-            rest = np.flatnonzero(~run & ~fits).tolist()
+        slow: list[int] = []
+        if not self.fast:
+            run = np.ones(self.n, dtype=bool) if skip is None else ~np.asarray(skip, dtype=bool)
+            each, rest = run.nonzero()[0].tolist(), (~run).nonzero()[0].tolist()
+        elif skip is None or not skip.any():
+            each, rest = self._each, []
+            if len(self._batch):
+                slow = self._step_batch(self._batch, Zt, mode, F)
         else:
-            slow, each, rest = [], np.flatnonzero(run), np.flatnonzero(~run).tolist()
+            run = ~np.asarray(skip, dtype=bool)
+            fits = self._batched
+            held = (~run & fits).nonzero()[0]
+            if len(held):  # the skipped envs' forces, with the friction held now
+                F[held] = self._held_forces(held, mode[held], Zt[:6, held].T.copy())
+            batch = (run & fits).nonzero()[0]
+            if len(batch):
+                slow = self._step_batch(batch, Zt, mode, F)
+            each, rest = (run & ~fits).nonzero()[0].tolist(), (~run & ~fits).nonzero()[0].tolist()
         for i in rest:
             F[i] = self.output_force(i, int(mode[i]), Zt[:6, i])
-        for i in (*slow, *each.tolist()):
+        for i in sorted(slow + each) if slow else each:  # (in env order, as one at a time)
             try:
                 x, m, f = self._advance(i, Zt[:, i], int(mode[i]), 0.0)
             except ZenoError:
@@ -673,8 +780,6 @@ class DriveKernel:
             Zt[:6, i] = x
             mode[i] = m
             F[i] = f
-        if len(self.last_zeno) > 1:
-            self.last_zeno.sort()
         return Zt, F
 
     # ------------------------------------------------------------------ the batched step
@@ -693,8 +798,8 @@ class DriveKernel:
         torque = c[_C["n_faces"]] * mu * c[_C["R_cp"]]
         u0 = np.abs(omega)
         u1 = E * u0 - torque * 0.5 * (f0 + f1) / c[_C["J_div"]] * phi
-        u1 = np.where(c[_C["J_d"]] > 0.0, np.where(0.0 > u1, 0.0, u1), u0)  # (max(u1, 0.0))
-        u1 = np.where(u0 > 0.0, u1, u0)
+        # (max(u1, 0.0) where J_d > 0 and u0 > 0, else u0)
+        u1 = np.where((c[_C["J_d"]] > 0.0) & (u0 > 0.0), np.where(0.0 > u1, 0.0, u1), u0)
         omega1 = np.where(u1 > 0.0, np.copysign(u1, omega), 0.0)
         if half:
             return omega1, None
@@ -712,49 +817,37 @@ class DriveKernel:
         )
         return np.clip(mu, 0.0, 1.0)
 
-    def _packs(self, idx, c, mode, mu, w) -> np.ndarray:
-        """``(len(idx), 95)``: :meth:`HeldModes.pack` of envs ``idx`` (constants ``c``) in the
-        contact modes ``mode`` (slip or stick) at friction ``mu`` and plate speed ``w``
-        (elementwise, the same operations)."""
-        out = np.empty((len(idx), 95))
-        forms = self._forms
-        for m in (SLIP_POS, SLIP_NEG, STICK):
-            sel = np.flatnonzero(mode == m)
-            if not len(sel):
-                continue
-            e, mu_m, w_m = idx[sel], mu[sel, None], w[sel, None]
-            if m == STICK:
-                a0, aw, am, awm = forms[6:, e]
-                mus = np.maximum(c[_C["mu_s"], sel], mu[sel])[:, None]  # max(mu_s, mu)
-                out[sel] = a0 + w_m * aw + mus * am + (w_m * mus) * awm
-                continue
-            r, s = (0, 1) if m == SLIP_POS else (3, -1)
-            y0, y1, yw = forms[r : r + 3, e]
-            t = c[_C["tan_alpha"], sel]
-            J = c[_C["J_w"], sel] + (t - s * mu[sel]) * t * c[_C["R2"], sel] * c[_C["M_cp"], sel]
-            out[sel] = (y0 + mu_m * y1) / J[:, None] + w_m * yw
-        return out
+    def _pack_rows(self, m: int, e: np.ndarray, c: np.ndarray, mu, w) -> np.ndarray:
+        """``(len(e), 95)``: :meth:`HeldModes.pack` of envs ``e`` (constants ``c``) in the
+        contact mode ``m`` at friction ``mu`` and plate speed ``w`` (elementwise, the same
+        operations)."""
+        forms, mu_m, w_m = self._forms, mu[:, None], w[:, None]
+        if m == STICK:
+            a0, aw, am, awm = forms[6:, e]
+            mus = np.maximum(c[_C["mu_s"]], mu)[:, None]  # max(mu_s, mu)
+            return a0 + w_m * aw + mus * am + (w_m * mus) * awm
+        r, s = (0, 1) if m == SLIP_POS else (3, -1)
+        y0, y1, yw = forms[r : r + 3, e]
+        t = c[_C["tan_alpha"]]
+        J = c[_C["J_w"]] + (t - s * mu) * t * c[_C["R2"]] * c[_C["M_cp"]]
+        return (y0 + mu_m * y1) / J[:, None] + w_m * yw
 
     @staticmethod
-    def _forces(touch: np.ndarray, X: np.ndarray, packs: np.ndarray) -> np.ndarray:
-        """:meth:`HeldDiscretisation.force` at the rows ``X`` (n, 6): 0 off contact, else
-        ``max(F x + f0, 0)`` of the packed modes ``packs`` of the rows ``touch``."""
-        F = np.zeros(len(X))
-        if len(touch):
-            pk = packs[touch]
-            v = np.matmul(pk[:, None, 88:94], X[touch, :, None])[:, 0, 0] + pk[:, 94]
-            F[touch] = _max0(v)
-        return F
+    def _force_rows(X: np.ndarray, packs: np.ndarray) -> np.ndarray:
+        """:meth:`HeldDiscretisation.force` in contact: ``max(F x + f0, 0)`` at the rows ``X``
+        (n, 6) of the packed modes ``packs`` (each product the BLAS dot of ``F @ x``)."""
+        return _max0(np.matmul(packs[:, None, 88:94], X[:, :, None])[:, 0, 0] + packs[:, 94])
 
     def _held_forces(self, idx: np.ndarray, mode: np.ndarray, X: np.ndarray) -> np.ndarray:
         """:meth:`output_force` of envs ``idx`` (on the fast path) in ``mode`` at ``X``."""
         c = self._c[:, idx]
         mu = self.mu[idx]
         w = self._plate_batch(c, mu, self.omega[idx], self.temp[idx], self.force[idx])
-        touch = np.flatnonzero(mode >= SLIP_POS)
-        packs = np.zeros((len(idx), 95))
-        packs[touch] = self._packs(idx[touch], c[:, touch], mode[touch], mu[touch], w[touch])
-        return self._forces(touch, X, packs)
+        F = np.zeros(len(idx))
+        for m in set(mode.tolist()) - {HOME, OPEN}:
+            r = (mode == m).nonzero()[0]
+            F[r] = self._force_rows(X[r], self._pack_rows(m, idx[r], c[:, r], mu[r], w[r]))
+        return F
 
     def _step_batch(self, idx: np.ndarray, Zt: np.ndarray, mode: np.ndarray, F: np.ndarray):
         """One plant step of the envs ``idx`` (all on the fast path) as :meth:`_advance` makes
@@ -765,20 +858,32 @@ class DriveKernel:
         returned, unstepped, for :meth:`_advance` (their kernels cached for it); the others'
         states, forces and drive are written (``Zt``, ``F``, ``omega``, ``temp``, ``mu``,
         ``force``)."""
-        G, h = len(idx), self.h
+        h = self.h
+        md = mode[idx]
+        counts = np.bincount(md, minlength=5).tolist()
+        if max(counts) < len(idx):  # the envs by mode (stable): a slice per mode
+            order = md.argsort(kind="stable")
+            idx, md = idx[order], md[order]
+        G = len(idx)
+        ends = [0]
+        for k in counts:
+            ends.append(ends[-1] + k)
         c = self._c[:, idx]
         mu, omega, temp = self.mu[idx], self.omega[idx], self.temp[idx]
         w = self._plate_batch(c, mu, omega, temp, self.force[idx])
-        md = mode[idx]
-        Z = np.ascontiguousarray(Zt[:, idx].T)  # (G, 8): [x, I, 1]
-        stick = np.flatnonzero(md == STICK)
-        if len(stick):
-            Z[stick, OM_WB] = w[stick]  # the wedge turns with the plate
-        touch = np.flatnonzero(md >= SLIP_POS)
+        Z = Zt[:, idx].T.copy()  # (G, 8): [x, I, 1], rows contiguous
+        a_st = ends[STICK]
+        if a_st < G:
+            Z[a_st:, OM_WB] = w[a_st:]  # the wedge turns with the plate
+        a_c = ends[SLIP_POS]  # the contact modes: rows a_c..G
         packs = np.zeros((G, 95))
-        if len(touch):
-            packs[touch] = self._packs(idx[touch], c[:, touch], md[touch], mu[touch], w[touch])
-        f0 = self._forces(touch, Z[:, :6], packs)
+        for m in (SLIP_POS, SLIP_NEG, STICK):
+            lo, hi = ends[m], ends[m + 1]
+            if hi > lo:
+                packs[lo:hi] = self._pack_rows(m, idx[lo:hi], c[:, lo:hi], mu[lo:hi], w[lo:hi])
+        f0 = np.zeros(G)
+        if a_c < G:
+            f0[a_c:] = self._force_rows(Z[a_c:, :6], packs[a_c:])
         X = np.empty((G, 6))
         quiet = np.zeros(G, dtype=bool)
 
@@ -788,14 +893,22 @@ class DriveKernel:
             quiet[rows] = Y[:, 6:].max(axis=1) <= 0.0  # no guard can reach zero in the step
 
         # home and open: the episode's kernels, one product per distinct screen
-        const = np.flatnonzero(md < SLIP_POS)
-        if len(const):
-            sid = self._screen_of[md[const], idx[const]]
-            for k in np.unique(sid).tolist():
-                product(const[sid == k], self._screens[k][None])
+        for m in (HOME, OPEN):
+            lo, hi = ends[m], ends[m + 1]
+            if hi == lo:
+                continue
+            sid = self._screen_of[m, idx[lo:hi]]
+            k0 = int(sid[0])
+            if (sid == k0).all():
+                product(slice(lo, hi), self._screens[k0][None])
+                continue
+            for k in set(sid.tolist()):
+                product(lo + (sid == k).nonzero()[0], self._screens[k][None])
         # stick: cached by (plate speed, mu_s') (a locked plate repeats); slip: new each step
-        build, fits, cached = [], [], {}
-        for r in stick.tolist():
+        build = list(range(a_c, a_st))
+        fits = [self._env_fits[i] for i in idx[a_c:a_st].tolist()]
+        cached: dict = {}
+        for r in range(a_st, G):
             fit = self._env_fits[idx[r]]
             key = (*fit[0].key(STICK, float(mu[r]), float(w[r])), h)
             kern = self._kernels.get(key)
@@ -807,40 +920,58 @@ class DriveKernel:
                 cached.setdefault(id(kern), (kern, []))[1].append(r)
         for kern, rows in cached.values():
             product(rows, kern.screen(kern.n_sub)[None])
-        slip = touch[md[touch] != STICK].tolist()
-        build += slip
-        fits += [self._env_fits[i] for i in idx[slip].tolist()]
         built = {}
         if build:
-            by_grid: dict[int, list[int]] = {}
-            for q, fit in enumerate(fits):
-                by_grid.setdefault(fit[1], []).append(q)
-            for qs in by_grid.values():
-                rows = [build[q] for q in qs]
-                b = _build_kernels([fits[q] for q in qs], packs[rows], h)
-                ok = np.flatnonzero(b[-1])  # (the others: _Unfit, rebuilt by _advance)
-                if len(ok):
-                    product(np.array(rows)[ok], b[7][ok])
+            grid = fits[0][1]
+            groups = (
+                [(build, fits)]
+                if all(f[1] == grid for f in fits)
+                else [
+                    (
+                        [r for r, f in zip(build, fits, strict=True) if f[1] == n],
+                        [f for f in fits if f[1] == n],
+                    )
+                    for n in {f[1] for f in fits}
+                ]
+            )
+            for rows, fs in groups:
+                b = _build_kernels(fs, packs[rows], h)
+                ok = b[-1]
+                if ok.all():
+                    product(rows, b[7])
+                elif ok.any():
+                    product(np.array(rows)[ok], b[7][ok])  # (the others: _Unfit, for _advance)
                 for q, r in enumerate(rows):
-                    built[r] = (b, q)
-            for r in build:
-                if md[r] == STICK and built[r][0][-1][built[r][1]]:
+                    if ok[q]:
+                        built[r] = (b, q)
+            for r in range(a_st, G):  # (a locked plate's stick kernel comes again)
+                if r in built:
                     self._cache_kernel(idx[r], r, md, mu, w, built)
-        slow = np.flatnonzero(~quiet)
-        for r in slow.tolist():  # (the kernels _advance will look up)
-            if r in built and built[r][0][-1][built[r][1]] and md[r] != STICK:
-                self._cache_kernel(idx[r], r, md, mu, w, built)
-        done = np.flatnonzero(quiet)
-        if len(done):
+        if quiet.all():
+            e, cd, f1 = idx, c, np.zeros(G)
+            if a_c < G:
+                f1[a_c:] = self._force_rows(X[a_c:], packs[a_c:])
+            omega1, temp1 = self._drive_batch(c, mu, omega, temp, f0, f1)
+            Xd, slow = X, []
+        else:
+            slow_rows = (~quiet).nonzero()[0].tolist()
+            for r in slow_rows:  # (the kernels _advance will look up)
+                if r in built and r < a_st:
+                    self._cache_kernel(idx[r], r, md, mu, w, built)
+            slow = idx[slow_rows].tolist()
+            done = quiet.nonzero()[0]
             e, Xd, cd = idx[done], X[done], c[:, done]
-            f1 = self._forces(np.flatnonzero(md[done] >= SLIP_POS), Xd, packs[done])
+            f1 = np.zeros(len(done))
+            touch = (done >= a_c).nonzero()[0]
+            if len(touch):
+                f1[touch] = self._force_rows(Xd[touch], packs[done[touch]])
             omega1, temp1 = self._drive_batch(cd, mu[done], omega[done], temp[done], f0[done], f1)
-            self.omega[e], self.temp[e] = omega1, temp1
-            self.mu[e] = self._friction_batch(cd, omega1, temp1)
-            self.force[e] = f1
-            Zt[:6, e] = Xd.T
-            F[e] = f1
-        return idx[slow].tolist()
+        self.omega[e], self.temp[e] = omega1, temp1
+        self.mu[e] = self._friction_batch(cd, omega1, temp1)
+        self.force[e] = f1
+        Zt[:6, e] = Xd.T
+        F[e] = f1
+        return slow
 
     def _cache_kernel(self, i: int, r: int, md, mu, w, built) -> None:
         """Put row ``r``'s (env ``i``'s) built kernel in the held-kernel cache."""
