@@ -116,6 +116,19 @@ def _raw_held(p: WedgeClutchParams, mu: float, mu_s: float, plate: float) -> Wed
     return q
 
 
+def _held(
+    p: WedgeClutchParams, slip_speed: float, temperature: float, plate_speed: float | None = None
+) -> WedgeClutchParams:
+    """:meth:`WedgeClutchParams.held` (the same fields) without its validation (see
+    :func:`_raw_held`)."""
+    if not p.friction_varies:
+        return p
+    mu = p.friction(slip_speed, temperature)
+    return _raw_held(
+        p, mu, max(p.mu_s, mu), float(slip_speed if plate_speed is None else plate_speed)
+    )
+
+
 def _pack(modes, m: int) -> np.ndarray:
     """Mode ``m``'s augmented matrix, guards ``G, g0`` and force ``F, f0`` as one vector."""
     a = modes[m]
@@ -155,7 +168,7 @@ class HeldModes:
             self.kinds = like.kinds
         else:
             self._fit_forms(p)
-        q = p.held(p.slip_speed, p.T_0, 0.5 * p.slip_speed)
+        q = _held(p, p.slip_speed, p.T_0, 0.5 * p.slip_speed)
         ref = build_modes(q)
         self.ok = all(
             np.allclose(self.pack(m, q.mu_c, q.slip_speed), _pack(ref, m), rtol=0.0,
@@ -498,6 +511,7 @@ class DriveKernel:
         self._modes: OrderedDict = OrderedDict()  # build_modes of held plants (:meth:`modes`)
         self._kernels: OrderedDict = OrderedDict()  # held kernels (HeldDiscretisation.cache)
         self._env_fits: list[tuple[HeldModes, int, float] | None] = [None] * n
+        self._cl: list[tuple | None] = [None] * n  # (the constants of _c, as floats)
         #: per-env constants of the batched step (:meth:`_set_table`), one row per env
         self._c = np.zeros((len(_CONSTS), n))
         self._c[[_C["R2"], _C["J_div"], _C["omega_v"]]] = 1.0  # (envs not yet started)
@@ -538,7 +552,7 @@ class DriveKernel:
         step gives the same floats), its held modes' closed forms and the screens of its
         constant modes. Returns whether the env can be stepped batched (a fit whose constant
         modes' kernels fit the episode's grid)."""
-        self._c[:, i] = _constants(p, self.h)
+        self._c[:, i] = self._cl[i] = _constants(p, self.h)
         if fit is None:
             return False
         if self._forms is None:
@@ -584,7 +598,7 @@ class DriveKernel:
             else:
                 self._forms_of.move_to_end(key)
             if modes.ok:
-                n_sub, norm = _start_grid(p.held(p.slip_speed, p.T_0), self.h)
+                n_sub, norm = _start_grid(_held(p, p.slip_speed, p.T_0), self.h)
                 fit = (modes, n_sub, norm)
             self._fits[p] = fit
             if len(self._fits) > FIT_CACHE:
@@ -614,11 +628,35 @@ class DriveKernel:
         """The plate speed the wedge sees over env ``i``'s next step [rad/s]: ``omega_s`` at the
         step's middle, predicted with the clamp force of the last step's end (second order for
         the wedge's angle in ``stick``; 0 after lock-up)."""
-        p, omega = self.params[i], float(self.omega[i])
-        if p.J_d == 0.0 or omega == 0.0:
+        omega = float(self.omega[i])
+        if self.params[i].J_d == 0.0 or omega == 0.0:
             return omega
         f = float(self.force[i])
-        return drive_step(p, float(self.mu[i]), omega, float(self.temp[i]), f, f, 0.5 * self.h)[0]
+        return self._drive_one(i, float(self.mu[i]), omega, float(self.temp[i]), f, f, True)[0]
+
+    def _drive_one(self, i: int, mu, omega, temp, f0, f1, half: bool = False):
+        """:func:`drive_step` of env ``i`` over a step (``half``: half a step) from its
+        constants (:func:`_constants`: the same floats); ``(omega_s, T)``."""
+        J_d, E_h, phi_h, E_half, phi_half, n_faces, R_cp, E_g, psi, T_amb = self._cl[i][:10]
+        E, phi = (E_half, phi_half) if half else (E_h, phi_h)
+        torque = n_faces * mu * R_cp
+        u0 = abs(omega)
+        if J_d > 0.0 and u0 > 0.0:
+            u1 = E * u0 - torque * 0.5 * (f0 + f1) / J_d * phi
+            u1 = max(u1, 0.0)
+        else:
+            u1 = u0
+        power = 0.5 * torque * (f0 * u0 + f1 * u1)
+        temp1 = T_amb + E_g * (temp - T_amb) + psi * power
+        return math.copysign(u1, omega) if u1 > 0.0 else 0.0, temp1
+
+    def _friction_one(self, i: int, omega: float, temp: float) -> float:
+        """``params.friction`` of env ``i`` (the same operations; numpy's exp, np.clip's
+        comparisons)."""
+        mu_c, dmu_v, omega_v, dmu_dT = self._cl[i][10:14]
+        mu = mu_c + dmu_v * float(np.exp(-abs(omega) / omega_v)) + dmu_dT * (temp - self._cl[i][9])
+        mu = mu if mu > 0.0 or mu != mu else 0.0
+        return mu if mu < 1.0 or mu != mu else 1.0
 
     def held(self, i: int) -> WedgeClutchParams:
         """Env ``i``'s plant over the next step (:meth:`WedgeClutchParams.held`): the friction
@@ -641,7 +679,7 @@ class DriveKernel:
     def modes(self, i: int):
         """Env ``i``'s affine modes now (friction held at its present value): those of
         :meth:`disc` (built alone, cached, least recently used)."""
-        q = self.held(i)
+        q = _held(self.params[i], float(self.omega[i]), float(self.temp[i]), self.plate_speed(i))
         d = self._discs.get(q)
         if d is not None:
             return d.modes
@@ -686,7 +724,6 @@ class DriveKernel:
         hd = self.held_disc(i)
         if hd is None:
             return self._advance_rebuild(i, z, mode, t0)
-        p = self.params[i]
         x = z[:6].copy()
         omega = float(self.omega[i])
         if mode == STICK:
@@ -697,9 +734,9 @@ class DriveKernel:
         except _Unfit:
             return self._advance_rebuild(i, z, mode, t0)
         f1 = hd.force(mode, x)
-        mu = float(self.mu[i])
-        self.omega[i], self.temp[i] = drive_step(p, mu, omega, float(self.temp[i]), f0, f1, self.h)
-        self.mu[i] = p.friction(self.omega[i], self.temp[i])
+        omega, temp = self._drive_one(i, float(self.mu[i]), omega, float(self.temp[i]), f0, f1)
+        self.omega[i], self.temp[i] = omega, temp
+        self.mu[i] = self._friction_one(i, omega, temp)
         self.force[i] = f1
         return x, mode, f1
 
@@ -754,8 +791,10 @@ class DriveKernel:
             each, rest = run.nonzero()[0].tolist(), (~run).nonzero()[0].tolist()
         elif skip is None or not skip.any():
             each, rest = self._each, []
-            if len(self._batch):
+            if len(self._batch) > 1:
                 slow = self._step_batch(self._batch, Zt, mode, F)
+            elif len(self._batch):
+                slow = self._batch.tolist()  # (one env: cheaper alone)
         else:
             run = ~np.asarray(skip, dtype=bool)
             fits = self._batched
