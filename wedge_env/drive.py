@@ -488,7 +488,7 @@ def _kernel_of(built, r: int) -> _LazyKernel:
 
 def _max0(v: np.ndarray) -> np.ndarray:
     """``max(v, 0.0)`` of Python, elementwise (``v`` unless ``0.0 > v``: -0.0 and NaN kept)."""
-    return np.where(0.0 > v, 0.0, v)
+    return v if (v >= 0.0).all() else np.where(0.0 > v, 0.0, v)
 
 
 class DriveKernel:
@@ -826,7 +826,8 @@ class DriveKernel:
         """:meth:`plate_speed` of envs with the constants ``c`` (``_c[:, idx]``) and drive
         ``mu, omega, temp``, ``f`` the force at the last step's end (the same floats)."""
         half = self._drive_batch(c, mu, omega, temp, f, f, half=True)[0]
-        return np.where((c[_C["J_d"]] == 0.0) | (omega == 0.0), omega, half)
+        held = (c[_C["J_d"]] == 0.0) | (omega == 0.0)
+        return np.where(held, omega, half) if held.any() else half
 
     @staticmethod
     def _drive_batch(c: np.ndarray, mu, omega, temp, f0, f1, half: bool = False):
@@ -837,9 +838,13 @@ class DriveKernel:
         torque = c[_C["n_faces"]] * mu * c[_C["R_cp"]]
         u0 = np.abs(omega)
         u1 = E * u0 - torque * 0.5 * (f0 + f1) / c[_C["J_div"]] * phi
-        # (max(u1, 0.0) where J_d > 0 and u0 > 0, else u0)
-        u1 = np.where((c[_C["J_d"]] > 0.0) & (u0 > 0.0), np.where(0.0 > u1, 0.0, u1), u0)
-        omega1 = np.where(u1 > 0.0, np.copysign(u1, omega), 0.0)
+        # max(u1, 0.0) where J_d > 0 and u0 > 0, else u0 (u1 is never -0.0: E u0 >= +0)
+        u1 = np.maximum(u1, 0.0)
+        moving = (c[_C["J_d"]] > 0.0) & (u0 > 0.0)
+        if not moving.all():
+            u1 = np.where(moving, u1, u0)
+        # copysign(u1, omega) if u1 > 0 else 0.0 (u1 >= 0; + 0.0 turns a -0.0 into 0.0)
+        omega1 = np.copysign(u1, omega) + 0.0
         if half:
             return omega1, None
         power = 0.5 * torque * (f0 * u0 + f1 * u1)
@@ -854,6 +859,8 @@ class DriveKernel:
             + c[_C["dmu_v"]] * np.exp(-np.abs(omega) / c[_C["omega_v"]])
             + c[_C["dmu_dT"]] * (temp - c[_C["T_amb"]])
         )
+        if (mu > 0.0).all() and (mu < 1.0).all():
+            return mu  # (np.clip leaves it)
         return np.clip(mu, 0.0, 1.0)
 
     def _pack_rows(self, m: int, e: np.ndarray, c: np.ndarray, mu, w) -> np.ndarray:
