@@ -222,21 +222,27 @@ class _LazyKernel(_Kernel):
     def __init__(self, n_sub, delta, powers, rows, Mb, d, norm) -> None:
         self._taylor = self._k = None
         self._Mb, self._d, self._norm = Mb, d, norm
+        self._series_of: dict[int, tuple] = {}  # the series by order (shared by with_norm)
         super().__init__(n_sub, delta, powers, rows, None, None)
 
     def _series(self) -> None:
         order = taylor_order(self._norm * self.delta)
-        P = [np.eye(8)]
-        for k in range(1, order + 1):
-            P.append(P[-1] @ self._Mb / k)
-        d = self._d
-        self._taylor = np.array(P) * d[None, :, None] / d[None, None, :]
-        self._k = np.arange(order + 1, dtype=float)
+        series = self._series_of.get(order)
+        if series is None:
+            P = [np.eye(8)]
+            for k in range(1, order + 1):
+                P.append(P[-1] @ self._Mb / k)
+            d = self._d
+            taylor = np.array(P) * d[None, :, None] / d[None, None, :]
+            series = self._series_of[order] = (taylor, np.arange(order + 1, dtype=float))
+        self._taylor, self._k = series
 
     def with_norm(self, norm: float) -> _LazyKernel:
-        """This kernel (its arrays shared) with the local series for the norm ``norm``."""
+        """This kernel with the local series for the norm ``norm``: its arrays, partial
+        kernels and series of each order shared (the same numbers: none depends on ``norm``
+        but the series' order)."""
         kern = _LazyKernel(self.n_sub, self.delta, self.powers, self.rows, self._Mb, self._d, norm)
-        kern.screens[self.n_sub] = self.screens[self.n_sub]
+        kern.tails, kern.screens, kern._series_of = self.tails, self.screens, self._series_of
         return kern
 
     @property

@@ -13,9 +13,9 @@ times only ``env.step()`` in process CPU time (``time.process_time``: the machin
 not count); one env step is one 1 ms plant step on these ids. The second: the native vector env
 (``make_vec(..., vectorization_mode="vector_entry_point")``, full info) of every fade id and of
 ``WedgeClutch-v1`` at ``--sizes`` envs over ``--decisions`` env steps from ``reset(seed=0)``
-(default: one episode and the autoreset step; envs that end earlier are autoreset) with the same
-policy: CPU (process time) and wall time of ``step()`` per env and decision (a decision is
-``decision_steps`` plant steps: 10 on the -v1 ids, 1 on the -v0 ids).
+(default: ``--steps`` plant steps, one episode by default; envs that end earlier are autoreset)
+with the same policy: CPU (process time) and wall time of ``step()`` per env and decision (a
+decision is ``decision_steps`` plant steps: 10 on the -v1 ids, 1 on the -v0 ids).
 """
 
 from __future__ import annotations
@@ -73,12 +73,10 @@ def cpu_per_step(env_id: str, fast: bool | None, episodes: int, steps: int) -> t
     return busy / n, n
 
 
-def vector_per_decision(env_id: str, n: int, decisions: int | None) -> tuple[float, float]:
+def vector_per_decision(env_id: str, n: int, decisions: int) -> tuple[float, float]:
     """(CPU seconds, wall seconds) of ``step()`` per env and decision of ``make_vec(env_id, n)``
-    over ``decisions`` env steps from ``reset(seed=0)`` (None: one episode and one more)."""
+    over ``decisions`` env steps from ``reset(seed=0)``."""
     env = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point")
-    if decisions is None:
-        decisions = env.unwrapped.max_episode_steps + 1
     obs, _ = env.reset(seed=0)
     rng = np.random.default_rng(0)
     cpu = wall = 0.0
@@ -92,22 +90,24 @@ def vector_per_decision(env_id: str, n: int, decisions: int | None) -> tuple[flo
     return cpu / (n * decisions), wall / (n * decisions)
 
 
-def vector_table(sizes, decisions: int | None) -> list[str]:
-    """The markdown lines of the vector env's table."""
-    span = "one episode" if decisions is None else f"{decisions} decisions"
+def vector_table(sizes, decisions: int | None, steps: int) -> list[str]:
+    """The markdown lines of the vector env's table (``decisions`` None: ``steps`` plant
+    steps' worth)."""
+    span = f"{steps} plant steps" if decisions is None else f"{decisions} decisions"
     lines = [
         f"## Vector env, {span} from reset, CPU / wall of `step()` per env and decision",
         "",
-        "| env | decision_steps | " + " | ".join(f"N = {n}" for n in sizes) + " |",
-        "|---|---:|" + "---:|" * len(sizes),
+        "| env | decision_steps | decisions | " + " | ".join(f"N = {n}" for n in sizes) + " |",
+        "|---|---:|---:|" + "---:|" * len(sizes),
     ]
     for env_id in VECTOR_IDS:
         d = gym.spec(env_id).kwargs.get("decision_steps", 1)
+        count = decisions if decisions is not None else -(-steps // d)
         cells = []
         for n in sizes:
-            cpu, wall = vector_per_decision(env_id, n, decisions)
+            cpu, wall = vector_per_decision(env_id, n, count)
             cells.append(f"{cpu * 1e6:,.1f} / {wall * 1e6:,.1f} us")
-        lines.append(f"| {env_id} | {d} | " + " | ".join(cells) + " |")
+        lines.append(f"| {env_id} | {d} | {count} | " + " | ".join(cells) + " |")
     return lines
 
 
@@ -117,7 +117,7 @@ def main(argv: list[str] | None = None) -> str:
     ap.add_argument("--steps", type=int, default=1500, help="most plant steps per episode")
     ap.add_argument("--sizes", type=int, nargs="*", default=list(SIZES), help="vector env sizes")
     ap.add_argument(
-        "--decisions", type=int, default=None, help="vector env steps (default: one episode)"
+        "--decisions", type=int, default=None, help="vector env steps (default: --steps' worth)"
     )
     ap.add_argument("--out", type=Path, default=Path("results"))
     add_speed_csv_argument(ap, "row (the fade plant's single env)")
@@ -125,7 +125,7 @@ def main(argv: list[str] | None = None) -> str:
     if (
         args.episodes < 1
         or args.steps < 1
-        or (args.decisions or 1) < 1
+        or (args.decisions is not None and args.decisions < 1)
         or min(args.sizes, default=1) < 1
     ):
         ap.error("--episodes, --steps, --decisions and --sizes must be positive")
@@ -143,7 +143,7 @@ def main(argv: list[str] | None = None) -> str:
         how = "engine" if fast is None else ("fast path" if fast else "rebuild every mode")
         lines.append(f"| {env_id} | {how} | {n} | {sec * 1e6:,.0f} us | {sec / ref:.1f} |")
     if args.sizes:
-        lines += ["", *vector_table(args.sizes, args.decisions)]
+        lines += ["", *vector_table(args.sizes, args.decisions, args.steps)]
     text = "\n".join(lines) + "\n"
     print(text)
     args.out.mkdir(parents=True, exist_ok=True)
