@@ -170,11 +170,16 @@ class HeldModes:
             self._fit_forms(p)
         q = _held(p, p.slip_speed, p.T_0, 0.5 * p.slip_speed)
         ref = build_modes(q)
-        self.ok = all(
-            np.allclose(self.pack(m, q.mu_c, q.slip_speed), _pack(ref, m), rtol=0.0,
-                        atol=FIT_RTOL * float(np.abs(_pack(ref, m)).max()))
-            for m in range(5)
-        )  # fmt: skip
+        got = np.array([self.pack(m, q.mu_c, q.slip_speed) for m in range(5)])
+        want = np.array([_pack(ref, m) for m in range(5)])
+        atol = FIT_RTOL * np.abs(want).max(axis=1)  # (each mode's own scale)
+        if np.isfinite(got).all() and np.isfinite(want).all():
+            # np.allclose(got[m], want[m], rtol=0, atol=atol[m]) for every m, on finite values
+            self.ok = bool((np.abs(got - want) <= atol[:, None]).all())
+        else:
+            self.ok = all(
+                np.allclose(got[m], want[m], rtol=0.0, atol=float(atol[m])) for m in range(5)
+            )
 
     def _fit_forms(self, p: WedgeClutchParams) -> None:
         """The closed forms, from :func:`build_modes` at a few held plants of ``p``."""
@@ -396,7 +401,7 @@ def _start_grid(q: WedgeClutchParams, h: float) -> tuple[int, float]:
     if not all(np.isfinite(M).all() for M in aug):
         Discretisation(q)  # (raises the ValueError naming the parameters)
     norm = max(float(np.abs(balance(M)[0]).sum(axis=0).max()) for M in aug)
-    rate = max(float(np.max(np.abs(np.linalg.eigvals(M)))) for M in aug)
+    rate = float(np.abs(np.linalg.eigvals(np.array(aug))).max())  # (LAPACK per matrix)
     return Discretisation.n_sub(_Grid(norm, rate), h), norm
 
 
