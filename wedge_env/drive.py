@@ -537,10 +537,13 @@ class DriveKernel:
         #: the screens of the modes home and open of each env (their kernels do not change
         #: over an episode): an index into ``_screens`` per mode and env; equal screens (of
         #: equal parameters of these modes) share one, so that one product serves their envs
-        self._screen_of = np.zeros((2, n), dtype=np.intp)
-        self._screens: list[np.ndarray] = []
-        self._screen_kernels: list[_LazyKernel] = []  # a kernel of each screen
-        self._screen_ids: dict[tuple, int] = {}
+        self._screen_of = np.full((2, n), -1, dtype=np.intp)
+        self._screens: list[np.ndarray | None] = []
+        self._screen_kernels: list[_LazyKernel | None] = []  # a kernel of each screen
+        self._screen_ids: dict[tuple, int] = {}  # screen index by (mode, grid, packed mode)
+        self._screen_keys: list[tuple | None] = []
+        self._screen_users: list[int] = []  # envs using each screen (freed at none)
+        self._screen_free: list[int] = []
 
     # ------------------------------------------------------------------ episodes
     def set_envs(self, idx: np.ndarray, params: Sequence[WedgeClutchParams]) -> None:
@@ -564,6 +567,7 @@ class DriveKernel:
         constant modes. Returns whether the env can be stepped batched (a fit whose constant
         modes' kernels fit the episode's grid)."""
         self._c[:, i] = self._cl[i] = _constants(p, self.h)
+        self._release_screens(i)
         if fit is None:
             return False
         if self._forms is None:
@@ -579,9 +583,17 @@ class DriveKernel:
             sid = self._screen_ids.get(sk)
             if sid is None:
                 built = _build_kernels([fit], pk[None], self.h)
-                sid = self._screen_ids[sk] = len(self._screens)
-                self._screens.append(built[7][0])
-                self._screen_kernels.append(_kernel_of(built, 0))
+                sid = self._screen_free.pop() if self._screen_free else len(self._screens)
+                if sid == len(self._screens):
+                    self._screens.append(None)
+                    self._screen_kernels.append(None)
+                    self._screen_keys.append(None)
+                    self._screen_users.append(0)
+                self._screen_ids[sk], self._screen_keys[sid] = sid, sk
+                self._screens[sid] = built[7][0]
+                self._screen_kernels[sid] = _kernel_of(built, 0)
+            self._screen_of[m, i] = sid
+            self._screen_users[sid] += 1
             # the kernel's norm and grid check, as _build_kernels (the fit's norm may differ)
             shared = self._screen_kernels[sid]
             norm = max(fit[2], float(np.abs(shared._Mb).sum(axis=0).max()))
@@ -590,8 +602,21 @@ class DriveKernel:
             key = (modes, m, self.h)
             if key not in modes.kernels:  # (for _advance: the same arrays, the fit's norm)
                 modes.kernels[key] = shared.with_norm(norm)
-            self._screen_of[m, i] = sid
         return True
+
+    def _release_screens(self, i: int) -> None:
+        """Env ``i`` no longer uses its screens (one used by no env is freed: the memory stays
+        bounded by the envs' distinct parameter sets)."""
+        for m in (HOME, OPEN):
+            sid = int(self._screen_of[m, i])
+            if sid < 0:
+                continue
+            self._screen_of[m, i] = -1
+            self._screen_users[sid] -= 1
+            if not self._screen_users[sid]:
+                del self._screen_ids[self._screen_keys[sid]]
+                self._screens[sid] = self._screen_kernels[sid] = self._screen_keys[sid] = None
+                self._screen_free.append(sid)
 
     def _fit(self, p: WedgeClutchParams) -> tuple[HeldModes, int, float] | None:
         """``p``'s :class:`HeldModes` with the sub-interval count and norm of its start plant
