@@ -22,6 +22,17 @@ cached by their exact arguments (``home`` and ``open`` never change, ``stick`` o
 plate neither). ``DriveKernel(fast=False)`` rebuilds every mode per step instead (a full
 :class:`~wedge_env.stepping.Discretisation`): the same plant and steps, to 1e-10 relative
 (tests/test_fade_fast.py), about 30x the CPU (experiments/speed/bench_fade.py).
+
+The vector env's step (:meth:`DriveKernel.step`, ``N`` > 1) makes the fast path for all envs at
+once (:meth:`DriveKernel._step_batch`): the plate speeds, held packs, forces, the drive and the
+friction as arrays over envs (the same operations on each element as the scalar path), the
+``home``/``open`` screens of the episode (shared by envs with equal modes), the ``slip`` and
+``stick`` kernels built together (:func:`_build_kernels`: per kernel the same BLAS and LAPACK
+calls as the one-kernel build) and each env's end state the BLAS product of its own screen (a
+``gemv``, as :func:`~wedge_env.stepping.advance` makes it). An env whose screen sees a possible
+switch is stepped alone by the scalar path (:meth:`DriveKernel._advance`, the single env's), so
+the vector env gives the single env's floats bit for bit (tests/test_drive_batch.py,
+tests/test_fade_golden.py), about 4.5x faster at 32 envs and 10x at 256 than one env at a time.
 """
 
 from __future__ import annotations
@@ -142,7 +153,7 @@ def _pack(modes, m: int) -> np.ndarray:
 _HELD_FIELDS = frozenset(("mu_c", "mu_s", "slip_speed", "J_d", "dmu_v", "dmu_dT"))
 
 
-def held_key(p: WedgeClutchParams) -> tuple:
+def _held_key(p: WedgeClutchParams) -> tuple:
     """What the closed forms of :class:`HeldModes` are made of: every field of ``p`` but those
     :func:`_raw_held` sets, and ``max(mu_s, 1)`` (plants with equal keys, e.g. draws of the
     random fade family, have equal functions: the same held plants go into them)."""
@@ -163,7 +174,7 @@ class HeldModes:
     def __init__(self, p: WedgeClutchParams, like: HeldModes | None = None) -> None:
         self.p = p
         self.kernels: dict = {}  # the kernels of the constant modes (HeldDiscretisation)
-        if like is not None:  # the same functions (see :func:`held_key`)
+        if like is not None:  # the same functions (see :func:`_held_key`)
             self.const, self.slip, self.stick = like.const, like.slip, like.stick
             self.kinds = like.kinds
         else:
@@ -503,9 +514,10 @@ def _max0(v: np.ndarray) -> np.ndarray:
 
 
 class DriveKernel:
-    """Steps ``n`` clutches with varying friction (module docstring), one at a time on the
-    engine's scalar path: the single env (``n = 1``) and the vector env share every line, so
-    they agree exactly. Per env it holds the parameters, ``omega_s`` [rad/s] and ``T`` [K]."""
+    """Steps ``n`` clutches with varying friction (module docstring): one at a time on the
+    engine's scalar path (:meth:`step_one`, the single env; a step of the vector env that may
+    switch mode), or all at once (:meth:`step`), with the same floats. Per env it holds the
+    parameters, ``omega_s`` [rad/s] and ``T`` [K] (and the batched step's tables)."""
 
     def __init__(self, n: int, h: float, on_zeno: str = "raise", fast: bool = True) -> None:
         self.n, self.h, self.on_zeno, self.fast = n, h, on_zeno, fast
@@ -518,7 +530,7 @@ class DriveKernel:
         self.last_slow = np.arange(n)
         self._discs: OrderedDict = OrderedDict()
         self._fits: OrderedDict = OrderedDict()  # HeldModes and the episode grid, per params
-        self._forms_of: OrderedDict = OrderedDict()  # HeldModes per held_key (their functions)
+        self._forms_of: OrderedDict = OrderedDict()  # HeldModes per _held_key (their functions)
         self._modes: OrderedDict = OrderedDict()  # build_modes of held plants (:meth:`modes`)
         self._kernels: OrderedDict = OrderedDict()  # held kernels (HeldDiscretisation.cache)
         self._env_fits: list[tuple[HeldModes, int, float] | None] = [None] * n
@@ -621,10 +633,10 @@ class DriveKernel:
     def _fit(self, p: WedgeClutchParams) -> tuple[HeldModes, int, float] | None:
         """``p``'s :class:`HeldModes` with the sub-interval count and norm of its start plant
         (cached, least recently used); ``None`` if the functions fail their check. Plants of
-        one :func:`held_key` share the functions (built once)."""
+        one :func:`_held_key` share the functions (built once)."""
         fit = self._fits.get(p)
         if fit is None:
-            key = held_key(p)
+            key = _held_key(p)
             like = self._forms_of.get(key)
             modes = HeldModes(p, like)
             if like is None:
