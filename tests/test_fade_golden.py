@@ -8,6 +8,9 @@ actions depend on the observations: any change of the plant's floats changes the
 episode) and records obs, reward, terminated, truncated and every info field.
 :data:`DIGESTS` holds the sha256 of each case's record as made by the per-env stepping
 (``main`` at 7b4b024, numpy 2.4.6 on x86-64 OpenBLAS): a changed bit anywhere fails the case.
+On another floating-point platform (:func:`platform_digest`: BLAS kernels, numpy's SIMD exp)
+the digests do not apply and the cases skip; tests/test_drive_batch.py compares the batched
+stepping with the per-env one in-process on any platform.
 
 To compare array by array (and see by how much a record differs): record into a folder with
 ``python -m tests.test_fade_golden DIR`` (e.g. on main first), then run this file with
@@ -50,6 +53,23 @@ CASES = [
     ("const_v1_vec32", "WedgeClutch-v1", 32, 70, None),  # constant friction: untouched
     ("constrnd_v1_vec32", "WedgeClutchRandom-v1", 32, 80, None),
 ]
+
+#: :func:`platform_digest` where :data:`DIGESTS` were recorded
+PLATFORM = "48a1debbdaf200040618bba13057f452ae4c4d40b97689f1e3342bf05a40fa20"
+
+
+def platform_digest() -> str:
+    """sha256 of a few results that differ between floating-point platforms in their last bits
+    (BLAS gemv / gemm, LAPACK solve and eigenvalues, numpy's exp)."""
+    rng = np.random.default_rng(0)
+    A, B = rng.standard_normal((60, 8)), rng.standard_normal((8, 8))
+    z, x = rng.standard_normal(8), rng.uniform(-5.0, 5.0, 999)
+    parts = (A @ z, A @ B, np.linalg.solve(B, A.T), np.sort_complex(np.linalg.eigvals(B)))
+    h = hashlib.sha256()
+    for a in (*parts, np.exp(x), np.array([np.exp(v) for v in x[:64]])):
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()
+
 
 #: sha256 of each case's record on the per-env stepping (see the module docstring)
 DIGESTS: dict[str, str] = {
@@ -189,6 +209,8 @@ def test_record_is_bit_identical_to_the_golden_one(name):
                 if not np.array_equal(a, b, equal_nan=a.dtype.kind == "f"):
                     err = np.abs(a - b).max() / max(np.abs(b).max(), 1e-300)
                     raise AssertionError(f"{name}: {key} differs (max relative {err:.3g})")
+    if platform_digest() != PLATFORM:
+        pytest.skip("the golden digests were recorded on another floating-point platform")
     assert digest(rec) == DIGESTS[name], name
 
 
