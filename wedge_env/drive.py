@@ -964,12 +964,17 @@ class DriveKernel:
             ends.append(ends[-1] + k)
         c = self._c[:, idx]
         mu, omega, temp = self.mu[idx], self.omega[idx], self.temp[idx]
-        w = self._plate_batch(c, mu, omega, temp, self.force[idx])
         Z = Zt[:, idx].T.copy()  # (G, 8): [x, I, 1], rows contiguous
         a_st = ends[STICK]
+        a_c = ends[SLIP_POS]  # the contact modes: rows a_c..G
+        # the plate speed enters the contact modes only (home and open do not depend on it)
+        w = np.zeros(G)
+        if a_c < G:
+            w[a_c:] = self._plate_batch(
+                c[:, a_c:], mu[a_c:], omega[a_c:], temp[a_c:], self.force[idx[a_c:]]
+            )
         if a_st < G:
             Z[a_st:, OM_WB] = w[a_st:]  # the wedge turns with the plate
-        a_c = ends[SLIP_POS]  # the contact modes: rows a_c..G
         packs = np.zeros((G, 95))
         for m in (SLIP_POS, SLIP_NEG, STICK):
             lo, hi = ends[m], ends[m + 1]
