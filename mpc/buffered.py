@@ -74,7 +74,20 @@ class BufferedFunction:
         self._views = [a.reshape(c, r) for a, (r, c) in zip(self._in, self._shapes_in, strict=True)]
         self._matrix_out = [len(s) > 1 for s in self._shapes_out]
         self._out = [np.zeros(int(np.prod(s))) for s in self._shapes_out]
+        #: writable views of the bound inputs, shaped as the inputs (a matrix's view is
+        #: column-major over its buffer: ``ins[i][...] = M`` stores ``M``), and of the outputs
+        #: (overwritten by the next call): for callers that fill and read them in place
+        self.ins = [
+            a.reshape(c, r).T if r > 1 and c > 1 else a
+            for a, (r, c) in zip(self._in, self._shapes_in, strict=True)
+        ]
+        self.outs = [
+            o.reshape(s, order="F") if m else o
+            for o, s, m in zip(self._out, self._shapes_out, self._matrix_out, strict=True)
+        ]
         self._buf, self._trigger = self._dense.buffer()
+        #: one evaluation on the bound inputs (:attr:`ins`), results in :attr:`outs`
+        self.run = self._trigger
         for i, a in enumerate(self._in):
             self._buf.set_arg(i, memoryview(a))
         for i, a in enumerate(self._out):

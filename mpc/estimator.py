@@ -197,6 +197,10 @@ class ModeAwareKalmanFilter:
             raise ValueError(f"speed_band must be >= 0 rad/s, got {speed_band!r}")
         self.speed_band = float(speed_band)
         self._theta_c = models.params.theta_contact
+        p = models.params
+        self._n = float(p.n)
+        self._n_ksc, self._release = float(p.n * p.k_sc), float(p.release_torque)
+        self._r_diag = self.Rn.diagonal()  # a view: follows _set_noise
         self._update = _kf_update(bool(compile))
         self._per_mode = {mode: self._matrices(mode) for mode in MODES}
         self.reset()
@@ -287,10 +291,12 @@ class ModeAwareKalmanFilter:
                 return SLIP_POS
             if self._evidence == 0:
                 self._observe_noise(force_meas)
-        elif force_meas > self.force_on or x[_I_THWB] >= self._theta_c:
+        elif force_meas > self.force_on or float(x[_I_THWB]) >= self._theta_c:
             return SLIP_POS
-        net = self.models.params.release_margin(x[_I_THM], x[_I_THWB])
-        if x[_I_THWB] <= self.shift and net <= 0.0:
+        th_wb = float(x[_I_THWB])
+        # the home mode's release guard (WedgeClutchParams.release_margin)
+        net = self._n_ksc * (float(x[_I_THM]) - self._n * th_wb) - self._release
+        if th_wb <= self.shift and net <= 0.0:
             return HOME
         return OPEN
 
@@ -308,19 +314,19 @@ class ModeAwareKalmanFilter:
         """Measurement update with ``y = [F_n, theta_m, omega_m]``; returns the estimated mode
         (``HOME``, ``OPEN``, or in contact ``SLIP_POS``, ``SLIP_NEG``, ``STICK``: ``engaged``
         if given, else :func:`mpc.model.contact_mode` on the prior estimate)."""
-        y = np.asarray(y, dtype=float)
+        f0, y1, y2 = float(y[0]), float(y[1]), float(y[2])
+        n = self._n
         if not self._started:  # first sample: take the motor measurements directly
-            self.xi[_I_THM], self.xi[_I_OMM] = y[1], y[2]
-            self.xi[_I_THWB] = max(y[1] / self.models.params.n, 0.0)
+            self.xi[_I_THM], self.xi[_I_OMM] = y1, y2
+            self.xi[_I_THWB] = max(y1 / n, 0.0)
             self._started = True
-        y = y.copy()
-        y[1] += self.models.params.n * self.shift  # into the model's coordinates
+        y1 += n * self.shift  # into the model's coordinates
         if self._anchored and self.revise_samples:
-            self._revise(float(y[0]))
-        mode = self._guess_mode(float(y[0]))
+            self._revise(f0)
+        mode = self._guess_mode(f0)
         if mode == SLIP_POS and not self._anchored:
-            self._anchor(float(y[0]))
-            y[1] += self.models.params.n * self.shift
+            self._anchor(f0)
+            y1 += n * self.shift
         if mode == SLIP_POS:  # in contact: which contact mode
             if engaged is None:
                 p = self.models.params
@@ -330,12 +336,24 @@ class ModeAwareKalmanFilter:
             elif not IN_CONTACT[engaged]:
                 raise ValueError(f"engaged must be a contact mode, got {engaged!r}")
             mode = engaged
+        contact = IN_CONTACT[mode]
         _, _, _, H, off = self._per_mode[mode]
-        rows = _ROWS_CONTACT if IN_CONTACT[mode] else _ROWS_OPEN
-        if not IN_CONTACT[mode]:
-            y[0] = 0.0  # not used
-        self.xi, self.P = self._update(self.xi, self.P, y, H, off, rows, self.Rn.diagonal())
-        if not IN_CONTACT[mode] and self.xi[_I_THWB] < self.shift:
+        fn = self._update  # shared by every filter: every input is written
+        ins = fn.ins
+        ins[0][:] = self.xi
+        ins[1][...] = self.P
+        yb = ins[2]
+        yb[0] = f0 if contact else 0.0  # not used out of contact
+        yb[1] = y1
+        yb[2] = y2
+        ins[3][...] = H
+        ins[4][:] = off
+        ins[5][:] = _ROWS_CONTACT if contact else _ROWS_OPEN
+        ins[6][:] = self._r_diag
+        fn.run()
+        self.xi = fn.outs[0].copy()
+        self.P = fn.outs[1].copy()
+        if not contact and self.xi[_I_THWB] < self.shift:
             self.xi[_I_THWB] = self.shift  # the wedge cannot pass its end stop
         self.mode = mode
         return mode

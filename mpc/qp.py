@@ -26,6 +26,7 @@ slack for all, penalised alike): e.g. the region where the prediction model's mo
 from __future__ import annotations
 
 import functools
+import math
 import time
 from dataclasses import dataclass
 
@@ -411,7 +412,6 @@ class CondensedQP:
             for i, value in enumerate((*mats, self.lbx, self.ubx), start=1):
                 self._step.fix(i, value)
             self._step.warm()
-            self._no_shift = np.zeros(na)
             self._packed = None
         else:  # the same QP, as an NLP for IPOPT
             z = ca.SX.sym("z", self.nz)
@@ -480,12 +480,17 @@ class CondensedQP:
         self, x0: np.ndarray, w: np.ndarray, u_prev: float, ref: np.ndarray
     ) -> np.ndarray:
         """Assemble ``p`` (``ref`` holds ``N`` values; shorter previews repeat the last)."""
-        ref = np.asarray(ref, dtype=float).ravel()
-        if ref.size < self.N:
-            ref = np.concatenate([ref, np.full(self.N - ref.size, ref[-1] if ref.size else 0.0)])
-        return np.concatenate(
-            [np.asarray(x0, float), np.asarray(w, float), [u_prev], ref[: self.N]]
-        )
+        if type(ref) is not np.ndarray or ref.ndim != 1 or ref.size < self.N:
+            ref = np.asarray(ref, dtype=float).ravel()
+            if ref.size < self.N:
+                fill = np.full(self.N - ref.size, ref[-1] if ref.size else 0.0)
+                ref = np.concatenate([ref, fill])
+        p = np.empty(self.np_)
+        p[:NX] = x0
+        p[NX : 2 * NX] = w
+        p[2 * NX] = u_prev
+        p[2 * NX + 1 :] = ref[: self.N]
+        return p
 
     def solve(self, p: np.ndarray, bound_shift: float | np.ndarray = 0.0) -> SolveResult:
         """Solve for parameters ``p`` (see :meth:`parameters`), warm-started from the previous
@@ -493,20 +498,20 @@ class CondensedQP:
         ``bound_shift`` (scalar, or one value per step of ``con_steps``) moves both soft output
         bounds (in output units) for this call."""
         N = self.nu
-        shift = self._no_shift if self._packed is None else 0.0
-        if self._has_con and (
+        shifted = self._has_con and (
             bound_shift != 0.0 if type(bound_shift) is float else np.any(bound_shift)
-        ):
+        )
+        if self._packed is None:  # the conic path: set-up, solve and check in one call
+            return self._solve_step(p, bound_shift if shifted else None)
+        shift = 0.0
+        if shifted:
             shift = np.broadcast_to(bound_shift, (len(self.con_steps),))
             shift = np.concatenate([shift, shift, np.zeros(len(self.guard_steps))])
-        if self._packed is None:  # the conic path: set-up, solve and check in one call
-            g = lba = uba = None
-            call = functools.partial(self._call_step, p, shift)
-        else:  # the NLP path
-            g = self.Gp @ p + self.g0
-            Ap = self.Ap_lo @ p
-            lba, uba = self.a_lo - Ap + shift, self.a_hi - Ap + shift
-            call = functools.partial(self._call, g, lba, uba)
+        # the NLP path
+        g = self.Gp @ p + self.g0
+        Ap = self.Ap_lo @ p
+        lba, uba = self.a_lo - Ap + shift, self.a_hi - Ap + shift
+        call = functools.partial(self._call, g, lba, uba)
         warm = self._have_warm
         if warm and not self.shift_warm:
             start = (self._z, self._lam_x, self._lam_a)
@@ -542,6 +547,85 @@ class CondensedQP:
             cpu_s=cpu,
         )
 
+    def _solve_step(self, p: np.ndarray, bound_shift) -> SolveResult:
+        """:meth:`solve` on the conic path: the packed input ``[p, shift, x0, lam_x0, lam_a0]``
+        of :func:`_shared_solve` written in place into its bound buffer (the warm start from
+        the last solution, shifted by one step with ``shift_warm``), one call, a cold retry if
+        a warm-started solve failed."""
+        N, nz, na, npar = self.nu, self.nz, self.A.shape[0], self.np_
+        fn = self._step
+        buf = fn.ins[0]
+        buf[:npar] = p
+        o = npar + na
+        if bound_shift is None:
+            buf[npar:o] = 0.0
+        else:
+            nc = len(self.con_steps)
+            buf[npar : npar + nc] = bound_shift
+            buf[npar + nc : npar + 2 * nc] = bound_shift
+            buf[npar + 2 * nc : o] = 0.0
+        warm = self._have_warm
+        if warm:
+            z, lx = self._z, self._lam_x
+            if self.shift_warm:
+                buf[o : o + N - 1] = z[1:N]
+                buf[o + N - 1 : o + nz] = z[N - 1 :]
+                o2 = o + nz
+                buf[o2 : o2 + N - 1] = lx[1:N]
+                buf[o2 + N - 1 : o2 + nz] = lx[N - 1 :]
+            else:
+                buf[o : o + nz] = z
+                buf[o + nz : o + 2 * nz] = lx
+            buf[o + 2 * nz :] = self._lam_a
+        else:
+            buf[o:] = 0.0
+        out = fn.outs[0]
+        c0 = time.process_time()
+        t0 = time.perf_counter()
+        fn.run()
+        wall = time.perf_counter() - t0
+        cpu = time.process_time() - c0
+        success, iters = self._step_ok(out, nz)
+        if not success and warm:
+            buf[o:] = 0.0
+            c0 = time.process_time()
+            t0 = time.perf_counter()
+            fn.run()
+            wall += time.perf_counter() - t0
+            cpu += time.process_time() - c0
+            success, more = self._step_ok(out, nz)
+            iters = max(iters, 0) + more
+        z = out[:nz].copy()
+        if success:
+            self._z, self._lam_x = z, out[nz : 2 * nz].copy()
+            self._lam_a = out[2 * nz : 2 * nz + na].copy()
+            self._have_warm = True
+            plan = np.minimum(np.maximum(z[:N], -self.i_max), self.i_max)
+        else:
+            self.reset()
+            plan = np.minimum(np.maximum(np.nan_to_num(z[:N]), -self.i_max), self.i_max)
+        return SolveResult(
+            plan=plan,
+            slack=z[N:],
+            status=str(fn.stats().get("return_status", "")),
+            iterations=iters,
+            wall_s=wall,
+            success=success,
+            cpu_s=cpu,
+        )
+
+    def _step_ok(self, out: np.ndarray, nz: int) -> tuple[bool, int]:
+        """``(success, iterations)`` of the conic path's last call: success is the solver's
+        flag and a finite solution within :data:`FEAS_TOL` of every bound (the output's last
+        entry: the largest violation); iterations -1 where not reported (compiled daqp)."""
+        if self._step.is_compiled:
+            ok, iters = self._step._buf.ret() == 0, -1
+        else:
+            st = self._step.stats()
+            ok, iters = bool(st.get("success", False)), int(st.get("iter_count", -1))
+        ok = ok and bool(out[-1] <= FEAS_TOL) and math.isfinite(float(out[:nz].sum()))
+        return ok, iters
+
     def _cold(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return np.zeros(self.nz), np.zeros(self.nz), np.zeros(self.A.shape[0])
 
@@ -574,22 +658,6 @@ class CondensedQP:
             cpu,
             self._ok(st, z, lba, uba),
         )
-
-    def _call_step(self, p, shift, z0, lx, la):
-        """The conic path: the QP's vectors, the solve and its bound violation in one call
-        (:func:`_shared_solve`); success: the solver's and a finite solution within
-        :data:`FEAS_TOL` of every bound."""
-        nz, na = self.nz, self.A.shape[0]
-        packed = np.concatenate([p, shift, z0, lx, la])
-        c0 = time.process_time()
-        t0 = time.perf_counter()
-        (out,) = self._step(packed)
-        wall = time.perf_counter() - t0
-        cpu = time.process_time() - c0
-        st = self._step.stats()
-        z = out[:nz]
-        ok = bool(st.get("success", False) and out[-1] <= FEAS_TOL and np.isfinite(z).all())
-        return z, out[nz : 2 * nz], out[2 * nz : 2 * nz + na], st, wall, cpu, ok
 
     def predict_output(self, p: np.ndarray, plan: np.ndarray, row: np.ndarray, off: float):
         """Predicted ``row xr_k + off`` for ``k = 1..N`` under ``plan`` (for checks/plots)."""

@@ -162,14 +162,22 @@ def test_buffered_solve_equals_the_casadi_call_bit_for_bit(solver):
         if solver == "ipopt":
             ref = np.asarray(qp._packed.f(ca.DM(np.concatenate([g, lba, uba, *start])))).ravel()
             z, lam_x, lam_a, st, _, _, ok = qp._call(g, lba, uba, *start)
+            assert st["success"] and ok
+            np.testing.assert_array_equal(np.concatenate([z, lam_x, lam_a]), ref)
         else:  # the QP step takes the parameters and the QP's matrices (bound in the buffer)
+            if qp._have_warm:  # solve's warm start: the last solution shifted by one step
+                N = qp.nu
+                start = tuple(np.concatenate([v[1:N], v[N - 1 :]]) for v in start[:2])
+                start = (*start, qp._lam_a)
             shift = np.zeros(qp.A.shape[0])
             packed = ca.DM(np.concatenate([prm, shift, *start]))
             mats = (qp.Gp, qp.g0, qp.Ap_lo, qp.a_lo, qp.a_hi, qp.H, qp.A, qp.lbx, qp.ubx)
             ref = np.asarray(qp._step.f(packed, *mats)).ravel()[:-1]  # the violation last
-            z, lam_x, lam_a, st, _, _, ok = qp._call_step(prm, shift, *start)
-        assert st["success"] and ok
-        np.testing.assert_array_equal(np.concatenate([z, lam_x, lam_a]), ref)
+            res = qp.solve(prm)
+            assert res.success
+            z = qp._z
+            np.testing.assert_array_equal(np.concatenate([z, qp._lam_x, qp._lam_a]), ref)
+            continue
         res = qp.solve(prm)
         np.testing.assert_array_equal(res.plan, np.clip(z[: qp.N], -qp.i_max, qp.i_max))
     twin = pickle.loads(pickle.dumps(qp))
