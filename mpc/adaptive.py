@@ -40,6 +40,7 @@ from .controller import MPCController
 from .ekf import ParameterEKF
 from .estimator import ModeAwareKalmanFilter
 from .machinery import _Machinery
+from .measure import from_observation, plausible
 from .model import NX, REDUCED
 
 _I_THWB = REDUCED.index(TH_WB)
@@ -165,13 +166,13 @@ class AdaptiveMPC(MPCController):
     def _after_act(self, observation: np.ndarray, info: Any) -> None:
         """The parameter EKF's step and the model switch, after the MPC's own step (inside
         the timed ``act``)."""
-        from .measure import from_observation, plausible
-
         y = self._y_last  # the reading _act decoded from this observation
         if y is None:
             y = np.asarray((self.measure or from_observation)(observation, info), dtype=float)
+            self._y_ok = False
         self._y_last = None
-        y = np.where(plausible(y), y, np.nan)  # the EKF skips an out-of-range entry
+        if not self._y_ok:
+            y = np.where(plausible(y), y, np.nan)  # the EKF skips an out-of-range entry
         if not self._ekf_step(y, float(self._u_prev)) or self._ekf_failed:
             self.last_stats["rejected"] = (*self.last_stats["rejected"], "ekf")
         self._ekf_failed = False

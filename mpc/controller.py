@@ -68,6 +68,7 @@ solvable in a fraction of a millisecond; the mode changes only at the contact):
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from collections.abc import Callable
@@ -93,6 +94,7 @@ from wedge_env.params import WedgeClutchParams
 from .config import INFORMATION, SOLVERS, MPCConfig
 from .estimator import DisturbanceObserver, ModeAwareKalmanFilter, contact_shift
 from .machinery import _build, _Machinery
+from .measure import from_observation, plausible3
 from .model import ENGAGED, NX, REDUCED, reduce_state
 from .qp import SolveResult
 
@@ -240,6 +242,7 @@ class MPCController:
         self._lost = False  # the loop lost track: the PI baseline drives (_rescue_act)
         self._decided = False  # a decision was made in this episode (d > 1: _substeps)
         self._y_last: np.ndarray | None = None  # the last reading decoded by _estimate
+        self._y_ok = False  # ... and it was plausible (every entry)
         self._sub_rejected: tuple[str, ...] = ()
         self._steps, self._bad, self._e_ema, self._r_ema = 0, 0, 0.0, 0.0
         self.last_stats = {}
@@ -264,17 +267,26 @@ class MPCController:
         ``["act_cpu_s"]`` time the whole call, :meth:`_after_act` included."""
         t_start = time.perf_counter()
         c_start = time.process_time()
-        if self._lost:
-            action = self._rescue_act(observation, info)
-        else:
-            self._sub_rejected = ()
-            self._readings = 0
-            if self.config.decision_steps > 1 and self._decided:
-                self._substeps(info)
-            self._decided = True
-            action = self._act(observation, info)
-            self._after_act(observation, info)
-            self._watch()
+        # no collector pass inside the call: act makes no cyclic garbage of its own, and a
+        # pass scans the caller's objects too (milliseconds once an episode's records pile up)
+        collecting = gc.isenabled()
+        if collecting:
+            gc.disable()
+        try:
+            if self._lost:
+                action = self._rescue_act(observation, info)
+            else:
+                self._sub_rejected = ()
+                self._readings = 0
+                if self.config.decision_steps > 1 and self._decided:
+                    self._substeps(info)
+                self._decided = True
+                action = self._act(observation, info)
+                self._after_act(observation, info)
+                self._watch()
+        finally:
+            if collecting:
+                gc.enable()
         self.last_stats["lost_track"] = self._lost
         if self.config.decision_steps > 1:
             self.last_stats["plant_readings"] = self._readings
@@ -288,8 +300,6 @@ class MPCController:
         readings ``info["plant_sensors"]`` ((d, 3): ``[F_n, theta_m, omega_m]`` per plant step,
         NaN rows after the env's last) and currents ``info["plant_current"]`` (d,). Without
         them, the filters predict over the d - 1 steps with the held current."""
-        from .measure import plausible
-
         d = self.config.decision_steps
         rows = _plant_field(info, "plant_sensors", (d, 3))
         currents = _plant_field(info, "plant_current", (d,))
@@ -306,7 +316,7 @@ class MPCController:
                     np.clip(currents[j + 1], -self.config.max_current, self.config.max_current)
                 )
             y = None if rows is None else rows[j]
-            if y is not None and plausible(y).all():
+            if y is not None and plausible3(y):
                 self._kf.update(y, self._contact_hint())
                 self._y_force = float(y[0])
             else:
@@ -547,12 +557,11 @@ class MPCController:
             self._held = (x.copy(), mode, force)
             self._observer.update(x, mode, force)
             return x, mode, force
-        from .measure import from_observation, plausible
-
         measure = self.measure or from_observation
         y = np.asarray(measure(observation, info), dtype=float)
         self._y_last = y  # the step's reading (the adaptive MPC's EKF takes it too)
-        if y.shape == (3,) and plausible(y).all():  # finite and in range
+        self._y_ok = y.shape == (3,) and plausible3(y)  # finite and in range
+        if self._y_ok:
             mode = self._kf.update(y, self._contact_hint())
             self._y_force = float(y[0])
         else:  # hold: the filter keeps its prediction from the last good sample

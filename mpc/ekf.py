@@ -198,6 +198,7 @@ class ParameterEKF:
         self.Q = np.concatenate([np.asarray(q_std, float) ** 2, np.asarray(q_param, float) ** 2])
         self.R = np.asarray(r_std, dtype=float) ** 2
         self._f = BufferedFunction(_ekf_step_function(), compile=compile)
+        self._slip_speed = float(nominal.slip_speed)
         self._fz = np.zeros(NZ)
         self._lim = np.array([1.0, *self.alpha_range, *self.mu_range])
         self._tabulate()
@@ -236,10 +237,11 @@ class ParameterEKF:
         touched, the force row is used and the friction is free; non-finite entries of ``y``
         are skipped), then the time update with ``current`` [A] held over the next step.
         ``mode``: the contact mode to use in contact (default: :meth:`contact_mode`)."""
-        y = np.asarray(y, dtype=float)
-        if not self.started and np.all(np.isfinite(y[1:])):
-            self.z[0], self.z[1] = y[1], y[2]
-            self.z[2] = max(y[1] / self.nominal.n, 0.0)
+        y0, y1, y2 = float(y[0]), float(y[1]), float(y[2])
+        fin1, fin2 = math.isfinite(y1), math.isfinite(y2)
+        if not self.started and fin1 and fin2:
+            self.z[0], self.z[1] = y1, y2
+            self.z[2] = max(y1 / self.nominal.n, 0.0)
             self.started = True
         if not contact:
             mode = OPEN
@@ -247,31 +249,44 @@ class ParameterEKF:
             mode = self.contact_mode()
         elif not IN_CONTACT[mode]:
             raise ValueError(f"mode must be a contact mode in contact, got {mode!r}")
-        lin = self._linearisation(mode)
+        in_contact = IN_CONTACT[mode]
         # without contact the friction does not act (frozen); the angle acts through the
         # return spring's torque R tan(alpha) F_rs and the wedge inertia and damping. In a
         # stick, or a slip slower than mu_speed (where a stick is easily mistaken for a slip),
         # the friction is frozen too (its torque is the static one, anywhere in the cone)
-        fz = self._fz
-        fz[:] = 0.0
-        if not IN_CONTACT[mode]:
-            fz[NX + 1] = 1.0
+        fz_a = fz_m = 0.0
+        if not in_contact:
+            fz_m = 1.0
             if not self.open_alpha:
-                fz[NX] = 1.0
-        elif mode == STICK or abs(self.nominal.slip_speed - self.z[_I_OMWB]) <= self.mu_speed:
-            fz[NX + 1] = 1.0
+                fz_a = 1.0
+        elif mode == STICK or abs(self._slip_speed - float(self.z[_I_OMWB])) <= self.mu_speed:
+            fz_m = 1.0
         # rows measured now: the force only in contact; a non-finite sample is skipped
-        m = np.isfinite(y)
-        if not IN_CONTACT[mode]:
-            m[0] = False
-        self._lim[0] = 0.0 if IN_CONTACT[mode] else 1.0  # the wedge's end stop
-        zn, Pn, innov = self._f(
-            self.z, self.P, current, lin, np.where(m, y, 0.0), m, self.R, self.Q, fz, self._lim
-        )
-        if not (np.isfinite(zn).all() and np.isfinite(Pn).all()):
+        m0 = 1.0 if in_contact and math.isfinite(y0) else 0.0
+        f = self._f  # this filter's own buffers: every input is written
+        ins = f.ins
+        ins[0][:] = self.z
+        ins[1][...] = self.P
+        ins[2][0] = current
+        ins[3][:] = self._linearisation(mode)
+        yb, mb = ins[4], ins[5]
+        yb[0] = y0 if m0 else 0.0
+        yb[1] = y1 if fin1 else 0.0
+        yb[2] = y2 if fin2 else 0.0
+        mb[0], mb[1], mb[2] = m0, float(fin1), float(fin2)
+        ins[6][:] = self.R
+        ins[7][:] = self.Q
+        fz = ins[8]
+        fz[:NX] = 0.0
+        fz[NX], fz[NX + 1] = fz_a, fz_m
+        ins[9][:] = self._lim
+        ins[9][0] = 0.0 if in_contact else 1.0  # the wedge's end stop
+        f.run()
+        zn, Pn = f.outs[0], f.outs[1]
+        if not (math.isfinite(float(zn.sum())) and math.isfinite(float(Pn.sum()))):
             raise FloatingPointError("ParameterEKF diverged (non-finite estimate)")
-        self.z, self.P = zn, Pn
-        self.innovation = innov
+        self.z, self.P = zn.copy(), Pn.copy()
+        self.innovation = f.outs[2].copy()
         self.mode = mode
 
     # ------------------------------------------------------------------ internals
@@ -285,8 +300,9 @@ class ParameterEKF:
     def _cell(self) -> tuple[int, int]:
         """Grid indices of the point nearest the estimate (clipped to the table)."""
         ga, gm = GRID
-        ia = min(max(round(self.z[NX] / ga - self._i0[0]), 0), len(self._alphas) - 1)
-        im = min(max(round(self.z[NX + 1] / gm - self._i0[1]), 0), len(self._mus) - 1)
+        z = self.z
+        ia = min(max(round(float(z[NX]) / ga - self._i0[0]), 0), self._na - 1)
+        im = min(max(round(float(z[NX + 1]) / gm - self._i0[1]), 0), self._nm - 1)
         return ia, im
 
     def _tabulate(self) -> None:
@@ -298,6 +314,7 @@ class ParameterEKF:
         self._mus = _grid_axis(*self.mu_range, gm)
         self._i0 = (round(self._alphas[0] / ga), round(self._mus[0] / gm))
         na, nm = len(self._alphas), len(self._mus)
+        self._na, self._nm = na, nm
         packs = np.empty((len(EKF_MODES), na, nm, _NPACK))
         self._modes = []
         for ia, a in enumerate(self._alphas):

@@ -30,6 +30,13 @@ def plausible(y: np.ndarray) -> np.ndarray:
         return np.isfinite(y) & (np.abs(y) <= MEASUREMENT_LIMITS[: y.size])
 
 
+def plausible3(y: np.ndarray) -> bool:
+    """Every entry of a 3-entry measurement ``y`` is plausible (:func:`plausible`), without
+    array operations: the per-step check."""
+    lim = _LIMITS
+    return abs(float(y[0])) <= lim[0] and abs(float(y[1])) <= lim[1] and abs(float(y[2])) <= lim[2]
+
+
 def from_observation(observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
     """Decode the env's ``"sensors"`` observation (scaled, float32) into SI measurements
     (:func:`wedge_env.sensing.decode_sensors`)."""
