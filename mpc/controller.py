@@ -387,7 +387,7 @@ class MPCController:
         engaged = OPEN
         for _ in range(2):  # a second pass only when the NLP variant takes over the approach
             if phase == "track":
-                ref_n = np.clip(preview[: cfg.horizon], cfg.preload, f_hi)
+                ref_n = np.minimum(np.maximum(preview[: cfg.horizon], cfg.preload), f_hi)
                 engaged, breakaway = self._engaged_model(mach, mode, force, ref_n)
             if phase != self._phase:
                 mach.reset_tracks() if phase == "track" else mach.fill.reset()
@@ -588,7 +588,9 @@ class MPCController:
             ) from None
         try:
             preview = np.asarray(field, dtype=float).ravel()
-            good = preview.size > 0 and bool(np.isfinite(preview).all())
+            good = preview.size > 0 and (
+                math.isfinite(float(preview.sum())) or bool(np.isfinite(preview).all())
+            )
         except (TypeError, ValueError):
             good = False
         if good:

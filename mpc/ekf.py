@@ -209,6 +209,8 @@ class ParameterEKF:
         """At rest at home, parameters at the nominal values."""
         self.z = np.zeros(NZ)
         self.z[NX], self.z[NX + 1] = self.nominal.alpha_deg, self.nominal.mu_c
+        self._cell_of: np.ndarray | None = None  # the estimate whose grid cell is _cell_at
+        self._cell_at = (0, 0)
         self.P = self.P0.copy()
         self.mode = HOME
         self.started = False
@@ -225,7 +227,8 @@ class ParameterEKF:
     @property
     def std(self) -> tuple[float, float]:
         """Standard deviations of ``(alpha_deg, mu_c)``."""
-        return float(np.sqrt(self.P[NX, NX])), float(np.sqrt(self.P[NX + 1, NX + 1]))
+        va, vm = float(self.P[NX, NX]), float(self.P[NX + 1, NX + 1])
+        return (math.sqrt(va) if va >= 0 else math.nan), (math.sqrt(vm) if vm >= 0 else math.nan)
 
     def params(self) -> WedgeClutchParams:
         """The nominal parameters with the estimated angle and friction."""
@@ -299,10 +302,13 @@ class ParameterEKF:
 
     def _cell(self) -> tuple[int, int]:
         """Grid indices of the point nearest the estimate (clipped to the table)."""
-        ga, gm = GRID
         z = self.z
+        if self._cell_of is z:  # the estimate is replaced (not changed in place) by a step
+            return self._cell_at
+        ga, gm = GRID
         ia = min(max(round(float(z[NX]) / ga - self._i0[0]), 0), self._na - 1)
         im = min(max(round(float(z[NX + 1]) / gm - self._i0[1]), 0), self._nm - 1)
+        self._cell_of, self._cell_at = z, (ia, im)
         return ia, im
 
     def _tabulate(self) -> None:
