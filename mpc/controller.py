@@ -243,6 +243,7 @@ class MPCController:
         self._decided = False  # a decision was made in this episode (d > 1: _substeps)
         self._y_last: np.ndarray | None = None  # the last reading decoded by _estimate
         self._y_ok = False  # ... and it was plausible (every entry)
+        self._pending: tuple | None = None  # a Kalman update prepared for the fused solve
         self._sub_rejected: tuple[str, ...] = ()
         self._steps, self._bad, self._e_ema, self._r_ema = 0, 0, 0.0, 0.0
         self.last_stats = {}
@@ -408,6 +409,10 @@ class MPCController:
                 self._engaged = engaged
                 self._slips_used.add(engaged)
                 qp = track.qp
+                if x is None:  # the Kalman update fused with this QP (_estimate)
+                    res, p, x = self._solve_filtered(qp, ref_n)
+                    wall, cpu, iters = res.wall_s, res.cpu_s, max(res.iterations, 0)
+                    break
                 w, d_F = self._disturbance(mach, engaged)
                 if breakaway:  # the plan must first overcome the static friction
                     w = w + mach.models.for_mode(engaged).B * breakaway
@@ -445,6 +450,9 @@ class MPCController:
             u = float(res.plan[0])
             self._plan = (phase, res.plan.copy(), 0)
         else:
+            if p is None and qp is not None:  # the fused path: the parameters it solved for
+                w, d_F = self._disturbance(mach, engaged)
+                p = qp.parameters(x, w, self._u_prev, (ref_n - d_F) / cfg.force_scale)
             u = self._fallback(mach, phase, engaged, x, w, p)
             if not math.isfinite(u):  # a corrupted estimate: hold the last current
                 u = self._u_prev
@@ -468,6 +476,23 @@ class MPCController:
             "rejected": tuple(rejected),
         }
         return np.array([u / cfg.max_current], dtype=np.float32)
+
+    def _solve_filtered(self, qp, ref_n: np.ndarray) -> tuple[SolveResult, None, np.ndarray]:
+        """The Kalman update prepared by :meth:`_estimate` and the solve on its estimate in
+        one call (:meth:`mpc.qp.CondensedQP.solve_filtered`): ``(result, None, xr)``. A
+        solver error leaves the update done apart and the result failed (the fallback)."""
+        kf = self._kf
+        mode, yv = self._pending
+        self._pending = None
+        try:
+            res, xi, P = qp.solve_filtered(kf.xi, kf.P, yv, kf.noise_variances, self._u_prev, ref_n)
+        except Exception as exc:  # any solver error goes to the fallback, never out of act
+            kf.finish(mode, yv)
+            res = SolveResult(np.zeros(qp.N), np.zeros(2), f"error: {exc!r}"[:200], -1, 0.0, False)
+            qp.reset()
+        else:
+            kf.take(mode, xi, P)
+        return res, None, kf.x
 
     # ------------------------------------------------------------------ internals
     def _machinery(self, info: dict[str, Any]) -> _Machinery:
@@ -562,8 +587,15 @@ class MPCController:
         self._y_last = y  # the step's reading (the adaptive MPC's EKF takes it too)
         self._y_ok = y.shape == (3,) and plausible3(y)  # finite and in range
         if self._y_ok:
-            mode = self._kf.update(y, self._contact_hint())
+            mode, yv = self._kf.prepare(y, self._contact_hint())
             self._y_force = float(y[0])
+            if mode in ENGAGED and not self._approach:
+                qp = mach.track_for(mode).qp
+                if getattr(qp, "_filtered", None) is not None:
+                    # in a slip: the update runs fused with the slip's QP (_act)
+                    self._pending = (mode, yv)
+                    return None, mode, None
+            self._kf.finish(mode, yv)
         else:  # hold: the filter keeps its prediction from the last good sample
             rejected.append("observation")
             mode = self._kf.mode

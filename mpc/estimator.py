@@ -123,6 +123,25 @@ def _kf_update(compile: bool):
     return BufferedFunction(f, compile=compile)
 
 
+def measurement_rows(models: PredictionModels, mode: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(H (3, 6), off (3,))``: the Kalman filter's prediction ``H xi + off`` of ``y = [F_n,
+    theta_m, omega_m]`` in ``mode`` (the force row zero outside contact)."""
+    m = models.for_mode(mode)
+    H = np.zeros((3, NX + 2))
+    off = np.zeros(3)
+    if IN_CONTACT[mode]:
+        H[0, :NX], H[0, NX + 1] = m.C, 1.0
+        off[0] = m.f0
+    H[1, _I_THM] = 1.0
+    H[2, _I_OMM] = 1.0
+    return H, off
+
+
+def kf_update_function():
+    """The Kalman filter's measurement update as a ``casadi.Function`` (:func:`_kf_update`)."""
+    return _kf_update(False).f
+
+
 #: rows measured in contact (force, motor angle, speed) and out of it (no force)
 _ROWS_CONTACT = np.ones(3)
 _ROWS_OPEN = np.array([0.0, 1.0, 1.0])
@@ -201,6 +220,7 @@ class ModeAwareKalmanFilter:
         self._n = float(p.n)
         self._n_ksc, self._release = float(p.n * p.k_sc), float(p.release_torque)
         self._r_diag = self.Rn.diagonal()  # a view: follows _set_noise
+        self._y = np.zeros(3)  # the reading in the model's coordinates (prepare)
         self._update = _kf_update(bool(compile))
         self._per_mode = {mode: self._matrices(mode) for mode in MODES}
         self.reset()
@@ -261,15 +281,7 @@ class ModeAwareKalmanFilter:
         """``(F, Bu, cc, H, off)`` of ``mode``: the augmented prediction
         (:meth:`_augmented`) and the measurement rows ``H xi + off`` of ``y`` (the force row
         zero outside contact)."""
-        m = self.models.for_mode(mode)
-        H = np.zeros((3, NX + 2))
-        off = np.zeros(3)
-        if IN_CONTACT[mode]:
-            H[0, :NX], H[0, NX + 1] = m.C, 1.0
-            off[0] = m.f0
-        H[1, _I_THM] = 1.0
-        H[2, _I_OMM] = 1.0
-        return (*self._augmented(mode), H, off)
+        return (*self._augmented(mode), *measurement_rows(self.models, mode))
 
     def _augmented(self, mode: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         m = self.models.for_mode(mode)
@@ -314,6 +326,14 @@ class ModeAwareKalmanFilter:
         """Measurement update with ``y = [F_n, theta_m, omega_m]``; returns the estimated mode
         (``HOME``, ``OPEN``, or in contact ``SLIP_POS``, ``SLIP_NEG``, ``STICK``: ``engaged``
         if given, else :func:`mpc.model.contact_mode` on the prior estimate)."""
+        mode, yv = self.prepare(y, engaged)
+        self.finish(mode, yv)
+        return mode
+
+    def prepare(self, y: np.ndarray, engaged: int | None = None) -> tuple[int, np.ndarray]:
+        """:meth:`update` up to the filter's algebra: the mode logic (first sample, contact
+        evidence, anchoring, revision, noise estimate) and the reading in the model's
+        coordinates; ``(mode, y')``. Then :meth:`finish` (or a fused call and :meth:`take`)."""
         f0, y1, y2 = float(y[0]), float(y[1]), float(y[2])
         n = self._n
         if not self._started:  # first sample: take the motor measurements directly
@@ -336,27 +356,40 @@ class ModeAwareKalmanFilter:
             elif not IN_CONTACT[engaged]:
                 raise ValueError(f"engaged must be a contact mode, got {engaged!r}")
             mode = engaged
+        yv = self._y
+        yv[0] = f0 if IN_CONTACT[mode] else 0.0  # not used out of contact
+        yv[1] = y1
+        yv[2] = y2
+        return mode, yv
+
+    def finish(self, mode: int, yv: np.ndarray) -> None:
+        """The measurement update of :meth:`prepare`'s ``(mode, y')``."""
         contact = IN_CONTACT[mode]
         _, _, _, H, off = self._per_mode[mode]
         fn = self._update  # shared by every filter: every input is written
         ins = fn.ins
         ins[0][:] = self.xi
         ins[1][...] = self.P
-        yb = ins[2]
-        yb[0] = f0 if contact else 0.0  # not used out of contact
-        yb[1] = y1
-        yb[2] = y2
+        ins[2][:] = yv
         ins[3][...] = H
         ins[4][:] = off
         ins[5][:] = _ROWS_CONTACT if contact else _ROWS_OPEN
         ins[6][:] = self._r_diag
         fn.run()
-        self.xi = fn.outs[0].copy()
-        self.P = fn.outs[1].copy()
-        if not contact and self.xi[_I_THWB] < self.shift:
+        self.take(mode, fn.outs[0], fn.outs[1])
+
+    def take(self, mode: int, xi: np.ndarray, P: np.ndarray) -> None:
+        """Store the updated estimate ``(xi, P)`` (copied) of ``mode`` (a fused call's)."""
+        self.xi = xi.copy()
+        self.P = P.copy()
+        if not IN_CONTACT[mode] and self.xi[_I_THWB] < self.shift:
             self.xi[_I_THWB] = self.shift  # the wedge cannot pass its end stop
         self.mode = mode
-        return mode
+
+    @property
+    def noise_variances(self) -> np.ndarray:
+        """The measurement noise variances of ``[F_n, theta_m, omega_m]`` in use (a view)."""
+        return self._r_diag
 
     def predict(self, current: float) -> None:
         """Time update over one control step with ``current`` [A] in the estimated mode."""

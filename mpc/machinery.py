@@ -12,9 +12,10 @@ from wedge_env.modes import OM_WB, SLIP_POS, TH_WB
 from wedge_env.params import WedgeClutchParams
 
 from .config import MPCConfig
+from .estimator import kf_update_function, measurement_rows
 from .model import ENGAGED, NX, REDUCED, PredictionModels, lqr, steady_state_map
 from .nmpc import SmoothedContactNLP
-from .qp import CondensedQP, QPWeights
+from .qp import QP_SOLVERS, CondensedQP, QPWeights
 
 _I_THWB = REDUCED.index(TH_WB)
 _I_OMWB = REDUCED.index(OM_WB)
@@ -130,6 +131,10 @@ def _build_track(cfg: MPCConfig, models: PredictionModels, mode: int) -> _Track:
             compile=cfg.compile,
             block=cfg.decision_steps,
         )
+        if cfg.information == "sensors" and cfg.solver in QP_SOLVERS:
+            # the Kalman update of this slip and the QP on its estimate in one call
+            H, off = measurement_rows(models, mode)
+            qp.bind_filter(kf_update_function(), H, off, np.ones(3), m.B, Fs)
     return _Track(qp, tmap, K)
 
 

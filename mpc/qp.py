@@ -107,6 +107,13 @@ _SHARED: dict[tuple, ca.Function] = {}
 def _shared_solve(
     name: str, nz: int, na: int, npar: int, opts: dict, compile: bool
 ) -> BufferedFunction:
+    """:func:`_qp_step_function` on its own buffers; with ``compile`` (daqp) as compiled C
+    where a compiler is at hand."""
+    f = _qp_step_function(name, nz, na, npar, opts)
+    return BufferedFunction(f, compile=compile and name == "daqp")
+
+
+def _qp_step_function(name: str, nz: int, na: int, npar: int, opts: dict) -> ca.Function:
     """One control step's QP work as one function: the vectors of the dense QP with ``nz``
     variables and ``na`` constraints from the parameters ``p`` (``g = Gp p + g0``, ``lba =
     a_lo - Ap p + shift``, ``uba = a_hi - Ap p + shift``), its ``casadi.conic`` solve and the
@@ -154,7 +161,39 @@ def _shared_solve(
             [packed, *mats],
             [ca.vertcat(x, out["lam_x"], out["lam_a"], viol)],
         )
-    return BufferedFunction(f, compile=compile and name == "daqp")
+    return f
+
+
+_SHARED_FILTERED: dict[tuple, ca.Function] = {}
+
+
+def _filtered_step_function(
+    kf: ca.Function, name: str, nz: int, na: int, npar: int, N: int, opts: dict
+) -> ca.Function:
+    """The Kalman filter's measurement update and the tracking QP's step on its result as one
+    function (one call per decision in a slip: :meth:`CondensedQP.solve_filtered`):
+    ``(xi, P, y, H, off, m, R, rest, B, scale, Gp, g0, Ap, a_lo, a_hi, h, a, lbx, ubx) ->
+    (xi+, P+, [x; lam_x; lam_a; viol])``. ``kf`` is the filter's update ``(xi, P, y, H, off,
+    m, R) -> (xi+, P+)`` on the augmented state ``[xr (4), d_u, d_F]``; the QP's parameters
+    are ``p = [xr+, B d_u+, u_prev, (r - d_F+) / scale]`` (the input disturbance through the
+    slip's input column ``B``, the reference ``r`` [N] less the force offset, in QP units),
+    ``rest = [u_prev, r (N), shift, x0, lam_x0, lam_a0]``; the QP step is
+    :func:`_qp_step_function`'s (the same numbers as the two calls apart)."""
+    key = (kf.name(), name, nz, na, npar, N, repr(sorted(opts.items())))
+    f = _SHARED_FILTERED.get(key)
+    if f is None:
+        step = _qp_step_function(name, nz, na, npar, opts)
+        kin = [ca.MX.sym(kf.name_in(i), kf.sparsity_in(i)) for i in range(kf.n_in())]
+        rest = ca.MX.sym("rest", 1 + N + na + 2 * nz + na)
+        B, scale = ca.MX.sym("B", NX), ca.MX.sym("scale")
+        mats = [ca.MX.sym(step.name_in(i), step.sparsity_in(i)) for i in range(1, step.n_in())]
+        xn, Pn = kf(*kin)
+        p = ca.vertcat(xn[:NX], B * xn[NX], rest[0], (rest[1 : 1 + N] - xn[NX + 1]) / scale)
+        out = step(ca.vertcat(p, rest[1 + N :]), *mats)
+        f = _SHARED_FILTERED[key] = ca.Function(
+            f"filtered_{name}_{nz}x{na}x{npar}", [*kin, rest, B, scale, *mats], [xn, Pn, out]
+        )
+    return f
 
 
 class CondensedQP:
@@ -407,6 +446,8 @@ class CondensedQP:
             elif name == "daqp" and max_iter is not None:
                 opts["daqp"] = {"iter_limit": int(max_iter)}
             na = self.A.shape[0]
+            self._opts = opts
+            self._filtered = None  # bind_filter
             self._step = _shared_solve(name, self.nz, na, self.np_, opts, self.compile)
             mats = (self.Gp, self.g0, self.Ap_lo, self.a_lo, self.a_hi, self.H, self.A)
             for i, value in enumerate((*mats, self.lbx, self.ubx), start=1):
@@ -549,21 +590,83 @@ class CondensedQP:
 
     def _solve_step(self, p: np.ndarray, bound_shift) -> SolveResult:
         """:meth:`solve` on the conic path: the packed input ``[p, shift, x0, lam_x0, lam_a0]``
-        of :func:`_shared_solve` written in place into its bound buffer (the warm start from
-        the last solution, shifted by one step with ``shift_warm``), one call, a cold retry if
-        a warm-started solve failed."""
-        N, nz, na, npar = self.nu, self.nz, self.A.shape[0], self.np_
+        of :func:`_shared_solve` written in place into its bound buffer, one call (a cold
+        retry if a warm-started solve failed: :meth:`_run`)."""
         fn = self._step
         buf = fn.ins[0]
+        npar, na = self.np_, self.A.shape[0]
         buf[:npar] = p
-        o = npar + na
         if bound_shift is None:
-            buf[npar:o] = 0.0
+            buf[npar : npar + na] = 0.0
         else:
             nc = len(self.con_steps)
             buf[npar : npar + nc] = bound_shift
             buf[npar + nc : npar + 2 * nc] = bound_shift
-            buf[npar + 2 * nc : o] = 0.0
+            buf[npar + 2 * nc : npar + na] = 0.0
+        return self._run(fn, buf, npar + na, fn.outs[0])
+
+    def bind_filter(
+        self,
+        kf: ca.Function,
+        H: np.ndarray,
+        off: np.ndarray,
+        rows: np.ndarray,
+        B: np.ndarray,
+        scale: float,
+    ) -> bool:
+        """Prepare :meth:`solve_filtered`: the Kalman filter's update ``kf`` with the
+        measurement rows ``H xi + off`` (rows ``rows`` measured) of the slip this QP predicts
+        with, its input column ``B`` and the force scale ``scale`` [N] of the QP's output
+        (:func:`_filtered_step_function`). Only for a daqp QP run as compiled C (where the
+        solver's return code is the call's: through CasADi the update and :meth:`solve` stay
+        two calls, the same numbers); returns whether it was bound."""
+        self._filtered = None
+        if self._packed is not None or not (self.compile and self.solver_name == "daqp"):
+            return False
+        na = self.A.shape[0]
+        f = _filtered_step_function(kf, self.solver_name, self.nz, na, self.np_, self.N, self._opts)
+        bf = BufferedFunction(f, compile=True)
+        if not bf.is_compiled:  # no compiler: the two calls apart
+            return False
+        for i, value in ((3, H), (4, off), (5, rows), (8, B), (9, scale)):
+            bf.fix(i, value)
+        mats = (self.Gp, self.g0, self.Ap_lo, self.a_lo, self.a_hi, self.H, self.A)
+        for i, value in enumerate((*mats, self.lbx, self.ubx), start=10):
+            bf.fix(i, value)
+        bf.ins[1][...] = np.eye(bf.ins[1].shape[0])  # a well-posed warm-up call
+        bf.ins[6][:] = 1.0
+        bf.warm()
+        self._filtered = bf
+        return True
+
+    def solve_filtered(
+        self, xi: np.ndarray, P: np.ndarray, y: np.ndarray, R: np.ndarray, u_prev: float, ref
+    ) -> tuple[SolveResult, np.ndarray, np.ndarray]:
+        """The Kalman update of ``(xi, P)`` with reading ``y`` (noise variances ``R``) and the
+        solve on the updated estimate (:meth:`bind_filter`) with the last current ``u_prev``
+        [A] and the reference ``ref`` [N] (``N`` values; a shorter one repeats its last):
+        ``(result, xi+, P+)``, the same numbers as the update and :meth:`solve` apart."""
+        fn = self._filtered
+        ins = fn.ins
+        ins[0][:] = xi
+        ins[1][...] = P
+        ins[2][:] = y
+        ins[6][:] = R
+        N, na = self.N, self.A.shape[0]
+        buf = ins[7]
+        buf[0] = u_prev
+        if len(ref) < N:
+            ref = np.concatenate([ref, np.full(N - len(ref), ref[-1])])
+        buf[1 : 1 + N] = ref
+        buf[1 + N : 1 + N + na] = 0.0
+        res = self._run(fn, buf, 1 + N + na, fn.outs[2])
+        return res, fn.outs[0].copy(), fn.outs[1].copy()
+
+    def _run(self, fn: BufferedFunction, buf: np.ndarray, o: int, out: np.ndarray) -> SolveResult:
+        """Write the warm start into ``buf[o:]`` (the last solution, shifted by one step with
+        ``shift_warm``; zeros when cold), run ``fn`` (result ``out = [x; lam_x; lam_a; viol]``)
+        and retry cold once if a warm-started solve failed."""
+        N, nz, na = self.nu, self.nz, self.A.shape[0]
         warm = self._have_warm
         if warm:
             z, lx = self._z, self._lam_x
@@ -579,13 +682,12 @@ class CondensedQP:
             buf[o + 2 * nz :] = self._lam_a
         else:
             buf[o:] = 0.0
-        out = fn.outs[0]
         c0 = time.process_time()
         t0 = time.perf_counter()
         fn.run()
         wall = time.perf_counter() - t0
         cpu = time.process_time() - c0
-        success, iters = self._step_ok(out, nz)
+        success, iters = self._step_ok(fn, out, nz)
         if not success and warm:
             buf[o:] = 0.0
             c0 = time.process_time()
@@ -593,7 +695,7 @@ class CondensedQP:
             fn.run()
             wall += time.perf_counter() - t0
             cpu += time.process_time() - c0
-            success, more = self._step_ok(out, nz)
+            success, more = self._step_ok(fn, out, nz)
             iters = max(iters, 0) + more
         z = out[:nz].copy()
         if success:
@@ -614,14 +716,14 @@ class CondensedQP:
             cpu_s=cpu,
         )
 
-    def _step_ok(self, out: np.ndarray, nz: int) -> tuple[bool, int]:
+    def _step_ok(self, fn: BufferedFunction, out: np.ndarray, nz: int) -> tuple[bool, int]:
         """``(success, iterations)`` of the conic path's last call: success is the solver's
         flag and a finite solution within :data:`FEAS_TOL` of every bound (the output's last
         entry: the largest violation); iterations -1 where not reported (compiled daqp)."""
-        if self._step.is_compiled:
-            ok, iters = self._step._buf.ret() == 0, -1
+        if fn.is_compiled:
+            ok, iters = fn._buf.ret() == 0, -1
         else:
-            st = self._step.stats()
+            st = fn.stats()
             ok, iters = bool(st.get("success", False)), int(st.get("iter_count", -1))
         ok = ok and bool(out[-1] <= FEAS_TOL) and math.isfinite(float(out[:nz].sum()))
         return ok, iters
