@@ -169,14 +169,82 @@ def test_compiled_and_casadi_paths_give_the_same_actions(tmp_path, monkeypatch):
     assert fast._kf._update.is_compiled and not slow._kf._update.is_compiled
     qp_fast, qp_slow = (c._cache[c.params].track for c in (fast, slow))
     assert qp_fast._step.is_compiled and not qp_slow._step.is_compiled
+    # compiled: the Kalman update and the slip's QP step fused; through CasADi: apart
+    assert qp_fast._filtered.is_compiled and qp_slow._filtered is None
     libs = sorted(p.name for p in tmp_path.iterdir())
     assert any(n.startswith("qp_step_daqp_") for n in libs) and all(n.endswith(".so") for n in libs)
+    assert any(n.startswith("filtered_daqp_") for n in libs)
+    fused = []
+    solve_filtered = qp_fast.solve_filtered.__func__
+
+    def counted(qp, *a, **k):
+        fused.append(qp)
+        return solve_filtered(qp, *a, **k)
+
+    monkeypatch.setattr(type(qp_fast), "solve_filtered", counted)
     env = gym.make("WedgeClutchRandom-v0", sensor_noise=20.0)
     for seed in (0, 1, 2):
+        fused.clear()
         a = run_episode(env, fast, seed)
+        n_fused = len(fused)
         b = run_episode(env, slow, seed)
+        assert len(fused) == n_fused  # the CasADi path never fuses
         np.testing.assert_allclose(a.current, b.current, rtol=0, atol=1e-9 * 5.0)
         assert {s["model"] for s in a.stats} == {s["model"] for s in b.stats}
+        slips = sum(s["qp_mode"] in ("slip+", "slip-") for s in a.stats)
+        assert slips > 500 and n_fused == slips  # every slip decision: one fused call
+
+
+def test_fused_update_and_qp_step_equal_the_two_calls_and_the_casadi_vm():
+    """The compiled fused call (Kalman update, QP vectors from the updated estimate, daqp,
+    check) gives what the update and the QP step give apart (through CasADi), and what the
+    same fused function gives through CasADi's virtual machine, to 1e-9, over a warm-started
+    sequence on a slip model."""
+    from mpc import compiled
+    from mpc.estimator import _kf_update, kf_update_function, measurement_rows
+    from mpc.machinery import _build
+    from mpc.model import PredictionModels
+    from wedge_env.modes import SLIP_POS
+    from wedge_env.params import WedgeClutchParams
+
+    if compiled.compiler() is None:
+        pytest.skip("no C compiler")
+    p = WedgeClutchParams(alpha_deg=8.0)
+    fast = _build(MPCConfig(information="sensors", params=p), p).track_for(SLIP_POS)
+    slow = _build(MPCConfig(information="sensors", params=p, compile=False), p)
+    slow = slow.track_for(SLIP_POS)
+    assert fast.qp._filtered is not None and slow.qp._filtered is None
+    models = PredictionModels.build(p, 1e-3, 1e-2)
+    H, off = measurement_rows(models, SLIP_POS)
+    B = models.for_mode(SLIP_POS).B
+    kf = _kf_update(False)
+    vm = fast.qp._filtered.f  # the fused function itself, through the virtual machine
+    x_eq = np.array([30.0, 0.0, 0.18, 0.0])
+    rng = np.random.default_rng(4)
+    R = np.array([400.0, 1e-8, 1e-4])
+    for k in range(8):
+        xi = np.concatenate([x_eq + rng.normal(scale=[0.05, 0.5, 2e-4, 2e-3]), [0.01, 20.0]])
+        Pk = np.diag(rng.uniform(0.5, 2.0, 6)) * [1e-4, 1e-2, 1e-8, 1e-4, 1e-6, 1e2]
+        y = H @ xi + off + rng.normal(scale=[20.0, 1e-4, 1e-2])
+        ref = np.full(30, 2000.0 + 300.0 * k)
+        warm = fast.qp._have_warm
+        res, xi_f, P_f = fast.qp.solve_filtered(xi, Pk, y, R, 0.5, ref)
+        rest = fast.qp._filtered.ins[7].copy()  # u_prev, reference, shift, warm start
+        xi_s, P_s = kf(xi, Pk, y, H, off, np.ones(3), R)
+        pr = slow.qp.parameters(xi_s[:4], B * xi_s[4], 0.5, (ref - xi_s[5]) / 1e3)
+        res_s = slow.qp.solve(pr)
+        assert res.success and res_s.success and warm == (k > 0)
+        np.testing.assert_allclose(xi_f, xi_s, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(P_f, P_s, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(res.plan, res_s.plan, rtol=0, atol=1e-9)
+        mats = [fast.qp._filtered._in[i] for i in range(vm.n_in())]
+        mats[0], mats[1], mats[2], mats[6], mats[7] = xi, Pk.T.ravel(), y, R, rest
+        shapes = [vm.sparsity_in(i).shape for i in range(vm.n_in())]
+        out = vm(*[ca.DM(np.reshape(m, s, order="F")) for m, s in zip(mats, shapes, strict=True)])
+        plan = np.clip(np.asarray(out[2]).ravel()[: fast.qp.nu], -5.0, 5.0)
+        np.testing.assert_allclose(plan, res.plan, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(np.asarray(out[0]).ravel(), xi_f, rtol=1e-12, atol=1e-12)
+    assert kf_update_function().name() == "kf_update"
 
 
 def test_without_a_compiler_the_casadi_path_runs(monkeypatch):
