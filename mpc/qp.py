@@ -706,10 +706,14 @@ class CondensedQP:
         else:
             self.reset()
             plan = np.minimum(np.maximum(np.nan_to_num(z[:N]), -self.i_max), self.i_max)
+        if fn.is_compiled:
+            status = "success" if fn._buf.ret() == 0 else "failed (compiled)"
+        else:
+            status = str(fn.stats().get("return_status", ""))
         return SolveResult(
             plan=plan,
             slack=z[N:],
-            status=str(fn.stats().get("return_status", "")),
+            status=status,
             iterations=iters,
             wall_s=wall,
             success=success,
