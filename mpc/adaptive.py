@@ -84,6 +84,9 @@ class AdaptiveMPC(MPCController):
     #: the same for the parameter EKF: it leans on the angle, as a speed differenced from an
     #: encoder's counts (about 1.5 rad/s per count at 4096 counts/rev and 1 ms) misleads it
     ekf_motor_std: tuple[float, float] = (5e-4, 10.0)
+    #: before contact: the fill aims at the contact angle of the estimated wedge angle itself
+    #: (once its std is below ``fill_switch_std``), not of the model's grid point
+    fill_trim: bool = True
     #: the fill approaches the contact angle of this wedge angle [deg] (the nearest plate
     #: the controller allows for) and then creeps on until contact; None: the nominal angle
     fill_alpha_deg: float | None = None
@@ -274,6 +277,8 @@ class AdaptiveMPC(MPCController):
         if self._kf is None:
             return
         sa, sm = self.ekf.std
+        if self.fill_trim and not self._kf._anchored:
+            self._trim_fill(sa)
         ka = self._key_of(self.ekf.alpha_deg, self.params.alpha_deg, self.grid[0], 0)
         km = self._key_of(self.ekf.mu_c, self.params.mu_c, self.grid[1], 1)
         if not self._kf._anchored:  # before contact only the angle is observable
@@ -286,6 +291,18 @@ class AdaptiveMPC(MPCController):
             return
         self._model_key = (ka, km)
         self._switch(self._grid_params((ka, km)))
+
+    def _trim_fill(self, sa: float) -> None:
+        """Before contact, once the angle's std ``sa`` [deg] is below ``fill_switch_std``: the
+        fill target moves to the contact angle of the estimated wedge angle (the model's grid
+        point is up to half a grid step off: 0.4 % of the contact angle at 0.07 deg, which
+        the wedge met at speed)."""
+        if sa > self.fill_switch_std:
+            return
+        mach = self._mach
+        tan_hat = math.tan(math.radians(self.ekf.alpha_deg))
+        ratio = mach.models.params.tan_alpha / tan_hat  # theta_c(estimate) / theta_c(model)
+        self._fill_trim = (ratio - 1.0) * mach.fill_target
 
     def _key_of(self, value: float, nominal: float, step: float, i: int) -> int:
         """Grid index of ``value`` with a hysteresis of 0.15 steps around the current one."""

@@ -227,6 +227,7 @@ class MPCController:
         self._shift = 0.0  # wedge-angle shift into the model's coordinates [rad]
         self._anchored = False
         self._fill_extra = 0.0  # creep of the fill target [units of theta_contact]
+        self._fill_trim = 0.0  # the target's correction for the estimated plate [same units]
         self._creeping = False
         self._observer: DisturbanceObserver | None = None
         self._kf: ModeAwareKalmanFilter | None = None
@@ -426,7 +427,8 @@ class MPCController:
                 if phase == "track":
                     res = qp.solve(p)
                 else:
-                    res = qp.solve(p, self._fill_extra + ramp[np.asarray(qp.con_steps) - 1])
+                    extra = self._fill_extra + self._fill_trim
+                    res = qp.solve(p, extra + ramp[np.asarray(qp.con_steps) - 1])
             except Exception as exc:  # any solver error goes to the fallback, never out of act
                 res = SolveResult(
                     np.zeros(qp.N), np.zeros(2), f"error: {exc!r}"[:200], -1, 0.0, False
@@ -643,13 +645,14 @@ class MPCController:
         N = cfg.fill_horizon
         creep = cfg.fill_creep_speed / mach.models.params.n / mach.theta_c  # [theta_c / s]
         if not self._creeping:
-            target = mach.fill_target + self._fill_extra
+            target = mach.fill_target + self._fill_extra + self._fill_trim
             near = x[_I_THWB] / mach.theta_c >= target - 0.5 * (mach.fill_target - 1.0)
             self._creeping = bool(near and x[_I_OMWB] / mach.theta_c < creep)
         if not self._creeping:
-            return mach.fill_target + self._fill_extra, np.zeros(N)
+            return mach.fill_target + self._fill_extra + self._fill_trim, np.zeros(N)
         self._fill_extra += creep * cfg.control_dt * cfg.decision_steps
-        return mach.fill_target + self._fill_extra, creep * cfg.fill_dt * np.arange(1, N + 1)
+        target = mach.fill_target + self._fill_extra + self._fill_trim
+        return target, creep * cfg.fill_dt * np.arange(1, N + 1)
 
     def _reaches(self, mach: _Machinery, p: np.ndarray, res) -> bool:
         """NLP variant: the fill plan reaches the contact angle within the NLP's horizon."""
@@ -680,7 +683,7 @@ class MPCController:
             K = track.K
         else:
             S, s0 = mach.fill_map
-            r = mach.fill_target + self._fill_extra
+            r = mach.fill_target + self._fill_extra + self._fill_trim
             K = mach.K_fill
         ss = S @ np.concatenate([[r], w]) + s0
         return float(ss[NX] - K @ (x - ss[:NX]))
