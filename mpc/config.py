@@ -78,9 +78,10 @@ class MPCConfig:
     #: episode when the loop has lost track (:data:`LOST_TRACK`), flagged in last_stats
     rescue: bool = True
     #: plant steps (of ``control_dt``) per call: the env's ``decision_steps``. 1: a decision
-    #: every plant step. d > 1 (sensors setting, QP solvers): the plan holds its current over
+    #: every plant step. d > 1 (QP solvers): the plan holds its current over
     #: blocks of d steps (move blocking on the ``control_dt`` model), the filters run at
-    #: ``control_dt`` on the decision's readings ``info["plant_sensors"]``
+    #: ``control_dt`` on the decision's readings ``info["plant_sensors"]``; oracle setting:
+    #: the true state at each decision, the disturbance observer over the d-step prediction
     decision_steps: int = 1
 
     def __post_init__(self) -> None:
@@ -93,11 +94,6 @@ class MPCConfig:
         _check_int("horizon", self.horizon, 1, 50)
         _check_int("fill_horizon", self.fill_horizon, 1, 1000)
         _check_int("decision_steps", self.decision_steps, 1, self.horizon)
-        if self.decision_steps > 1 and self.information != "sensors":
-            raise ValueError(
-                "MPCConfig.decision_steps > 1 needs information='sensors' (its filter runs on "
-                "the decision's 1 ms readings info['plant_sensors'])"
-            )
         if self.decision_steps > 1 and self.solver == "ipopt-nlp":
             raise ValueError("MPCConfig.decision_steps > 1 needs a QP solver, not 'ipopt-nlp'")
         if self.max_iter is not None:

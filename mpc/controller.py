@@ -280,8 +280,8 @@ class MPCController:
             else:
                 self._sub_rejected = ()
                 self._readings = 0
-                if self.config.decision_steps > 1 and self._decided:
-                    self._substeps(info)
+                if self.config.decision_steps > 1 and self._decided and self._kf is not None:
+                    self._substeps(info)  # the sensors setting's 1 ms filter steps
                 self._decided = True
                 action = self._act(observation, info)
                 self._after_act(observation, info)
@@ -509,7 +509,10 @@ class MPCController:
         mach.fill.reset()
         self._mach = self._mach_for_episode = mach
         if self.config.information == "oracle":
-            self._observer = DisturbanceObserver(mach.models, self.config.disturbance_gain)
+            cfg = self.config
+            self._observer = DisturbanceObserver(
+                mach.models, cfg.disturbance_gain, cfg.decision_steps
+            )
         else:
             self._kf = ModeAwareKalmanFilter(
                 mach.models,

@@ -56,10 +56,17 @@ class DisturbanceObserver:
     estimates of the last slip updated.
     """
 
-    def __init__(self, models: PredictionModels, gain: float) -> None:
+    def __init__(self, models: PredictionModels, gain: float, steps: int = 1) -> None:
         if not 0.0 <= gain <= 1.0:
             raise ValueError(f"disturbance gain must lie in [0, 1], got {gain!r}")
+        if not (isinstance(steps, int) and steps >= 1):
+            raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
         self.models, self.gain = models, float(gain)
+        #: model steps between two measurements (a decision of ``steps`` plant steps, the
+        #: current held): the residual is over the ``steps``-step prediction, the gain that
+        #: of ``steps`` single steps, ``1 - (1 - gain)^steps``, on the mean per-step residual
+        self.steps = steps
+        self._gain_d = 1.0 - (1.0 - self.gain) ** steps
         self.reset()
 
     def reset(self) -> None:
@@ -80,10 +87,18 @@ class DisturbanceObserver:
             if mode in ENGAGED and mode_prev == mode:
                 m = self.models.for_mode(mode)
                 w = self._w[mode]
-                resid = x - (m.A @ x_prev + m.B * u_prev + m.c + w)
-                self._w[mode] = w = w + self.gain * resid
+                if self.steps == 1:
+                    resid = x - (m.A @ x_prev + m.B * u_prev + m.c + w)
+                    gain = self.gain
+                else:
+                    xp = x_prev
+                    for _ in range(self.steps):
+                        xp = m.A @ xp + m.B * u_prev + m.c + w
+                    resid = (x - xp) / self.steps
+                    gain = self._gain_d
+                self._w[mode] = w = w + gain * resid
                 d_F = self._d_F[mode]
-                self._d_F[mode] = d_F = d_F + self.gain * (force - (m.C @ x + m.f0) - d_F)
+                self._d_F[mode] = d_F = d_F + gain * (force - (m.C @ x + m.f0) - d_F)
                 self.w, self.d_F = w, d_F
         self._prev = (np.array(x, dtype=float), mode, 0.0)
         return self.estimate(mode if mode in ENGAGED else SLIP_POS)

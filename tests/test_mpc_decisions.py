@@ -28,13 +28,54 @@ from wedge_env.rollout import check_fits  # noqa: E402
         ({"decision_steps": 0}, "decision_steps"),
         ({"decision_steps": 31}, "decision_steps"),  # beyond the horizon (30)
         ({"decision_steps": 2.0}, "decision_steps"),
-        ({"decision_steps": 10}, "information='sensors'"),  # the oracle setting
         ({"decision_steps": 10, "information": "sensors", "solver": "ipopt-nlp"}, "QP solver"),
     ],
 )
 def test_bad_decision_steps_are_refused(options, culprit):
     with pytest.raises(ValueError, match=culprit):
         MPCConfig(**options)
+
+
+@pytest.mark.parametrize(("env_id", "seed"), [("WedgeClutch-v1", 0), ("WedgeClutchUnstable-v1", 2)])
+def test_oracle_mpc_decides_every_10_ms(env_id, seed):
+    """The oracle MPC at the -v1 ids' 10 ms decisions (the true state at each decision, the
+    disturbance observer over the 10-step prediction): it fits the env and tracks (the same
+    episodes at 1 ms: 0.1-0.3 %)."""
+    from mpc import MPCController
+    from wedge_env.rollout import run_episode
+
+    env = gym.make(env_id)
+    ctrl = MPCController(MPCConfig(information="oracle", decision_steps=10))
+    check_fits(ctrl, env)
+    rec = run_episode(env, ctrl, seed)
+    assert rec.termination == ""
+    assert not any(s["fallback"] for s in rec.stats)
+    assert rec.metrics.rmse_pct < 1.0
+
+
+@pytest.mark.parametrize("steps", [1, 10])
+def test_disturbance_observer_over_several_steps_finds_a_constant_disturbance(steps):
+    """A constant state disturbance ``w`` of the slip model, seen every ``steps`` model steps
+    with the current held: the observer's estimate converges to it (and stays at zero without
+    one)."""
+    from mpc.estimator import DisturbanceObserver
+    from wedge_env.modes import SLIP_POS
+
+    models = PredictionModels.build(WedgeClutchParams(), 1e-3, 1e-2)
+    m = models.for_mode(SLIP_POS)
+    from mpc.model import steady_state
+
+    for w_true in (np.zeros(4), np.array([1e-5, 2e-3, 1e-7, 1e-4])):
+        obs = DisturbanceObserver(models, 0.05, steps)
+        x, u = steady_state(m, 5000.0)[0], steady_state(m, 5000.0)[1]
+        for _ in range(400):
+            obs.update(x, SLIP_POS, float(m.C @ x + m.f0))
+            obs.applied(u)
+            for _ in range(steps):
+                x = m.A @ x + m.B * u + m.c + w_true
+        w, d_F = obs.estimate(SLIP_POS)
+        np.testing.assert_allclose(w, w_true, rtol=1e-3, atol=1e-12)
+        assert abs(d_F) < 1e-6
 
 
 def _qp_map():
