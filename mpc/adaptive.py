@@ -334,6 +334,7 @@ class AdaptiveMPC(MPCController):
             adapt_contact=self.config.adapt_contact,
             speed_band=self.config.speed_band,
             compile=self.config.compile,
+            per_mode=mach.kf_per_mode,
         )
         # once anchored at the contact, the anchor moves with the model's contact angle
         delta = mach.theta_c - old_mach.theta_c if old._anchored else 0.0

@@ -521,6 +521,7 @@ class MPCController:
                 adapt_contact=self.config.adapt_contact,
                 speed_band=self.config.speed_band,
                 compile=self.config.compile,
+                per_mode=mach.kf_per_mode,
             )
         return mach
 

@@ -152,6 +152,15 @@ def measurement_rows(models: PredictionModels, mode: int) -> tuple[np.ndarray, n
     return H, off
 
 
+def kf_matrices(models: PredictionModels) -> tuple:
+    """``(models, {mode: (F, Bu, cc, H, off)})``: the Kalman filter's prediction and
+    measurement matrices of every mode, prepared once per model set (``per_mode`` of
+    :class:`ModeAwareKalmanFilter`: a model switch builds no matrices)."""
+    kf = ModeAwareKalmanFilter.__new__(ModeAwareKalmanFilter)
+    kf.models = models
+    return models, {mode: kf._matrices(mode) for mode in MODES}
+
+
 def kf_update_function():
     """The Kalman filter's measurement update as a ``casadi.Function`` (:func:`_kf_update`)."""
     return _kf_update(False).f
@@ -192,6 +201,8 @@ class ModeAwareKalmanFilter:
             :data:`NOISE_MARGIN` times the spec).
         revise_samples: a first contact is revised (un-anchored) when the mean force of this
             many samples after it stays within one standard error of zero (no plate there).
+        per_mode: ``(models, matrices)`` of :func:`kf_matrices` prepared ahead (used if built
+            from these ``models``; else built here).
 
     The filter works in the model's coordinates: ``x`` is the plant's reduced state plus
     ``shift * [n, 0, 1, 0]`` (``shift`` [rad] of wedge angle, 0 until anchored).
@@ -210,6 +221,7 @@ class ModeAwareKalmanFilter:
         noise_samples: int = 10,
         revise_samples: int = 30,
         compile: bool = True,
+        per_mode: tuple | None = None,
     ) -> None:
         self.models = models
         self.contact_samples = max(int(contact_samples), 1)
@@ -237,7 +249,10 @@ class ModeAwareKalmanFilter:
         self._r_diag = self.Rn.diagonal()  # a view: follows _set_noise
         self._y = np.zeros(3)  # the reading in the model's coordinates (prepare)
         self._update = _kf_update(bool(compile))
-        self._per_mode = {mode: self._matrices(mode) for mode in MODES}
+        if per_mode is not None and per_mode[0] is models:
+            self._per_mode = per_mode[1]
+        else:
+            self._per_mode = {mode: self._matrices(mode) for mode in MODES}
         self.reset()
 
     def reset(self, x0: np.ndarray | None = None) -> None:

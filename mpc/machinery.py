@@ -12,7 +12,7 @@ from wedge_env.modes import OM_WB, SLIP_POS, TH_WB
 from wedge_env.params import WedgeClutchParams
 
 from .config import MPCConfig
-from .estimator import kf_update_function, measurement_rows
+from .estimator import kf_matrices, kf_update_function, measurement_rows
 from .model import ENGAGED, NX, REDUCED, PredictionModels, lqr, steady_state_map
 from .nmpc import SmoothedContactNLP
 from .qp import QP_SOLVERS, CondensedQP, QPWeights
@@ -53,6 +53,7 @@ class _Machinery:
     theta_c: float
     nonlinear: bool  # the engaged phase is the smoothed-contact NLP (it also sees contact)
     static: WedgeClutchParams  # the parameters with mu_c = mu_s (the static friction cone)
+    kf_per_mode: tuple | None = None  # the Kalman filter's matrices (sensors setting)
 
     def track_for(self, mode: int) -> _Track:
         """The tracking QP of slip ``mode`` (the NLP variant has one, on slip+, for both)."""
@@ -191,6 +192,8 @@ def _build(
         fill, fmap, Kf, target = _build_fill(cfg, models, theta_c, nonlinear)
     static = p.replace(mu_c=p.mu_s)
     mach = _Machinery(cfg, models, {}, fill, fmap, Kf, target, theta_c, nonlinear, static)
+    if cfg.information == "sensors":
+        mach.kf_per_mode = kf_matrices(models)
     for mode in engaged:
         mach.track_for(mode)
     return mach
