@@ -61,6 +61,12 @@ solvable in a fraction of a millisecond; the mode changes only at the contact):
   default), the fill plans at ``fill_dt`` as before; the Kalman filter (and the adaptive MPC's
   EKF) run at 1 ms on the decision's readings ``info["plant_sensors"]`` and currents
   ``info["plant_current"]``, the last reading being the observation.
+* **Per call** (sensors setting, daqp compiled): in a slip the Kalman update and the QP step
+  (vectors from the updated estimate, solve, bound check) are one compiled call
+  (:meth:`mpc.qp.CondensedQP.solve_filtered`); elsewhere (fill, stick, through CasADi) the two
+  calls apart, the same numbers. The garbage collector is paused for the duration of
+  ``act``. With ``decision_steps`` d > 1 in the oracle setting the true state is read at each
+  decision and the disturbance observer compares it with the d-step prediction.
 * **Bad samples**: a non-finite (NaN/inf) measurement, oracle state or reference preview is
   rejected at the input: the last good sample is held (the estimators skip the update), and
   ``last_stats["rejected"]`` names what was rejected (empty tuple otherwise).
