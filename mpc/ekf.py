@@ -46,6 +46,7 @@ from wedge_env.params import WedgeClutchParams
 from .buffered import BufferedFunction
 from .model import NX, REDUCED, contact_mode, reduced_model
 
+_sum = np.add.reduce
 #: grid steps of the tabulated linearisations: (alpha [deg], mu_c [-])
 GRID = (0.25, 0.01)
 #: the modes the EKF predicts with (the table's first axis)
@@ -271,7 +272,10 @@ class ParameterEKF:
         ins[0][:] = self.z
         ins[1][...] = self.P
         ins[2][0] = current
-        ins[3][:] = self._linearisation(mode)
+        key = (mode, self._cell())
+        if getattr(f, "lin_key", None) != key:  # the table row changes with the cell only
+            ins[3][:] = self._linearisation(mode)
+            f.lin_key = key
         yb, mb = ins[4], ins[5]
         yb[0] = y0 if m0 else 0.0
         yb[1] = y1 if fin1 else 0.0
@@ -286,7 +290,7 @@ class ParameterEKF:
         ins[9][0] = 0.0 if in_contact else 1.0  # the wedge's end stop
         f.run()
         zn, Pn = f.outs[0], f.outs[1]
-        if not (math.isfinite(float(zn.sum())) and math.isfinite(float(Pn.sum()))):
+        if not math.isfinite(float(_sum(zn)) + float(_sum(f._out[1]))):
             raise FloatingPointError("ParameterEKF diverged (non-finite estimate)")
         self.z, self.P = zn.copy(), Pn.copy()
         self.innovation = f.outs[2].copy()

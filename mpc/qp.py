@@ -707,7 +707,7 @@ class CondensedQP:
             self.reset()
             plan = np.minimum(np.maximum(np.nan_to_num(z[:N]), -self.i_max), self.i_max)
         if fn.is_compiled:
-            status = "success" if fn._buf.ret() == 0 else "failed (compiled)"
+            status = "success" if self._ret == 0 else "failed (compiled)"
         else:
             status = str(fn.stats().get("return_status", ""))
         return SolveResult(
@@ -725,7 +725,8 @@ class CondensedQP:
         flag and a finite solution within :data:`FEAS_TOL` of every bound (the output's last
         entry: the largest violation); iterations -1 where not reported (compiled daqp)."""
         if fn.is_compiled:
-            ok, iters = fn._buf.ret() == 0, -1
+            self._ret = fn._buf.ret()  # the return code (read once: a SWIG call)
+            ok, iters = self._ret == 0, -1
         else:
             st = fn.stats()
             ok, iters = bool(st.get("success", False)), int(st.get("iter_count", -1))
