@@ -433,8 +433,10 @@ class MPCController:
                 if phase == "track":
                     res = qp.solve(p)
                 else:
-                    extra = self._fill_extra + self._fill_trim
-                    res = qp.solve(p, extra + ramp[np.asarray(qp.con_steps) - 1])
+                    extra = float(self._fill_extra + self._fill_trim)
+                    if self._creeping:  # the target ramps on: one shift per bounded step
+                        extra = extra + ramp[np.asarray(qp.con_steps) - 1]
+                    res = qp.solve(p, extra)
             except Exception as exc:  # any solver error goes to the fallback, never out of act
                 res = SolveResult(
                     np.zeros(qp.N), np.zeros(2), f"error: {exc!r}"[:200], -1, 0.0, False
