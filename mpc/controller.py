@@ -427,6 +427,12 @@ class MPCController:
                 p = qp.parameters(x, w, self._u_prev, ref)
             else:
                 qp = mach.fill
+                if x is None:  # the Kalman update fused with the fill QP (_estimate)
+                    res, p, x = self._fill_filtered(mach, qp)
+                    if res is not None:
+                        wall, cpu, iters = res.wall_s, res.cpu_s, max(res.iterations, 0)
+                        break
+                    wall, cpu = self._fused_time  # the target began to creep: solved anew
                 target, ramp = self._fill_target(mach, x)
                 p = qp.parameters(x, np.zeros(NX), self._u_prev, target + ramp)
             try:
@@ -460,7 +466,7 @@ class MPCController:
             u = float(res.plan[0])
             self._plan = (phase, res.plan.copy(), 0)
         else:
-            if p is None and qp is not None:  # the fused path: the parameters it solved for
+            if p is None and phase == "track" and qp is not None:  # the fused path's
                 w, d_F = self._disturbance(mach, engaged)
                 p = qp.parameters(x, w, self._u_prev, (ref_n - d_F) / cfg.force_scale)
             u = self._fallback(mach, phase, engaged, x, w, p)
@@ -487,7 +493,32 @@ class MPCController:
         }
         return np.array([u / cfg.max_current], dtype=np.float32)
 
-    def _solve_filtered(self, qp, ref_n: np.ndarray) -> tuple[SolveResult, None, np.ndarray]:
+    def _fill_filtered(self, mach: _Machinery, qp) -> tuple[SolveResult | None, None, np.ndarray]:
+        """The fill's fused call (:meth:`_solve_filtered`) on the target of this step:
+        ``(result, None, xr)``. Its target does not depend on the estimate unless the target
+        begins to creep at this step (:meth:`_fill_target` on the updated estimate): then the
+        QP's warm start is restored and the result is None (the caller solves anew, as the
+        two calls apart would; ``_fused_time`` holds the fused call's wall and CPU time)."""
+        if self._creeping:  # the ramp does not depend on the estimate
+            target, ramp = self._fill_target(mach, None)
+            extra = float(self._fill_extra + self._fill_trim) + ramp[np.asarray(qp.con_steps) - 1]
+            return self._solve_filtered(qp, target + ramp, extra)
+        target = mach.fill_target + self._fill_extra + self._fill_trim
+        extra = float(self._fill_extra + self._fill_trim)
+        warm = qp.warm_state()
+        res, p, x = self._solve_filtered(qp, np.full(qp.N, target), extra)
+        before = self._fill_extra
+        self._fill_target(mach, x)  # may start the creep (then the target moves on)
+        if not self._creeping:
+            return res, p, x
+        qp.set_warm_state(warm)
+        self._fill_extra = before  # _fill_target is called again by the caller (creeping)
+        self._fused_time = (res.wall_s, res.cpu_s)
+        return None, p, x
+
+    def _solve_filtered(
+        self, qp, ref: np.ndarray, bound_shift: float | np.ndarray = 0.0
+    ) -> tuple[SolveResult, None, np.ndarray]:
         """The Kalman update prepared by :meth:`_estimate` and the solve on its estimate in
         one call (:meth:`mpc.qp.CondensedQP.solve_filtered`): ``(result, None, xr)``. A
         solver error leaves the update done apart and the result failed (the fallback)."""
@@ -495,7 +526,9 @@ class MPCController:
         mode, yv = self._pending
         self._pending = None
         try:
-            res, xi, P = qp.solve_filtered(kf.xi, kf.P, yv, kf.noise_variances, self._u_prev, ref_n)
+            res, xi, P = qp.solve_filtered(
+                kf.xi, kf.P, yv, kf.noise_variances, self._u_prev, ref, bound_shift, kf.shift
+            )
         except Exception as exc:  # any solver error goes to the fallback, never out of act
             kf.finish(mode, yv)
             res = SolveResult(np.zeros(qp.N), np.zeros(2), f"error: {exc!r}"[:200], -1, 0.0, False)
@@ -603,10 +636,10 @@ class MPCController:
         if self._y_ok:
             mode, yv = self._kf.prepare(y, self._contact_hint())
             self._y_force = float(y[0])
-            if mode in ENGAGED and not self._approach:
-                qp = mach.track_for(mode).qp
+            if not self._approach and (mode in ENGAGED or not IN_CONTACT[mode]):
+                qp = mach.track_for(mode).qp if mode in ENGAGED else mach.fill
                 if getattr(qp, "_filtered", None) is not None:
-                    # in a slip: the update runs fused with the slip's QP (_act)
+                    # in a slip or the fill: the update runs fused with the QP (_act)
                     self._pending = (mode, yv)
                     return None, mode, None
             self._kf.finish(mode, yv)

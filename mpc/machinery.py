@@ -8,11 +8,11 @@ from typing import Any
 
 import numpy as np
 
-from wedge_env.modes import OM_WB, SLIP_POS, TH_WB
+from wedge_env.modes import OM_WB, OPEN, SLIP_POS, TH_WB
 from wedge_env.params import WedgeClutchParams
 
 from .config import MPCConfig
-from .estimator import kf_matrices, kf_update_function, measurement_rows
+from .estimator import _ROWS_OPEN, kf_matrices, kf_update_function, measurement_rows
 from .model import ENGAGED, NX, REDUCED, PredictionModels, lqr, steady_state_map
 from .nmpc import SmoothedContactNLP
 from .qp import QP_SOLVERS, CondensedQP, QPWeights
@@ -168,6 +168,10 @@ def _build_fill(cfg: MPCConfig, models: PredictionModels, theta_c: float, nonlin
         shift_warm=False,
         compile=cfg.compile,
     )
+    if cfg.information == "sensors" and cfg.solver in QP_SOLVERS:
+        # the Kalman update out of contact and the fill QP on its estimate in one call
+        H, off = measurement_rows(models, OPEN)
+        fill.bind_filter(kf_update_function(), H, off, _ROWS_OPEN, np.zeros(NX), 1.0, fill=True)
     return fill, fmap, Kf, target
 
 

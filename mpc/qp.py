@@ -168,30 +168,36 @@ _SHARED_FILTERED: dict[tuple, ca.Function] = {}
 
 
 def _filtered_step_function(
-    kf: ca.Function, name: str, nz: int, na: int, npar: int, N: int, opts: dict
+    kf: ca.Function, name: str, nz: int, na: int, npar: int, N: int, opts: dict, fill: bool
 ) -> ca.Function:
-    """The Kalman filter's measurement update and the tracking QP's step on its result as one
-    function (one call per decision in a slip: :meth:`CondensedQP.solve_filtered`):
-    ``(xi, P, y, H, off, m, R, rest, B, scale, Gp, g0, Ap, a_lo, a_hi, h, a, lbx, ubx) ->
-    (xi+, P+, [x; lam_x; lam_a; viol])``. ``kf`` is the filter's update ``(xi, P, y, H, off,
-    m, R) -> (xi+, P+)`` on the augmented state ``[xr (4), d_u, d_F]``; the QP's parameters
-    are ``p = [xr+, B d_u+, u_prev, (r - d_F+) / scale]`` (the input disturbance through the
-    slip's input column ``B``, the reference ``r`` [N] less the force offset, in QP units),
-    ``rest = [u_prev, r (N), shift, x0, lam_x0, lam_a0]``; the QP step is
+    """The Kalman filter's measurement update and a QP's step on its result as one function
+    (one call per decision: :meth:`CondensedQP.solve_filtered`): ``(xi, P, y, H, off, m, R,
+    rest, B, scale, lo, Gp, g0, Ap, a_lo, a_hi, h, a, lbx, ubx) -> (xi+, P+, [x; lam_x;
+    lam_a; viol])``. ``kf`` is the filter's update ``(xi, P, y, H, off, m, R) -> (xi+, P+)``
+    on the augmented state ``[xr (4), d_u, d_F]``; ``rest = [u_prev, r (N), shift, x0,
+    lam_x0, lam_a0]``. The QP's parameters are, tracking, ``p = [xr+, B d_u+, u_prev, (r -
+    d_F+) / scale]`` (the input disturbance through the slip's input column ``B``, the
+    reference ``r`` [N] less the force offset, in QP units) and, with ``fill``, ``p = [xr+
+    (its wedge angle at least lo: the end stop), 0, u_prev, r]``. The QP step is
     :func:`_qp_step_function`'s (the same numbers as the two calls apart)."""
-    key = (kf.name(), name, nz, na, npar, N, repr(sorted(opts.items())))
+    key = (kf.name(), name, nz, na, npar, N, repr(sorted(opts.items())), fill)
     f = _SHARED_FILTERED.get(key)
     if f is None:
         step = _qp_step_function(name, nz, na, npar, opts)
         kin = [ca.MX.sym(kf.name_in(i), kf.sparsity_in(i)) for i in range(kf.n_in())]
         rest = ca.MX.sym("rest", 1 + N + na + 2 * nz + na)
-        B, scale = ca.MX.sym("B", NX), ca.MX.sym("scale")
+        B, scale, lo = ca.MX.sym("B", NX), ca.MX.sym("scale"), ca.MX.sym("lo")
         mats = [ca.MX.sym(step.name_in(i), step.sparsity_in(i)) for i in range(1, step.n_in())]
         xn, Pn = kf(*kin)
-        p = ca.vertcat(xn[:NX], B * xn[NX], rest[0], (rest[1 : 1 + N] - xn[NX + 1]) / scale)
+        if fill:
+            x = ca.vertcat(xn[0], xn[1], ca.fmax(xn[2], lo), xn[3])  # REDUCED: theta_wb third
+            p = ca.vertcat(x, ca.DM.zeros(NX), rest[0], rest[1 : 1 + N])
+        else:
+            p = ca.vertcat(xn[:NX], B * xn[NX], rest[0], (rest[1 : 1 + N] - xn[NX + 1]) / scale)
         out = step(ca.vertcat(p, rest[1 + N :]), *mats)
+        kind = "fill" if fill else "filtered"
         f = _SHARED_FILTERED[key] = ca.Function(
-            f"filtered_{name}_{nz}x{na}x{npar}", [*kin, rest, B, scale, *mats], [xn, Pn, out]
+            f"{kind}_{name}_{nz}x{na}x{npar}", [*kin, rest, B, scale, lo, *mats], [xn, Pn, out]
         )
     return f
 
@@ -613,25 +619,29 @@ class CondensedQP:
         rows: np.ndarray,
         B: np.ndarray,
         scale: float,
+        fill: bool = False,
     ) -> bool:
         """Prepare :meth:`solve_filtered`: the Kalman filter's update ``kf`` with the
         measurement rows ``H xi + off`` (rows ``rows`` measured) of the slip this QP predicts
         with, its input column ``B`` and the force scale ``scale`` [N] of the QP's output
-        (:func:`_filtered_step_function`). Only for a daqp QP run as compiled C (where the
+        (:func:`_filtered_step_function`; ``fill``: the fill QP's parameters, ``B`` and
+        ``scale`` unused). Only for a daqp QP run as compiled C (where the
         solver's return code is the call's: through CasADi the update and :meth:`solve` stay
         two calls, the same numbers); returns whether it was bound."""
         self._filtered = None
         if self._packed is not None or not (self.compile and self.solver_name == "daqp"):
             return False
         na = self.A.shape[0]
-        f = _filtered_step_function(kf, self.solver_name, self.nz, na, self.np_, self.N, self._opts)
+        f = _filtered_step_function(
+            kf, self.solver_name, self.nz, na, self.np_, self.N, self._opts, fill
+        )
         bf = BufferedFunction(f, compile=True)
         if not bf.is_compiled:  # no compiler: the two calls apart
             return False
         for i, value in ((3, H), (4, off), (5, rows), (8, B), (9, scale)):
             bf.fix(i, value)
         mats = (self.Gp, self.g0, self.Ap_lo, self.a_lo, self.a_hi, self.H, self.A)
-        for i, value in enumerate((*mats, self.lbx, self.ubx), start=10):
+        for i, value in enumerate((*mats, self.lbx, self.ubx), start=11):
             bf.fix(i, value)
         bf.ins[1][...] = np.eye(bf.ins[1].shape[0])  # a well-posed warm-up call
         bf.ins[6][:] = 1.0
@@ -640,12 +650,22 @@ class CondensedQP:
         return True
 
     def solve_filtered(
-        self, xi: np.ndarray, P: np.ndarray, y: np.ndarray, R: np.ndarray, u_prev: float, ref
+        self,
+        xi: np.ndarray,
+        P: np.ndarray,
+        y: np.ndarray,
+        R: np.ndarray,
+        u_prev: float,
+        ref,
+        bound_shift: float | np.ndarray = 0.0,
+        lo: float = 0.0,
     ) -> tuple[SolveResult, np.ndarray, np.ndarray]:
         """The Kalman update of ``(xi, P)`` with reading ``y`` (noise variances ``R``) and the
         solve on the updated estimate (:meth:`bind_filter`) with the last current ``u_prev``
-        [A] and the reference ``ref`` [N] (``N`` values; a shorter one repeats its last):
-        ``(result, xi+, P+)``, the same numbers as the update and :meth:`solve` apart."""
+        [A] and the reference ``ref`` (``N`` values; a shorter one repeats its last; [N] in
+        tracking), ``bound_shift`` as in :meth:`solve` and, for the fill, the end stop ``lo``
+        [rad] of the wedge angle: ``(result, xi+, P+)``, the same numbers as the update and
+        :meth:`solve` apart."""
         fn = self._filtered
         ins = fn.ins
         ins[0][:] = xi
@@ -658,8 +678,19 @@ class CondensedQP:
         if len(ref) < N:
             ref = np.concatenate([ref, np.full(N - len(ref), ref[-1])])
         buf[1 : 1 + N] = ref
-        buf[1 + N : 1 + N + na] = 0.0
-        res = self._run(fn, buf, 1 + N + na, fn.outs[2])
+        ins[10][0] = lo
+        o = 1 + N
+        shifted = self._has_con and (
+            bound_shift != 0.0 if type(bound_shift) is float else np.any(bound_shift)
+        )
+        if not shifted:
+            buf[o : o + na] = 0.0
+        else:
+            nc = len(self.con_steps)
+            buf[o : o + nc] = bound_shift
+            buf[o + nc : o + 2 * nc] = bound_shift
+            buf[o + 2 * nc : o + na] = 0.0
+        res = self._run(fn, buf, o + na, fn.outs[2])
         return res, fn.outs[0].copy(), fn.outs[1].copy()
 
     def _run(self, fn: BufferedFunction, buf: np.ndarray, o: int, out: np.ndarray) -> SolveResult:
@@ -732,6 +763,14 @@ class CondensedQP:
             ok, iters = bool(st.get("success", False)), int(st.get("iter_count", -1))
         ok = ok and bool(out[-1] <= FEAS_TOL) and math.isfinite(float(out[:nz].sum()))
         return ok, iters
+
+    def warm_state(self) -> tuple:
+        """The warm start (restored with :meth:`set_warm_state`: a solve replaces, never
+        changes, its arrays)."""
+        return self._z, self._lam_x, self._lam_a, self._have_warm
+
+    def set_warm_state(self, state: tuple) -> None:
+        self._z, self._lam_x, self._lam_a, self._have_warm = state
 
     def _cold(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return np.zeros(self.nz), np.zeros(self.nz), np.zeros(self.A.shape[0])

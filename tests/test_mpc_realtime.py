@@ -171,9 +171,12 @@ def test_compiled_and_casadi_paths_give_the_same_actions(tmp_path, monkeypatch):
     assert qp_fast._step.is_compiled and not qp_slow._step.is_compiled
     # compiled: the Kalman update and the slip's QP step fused; through CasADi: apart
     assert qp_fast._filtered.is_compiled and qp_slow._filtered is None
+    fill_fast, fill_slow = (c._cache[c.params].fill for c in (fast, slow))
+    assert fill_fast._filtered.is_compiled and fill_slow._filtered is None
     libs = sorted(p.name for p in tmp_path.iterdir())
     assert any(n.startswith("qp_step_daqp_") for n in libs) and all(n.endswith(".so") for n in libs)
     assert any(n.startswith("filtered_daqp_") for n in libs)
+    assert any(n.startswith("fill_daqp_") for n in libs)
     fused = []
     solve_filtered = qp_fast.solve_filtered.__func__
 
@@ -192,7 +195,11 @@ def test_compiled_and_casadi_paths_give_the_same_actions(tmp_path, monkeypatch):
         np.testing.assert_allclose(a.current, b.current, rtol=0, atol=1e-9 * 5.0)
         assert {s["model"] for s in a.stats} == {s["model"] for s in b.stats}
         slips = sum(s["qp_mode"] in ("slip+", "slip-") for s in a.stats)
-        assert slips > 500 and n_fused == slips  # every slip decision: one fused call
+        fills = sum(s["phase"] == "fill" for s in a.stats)
+        tracked = sum(q.shift_warm for q in fused)  # the fill QP's warm start is unshifted
+        # every slip and fill decision: one fused call (of its slip's or the fill's QP)
+        assert slips > 500 and fills > 100
+        assert tracked == slips and len(fused) - tracked == fills
 
 
 def test_fused_update_and_qp_step_equal_the_two_calls_and_the_casadi_vm():
