@@ -143,3 +143,29 @@ def test_an_info_without_the_reference_preview_names_the_field():
     info = {k: v for k, v in info.items() if k != "reference_preview"}
     with pytest.raises(ValueError, match="reference_preview"):
         ctrl.act(obs, info)
+
+
+def test_fill_aims_at_the_estimated_plate():
+    """Before contact the fill's target follows the estimated wedge angle, not the model's
+    grid point (``fill_trim``): on a Random plant whose angle (8.27 deg) lies between grid
+    points, the trim is the estimate's contact-angle ratio, and the wedge meets the plate
+    slower and overshoots the low reference less than with the grid point's target."""
+    import math
+
+    env = gym.make("WedgeClutchRandom-v0", sensor_noise=20.0)
+    runs = {}
+    for trim in (True, False):
+        rng = ((8.0, 8.5), (0.11, 0.13))  # the grid points around the plant (fast to build)
+        ctrl = AdaptiveMPC.for_env("WedgeClutchRandom-v0", model_range=rng, fill_trim=trim)
+        rec = run_episode(env, ctrl, 16)
+        low = np.asarray(rec.reference) < 50.0  # before the reference rises
+        runs[trim] = (np.max(np.asarray(rec.force)[low]), ctrl, rec)
+    assert abs(env.unwrapped.params.alpha_deg - 8.27) < 0.01
+    (peak_on, ctrl, rec), (peak_off, *_) = runs[True], runs[False]
+    assert peak_on < 0.7 * peak_off
+    # the trim left at the first contact: the last fill step's estimate against its model
+    last = next(k for k, st in enumerate(rec.stats) if st["phase"] == "track") - 1
+    alpha_hat, model_alpha = rec.stats[last]["alpha_hat"], rec.stats[last]["model"][0]
+    ratio = math.tan(math.radians(model_alpha)) / math.tan(math.radians(alpha_hat))
+    assert ratio < 1.0 and ctrl._kf._anchored  # the plate nearer than the grid point's
+    assert ctrl._fill_trim == pytest.approx(ratio - 1.0, rel=0.05)  # fill target about 1
