@@ -47,6 +47,10 @@ _I_THWB = REDUCED.index(TH_WB)
 _I_THM = REDUCED.index(TH_M)
 #: force-sensor noise std [N] the filters are tuned for (a load cell at 1 kHz)
 SENSOR_NOISE = 20.0
+#: the fill's target follows the estimated angle only beyond this fraction of a grid step
+#: from the model's grid point (within it the grid point's own contact angle: on a plant at a
+#: grid point the estimate's noise moved the touch-down for the worse)
+FILL_TRIM_BAND = 0.5
 #: default half-widths (alpha [deg], mu_c) of the prepared model grid around the nominal
 MODEL_SPAN = (2.0, 0.03)
 
@@ -296,11 +300,15 @@ class AdaptiveMPC(MPCController):
         """Before contact, once the angle's std ``sa`` [deg] is below ``fill_switch_std``: the
         fill target moves to the contact angle of the estimated wedge angle (the model's grid
         point is up to half a grid step off: 0.4 % of the contact angle at 0.07 deg, which
-        the wedge met at speed)."""
+        the wedge met at speed); within :data:`FILL_TRIM_BAND` of a step of it, none."""
         if sa > self.fill_switch_std:
             return
         mach = self._mach
-        tan_hat = math.tan(math.radians(self.ekf.alpha_deg))
+        alpha_hat = self.ekf.alpha_deg
+        if abs(alpha_hat - mach.models.params.alpha_deg) <= FILL_TRIM_BAND * self.grid[0]:
+            self._fill_trim = 0.0  # at the grid point: its own contact angle
+            return
+        tan_hat = math.tan(math.radians(alpha_hat))
         ratio = mach.models.params.tan_alpha / tan_hat  # theta_c(estimate) / theta_c(model)
         self._fill_trim = (ratio - 1.0) * mach.fill_target
 
