@@ -282,7 +282,10 @@ class AdaptiveMPC(MPCController):
             return
         sa, sm = self.ekf.std
         if self.fill_trim and not self._kf._anchored:
-            self._trim_fill(sa)
+            if self._kf.noise_std <= self._kf.force_std:
+                self._trim_fill(sa)
+            else:  # a force sensor noisier than its spec (estimated): the grid point's target
+                self._fill_trim = 0.0  # (at 60 and 100 N the trim cost more than it gave)
         ka = self._key_of(self.ekf.alpha_deg, self.params.alpha_deg, self.grid[0], 0)
         km = self._key_of(self.ekf.mu_c, self.params.mu_c, self.grid[1], 1)
         if not self._kf._anchored:  # before contact only the angle is observable
