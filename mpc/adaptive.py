@@ -40,12 +40,17 @@ from .controller import MPCController
 from .ekf import ParameterEKF
 from .estimator import ModeAwareKalmanFilter
 from .machinery import _Machinery
+from .measure import from_observation, plausible
 from .model import NX, REDUCED
 
 _I_THWB = REDUCED.index(TH_WB)
 _I_THM = REDUCED.index(TH_M)
 #: force-sensor noise std [N] the filters are tuned for (a load cell at 1 kHz)
 SENSOR_NOISE = 20.0
+#: the fill's target follows the estimated angle only beyond this fraction of a grid step
+#: from the model's grid point (within it the grid point's own contact angle: on a plant at a
+#: grid point the estimate's noise moved the touch-down for the worse)
+FILL_TRIM_BAND = 0.5
 #: default half-widths (alpha [deg], mu_c) of the prepared model grid around the nominal
 MODEL_SPAN = (2.0, 0.03)
 
@@ -83,6 +88,9 @@ class AdaptiveMPC(MPCController):
     #: the same for the parameter EKF: it leans on the angle, as a speed differenced from an
     #: encoder's counts (about 1.5 rad/s per count at 4096 counts/rev and 1 ms) misleads it
     ekf_motor_std: tuple[float, float] = (5e-4, 10.0)
+    #: before contact: the fill aims at the contact angle of the estimated wedge angle itself
+    #: (once its std is below ``fill_switch_std``), not of the model's grid point
+    fill_trim: bool = True
     #: the fill approaches the contact angle of this wedge angle [deg] (the nearest plate
     #: the controller allows for) and then creeps on until contact; None: the nominal angle
     fill_alpha_deg: float | None = None
@@ -165,13 +173,13 @@ class AdaptiveMPC(MPCController):
     def _after_act(self, observation: np.ndarray, info: Any) -> None:
         """The parameter EKF's step and the model switch, after the MPC's own step (inside
         the timed ``act``)."""
-        from .measure import from_observation, plausible
-
         y = self._y_last  # the reading _act decoded from this observation
         if y is None:
             y = np.asarray((self.measure or from_observation)(observation, info), dtype=float)
+            self._y_ok = False
         self._y_last = None
-        y = np.where(plausible(y), y, np.nan)  # the EKF skips an out-of-range entry
+        if not self._y_ok:
+            y = np.where(plausible(y), y, np.nan)  # the EKF skips an out-of-range entry
         if not self._ekf_step(y, float(self._u_prev)) or self._ekf_failed:
             self.last_stats["rejected"] = (*self.last_stats["rejected"], "ekf")
         self._ekf_failed = False
@@ -273,6 +281,11 @@ class AdaptiveMPC(MPCController):
         if self._kf is None:
             return
         sa, sm = self.ekf.std
+        if self.fill_trim and not self._kf._anchored:
+            if self._kf.noise_std <= self._kf.force_std:
+                self._trim_fill(sa)
+            else:  # a force sensor noisier than its spec (estimated): the grid point's target
+                self._fill_trim = 0.0  # (at 60 and 100 N the trim cost more than it gave)
         ka = self._key_of(self.ekf.alpha_deg, self.params.alpha_deg, self.grid[0], 0)
         km = self._key_of(self.ekf.mu_c, self.params.mu_c, self.grid[1], 1)
         if not self._kf._anchored:  # before contact only the angle is observable
@@ -285,6 +298,22 @@ class AdaptiveMPC(MPCController):
             return
         self._model_key = (ka, km)
         self._switch(self._grid_params((ka, km)))
+
+    def _trim_fill(self, sa: float) -> None:
+        """Before contact, once the angle's std ``sa`` [deg] is below ``fill_switch_std``: the
+        fill target moves to the contact angle of the estimated wedge angle (the model's grid
+        point is up to half a grid step off: 0.4 % of the contact angle at 0.07 deg, which
+        the wedge met at speed); within :data:`FILL_TRIM_BAND` of a step of it, none."""
+        if sa > self.fill_switch_std:
+            return
+        mach = self._mach
+        alpha_hat = self.ekf.alpha_deg
+        if abs(alpha_hat - mach.models.params.alpha_deg) <= FILL_TRIM_BAND * self.grid[0]:
+            self._fill_trim = 0.0  # at the grid point: its own contact angle
+            return
+        tan_hat = math.tan(math.radians(alpha_hat))
+        ratio = mach.models.params.tan_alpha / tan_hat  # theta_c(estimate) / theta_c(model)
+        self._fill_trim = (ratio - 1.0) * mach.fill_target
 
     def _key_of(self, value: float, nominal: float, step: float, i: int) -> int:
         """Grid index of ``value`` with a hysteresis of 0.15 steps around the current one."""
@@ -316,6 +345,7 @@ class AdaptiveMPC(MPCController):
             adapt_contact=self.config.adapt_contact,
             speed_band=self.config.speed_band,
             compile=self.config.compile,
+            per_mode=mach.kf_per_mode,
         )
         # once anchored at the contact, the anchor moves with the model's contact angle
         delta = mach.theta_c - old_mach.theta_c if old._anchored else 0.0

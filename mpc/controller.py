@@ -61,6 +61,12 @@ solvable in a fraction of a millisecond; the mode changes only at the contact):
   default), the fill plans at ``fill_dt`` as before; the Kalman filter (and the adaptive MPC's
   EKF) run at 1 ms on the decision's readings ``info["plant_sensors"]`` and currents
   ``info["plant_current"]``, the last reading being the observation.
+* **Per call** (sensors setting, daqp compiled): in a slip the Kalman update and the QP step
+  (vectors from the updated estimate, solve, bound check) are one compiled call
+  (:meth:`mpc.qp.CondensedQP.solve_filtered`); elsewhere (fill, stick, through CasADi) the two
+  calls apart, the same numbers. The garbage collector is paused for the duration of
+  ``act``. With ``decision_steps`` d > 1 in the oracle setting the true state is read at each
+  decision and the disturbance observer compares it with the d-step prediction.
 * **Bad samples**: a non-finite (NaN/inf) measurement, oracle state or reference preview is
   rejected at the input: the last good sample is held (the estimators skip the update), and
   ``last_stats["rejected"]`` names what was rejected (empty tuple otherwise).
@@ -68,6 +74,7 @@ solvable in a fraction of a millisecond; the mode changes only at the contact):
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from collections.abc import Callable
@@ -93,6 +100,7 @@ from wedge_env.params import WedgeClutchParams
 from .config import INFORMATION, SOLVERS, MPCConfig
 from .estimator import DisturbanceObserver, ModeAwareKalmanFilter, contact_shift
 from .machinery import _build, _Machinery
+from .measure import from_observation, plausible3
 from .model import ENGAGED, NX, REDUCED, reduce_state
 from .qp import SolveResult
 
@@ -225,6 +233,7 @@ class MPCController:
         self._shift = 0.0  # wedge-angle shift into the model's coordinates [rad]
         self._anchored = False
         self._fill_extra = 0.0  # creep of the fill target [units of theta_contact]
+        self._fill_trim = 0.0  # the target's correction for the estimated plate [same units]
         self._creeping = False
         self._observer: DisturbanceObserver | None = None
         self._kf: ModeAwareKalmanFilter | None = None
@@ -240,6 +249,8 @@ class MPCController:
         self._lost = False  # the loop lost track: the PI baseline drives (_rescue_act)
         self._decided = False  # a decision was made in this episode (d > 1: _substeps)
         self._y_last: np.ndarray | None = None  # the last reading decoded by _estimate
+        self._y_ok = False  # ... and it was plausible (every entry)
+        self._pending: tuple | None = None  # a Kalman update prepared for the fused solve
         self._sub_rejected: tuple[str, ...] = ()
         self._steps, self._bad, self._e_ema, self._r_ema = 0, 0, 0.0, 0.0
         self.last_stats = {}
@@ -264,17 +275,26 @@ class MPCController:
         ``["act_cpu_s"]`` time the whole call, :meth:`_after_act` included."""
         t_start = time.perf_counter()
         c_start = time.process_time()
-        if self._lost:
-            action = self._rescue_act(observation, info)
-        else:
-            self._sub_rejected = ()
-            self._readings = 0
-            if self.config.decision_steps > 1 and self._decided:
-                self._substeps(info)
-            self._decided = True
-            action = self._act(observation, info)
-            self._after_act(observation, info)
-            self._watch()
+        # no collector pass inside the call: act makes no cyclic garbage of its own, and a
+        # pass scans the caller's objects too (milliseconds once an episode's records pile up)
+        collecting = gc.isenabled()
+        if collecting:
+            gc.disable()
+        try:
+            if self._lost:
+                action = self._rescue_act(observation, info)
+            else:
+                self._sub_rejected = ()
+                self._readings = 0
+                if self.config.decision_steps > 1 and self._decided and self._kf is not None:
+                    self._substeps(info)  # the sensors setting's 1 ms filter steps
+                self._decided = True
+                action = self._act(observation, info)
+                self._after_act(observation, info)
+                self._watch()
+        finally:
+            if collecting:
+                gc.enable()
         self.last_stats["lost_track"] = self._lost
         if self.config.decision_steps > 1:
             self.last_stats["plant_readings"] = self._readings
@@ -288,8 +308,6 @@ class MPCController:
         readings ``info["plant_sensors"]`` ((d, 3): ``[F_n, theta_m, omega_m]`` per plant step,
         NaN rows after the env's last) and currents ``info["plant_current"]`` (d,). Without
         them, the filters predict over the d - 1 steps with the held current."""
-        from .measure import plausible
-
         d = self.config.decision_steps
         rows = _plant_field(info, "plant_sensors", (d, 3))
         currents = _plant_field(info, "plant_current", (d,))
@@ -306,7 +324,7 @@ class MPCController:
                     np.clip(currents[j + 1], -self.config.max_current, self.config.max_current)
                 )
             y = None if rows is None else rows[j]
-            if y is not None and plausible(y).all():
+            if y is not None and plausible3(y):
                 self._kf.update(y, self._contact_hint())
                 self._y_force = float(y[0])
             else:
@@ -377,7 +395,7 @@ class MPCController:
         engaged = OPEN
         for _ in range(2):  # a second pass only when the NLP variant takes over the approach
             if phase == "track":
-                ref_n = np.clip(preview[: cfg.horizon], cfg.preload, f_hi)
+                ref_n = np.minimum(np.maximum(preview[: cfg.horizon], cfg.preload), f_hi)
                 engaged, breakaway = self._engaged_model(mach, mode, force, ref_n)
             if phase != self._phase:
                 mach.reset_tracks() if phase == "track" else mach.fill.reset()
@@ -398,6 +416,10 @@ class MPCController:
                 self._engaged = engaged
                 self._slips_used.add(engaged)
                 qp = track.qp
+                if x is None:  # the Kalman update fused with this QP (_estimate)
+                    res, p, x = self._solve_filtered(qp, ref_n)
+                    wall, cpu, iters = res.wall_s, res.cpu_s, max(res.iterations, 0)
+                    break
                 w, d_F = self._disturbance(mach, engaged)
                 if breakaway:  # the plan must first overcome the static friction
                     w = w + mach.models.for_mode(engaged).B * breakaway
@@ -405,13 +427,22 @@ class MPCController:
                 p = qp.parameters(x, w, self._u_prev, ref)
             else:
                 qp = mach.fill
+                if x is None:  # the Kalman update fused with the fill QP (_estimate)
+                    res, p, x = self._fill_filtered(mach, qp)
+                    if res is not None:
+                        wall, cpu, iters = res.wall_s, res.cpu_s, max(res.iterations, 0)
+                        break
+                    wall, cpu = self._fused_time  # the target began to creep: solved anew
                 target, ramp = self._fill_target(mach, x)
                 p = qp.parameters(x, np.zeros(NX), self._u_prev, target + ramp)
             try:
                 if phase == "track":
                     res = qp.solve(p)
                 else:
-                    res = qp.solve(p, self._fill_extra + ramp[np.asarray(qp.con_steps) - 1])
+                    extra = float(self._fill_extra + self._fill_trim)
+                    if self._creeping:  # the target ramps on: one shift per bounded step
+                        extra = extra + ramp[np.asarray(qp.con_steps) - 1]
+                    res = qp.solve(p, extra)
             except Exception as exc:  # any solver error goes to the fallback, never out of act
                 res = SolveResult(
                     np.zeros(qp.N), np.zeros(2), f"error: {exc!r}"[:200], -1, 0.0, False
@@ -435,6 +466,9 @@ class MPCController:
             u = float(res.plan[0])
             self._plan = (phase, res.plan.copy(), 0)
         else:
+            if p is None and phase == "track" and qp is not None:  # the fused path's
+                w, d_F = self._disturbance(mach, engaged)
+                p = qp.parameters(x, w, self._u_prev, (ref_n - d_F) / cfg.force_scale)
             u = self._fallback(mach, phase, engaged, x, w, p)
             if not math.isfinite(u):  # a corrupted estimate: hold the last current
                 u = self._u_prev
@@ -459,6 +493,50 @@ class MPCController:
         }
         return np.array([u / cfg.max_current], dtype=np.float32)
 
+    def _fill_filtered(self, mach: _Machinery, qp) -> tuple[SolveResult | None, None, np.ndarray]:
+        """The fill's fused call (:meth:`_solve_filtered`) on the target of this step:
+        ``(result, None, xr)``. Its target does not depend on the estimate unless the target
+        begins to creep at this step (:meth:`_fill_target` on the updated estimate): then the
+        QP's warm start is restored and the result is None (the caller solves anew, as the
+        two calls apart would; ``_fused_time`` holds the fused call's wall and CPU time)."""
+        if self._creeping:  # the ramp does not depend on the estimate
+            target, ramp = self._fill_target(mach, None)
+            extra = float(self._fill_extra + self._fill_trim) + ramp[np.asarray(qp.con_steps) - 1]
+            return self._solve_filtered(qp, target + ramp, extra)
+        target = mach.fill_target + self._fill_extra + self._fill_trim
+        extra = float(self._fill_extra + self._fill_trim)
+        warm = qp.warm_state()
+        res, p, x = self._solve_filtered(qp, np.full(qp.N, target), extra)
+        before = self._fill_extra
+        self._fill_target(mach, x)  # may start the creep (then the target moves on)
+        if not self._creeping:
+            return res, p, x
+        qp.set_warm_state(warm)
+        self._fill_extra = before  # _fill_target is called again by the caller (creeping)
+        self._fused_time = (res.wall_s, res.cpu_s)
+        return None, p, x
+
+    def _solve_filtered(
+        self, qp, ref: np.ndarray, bound_shift: float | np.ndarray = 0.0
+    ) -> tuple[SolveResult, None, np.ndarray]:
+        """The Kalman update prepared by :meth:`_estimate` and the solve on its estimate in
+        one call (:meth:`mpc.qp.CondensedQP.solve_filtered`): ``(result, None, xr)``. A
+        solver error leaves the update done apart and the result failed (the fallback)."""
+        kf = self._kf
+        mode, yv = self._pending
+        self._pending = None
+        try:
+            res, xi, P = qp.solve_filtered(
+                kf.xi, kf.P, yv, kf.noise_variances, self._u_prev, ref, bound_shift, kf.shift
+            )
+        except Exception as exc:  # any solver error goes to the fallback, never out of act
+            kf.finish(mode, yv)
+            res = SolveResult(np.zeros(qp.N), np.zeros(2), f"error: {exc!r}"[:200], -1, 0.0, False)
+            qp.reset()
+        else:
+            kf.take(mode, xi, P)
+        return res, None, kf.x
+
     # ------------------------------------------------------------------ internals
     def _machinery(self, info: dict[str, Any]) -> _Machinery:
         if self._mach_for_episode is not None:
@@ -472,7 +550,10 @@ class MPCController:
         mach.fill.reset()
         self._mach = self._mach_for_episode = mach
         if self.config.information == "oracle":
-            self._observer = DisturbanceObserver(mach.models, self.config.disturbance_gain)
+            cfg = self.config
+            self._observer = DisturbanceObserver(
+                mach.models, cfg.disturbance_gain, cfg.decision_steps
+            )
         else:
             self._kf = ModeAwareKalmanFilter(
                 mach.models,
@@ -481,6 +562,7 @@ class MPCController:
                 adapt_contact=self.config.adapt_contact,
                 speed_band=self.config.speed_band,
                 compile=self.config.compile,
+                per_mode=mach.kf_per_mode,
             )
         return mach
 
@@ -547,14 +629,20 @@ class MPCController:
             self._held = (x.copy(), mode, force)
             self._observer.update(x, mode, force)
             return x, mode, force
-        from .measure import from_observation, plausible
-
         measure = self.measure or from_observation
         y = np.asarray(measure(observation, info), dtype=float)
         self._y_last = y  # the step's reading (the adaptive MPC's EKF takes it too)
-        if y.shape == (3,) and plausible(y).all():  # finite and in range
-            mode = self._kf.update(y, self._contact_hint())
+        self._y_ok = y.shape == (3,) and plausible3(y)  # finite and in range
+        if self._y_ok:
+            mode, yv = self._kf.prepare(y, self._contact_hint())
             self._y_force = float(y[0])
+            if not self._approach and (mode in ENGAGED or not IN_CONTACT[mode]):
+                qp = mach.track_for(mode).qp if mode in ENGAGED else mach.fill
+                if getattr(qp, "_filtered", None) is not None:
+                    # in a slip or the fill: the update runs fused with the QP (_act)
+                    self._pending = (mode, yv)
+                    return None, mode, None
+            self._kf.finish(mode, yv)
         else:  # hold: the filter keeps its prediction from the last good sample
             rejected.append("observation")
             mode = self._kf.mode
@@ -579,7 +667,9 @@ class MPCController:
             ) from None
         try:
             preview = np.asarray(field, dtype=float).ravel()
-            good = preview.size > 0 and bool(np.isfinite(preview).all())
+            good = preview.size > 0 and (
+                math.isfinite(float(preview.sum())) or bool(np.isfinite(preview).all())
+            )
         except (TypeError, ValueError):
             good = False
         if good:
@@ -600,13 +690,14 @@ class MPCController:
         N = cfg.fill_horizon
         creep = cfg.fill_creep_speed / mach.models.params.n / mach.theta_c  # [theta_c / s]
         if not self._creeping:
-            target = mach.fill_target + self._fill_extra
+            target = mach.fill_target + self._fill_extra + self._fill_trim
             near = x[_I_THWB] / mach.theta_c >= target - 0.5 * (mach.fill_target - 1.0)
             self._creeping = bool(near and x[_I_OMWB] / mach.theta_c < creep)
         if not self._creeping:
-            return mach.fill_target + self._fill_extra, np.zeros(N)
+            return mach.fill_target + self._fill_extra + self._fill_trim, np.zeros(N)
         self._fill_extra += creep * cfg.control_dt * cfg.decision_steps
-        return mach.fill_target + self._fill_extra, creep * cfg.fill_dt * np.arange(1, N + 1)
+        target = mach.fill_target + self._fill_extra + self._fill_trim
+        return target, creep * cfg.fill_dt * np.arange(1, N + 1)
 
     def _reaches(self, mach: _Machinery, p: np.ndarray, res) -> bool:
         """NLP variant: the fill plan reaches the contact angle within the NLP's horizon."""
@@ -637,7 +728,7 @@ class MPCController:
             K = track.K
         else:
             S, s0 = mach.fill_map
-            r = mach.fill_target + self._fill_extra
+            r = mach.fill_target + self._fill_extra + self._fill_trim
             K = mach.K_fill
         ss = S @ np.concatenate([[r], w]) + s0
         return float(ss[NX] - K @ (x - ss[:NX]))

@@ -56,10 +56,17 @@ class DisturbanceObserver:
     estimates of the last slip updated.
     """
 
-    def __init__(self, models: PredictionModels, gain: float) -> None:
+    def __init__(self, models: PredictionModels, gain: float, steps: int = 1) -> None:
         if not 0.0 <= gain <= 1.0:
             raise ValueError(f"disturbance gain must lie in [0, 1], got {gain!r}")
+        if not (isinstance(steps, int) and steps >= 1):
+            raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
         self.models, self.gain = models, float(gain)
+        #: model steps between two measurements (a decision of ``steps`` plant steps, the
+        #: current held): the residual is over the ``steps``-step prediction, the gain that
+        #: of ``steps`` single steps, ``1 - (1 - gain)^steps``, on the mean per-step residual
+        self.steps = steps
+        self._gain_d = 1.0 - (1.0 - self.gain) ** steps
         self.reset()
 
     def reset(self) -> None:
@@ -80,10 +87,18 @@ class DisturbanceObserver:
             if mode in ENGAGED and mode_prev == mode:
                 m = self.models.for_mode(mode)
                 w = self._w[mode]
-                resid = x - (m.A @ x_prev + m.B * u_prev + m.c + w)
-                self._w[mode] = w = w + self.gain * resid
+                if self.steps == 1:
+                    resid = x - (m.A @ x_prev + m.B * u_prev + m.c + w)
+                    gain = self.gain
+                else:
+                    xp = x_prev
+                    for _ in range(self.steps):
+                        xp = m.A @ xp + m.B * u_prev + m.c + w
+                    resid = (x - xp) / self.steps
+                    gain = self._gain_d
+                self._w[mode] = w = w + gain * resid
                 d_F = self._d_F[mode]
-                self._d_F[mode] = d_F = d_F + self.gain * (force - (m.C @ x + m.f0) - d_F)
+                self._d_F[mode] = d_F = d_F + gain * (force - (m.C @ x + m.f0) - d_F)
                 self.w, self.d_F = w, d_F
         self._prev = (np.array(x, dtype=float), mode, 0.0)
         return self.estimate(mode if mode in ENGAGED else SLIP_POS)
@@ -123,6 +138,34 @@ def _kf_update(compile: bool):
     return BufferedFunction(f, compile=compile)
 
 
+def measurement_rows(models: PredictionModels, mode: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(H (3, 6), off (3,))``: the Kalman filter's prediction ``H xi + off`` of ``y = [F_n,
+    theta_m, omega_m]`` in ``mode`` (the force row zero outside contact)."""
+    m = models.for_mode(mode)
+    H = np.zeros((3, NX + 2))
+    off = np.zeros(3)
+    if IN_CONTACT[mode]:
+        H[0, :NX], H[0, NX + 1] = m.C, 1.0
+        off[0] = m.f0
+    H[1, _I_THM] = 1.0
+    H[2, _I_OMM] = 1.0
+    return H, off
+
+
+def kf_matrices(models: PredictionModels) -> tuple:
+    """``(models, {mode: (F, Bu, cc, H, off)})``: the Kalman filter's prediction and
+    measurement matrices of every mode, prepared once per model set (``per_mode`` of
+    :class:`ModeAwareKalmanFilter`: a model switch builds no matrices)."""
+    kf = ModeAwareKalmanFilter.__new__(ModeAwareKalmanFilter)
+    kf.models = models
+    return models, {mode: kf._matrices(mode) for mode in MODES}
+
+
+def kf_update_function():
+    """The Kalman filter's measurement update as a ``casadi.Function`` (:func:`_kf_update`)."""
+    return _kf_update(False).f
+
+
 #: rows measured in contact (force, motor angle, speed) and out of it (no force)
 _ROWS_CONTACT = np.ones(3)
 _ROWS_OPEN = np.array([0.0, 1.0, 1.0])
@@ -158,6 +201,8 @@ class ModeAwareKalmanFilter:
             :data:`NOISE_MARGIN` times the spec).
         revise_samples: a first contact is revised (un-anchored) when the mean force of this
             many samples after it stays within one standard error of zero (no plate there).
+        per_mode: ``(models, matrices)`` of :func:`kf_matrices` prepared ahead (used if built
+            from these ``models``; else built here).
 
     The filter works in the model's coordinates: ``x`` is the plant's reduced state plus
     ``shift * [n, 0, 1, 0]`` (``shift`` [rad] of wedge angle, 0 until anchored).
@@ -176,6 +221,7 @@ class ModeAwareKalmanFilter:
         noise_samples: int = 10,
         revise_samples: int = 30,
         compile: bool = True,
+        per_mode: tuple | None = None,
     ) -> None:
         self.models = models
         self.contact_samples = max(int(contact_samples), 1)
@@ -197,8 +243,16 @@ class ModeAwareKalmanFilter:
             raise ValueError(f"speed_band must be >= 0 rad/s, got {speed_band!r}")
         self.speed_band = float(speed_band)
         self._theta_c = models.params.theta_contact
+        p = models.params
+        self._n = float(p.n)
+        self._n_ksc, self._release = float(p.n * p.k_sc), float(p.release_torque)
+        self._r_diag = self.Rn.diagonal()  # a view: follows _set_noise
+        self._y = np.zeros(3)  # the reading in the model's coordinates (prepare)
         self._update = _kf_update(bool(compile))
-        self._per_mode = {mode: self._matrices(mode) for mode in MODES}
+        if per_mode is not None and per_mode[0] is models:
+            self._per_mode = per_mode[1]
+        else:
+            self._per_mode = {mode: self._matrices(mode) for mode in MODES}
         self.reset()
 
     def reset(self, x0: np.ndarray | None = None) -> None:
@@ -257,15 +311,7 @@ class ModeAwareKalmanFilter:
         """``(F, Bu, cc, H, off)`` of ``mode``: the augmented prediction
         (:meth:`_augmented`) and the measurement rows ``H xi + off`` of ``y`` (the force row
         zero outside contact)."""
-        m = self.models.for_mode(mode)
-        H = np.zeros((3, NX + 2))
-        off = np.zeros(3)
-        if IN_CONTACT[mode]:
-            H[0, :NX], H[0, NX + 1] = m.C, 1.0
-            off[0] = m.f0
-        H[1, _I_THM] = 1.0
-        H[2, _I_OMM] = 1.0
-        return (*self._augmented(mode), H, off)
+        return (*self._augmented(mode), *measurement_rows(self.models, mode))
 
     def _augmented(self, mode: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         m = self.models.for_mode(mode)
@@ -287,10 +333,12 @@ class ModeAwareKalmanFilter:
                 return SLIP_POS
             if self._evidence == 0:
                 self._observe_noise(force_meas)
-        elif force_meas > self.force_on or x[_I_THWB] >= self._theta_c:
+        elif force_meas > self.force_on or float(x[_I_THWB]) >= self._theta_c:
             return SLIP_POS
-        net = self.models.params.release_margin(x[_I_THM], x[_I_THWB])
-        if x[_I_THWB] <= self.shift and net <= 0.0:
+        th_wb = float(x[_I_THWB])
+        # the home mode's release guard (WedgeClutchParams.release_margin)
+        net = self._n_ksc * (float(x[_I_THM]) - self._n * th_wb) - self._release
+        if th_wb <= self.shift and net <= 0.0:
             return HOME
         return OPEN
 
@@ -308,19 +356,27 @@ class ModeAwareKalmanFilter:
         """Measurement update with ``y = [F_n, theta_m, omega_m]``; returns the estimated mode
         (``HOME``, ``OPEN``, or in contact ``SLIP_POS``, ``SLIP_NEG``, ``STICK``: ``engaged``
         if given, else :func:`mpc.model.contact_mode` on the prior estimate)."""
-        y = np.asarray(y, dtype=float)
+        mode, yv = self.prepare(y, engaged)
+        self.finish(mode, yv)
+        return mode
+
+    def prepare(self, y: np.ndarray, engaged: int | None = None) -> tuple[int, np.ndarray]:
+        """:meth:`update` up to the filter's algebra: the mode logic (first sample, contact
+        evidence, anchoring, revision, noise estimate) and the reading in the model's
+        coordinates; ``(mode, y')``. Then :meth:`finish` (or a fused call and :meth:`take`)."""
+        f0, y1, y2 = float(y[0]), float(y[1]), float(y[2])
+        n = self._n
         if not self._started:  # first sample: take the motor measurements directly
-            self.xi[_I_THM], self.xi[_I_OMM] = y[1], y[2]
-            self.xi[_I_THWB] = max(y[1] / self.models.params.n, 0.0)
+            self.xi[_I_THM], self.xi[_I_OMM] = y1, y2
+            self.xi[_I_THWB] = max(y1 / n, 0.0)
             self._started = True
-        y = y.copy()
-        y[1] += self.models.params.n * self.shift  # into the model's coordinates
+        y1 += n * self.shift  # into the model's coordinates
         if self._anchored and self.revise_samples:
-            self._revise(float(y[0]))
-        mode = self._guess_mode(float(y[0]))
+            self._revise(f0)
+        mode = self._guess_mode(f0)
         if mode == SLIP_POS and not self._anchored:
-            self._anchor(float(y[0]))
-            y[1] += self.models.params.n * self.shift
+            self._anchor(f0)
+            y1 += n * self.shift
         if mode == SLIP_POS:  # in contact: which contact mode
             if engaged is None:
                 p = self.models.params
@@ -330,15 +386,40 @@ class ModeAwareKalmanFilter:
             elif not IN_CONTACT[engaged]:
                 raise ValueError(f"engaged must be a contact mode, got {engaged!r}")
             mode = engaged
+        yv = self._y
+        yv[0] = f0 if IN_CONTACT[mode] else 0.0  # not used out of contact
+        yv[1] = y1
+        yv[2] = y2
+        return mode, yv
+
+    def finish(self, mode: int, yv: np.ndarray) -> None:
+        """The measurement update of :meth:`prepare`'s ``(mode, y')``."""
+        contact = IN_CONTACT[mode]
         _, _, _, H, off = self._per_mode[mode]
-        rows = _ROWS_CONTACT if IN_CONTACT[mode] else _ROWS_OPEN
-        if not IN_CONTACT[mode]:
-            y[0] = 0.0  # not used
-        self.xi, self.P = self._update(self.xi, self.P, y, H, off, rows, self.Rn.diagonal())
+        fn = self._update  # shared by every filter: every input is written
+        ins = fn.ins
+        ins[0][:] = self.xi
+        ins[1][...] = self.P
+        ins[2][:] = yv
+        ins[3][...] = H
+        ins[4][:] = off
+        ins[5][:] = _ROWS_CONTACT if contact else _ROWS_OPEN
+        ins[6][:] = self._r_diag
+        fn.run()
+        self.take(mode, fn.outs[0], fn.outs[1])
+
+    def take(self, mode: int, xi: np.ndarray, P: np.ndarray) -> None:
+        """Store the updated estimate ``(xi, P)`` (copied) of ``mode`` (a fused call's)."""
+        self.xi = xi.copy()
+        self.P = P.copy()
         if not IN_CONTACT[mode] and self.xi[_I_THWB] < self.shift:
             self.xi[_I_THWB] = self.shift  # the wedge cannot pass its end stop
         self.mode = mode
-        return mode
+
+    @property
+    def noise_variances(self) -> np.ndarray:
+        """The measurement noise variances of ``[F_n, theta_m, omega_m]`` in use (a view)."""
+        return self._r_diag
 
     def predict(self, current: float) -> None:
         """Time update over one control step with ``current`` [A] in the estimated mode."""

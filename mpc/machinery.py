@@ -8,13 +8,14 @@ from typing import Any
 
 import numpy as np
 
-from wedge_env.modes import OM_WB, SLIP_POS, TH_WB
+from wedge_env.modes import OM_WB, OPEN, SLIP_POS, TH_WB
 from wedge_env.params import WedgeClutchParams
 
 from .config import MPCConfig
+from .estimator import _ROWS_OPEN, kf_matrices, kf_update_function, measurement_rows
 from .model import ENGAGED, NX, REDUCED, PredictionModels, lqr, steady_state_map
 from .nmpc import SmoothedContactNLP
-from .qp import CondensedQP, QPWeights
+from .qp import QP_SOLVERS, CondensedQP, QPWeights
 
 _I_THWB = REDUCED.index(TH_WB)
 _I_OMWB = REDUCED.index(OM_WB)
@@ -52,6 +53,7 @@ class _Machinery:
     theta_c: float
     nonlinear: bool  # the engaged phase is the smoothed-contact NLP (it also sees contact)
     static: WedgeClutchParams  # the parameters with mu_c = mu_s (the static friction cone)
+    kf_per_mode: tuple | None = None  # the Kalman filter's matrices (sensors setting)
 
     def track_for(self, mode: int) -> _Track:
         """The tracking QP of slip ``mode`` (the NLP variant has one, on slip+, for both)."""
@@ -130,6 +132,10 @@ def _build_track(cfg: MPCConfig, models: PredictionModels, mode: int) -> _Track:
             compile=cfg.compile,
             block=cfg.decision_steps,
         )
+        if cfg.information == "sensors" and cfg.solver in QP_SOLVERS:
+            # the Kalman update of this slip and the QP on its estimate in one call
+            H, off = measurement_rows(models, mode)
+            qp.bind_filter(kf_update_function(), H, off, np.ones(3), m.B, Fs)
     return _Track(qp, tmap, K)
 
 
@@ -162,6 +168,10 @@ def _build_fill(cfg: MPCConfig, models: PredictionModels, theta_c: float, nonlin
         shift_warm=False,
         compile=cfg.compile,
     )
+    if cfg.information == "sensors" and cfg.solver in QP_SOLVERS:
+        # the Kalman update out of contact and the fill QP on its estimate in one call
+        H, off = measurement_rows(models, OPEN)
+        fill.bind_filter(kf_update_function(), H, off, _ROWS_OPEN, np.zeros(NX), 1.0, fill=True)
     return fill, fmap, Kf, target
 
 
@@ -186,6 +196,8 @@ def _build(
         fill, fmap, Kf, target = _build_fill(cfg, models, theta_c, nonlinear)
     static = p.replace(mu_c=p.mu_s)
     mach = _Machinery(cfg, models, {}, fill, fmap, Kf, target, theta_c, nonlinear, static)
+    if cfg.information == "sensors":
+        mach.kf_per_mode = kf_matrices(models)
     for mode in engaged:
         mach.track_for(mode)
     return mach

@@ -26,6 +26,7 @@ slack for all, penalised alike): e.g. the region where the prediction model's mo
 from __future__ import annotations
 
 import functools
+import math
 import time
 from dataclasses import dataclass
 
@@ -106,6 +107,13 @@ _SHARED: dict[tuple, ca.Function] = {}
 def _shared_solve(
     name: str, nz: int, na: int, npar: int, opts: dict, compile: bool
 ) -> BufferedFunction:
+    """:func:`_qp_step_function` on its own buffers; with ``compile`` (daqp) as compiled C
+    where a compiler is at hand."""
+    f = _qp_step_function(name, nz, na, npar, opts)
+    return BufferedFunction(f, compile=compile and name == "daqp")
+
+
+def _qp_step_function(name: str, nz: int, na: int, npar: int, opts: dict) -> ca.Function:
     """One control step's QP work as one function: the vectors of the dense QP with ``nz``
     variables and ``na`` constraints from the parameters ``p`` (``g = Gp p + g0``, ``lba =
     a_lo - Ap p + shift``, ``uba = a_hi - Ap p + shift``), its ``casadi.conic`` solve and the
@@ -153,7 +161,45 @@ def _shared_solve(
             [packed, *mats],
             [ca.vertcat(x, out["lam_x"], out["lam_a"], viol)],
         )
-    return BufferedFunction(f, compile=compile and name == "daqp")
+    return f
+
+
+_SHARED_FILTERED: dict[tuple, ca.Function] = {}
+
+
+def _filtered_step_function(
+    kf: ca.Function, name: str, nz: int, na: int, npar: int, N: int, opts: dict, fill: bool
+) -> ca.Function:
+    """The Kalman filter's measurement update and a QP's step on its result as one function
+    (one call per decision: :meth:`CondensedQP.solve_filtered`): ``(xi, P, y, H, off, m, R,
+    rest, B, scale, lo, Gp, g0, Ap, a_lo, a_hi, h, a, lbx, ubx) -> (xi+, P+, [x; lam_x;
+    lam_a; viol])``. ``kf`` is the filter's update ``(xi, P, y, H, off, m, R) -> (xi+, P+)``
+    on the augmented state ``[xr (4), d_u, d_F]``; ``rest = [u_prev, r (N), shift, x0,
+    lam_x0, lam_a0]``. The QP's parameters are, tracking, ``p = [xr+, B d_u+, u_prev, (r -
+    d_F+) / scale]`` (the input disturbance through the slip's input column ``B``, the
+    reference ``r`` [N] less the force offset, in QP units) and, with ``fill``, ``p = [xr+
+    (its wedge angle at least lo: the end stop), 0, u_prev, r]``. The QP step is
+    :func:`_qp_step_function`'s (the same numbers as the two calls apart)."""
+    key = (kf.name(), name, nz, na, npar, N, repr(sorted(opts.items())), fill)
+    f = _SHARED_FILTERED.get(key)
+    if f is None:
+        step = _qp_step_function(name, nz, na, npar, opts)
+        kin = [ca.MX.sym(kf.name_in(i), kf.sparsity_in(i)) for i in range(kf.n_in())]
+        rest = ca.MX.sym("rest", 1 + N + na + 2 * nz + na)
+        B, scale, lo = ca.MX.sym("B", NX), ca.MX.sym("scale"), ca.MX.sym("lo")
+        mats = [ca.MX.sym(step.name_in(i), step.sparsity_in(i)) for i in range(1, step.n_in())]
+        xn, Pn = kf(*kin)
+        if fill:
+            x = ca.vertcat(xn[0], xn[1], ca.fmax(xn[2], lo), xn[3])  # REDUCED: theta_wb third
+            p = ca.vertcat(x, ca.DM.zeros(NX), rest[0], rest[1 : 1 + N])
+        else:
+            p = ca.vertcat(xn[:NX], B * xn[NX], rest[0], (rest[1 : 1 + N] - xn[NX + 1]) / scale)
+        out = step(ca.vertcat(p, rest[1 + N :]), *mats)
+        kind = "fill" if fill else "filtered"
+        f = _SHARED_FILTERED[key] = ca.Function(
+            f"{kind}_{name}_{nz}x{na}x{npar}", [*kin, rest, B, scale, lo, *mats], [xn, Pn, out]
+        )
+    return f
 
 
 class CondensedQP:
@@ -406,12 +452,13 @@ class CondensedQP:
             elif name == "daqp" and max_iter is not None:
                 opts["daqp"] = {"iter_limit": int(max_iter)}
             na = self.A.shape[0]
+            self._opts = opts
+            self._filtered = None  # bind_filter
             self._step = _shared_solve(name, self.nz, na, self.np_, opts, self.compile)
             mats = (self.Gp, self.g0, self.Ap_lo, self.a_lo, self.a_hi, self.H, self.A)
             for i, value in enumerate((*mats, self.lbx, self.ubx), start=1):
                 self._step.fix(i, value)
             self._step.warm()
-            self._no_shift = np.zeros(na)
             self._packed = None
         else:  # the same QP, as an NLP for IPOPT
             z = ca.SX.sym("z", self.nz)
@@ -480,12 +527,17 @@ class CondensedQP:
         self, x0: np.ndarray, w: np.ndarray, u_prev: float, ref: np.ndarray
     ) -> np.ndarray:
         """Assemble ``p`` (``ref`` holds ``N`` values; shorter previews repeat the last)."""
-        ref = np.asarray(ref, dtype=float).ravel()
-        if ref.size < self.N:
-            ref = np.concatenate([ref, np.full(self.N - ref.size, ref[-1] if ref.size else 0.0)])
-        return np.concatenate(
-            [np.asarray(x0, float), np.asarray(w, float), [u_prev], ref[: self.N]]
-        )
+        if type(ref) is not np.ndarray or ref.ndim != 1 or ref.size < self.N:
+            ref = np.asarray(ref, dtype=float).ravel()
+            if ref.size < self.N:
+                fill = np.full(self.N - ref.size, ref[-1] if ref.size else 0.0)
+                ref = np.concatenate([ref, fill])
+        p = np.empty(self.np_)
+        p[:NX] = x0
+        p[NX : 2 * NX] = w
+        p[2 * NX] = u_prev
+        p[2 * NX + 1 :] = ref[: self.N]
+        return p
 
     def solve(self, p: np.ndarray, bound_shift: float | np.ndarray = 0.0) -> SolveResult:
         """Solve for parameters ``p`` (see :meth:`parameters`), warm-started from the previous
@@ -493,20 +545,20 @@ class CondensedQP:
         ``bound_shift`` (scalar, or one value per step of ``con_steps``) moves both soft output
         bounds (in output units) for this call."""
         N = self.nu
-        shift = self._no_shift if self._packed is None else 0.0
-        if self._has_con and (
+        shifted = self._has_con and (
             bound_shift != 0.0 if type(bound_shift) is float else np.any(bound_shift)
-        ):
+        )
+        if self._packed is None:  # the conic path: set-up, solve and check in one call
+            return self._solve_step(p, bound_shift if shifted else None)
+        shift = 0.0
+        if shifted:
             shift = np.broadcast_to(bound_shift, (len(self.con_steps),))
             shift = np.concatenate([shift, shift, np.zeros(len(self.guard_steps))])
-        if self._packed is None:  # the conic path: set-up, solve and check in one call
-            g = lba = uba = None
-            call = functools.partial(self._call_step, p, shift)
-        else:  # the NLP path
-            g = self.Gp @ p + self.g0
-            Ap = self.Ap_lo @ p
-            lba, uba = self.a_lo - Ap + shift, self.a_hi - Ap + shift
-            call = functools.partial(self._call, g, lba, uba)
+        # the NLP path
+        g = self.Gp @ p + self.g0
+        Ap = self.Ap_lo @ p
+        lba, uba = self.a_lo - Ap + shift, self.a_hi - Ap + shift
+        call = functools.partial(self._call, g, lba, uba)
         warm = self._have_warm
         if warm and not self.shift_warm:
             start = (self._z, self._lam_x, self._lam_a)
@@ -542,6 +594,184 @@ class CondensedQP:
             cpu_s=cpu,
         )
 
+    def _solve_step(self, p: np.ndarray, bound_shift) -> SolveResult:
+        """:meth:`solve` on the conic path: the packed input ``[p, shift, x0, lam_x0, lam_a0]``
+        of :func:`_shared_solve` written in place into its bound buffer, one call (a cold
+        retry if a warm-started solve failed: :meth:`_run`)."""
+        fn = self._step
+        buf = fn.ins[0]
+        npar, na = self.np_, self.A.shape[0]
+        buf[:npar] = p
+        if bound_shift is None:
+            buf[npar : npar + na] = 0.0
+        else:
+            nc = len(self.con_steps)
+            buf[npar : npar + nc] = bound_shift
+            buf[npar + nc : npar + 2 * nc] = bound_shift
+            buf[npar + 2 * nc : npar + na] = 0.0
+        return self._run(fn, buf, npar + na, fn.outs[0])
+
+    def bind_filter(
+        self,
+        kf: ca.Function,
+        H: np.ndarray,
+        off: np.ndarray,
+        rows: np.ndarray,
+        B: np.ndarray,
+        scale: float,
+        fill: bool = False,
+    ) -> bool:
+        """Prepare :meth:`solve_filtered`: the Kalman filter's update ``kf`` with the
+        measurement rows ``H xi + off`` (rows ``rows`` measured) of the slip this QP predicts
+        with, its input column ``B`` and the force scale ``scale`` [N] of the QP's output
+        (:func:`_filtered_step_function`; ``fill``: the fill QP's parameters, ``B`` and
+        ``scale`` unused). Only for a daqp QP run as compiled C (where the
+        solver's return code is the call's: through CasADi the update and :meth:`solve` stay
+        two calls, the same numbers); returns whether it was bound."""
+        self._filtered = None
+        if self._packed is not None or not (self.compile and self.solver_name == "daqp"):
+            return False
+        na = self.A.shape[0]
+        f = _filtered_step_function(
+            kf, self.solver_name, self.nz, na, self.np_, self.N, self._opts, fill
+        )
+        bf = BufferedFunction(f, compile=True)
+        if not bf.is_compiled:  # no compiler: the two calls apart
+            return False
+        for i, value in ((3, H), (4, off), (5, rows), (8, B), (9, scale)):
+            bf.fix(i, value)
+        mats = (self.Gp, self.g0, self.Ap_lo, self.a_lo, self.a_hi, self.H, self.A)
+        for i, value in enumerate((*mats, self.lbx, self.ubx), start=11):
+            bf.fix(i, value)
+        bf.ins[1][...] = np.eye(bf.ins[1].shape[0])  # a well-posed warm-up call
+        bf.ins[6][:] = 1.0
+        bf.warm()
+        self._filtered = bf
+        return True
+
+    def solve_filtered(
+        self,
+        xi: np.ndarray,
+        P: np.ndarray,
+        y: np.ndarray,
+        R: np.ndarray,
+        u_prev: float,
+        ref,
+        bound_shift: float | np.ndarray = 0.0,
+        lo: float = 0.0,
+    ) -> tuple[SolveResult, np.ndarray, np.ndarray]:
+        """The Kalman update of ``(xi, P)`` with reading ``y`` (noise variances ``R``) and the
+        solve on the updated estimate (:meth:`bind_filter`) with the last current ``u_prev``
+        [A] and the reference ``ref`` (``N`` values; a shorter one repeats its last; [N] in
+        tracking), ``bound_shift`` as in :meth:`solve` and, for the fill, the end stop ``lo``
+        [rad] of the wedge angle: ``(result, xi+, P+)``, the same numbers as the update and
+        :meth:`solve` apart."""
+        fn = self._filtered
+        ins = fn.ins
+        ins[0][:] = xi
+        ins[1][...] = P
+        ins[2][:] = y
+        ins[6][:] = R
+        N, na = self.N, self.A.shape[0]
+        buf = ins[7]
+        buf[0] = u_prev
+        if len(ref) < N:
+            ref = np.concatenate([ref, np.full(N - len(ref), ref[-1])])
+        buf[1 : 1 + N] = ref
+        ins[10][0] = lo
+        o = 1 + N
+        shifted = self._has_con and (
+            bound_shift != 0.0 if type(bound_shift) is float else np.any(bound_shift)
+        )
+        if not shifted:
+            buf[o : o + na] = 0.0
+        else:
+            nc = len(self.con_steps)
+            buf[o : o + nc] = bound_shift
+            buf[o + nc : o + 2 * nc] = bound_shift
+            buf[o + 2 * nc : o + na] = 0.0
+        res = self._run(fn, buf, o + na, fn.outs[2])
+        return res, fn.outs[0].copy(), fn.outs[1].copy()
+
+    def _run(self, fn: BufferedFunction, buf: np.ndarray, o: int, out: np.ndarray) -> SolveResult:
+        """Write the warm start into ``buf[o:]`` (the last solution, shifted by one step with
+        ``shift_warm``; zeros when cold), run ``fn`` (result ``out = [x; lam_x; lam_a; viol]``)
+        and retry cold once if a warm-started solve failed."""
+        N, nz, na = self.nu, self.nz, self.A.shape[0]
+        warm = self._have_warm
+        if warm:
+            z, lx = self._z, self._lam_x
+            if self.shift_warm:
+                buf[o : o + N - 1] = z[1:N]
+                buf[o + N - 1 : o + nz] = z[N - 1 :]
+                o2 = o + nz
+                buf[o2 : o2 + N - 1] = lx[1:N]
+                buf[o2 + N - 1 : o2 + nz] = lx[N - 1 :]
+            else:
+                buf[o : o + nz] = z
+                buf[o + nz : o + 2 * nz] = lx
+            buf[o + 2 * nz :] = self._lam_a
+        else:
+            buf[o:] = 0.0
+        c0 = time.process_time()
+        t0 = time.perf_counter()
+        fn.run()
+        wall = time.perf_counter() - t0
+        cpu = time.process_time() - c0
+        success, iters = self._step_ok(fn, out, nz)
+        if not success and warm:
+            buf[o:] = 0.0
+            c0 = time.process_time()
+            t0 = time.perf_counter()
+            fn.run()
+            wall += time.perf_counter() - t0
+            cpu += time.process_time() - c0
+            success, more = self._step_ok(fn, out, nz)
+            iters = max(iters, 0) + more
+        z = out[:nz].copy()
+        if success:
+            self._z, self._lam_x = z, out[nz : 2 * nz].copy()
+            self._lam_a = out[2 * nz : 2 * nz + na].copy()
+            self._have_warm = True
+            plan = np.minimum(np.maximum(z[:N], -self.i_max), self.i_max)
+        else:
+            self.reset()
+            plan = np.minimum(np.maximum(np.nan_to_num(z[:N]), -self.i_max), self.i_max)
+        if fn.is_compiled:
+            status = "success" if self._ret == 0 else "failed (compiled)"
+        else:
+            status = str(fn.stats().get("return_status", ""))
+        return SolveResult(
+            plan=plan,
+            slack=z[N:],
+            status=status,
+            iterations=iters,
+            wall_s=wall,
+            success=success,
+            cpu_s=cpu,
+        )
+
+    def _step_ok(self, fn: BufferedFunction, out: np.ndarray, nz: int) -> tuple[bool, int]:
+        """``(success, iterations)`` of the conic path's last call: success is the solver's
+        flag and a finite solution within :data:`FEAS_TOL` of every bound (the output's last
+        entry: the largest violation); iterations -1 where not reported (compiled daqp)."""
+        if fn.is_compiled:
+            self._ret = fn._buf.ret()  # the return code (read once: a SWIG call)
+            ok, iters = self._ret == 0, -1
+        else:
+            st = fn.stats()
+            ok, iters = bool(st.get("success", False)), int(st.get("iter_count", -1))
+        ok = ok and bool(out[-1] <= FEAS_TOL) and math.isfinite(float(out[:nz].sum()))
+        return ok, iters
+
+    def warm_state(self) -> tuple:
+        """The warm start (restored with :meth:`set_warm_state`: a solve replaces, never
+        changes, its arrays)."""
+        return self._z, self._lam_x, self._lam_a, self._have_warm
+
+    def set_warm_state(self, state: tuple) -> None:
+        self._z, self._lam_x, self._lam_a, self._have_warm = state
+
     def _cold(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return np.zeros(self.nz), np.zeros(self.nz), np.zeros(self.A.shape[0])
 
@@ -574,22 +804,6 @@ class CondensedQP:
             cpu,
             self._ok(st, z, lba, uba),
         )
-
-    def _call_step(self, p, shift, z0, lx, la):
-        """The conic path: the QP's vectors, the solve and its bound violation in one call
-        (:func:`_shared_solve`); success: the solver's and a finite solution within
-        :data:`FEAS_TOL` of every bound."""
-        nz, na = self.nz, self.A.shape[0]
-        packed = np.concatenate([p, shift, z0, lx, la])
-        c0 = time.process_time()
-        t0 = time.perf_counter()
-        (out,) = self._step(packed)
-        wall = time.perf_counter() - t0
-        cpu = time.process_time() - c0
-        st = self._step.stats()
-        z = out[:nz]
-        ok = bool(st.get("success", False) and out[-1] <= FEAS_TOL and np.isfinite(z).all())
-        return z, out[nz : 2 * nz], out[2 * nz : 2 * nz + na], st, wall, cpu, ok
 
     def predict_output(self, p: np.ndarray, plan: np.ndarray, row: np.ndarray, off: float):
         """Predicted ``row xr_k + off`` for ``k = 1..N`` under ``plan`` (for checks/plots)."""
