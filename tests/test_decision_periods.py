@@ -42,9 +42,7 @@ def test_every_controller_runs_on_every_id(name, env_id):
         ctrl = make_controller(name, env_id)
     except Unavailable as exc:
         mpc_10ms = name.startswith("mpc") and not _mpc_ok(env_id)
-        # (the one other exception: the oracle MPC has no hold mode, mpc.MPCConfig)
-        oracle_10ms = name == "mpc-oracle" and gym.spec(env_id).kwargs.get("decision_steps", 1) > 1
-        assert _policy_missing(name, env_id) or mpc_10ms or oracle_10ms, f"{name}, {env_id}: {exc}"
+        assert _policy_missing(name, env_id) or mpc_10ms, f"{name}, {env_id}: {exc}"
         pytest.skip(str(exc))
     env = gym.wrappers.TimeLimit(gym.make(env_id), 50)
     rec = run_episode(env, ctrl, 0)

@@ -135,9 +135,8 @@ def mpc_sensors(b: Build) -> Controller:
 def mpc_oracle(b: Build) -> Controller:
     """The mode-aware MPC on the true state and the episode's true parameters."""
     mpc = _import_mpc()
-    if b.decision_steps > 1:  # (mpc.MPCConfig: decision_steps > 1 needs information="sensors")
-        raise Unavailable(
-            f"the oracle MPC decides every 1 ms plant step only, not every {b.decision_steps} "
-            "(its state comes from info['state'] at the decision, no 1 ms filter to run)"
-        )
-    return mpc.MPCController.make(information="oracle", params=None, **b.limits)
+    # at decision_steps > 1 it plans with the hold; its disturbance observer compares each
+    # decision's true state with the d-step prediction (mpc.MPCConfig)
+    return mpc.MPCController.make(
+        information="oracle", params=None, **b.limits, **_mpc_config(mpc, b)
+    )
