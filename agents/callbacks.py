@@ -44,8 +44,10 @@ class SaveCheckpointCallback(BaseCallback):
 def batch_policy(model, n_episodes: int):
     """``policy(obs, idx)`` for :func:`agents.evaluate.rollout_policy`: the model's deterministic
     action; for a recurrent policy with the LSTM state of episode ``idx[j]`` carried along."""
+    from .privileged import pad
+
     if not hasattr(model.policy, "lstm_actor"):
-        return lambda x, idx: model.predict(x.astype(np.float32), deterministic=True)[0]
+        return lambda x, idx: model.predict(pad(model, x.astype(np.float32)), deterministic=True)[0]
     state: list[Any] = [None]
     started = np.zeros(n_episodes, dtype=bool)
 

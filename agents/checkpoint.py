@@ -181,11 +181,13 @@ def is_complete(record: dict[str, Any]) -> bool:
 
 def build_model(record: dict[str, Any], venv, seed: int = 0):
     """A fresh model of the run's algorithm and hyperparameters on ``venv`` (no weights)."""
-    from .algos import algo_kwargs, get_algo, policy_name
+    from .algos import algo_kwargs, get_algo
+    from .privileged import policy_and_kwargs
 
     algo = get_algo(record.get("algo", "ppo"))
     hp = record["hyperparams"]
     kw = algo_kwargs(algo, hp, record.get("algo_kwargs") or {})
+    policy, kw = policy_and_kwargs(algo, hp, kw)
     cls = algo.load()
     if not algo.on_policy:
         kw["buffer_size"] = 1  # a loaded model is not trained further from its buffer
@@ -193,7 +195,7 @@ def build_model(record: dict[str, Any], venv, seed: int = 0):
         # which SB3 does not warn about as it does for a batch_size the buffer does not divide
         n_steps = kw.get("n_steps", inspect.signature(cls).parameters["n_steps"].default)
         kw["batch_size"] = int(n_steps) * venv.num_envs
-    return cls(policy_name(algo, hp), venv, seed=seed, device="cpu", **kw)
+    return cls(policy, venv, seed=seed, device="cpu", **kw)
 
 
 def _eval_venv(record: dict[str, Any]):
@@ -209,8 +211,11 @@ def _load_safe(record: dict[str, Any], sub: Path):
     data = read_json(vpath, "normalisation file")
     sd = load_weights(sub / WEIGHTS)
     vn = vecnorm_from_dict(data, _eval_venv(record), str(vpath))
+    from .privileged import wrap_privileged
+
     fs = record["frame_stack"]
-    model = build_model(record, VecFrameStack(vn, fs) if fs > 1 else vn)
+    venv = wrap_privileged(VecFrameStack(vn, fs) if fs > 1 else vn, record["hyperparams"])
+    model = build_model(record, venv)
     try:
         model.policy.load_state_dict(sd)
     except RuntimeError as exc:

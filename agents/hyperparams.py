@@ -46,9 +46,15 @@ OWN_KEYS = (
     "env_kwargs",
     "residual",
     "prior",
+    "train_randomize",
+    "privileged_critic",
 )
-#: keys only project.yml may set (rl-zoo3 would pass them to the algorithm and fail)
-PROJECT_KEYS = ("residual", "prior")
+#: keys only project.yml may set (rl-zoo3 would pass them to the algorithm and fail):
+#: ``residual`` + ``prior`` (agents.prior); ``train_randomize`` (a ``randomize`` mapping for the
+#: training envs only: train on a wider family than the id's, evaluate on the id's own);
+#: ``privileged_critic`` (field -> (lo, hi): the critic also sees the episode's true values,
+#: scaled to [-1, 1] over (lo, hi), the actor never does: agents.privileged)
+PROJECT_KEYS = ("residual", "prior", "train_randomize", "privileged_critic")
 #: PPO constructor arguments settable from the file
 PPO_KEYS = (
     "n_steps",

@@ -222,6 +222,19 @@ def load_config(args: argparse.Namespace) -> RunConfig:
         if timesteps < 1:
             raise ValueError(f"n_timesteps of {hp_key} must be >= 1, got {timesteps}")
     env_kwargs = dict(hp["env_kwargs"])
+    eval_kwargs = evaluation_kwargs(env_kwargs)
+    wider = hp.get("train_randomize")
+    if wider is not None:  # the training envs only: evaluations keep the id's own family
+        if not isinstance(wider, dict) or "randomize" in env_kwargs:
+            raise ValueError(
+                f"train_randomize of {hp_key} must be a mapping field -> (lo, hi) and "
+                f"env_kwargs must not set randomize too, got {wider!r}"
+            )
+        env_kwargs["randomize"] = dict(wider)
+        try:
+            decision_steps(args.env, env_kwargs)  # make_config checks the ranges
+        except ValueError as exc:
+            raise ValueError(f"train_randomize of {hp_key}: {exc}") from None
     prior = None
     if hp["residual"]:
         from .prior import PriorSpec
@@ -238,7 +251,7 @@ def load_config(args: argparse.Namespace) -> RunConfig:
         timesteps=timesteps,
         frame_stack=frame_stack,
         env_kwargs=env_kwargs,
-        eval_kwargs=evaluation_kwargs(env_kwargs),
+        eval_kwargs=eval_kwargs,
         gamma=float(hp.get("gamma", 0.99)),
         prior=prior,
         train_seeds=SEEDS.train(args.seed, n_envs),
@@ -251,11 +264,13 @@ def load_config(args: argparse.Namespace) -> RunConfig:
 def make_envs(cfg: RunConfig, args: argparse.Namespace):
     """(training env, EvalCallback env), both wrapped as :func:`agents.envs.wrap` does."""
     from .envs import make_base_vec, wrap
+    from .privileged import wrap_privileged
 
     def stack(n: int, seed: int, training: bool):
         kwargs = cfg.env_kwargs if training else cfg.eval_kwargs
         base = make_base_vec(args.env, n, seed, kwargs, args.backend, cfg.prior)
-        return wrap(base, cfg.hp["normalize"], cfg.frame_stack, cfg.gamma, training=training)
+        out = wrap(base, cfg.hp["normalize"], cfg.frame_stack, cfg.gamma, training=training)
+        return wrap_privileged(out, cfg.hp)
 
     train_env = stack(cfg.n_envs, cfg.train_seeds[0], True)
     return train_env, stack(args.eval_episodes, cfg.eval_seed, False)
@@ -263,7 +278,8 @@ def make_envs(cfg: RunConfig, args: argparse.Namespace):
 
 def make_model(cfg: RunConfig, args: argparse.Namespace, venv):
     """The algorithm's model on ``venv`` (warm-started from ``--init-from`` if given)."""
-    from .algos import algo_kwargs, policy_name
+    from .algos import algo_kwargs
+    from .privileged import policy_and_kwargs
 
     tb = None
     if args.tensorboard:
@@ -272,9 +288,10 @@ def make_model(cfg: RunConfig, args: argparse.Namespace, venv):
         else:
             tb = args.tensorboard
     kw = algo_kwargs(cfg.algo, cfg.hp, cfg.algo_kwargs, Path(cfg.hp_file).stem == cfg.algo.name)
+    policy, kw = policy_and_kwargs(cfg.algo, cfg.hp, kw)
     try:
         model = cfg.algo.load()(
-            policy_name(cfg.algo, cfg.hp),
+            policy,
             venv,
             seed=args.seed,
             verbose=args.verbose,

@@ -17,7 +17,9 @@ exits 1 naming the stale pages and blocks. Blocks and their sources:
   ``rl-seeds``: the same files, one row per seed;
 * ``rl``: ``docs/results/rl/<env-id>/<algo>-s<seed>-<k>k.json`` (every from-scratch training
   run: validation numbers, steps, wall time, written by :mod:`experiments.rl.rl_results`);
-  ``rl-shipped``: the rows of the runs shipped as policies;
+  ``rl-shipped``: the rows of the runs shipped as policies; ``rl-random-levers``: the
+  WedgeClutchRandom-v1 PPO runs on the select block with their family points (issue 22's
+  levers, :func:`experiments.rl.rl_results.levers_table`);
 * ``rl-speed``: ``docs/results/rl/throughput.csv`` (training throughput per algorithm on the
   native vector env, written by :mod:`experiments.speed.bench_agents`);
 * ``executors``: ``docs/results/executors.csv`` (wall time of one benchmark configuration per
@@ -309,7 +311,14 @@ BLOCKS: dict[str, Callable[[], str]] = {
     "rl-seeds": rl_seeds_block,
     "rl-shipped": lambda: rl_block(shipped_only=True),
     "rl-speed": rl_speed_block,
+    "rl-random-levers": lambda: _levers(),
 }
+
+
+def _levers() -> str:
+    from .rl.rl_results import levers_table
+
+    return levers_table(RESULTS / "rl")
 
 
 def render(text: str) -> tuple[str, list[str]]:

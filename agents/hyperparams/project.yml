@@ -125,3 +125,56 @@ ppo:
         normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, clip_reward: 1000.0}
         policy_kwargs: "dict(log_std_init=-1.0, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh)"
         env_kwargs: {contact_start_prob: 0.3, w_pre: 1.0}
+      # WedgeClutchRandom-v1 at the fast settings (issue 22, item 5 and the moonshot levers): the
+      #   baseline of the Random-v1 variants below (history, wide-family, privileged-critic),
+      #   which differ from it in one thing each and run at these settings to fit ~5-10 min on
+      #   the shared cores.
+      WedgeClutchRandom-v1: &fast_random
+        n_envs: 128
+        n_timesteps: !!float 1.2e6
+        policy: MlpPolicy
+        n_steps: 64
+        batch_size: 256
+        gamma: 0.98
+        gae_lambda: 0.95
+        learning_rate: !!float 6e-4
+        ent_coef: 0.0
+        vf_coef: 0.5
+        clip_range: 0.2
+        n_epochs: 2
+        max_grad_norm: 0.5
+        use_sde: false
+        normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0, clip_reward: 1000.0}
+        policy_kwargs: "dict(log_std_init=-1.0, net_arch=dict(pi=[64, 64], vf=[128, 128]), activation_fn=nn.Tanh)"
+        env_kwargs: {contact_start_prob: 0.3}
+
+    # history (issue 22, moonshot lever "history"): fast/WedgeClutchRandom-v1 with the last 8
+    #   normalised observations (80 ms) as the policy's input (VecFrameStack; the exported policy
+    #   carries frame_stack 8). The angle and friction are not observed: how the force answers
+    #   the current over the last decisions is what could tell them apart.
+    history:
+      WedgeClutchRandom-v1:
+        <<: *fast_random
+        frame_stack: 8
+
+    # wide-family (issue 22, item 5 "train wider than you test"): fast/WedgeClutchRandom-v1
+    #   trained on angles 5-11.5 deg and friction 0.07-0.15 (train_randomize: the training envs
+    #   only; 0.15 is the plant's static friction mu_s, which mu_c may not exceed); every
+    #   evaluation, the checkpoint choice and the exported policy keep the id's own family
+    #   (6-10 deg, 0.10-0.14). The Random-v1 policies lose most at the ends of the angle range
+    #   (5.5 and 11 deg lie outside the id's family): training there may hold them.
+    wide-family:
+      WedgeClutchRandom-v1:
+        <<: *fast_random
+        train_randomize: {alpha_deg: [5.0, 11.5], mu_c: [0.07, 0.15]}
+
+    # privileged-critic (issue 22, moonshot lever "an asymmetric critic that sees the true
+    #   parameters during training only"): fast/WedgeClutchRandom-v1 whose value network also
+    #   reads the episode's true alpha_deg and mu_c (scaled to [-1, 1] over the id's ranges);
+    #   the actor never does, nor the exported policy (agents/privileged.py). Training-only
+    #   privileged information, as the issue allows; the row names it. A critic that knows the
+    #   plant gives advantages that do not blame the actor for the plant it drew.
+    privileged-critic:
+      WedgeClutchRandom-v1:
+        <<: *fast_random
+        privileged_critic: {alpha_deg: [6.0, 10.0], mu_c: [0.10, 0.14]}

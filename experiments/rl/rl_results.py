@@ -159,6 +159,7 @@ def summarize_run(run_dir: Path, policy_dir: Path, n_select: int = N_SELECT) -> 
         "algo": rec["algo"],
         "command": rec["command"].replace("python -m agents.train", "wedge-env train", 1),
         "seed": rec["seed"],
+        "variant": variant_of(rec),
         "hyperparams_file": _repo_path(rec.get("hyperparams_file")),
         "decision_steps": d,
         "train_env_kwargs": dict(rec.get("train_env_kwargs") or {}),
@@ -268,14 +269,22 @@ def settings_of(summary: dict) -> list[str]:
     training env kwargs (reward weights, ...) and a frame stack, e.g. ``["w_pre 1.0"]``."""
     from wedge_env.task import TRAINING_ONLY_KWARGS
 
+    def text(v: Any) -> str:
+        if isinstance(v, int | float):
+            return f"{v:g}"
+        if isinstance(v, dict):  # randomize: field -> (lo, hi)
+            return ", ".join(f"{n} {text(r[0])}-{text(r[1])}" for n, r in v.items())
+        return str(v)
+
     out = [
-        f"{k} {v:g}" if isinstance(v, int | float) else f"{k} {v}"
+        f"{k} {text(v)}"
         for k, v in sorted((summary.get("train_env_kwargs") or {}).items())
         if k not in TRAINING_ONLY_KWARGS  # the curriculum every -v1 entry shares
     ]
     if int(summary.get("frame_stack") or 1) > 1:
         out.append(f"frame_stack {summary['frame_stack']}")
-    return out
+    v = variant_of(summary)
+    return [f"variant {v}", *out] if v else out
 
 
 def _free_stem(out: Path, stem: str, summary: dict) -> str:
@@ -380,8 +389,17 @@ def summaries(results: Path = RL_RESULTS) -> list[dict[str, Any]]:
     return [read_json(p, "RL result") for p in files]
 
 
+def variant_of(rec: dict[str, Any]) -> str | None:
+    """A run's hyperparameter variant (``--variant``), None for the algorithm's own entry."""
+    v = rec.get("variant")
+    return None if v in (None, "", "plain") else str(v)
+
+
 def _stem(summary: dict[str, Any]) -> str:
-    return f"{summary['algo']}-s{summary['seed']}-{round(summary['env_steps'] / 1e3)}k"
+    """``<algo>-s<seed>-<k>k``, or ``<algo>-<variant>-s<seed>-<k>k`` for a variant's run."""
+    v = variant_of(summary)
+    algo = summary["algo"] + (f"-{v}" if v else "")
+    return f"{algo}-s{summary['seed']}-{round(summary['env_steps'] / 1e3)}k"
 
 
 def collected_path(run_dir: Path, rec: dict[str, Any], results: Path = RL_RESULTS) -> Path:
@@ -389,6 +407,7 @@ def collected_path(run_dir: Path, rec: dict[str, Any], results: Path = RL_RESULT
     none): the one lookup of a run's result, for ``report`` and the cells."""
     out = results / rec["env_id"]
     probe = {"algo": rec["algo"], "seed": rec["seed"], "env_steps": int(rec["timesteps"])}
+    probe["variant"] = rec.get("variant")
     probe["wall_s"] = round(float(rec["wall_s"]), 1)
     path = out / f"{_free_stem(out, _stem(probe), probe)}.json"
     if not path.is_file():
@@ -416,6 +435,110 @@ def report(run_dir: str | Path, results: Path = RL_RESULTS, n_test: int = N_TEST
     summary["test"]["target_met"] = meets(summary["test"], rec["env_id"])
     path.write_text(json.dumps(summary, indent=1) + "\n")
     return summary
+
+
+#: the family points of an id (issue 22: a Random-v1 policy's mean at alpha 5.5 and 11 deg,
+#: <= 5 %): the angle fixed, the id's other draws (mu_c 0.10-0.14) as in the id
+POINTS: dict[str, tuple[dict[str, float], ...]] = {
+    "WedgeClutchRandom-v1": ({"alpha_deg": 5.5}, {"alpha_deg": 11.0}),
+}
+#: the mean rmse_pct a Random policy must reach at each family point
+POINT_TARGET = 5.0
+#: select-block episodes per family point
+N_POINT = 50
+
+
+def point_label(point: dict[str, float]) -> str:
+    """``{"alpha_deg": 5.5}`` -> ``"alpha_deg 5.5"`` (the key in a result file)."""
+    return ", ".join(f"{k} {v:g}" for k, v in point.items())
+
+
+def point_kwargs(env_id: str, env_kwargs: dict[str, Any], point: dict[str, float]) -> dict:
+    """The env kwargs of ``env_id`` at a family ``point``: the point's fields fixed (not drawn),
+    the id's other ``randomize`` draws kept."""
+    import gymnasium as gym
+
+    import wedge_env  # noqa: F401  (registers the ids)
+
+    drawn = dict(gym.spec(env_id).kwargs.get("randomize") or {})
+    rest = {k: v for k, v in drawn.items() if k not in point}
+    return {**env_kwargs, **point, "randomize": rest or None}
+
+
+def score_points(
+    run_dir: str | Path, results: Path = RL_RESULTS, n: int = N_POINT
+) -> dict[str, Any]:
+    """A collected run's ``best_rmse`` policy at its id's family points (:data:`POINTS`), each on
+    the first ``n`` seeds of the select (validation) block; added as ``select_points`` to its
+    result file. Never the test block."""
+    from agents.checkpoint import read_record
+    from agents.evaluate import evaluate_controller
+    from agents.export import export_run
+    from agents.policy import load_policy
+    from agents.seeds import SEEDS
+
+    run_dir = Path(run_dir)
+    rec = read_record(run_dir)
+    if rec["env_id"] not in POINTS:
+        raise ValueError(f"{run_dir}: {rec['env_id']} has no family points (POINTS)")
+    path = collected_path(run_dir, rec, results)
+    summary = read_json(path, "RL result")
+    seeds = SEEDS.select(n)
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        export_run(run_dir, Path(tmp) / "policy", which="best_rmse", evaluate=False)
+        ctrl = load_policy(Path(tmp) / "policy")
+        for point in POINTS[rec["env_id"]]:
+            kwargs = point_kwargs(rec["env_id"], ctrl.spec.env_kwargs, point)
+            ev, metrics = evaluate_controller(ctrl, ctrl.env_id, seeds, kwargs)
+            ev |= {"seeds": [seeds[0], seeds[-1]], "block": SEEDS.label(seeds)}
+            ev["rmse_pct_per_episode"] = [round(m.rmse_pct, 3) for m in metrics]
+            out[point_label(point)] = _scores(ev) | {
+                "target_met": bool(ev["rmse_pct_mean"] <= POINT_TARGET)
+            }
+    summary["select_points"] = out
+    path.write_text(json.dumps(summary, indent=1) + "\n")
+    return summary
+
+
+def levers_table(results: Path = RL_RESULTS, env_id: str = "WedgeClutchRandom-v1") -> str:
+    """One row per PPO run of ``env_id`` scored on the select block (the plain entry and every
+    variant): its settings, steps, wall time, select mean / worst and the family points (issue
+    22's levers: history, a wider training family, a privileged critic)."""
+    rows = [
+        m
+        for m in summaries(results)
+        if m["env_id"] == env_id and m["algo"] == "ppo" and "select" in m
+    ]
+    rows.sort(key=lambda m: (variant_of(m) or "", m["seed"], m["wall_s"]))
+    labels = [point_label(p) for p in POINTS.get(env_id, ())]
+    tm, tx = target_of(env_id)
+    lines = [
+        "| variant | settings | seed | env-steps | wall time | select mean / worst "
+        f"(target {tm:g} / {tx:g} %) | "
+        + " | ".join(f"{lab}: mean / worst (target mean {POINT_TARGET:g} %)" for lab in labels)
+        + " |",
+        "|---|---|---|---|---|---|" + "---|" * len(labels),
+    ]
+    for m in rows:
+        sel, pts = m["select"], m.get("select_points") or {}
+        cells = [
+            f"{pts[lab]['rmse_pct_mean']:.2f} / {pts[lab]['rmse_pct_max']:.2f}"
+            if lab in pts
+            else "not scored"
+            for lab in labels
+        ]
+        extra = [x for x in settings_of(m) if not x.startswith("variant ")]
+        lines.append(
+            f"| {variant_of(m) or 'plain'} | {', '.join(extra) or '-'} | {m['seed']} "
+            f"| {m['env_steps'] / 1e6:.2f} M | {m['wall_s'] / 60:.1f} min "
+            f"| {sel['rmse_pct_mean']:.2f} / {sel['rmse_pct_max']:.2f}"
+            + (f" ({sel['terminations']} terminations)" if sel["terminations"] else "")
+            + " | "
+            + " | ".join(cells)
+            + " |"
+        )
+    return "\n".join(lines)
 
 
 #: the from-scratch policy variants whose -v1 policies the shipped report scores
@@ -471,8 +594,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     k.add_argument("--ship", action="store_true", help="export the seed best on validation")
     k.add_argument("--episodes", type=int, default=N_TEST, help="test-block episodes")
     sub.add_parser("plot", help="learning-curve PNGs from docs/results/rl")
+    q = sub.add_parser("points", help="collected runs at their id's family points (select)")
+    q.add_argument("runs", nargs="+")
+    q.add_argument("--episodes", type=int, default=N_POINT, help="select-block episodes each")
     args = ap.parse_args(argv)
-    if args.cmd in ("collect", "report", "cell") and not 1 <= args.episodes <= 1000:
+    if args.cmd in ("collect", "report", "cell", "points") and not 1 <= args.episodes <= 1000:
         print(f"--episodes must be in [1, 1000], got {args.episodes}", file=sys.stderr)
         return 2
     if args.cmd == "collect":
@@ -509,6 +635,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"cell: {' '.join(str(exc).split())}", file=sys.stderr)
             return 2
         print(cell_line(doc))
+    elif args.cmd == "points":
+        for run in args.runs:
+            try:
+                s = score_points(run, n=args.episodes)
+            except (ValueError, FileNotFoundError) as exc:
+                print(f"{run}: {exc}", file=sys.stderr)
+                return 2
+            for label, h in s["select_points"].items():
+                print(f"{_run_line(s, h, h['target_met'])} ({label})")
     else:
         for p in plot():
             print(p)
