@@ -157,6 +157,14 @@ ppo:
         <<: *fast_random
         frame_stack: 8
 
+    # history-long (issue 22, moonshot lever "longer training"): the history variant with twice
+    #   the budget (2.4M decisions); history seed 0 was still improving at 1.2M.
+    history-long:
+      WedgeClutchRandom-v1:
+        <<: *fast_random
+        n_timesteps: !!float 2.4e6
+        frame_stack: 8
+
     # wide-family (issue 22, item 5 "train wider than you test"): fast/WedgeClutchRandom-v1
     #   trained on angles 5-11.5 deg and friction 0.07-0.15 (train_randomize: the training envs
     #   only; 0.15 is the plant's static friction mu_s, which mu_c may not exceed); every
