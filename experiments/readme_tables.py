@@ -211,6 +211,13 @@ def rl_block(folder: Path = RESULTS / "rl", shipped_only: bool = False) -> str:
     return "\n".join(lines)
 
 
+def rl_levers_block(folder: Path = RESULTS / "rl") -> str:
+    """The WedgeClutchRandom-v1 PPO runs on the select block with their family points."""
+    from .rl.rl_results import levers_table
+
+    return levers_table(folder)
+
+
 def _ci(ci: list[float] | None) -> str:
     return "(one seed: no CI)" if ci is None else f"[{ci[0]:.2f}, {ci[1]:.2f}]"
 
@@ -309,16 +316,10 @@ BLOCKS: dict[str, Callable[[], str]] = {
     "rl-cells": rl_cells_block,
     "rl-cells-short": lambda: rl_cells_block(short=True),
     "rl-seeds": rl_seeds_block,
+    "rl-random-levers": rl_levers_block,
     "rl-shipped": lambda: rl_block(shipped_only=True),
     "rl-speed": rl_speed_block,
-    "rl-random-levers": lambda: _levers(),
 }
-
-
-def _levers() -> str:
-    from .rl.rl_results import levers_table
-
-    return levers_table(RESULTS / "rl")
 
 
 def render(text: str) -> tuple[str, list[str]]:
