@@ -165,6 +165,16 @@ ppo:
         n_timesteps: !!float 2.4e6
         frame_stack: 8
 
+    # history-long-lr-decay: history-long with the learning rate decaying linearly from 6e-4
+    #   to 0 (lin_6e-4): with the constant rate the validation score of history-long swung late
+    #   in the run (its eval_log); a decaying step may settle it.
+    history-long-lr-decay:
+      WedgeClutchRandom-v1:
+        <<: *fast_random
+        n_timesteps: !!float 2.4e6
+        learning_rate: lin_6e-4
+        frame_stack: 8
+
     # wide-family (issue 22, item 5 "train wider than you test"): fast/WedgeClutchRandom-v1
     #   trained on angles 5-11.5 deg and friction 0.07-0.15 (train_randomize: the training envs
     #   only; 0.15 is the plant's static friction mu_s, which mu_c may not exceed); every
