@@ -17,7 +17,9 @@ exits 1 naming the stale pages and blocks. Blocks and their sources:
   ``rl-seeds``: the same files, one row per seed;
 * ``rl``: ``docs/results/rl/<env-id>/<algo>-s<seed>-<k>k.json`` (every from-scratch training
   run: validation numbers, steps, wall time, written by :mod:`experiments.rl.rl_results`);
-  ``rl-shipped``: the rows of the runs shipped as policies;
+  ``rl-shipped``: the rows of the runs shipped as policies; ``rl-random-levers``: the
+  WedgeClutchRandom-v1 PPO runs on the select block with their family points (issue 22's
+  levers, :func:`experiments.rl.rl_results.levers_table`);
 * ``rl-speed``: ``docs/results/rl/throughput.csv`` (training throughput per algorithm on the
   native vector env, written by :mod:`experiments.speed.bench_agents`);
 * ``executors``: ``docs/results/executors.csv`` (wall time of one benchmark configuration per
@@ -209,6 +211,13 @@ def rl_block(folder: Path = RESULTS / "rl", shipped_only: bool = False) -> str:
     return "\n".join(lines)
 
 
+def rl_levers_block(folder: Path = RESULTS / "rl") -> str:
+    """The WedgeClutchRandom-v1 PPO runs on the select block with their family points."""
+    from .rl.rl_results import levers_table
+
+    return levers_table(folder)
+
+
 def _ci(ci: list[float] | None) -> str:
     return "(one seed: no CI)" if ci is None else f"[{ci[0]:.2f}, {ci[1]:.2f}]"
 
@@ -314,6 +323,7 @@ BLOCKS: dict[str, Callable[[], str]] = {
     "rl-cells": rl_cells_block,
     "rl-cells-short": lambda: rl_cells_block(short=True),
     "rl-seeds": rl_seeds_block,
+    "rl-random-levers": rl_levers_block,
     "rl-shipped": lambda: rl_block(shipped_only=True),
     "rl-speed": rl_speed_block,
     "fade-ekf": _fade_ekf_block,
