@@ -602,14 +602,21 @@ class CondensedQP:
         buf = fn.ins[0]
         npar, na = self.np_, self.A.shape[0]
         buf[:npar] = p
-        if bound_shift is None:
-            buf[npar : npar + na] = 0.0
-        else:
-            nc = len(self.con_steps)
-            buf[npar : npar + nc] = bound_shift
-            buf[npar + nc : npar + 2 * nc] = bound_shift
-            buf[npar + 2 * nc : npar + na] = 0.0
+        self._write_shift(buf, npar, bound_shift is not None, bound_shift)
         return self._run(fn, buf, npar + na, fn.outs[0])
+
+    def _write_shift(self, buf: np.ndarray, o: int, shifted: bool, bound_shift) -> None:
+        """The ``na`` bound-shift entries of a packed QP input at offset ``o``: ``bound_shift``
+        on the lower and upper rows of the constrained steps, 0 elsewhere (all 0 unless
+        ``shifted``)."""
+        na = self.A.shape[0]
+        if not shifted:
+            buf[o : o + na] = 0.0
+            return
+        nc = len(self.con_steps)
+        buf[o : o + nc] = bound_shift
+        buf[o + nc : o + 2 * nc] = bound_shift
+        buf[o + 2 * nc : o + na] = 0.0
 
     def bind_filter(
         self,
@@ -683,13 +690,7 @@ class CondensedQP:
         shifted = self._has_con and (
             bound_shift != 0.0 if type(bound_shift) is float else np.any(bound_shift)
         )
-        if not shifted:
-            buf[o : o + na] = 0.0
-        else:
-            nc = len(self.con_steps)
-            buf[o : o + nc] = bound_shift
-            buf[o + nc : o + 2 * nc] = bound_shift
-            buf[o + 2 * nc : o + na] = 0.0
+        self._write_shift(buf, o, shifted, bound_shift)
         res = self._run(fn, buf, o + na, fn.outs[2])
         return res, fn.outs[0].copy(), fn.outs[1].copy()
 

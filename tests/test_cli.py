@@ -235,7 +235,10 @@ BAD_ARGUMENTS = [
         ],
         "--env-kwarg decision_steps",
     ),
-    (["evaluate", "--controller", "tqc", "--env", "WedgeClutch-v1"], "no usable tqc policy"),
+    (
+        ["evaluate", "--controller", "recurrentppo", "--env", "WedgeClutchRandom-v1"],
+        "no usable recurrentppo policy",
+    ),
     (["sweep", "--env", "CartPole-v1", "--out", "{tmp}/s"], "WedgeClutchRandom-v1"),
 ]
 #: train arguments that are checked once the rl extra is importable
