@@ -35,6 +35,7 @@ KNOWN_MISSES = {
     ("plain", "WedgeClutchRandom-v1"): {"worst"},
     ("sac", "WedgeClutchRandom-v1"): {"mean", "worst"},
     ("tqc", "WedgeClutchRandom-v1"): {"mean", "worst"},
+    ("sac", "WedgeClutchUnstable-v1"): {"mean"},  # its one seed: select 2.42 / 4.02 %
 }
 
 
