@@ -151,8 +151,7 @@ class ParameterEKF:
         alpha_std, mu_std: initial standard deviations of the estimates.
         q_std: process noise std per step of ``[theta_m, omega_m, theta_wb, omega_wb]``.
         q_param: random-walk std per step of ``(alpha_deg, mu_c)``: mu_c walks in a slip only
-            (``mu_speed``),
-            alpha_deg in contact and, with ``open_alpha``, before contact too.
+            (``mu_speed``), alpha_deg in contact and, with ``open_alpha``, before contact too.
         r_std: measurement noise std of ``[F_n [N], theta_m [rad], omega_m [rad/s]]``.
         open_alpha: also estimate the angle before contact (from the return spring's torque
             seen in the motor's response); else it is frozen until contact.
