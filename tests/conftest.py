@@ -68,3 +68,21 @@ def pytest_runtest_makereport(item, call):
     report = outcome.get_result()
     if _ci() and _import_skip(report):
         report.outcome = "failed"
+
+
+@pytest.fixture
+def reset_seeds(monkeypatch) -> list[int]:
+    """Every seed an env's ``np_random`` is seeded with from now on (gymnasium's
+    ``seeding.np_random`` spied on), in call order."""
+    from gymnasium.utils import seeding
+
+    seen: list[int] = []
+    real = seeding.np_random
+
+    def spy(seed=None):
+        if seed is not None:
+            seen.append(int(seed))
+        return real(seed)
+
+    monkeypatch.setattr(seeding, "np_random", spy)
+    return seen

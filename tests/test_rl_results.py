@@ -196,25 +196,17 @@ def test_targets_and_first_reached():
     assert rl_results.first_reached(hist, 1.0) is None
 
 
-def test_training_callbacks_and_shipping_never_reach_the_test_block(tmp_path, monkeypatch):
+def test_training_callbacks_and_shipping_never_reach_the_test_block(
+    tmp_path, monkeypatch, reset_seeds
+):
     """Every seed any env is reset with during a training (training envs, EvalCallback, the
     tracking and curve callbacks) and ``collect --ship`` lies in a train, validation or curve
     block; only ``report`` reaches the test block (the spy sees it, so it could fail)."""
-    from gymnasium.utils import seeding
-
     import agents.policy
     from agents.seeds import SEEDS
     from agents.train import train
 
-    seen: list[int] = []
-    real = seeding.np_random
-
-    def spy(seed=None):
-        if seed is not None:
-            seen.append(int(seed))
-        return real(seed)
-
-    monkeypatch.setattr(seeding, "np_random", spy)
+    seen = reset_seeds
     monkeypatch.setattr(agents.policy, "POLICY_ROOT", tmp_path / "policies")
     before = len(SEEDS.test_reads)
     run = train(

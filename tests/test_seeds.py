@@ -193,24 +193,14 @@ def test_only_the_report_command_reads_the_test_block():
     }
 
 
-def test_a_training_resets_its_envs_with_its_own_train_seeds(tmp_path, monkeypatch):
+def test_a_training_resets_its_envs_with_its_own_train_seeds(tmp_path, reset_seeds):
     """The first reset of run S's training envs uses 1000 S + i (agents.seeds), not SB3's model
     seed S + i (which runs S and S + 1 would share): the spy sees every seeded reset."""
     pytest.importorskip("stable_baselines3")
-    from gymnasium.utils import seeding
-
     from agents.seeds import SEEDS
     from agents.train import train
 
-    seen: list[int] = []
-    real = seeding.np_random
-
-    def spy(seed=None):
-        if seed is not None:
-            seen.append(int(seed))
-        return real(seed)
-
-    monkeypatch.setattr(seeding, "np_random", spy)
+    seen = reset_seeds
     run = train(
         env="WedgeClutch-v1",
         out=str(tmp_path / "run"),
