@@ -45,6 +45,7 @@ import numpy as np
 
 from wedge_env import stability
 from wedge_env.atomic import write_text
+from wedge_env.files import read_json
 
 from ..benchmark.presets import BenchmarkConfig
 from ..benchmark.report import MAIN_PERIOD_MS
@@ -264,7 +265,7 @@ def read_episode(out: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         h: np.array([float(r[i]) if r[i] != "" else np.nan for r in body])
         for i, h in enumerate(head)
     }
-    return data, json.loads((out / "fade_episode.json").read_text())
+    return data, read_json(out / "fade_episode.json", "fade episode file")
 
 
 def plot(out: Path, path: Path | None = None) -> Path:
@@ -426,7 +427,7 @@ def _max(xs) -> float | None:
 
 def ekf_block(path: Path = RESULTS / "fade_episode_ekf.json") -> str:
     """The ``fade-ekf`` block of docs/task.md from ``fade_episode_ekf.json``."""
-    m = json.loads(Path(path).read_text())
+    m = read_json(path, "fade EKF file")
     rw = m["random_walk"]
     s = m["seeds"]
     mu0 = [p["mu_c_start"] for p in m["per_seed"]]
